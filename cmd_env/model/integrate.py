@@ -1,0 +1,95 @@
+"""Fixed-step RK4 integration of the reduced model, batched, with substeps (zero-order hold)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cmd_env.errors import ParameterError
+from cmd_env.model import _generated as gen
+from cmd_env.model.dynamics import kinematics_rhs, scalar_rhs_u
+from cmd_env.model.params import CMDParams
+from cmd_env.model.validation import check_last_dim
+
+_VDOT = gen.NUMPY["vdot"]
+
+
+def _check_step(dt, substeps):
+    if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+        raise ParameterError("dt", dt, "a finite float > 0 [s]")
+    if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+        raise ParameterError("substeps", substeps, "an integer >= 1")
+
+
+def _f_batched(p, v, u, k):
+    vd = _VDOT(p[..., 3], v[..., 0], v[..., 1], v[..., 2], v[..., 3], u[..., 0], u[..., 1], u[..., 2], k)
+    return kinematics_rhs(p, v), np.stack(np.broadcast_arrays(*vd), -1)
+
+
+def _rk4_scalar(p, v, u, k, h, n):
+    p = [float(a) for a in p]
+    v = [float(a) for a in v]
+    u = [float(a) for a in u]
+    h2, h6 = h / 2.0, h / 6.0
+    for _ in range(n):
+        k1p, k1v = scalar_rhs_u(p, v, u, k)
+        k2p, k2v = scalar_rhs_u(
+            [p[i] + h2 * k1p[i] for i in range(4)], [v[i] + h2 * k1v[i] for i in range(4)], u, k
+        )
+        k3p, k3v = scalar_rhs_u(
+            [p[i] + h2 * k2p[i] for i in range(4)], [v[i] + h2 * k2v[i] for i in range(4)], u, k
+        )
+        k4p, k4v = scalar_rhs_u(
+            [p[i] + h * k3p[i] for i in range(4)], [v[i] + h * k3v[i] for i in range(4)], u, k
+        )
+        p = [p[i] + h6 * (k1p[i] + 2 * k2p[i] + 2 * k3p[i] + k4p[i]) for i in range(4)]
+        v = [v[i] + h6 * (k1v[i] + 2 * k2v[i] + 2 * k3v[i] + k4v[i]) for i in range(4)]
+    return np.array(p), np.array(v)
+
+
+def rk4_step_u(p, v, u, params: CMDParams, dt: float, substeps: int = 1):
+    """Advance (p, v) by ``dt`` with body inputs ``u`` (..., 3) held constant.
+
+    ``substeps`` RK4 steps of ``dt / substeps`` each. Single states (shape (4,)) use a
+    pure-Python path; batches use numpy on the whole batch at once.
+    """
+    _check_step(dt, substeps)
+    p = check_last_dim(p, 4, "p")
+    v = check_last_dim(v, 4, "v")
+    u = check_last_dim(u, 3, "u")
+    k = params.lumped
+    h = dt / substeps
+    if p.ndim == 1 and v.ndim == 1 and u.ndim == 1:
+        return _rk4_scalar(p, v, u, k, h, substeps)
+    for _ in range(substeps):
+        k1p, k1v = _f_batched(p, v, u, k)
+        k2p, k2v = _f_batched(p + (h / 2) * k1p, v + (h / 2) * k1v, u, k)
+        k3p, k3v = _f_batched(p + (h / 2) * k2p, v + (h / 2) * k2v, u, k)
+        k4p, k4v = _f_batched(p + h * k3p, v + h * k3v, u, k)
+        p = p + (h / 6) * (k1p + 2 * k2p + 2 * k3p + k4p)
+        v = v + (h / 6) * (k1v + 2 * k2v + 2 * k3v + k4v)
+    return p, v
+
+
+def rk4_step(p, v, tau, params: CMDParams, dt: float, substeps: int = 1):
+    """Advance (p, v) by ``dt`` with wheel torques ``tau`` (..., n_w) held constant."""
+    tau = check_last_dim(tau, params.n_w, "tau")
+    return rk4_step_u(p, v, tau @ params.Lambda.T, params, dt, substeps)
+
+
+def rollout(p0, v0, tau_fn, params: CMDParams, dt: float, n_steps: int, substeps: int = 1):
+    """Closed- or open-loop rollout: ``tau = tau_fn(t, p, v)`` at each control step.
+
+    Returns ``(t, P, V, TAU)`` with shapes (n+1,), (n+1, ..., 4), (n+1, ..., 4), (n, ..., n_w).
+    """
+    p = check_last_dim(p0, 4, "p0")
+    v = check_last_dim(v0, 4, "v0")
+    P, V, TAU = [p], [v], []
+    for i in range(int(n_steps)):
+        tau = np.asarray(tau_fn(i * dt, p, v), dtype=float)
+        p, v = rk4_step(p, v, tau, params, dt, substeps)
+        P.append(p)
+        V.append(v)
+        TAU.append(tau)
+    return np.arange(n_steps + 1) * dt, np.array(P), np.array(V), np.array(TAU)

@@ -1,0 +1,21 @@
+"""Input checks for array arguments: clear, typed errors instead of NaNs or broadcasting bugs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cmd_env.errors import StateShapeError
+
+
+def check_last_dim(x, n: int, name: str, finite: bool = False) -> np.ndarray:
+    """Return ``x`` as a float array whose last axis has length ``n``; raise otherwise."""
+    arr = np.asarray(x)
+    if not np.iscomplexobj(arr):  # complex inputs are kept (complex-step differentiation)
+        arr = arr.astype(float, copy=False)
+    if arr.ndim == 0 or arr.shape[-1] != n:
+        raise StateShapeError(
+            f"{name} must have shape (..., {n}); got shape {arr.shape}"
+        )
+    if finite and not np.all(np.isfinite(arr)):
+        raise StateShapeError(f"{name} contains NaN or inf")
+    return arr
