@@ -105,6 +105,7 @@ class CMDParams:
     friction: FrictionModel = "rayleigh"
     name: str = "custom"
     h_zero_ok: bool = field(default=False, repr=False)
+    omniwheel_ok: bool = field(default=False, repr=False)
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self):
@@ -156,7 +157,7 @@ class CMDParams:
                     f"alpha[{k}]", a, "sin(alpha) != 0 (|sin| >= 1e-6)", "a roller along b_y"
                     " gives no traction along b_x"
                 )
-            if abs(math.cos(a)) < 1e-6:
+            if abs(math.cos(a)) < 1e-6 and not self.omniwheel_ok:
                 raise ParameterError(
                     f"alpha[{k}]", a, "cos(alpha) != 0 (|cos| >= 1e-6)", "an ordinary wheel"
                     " cannot move along b_x"
@@ -166,7 +167,7 @@ class CMDParams:
         if self.friction not in FRICTION_MODELS:
             raise ParameterError("friction", self.friction, f"one of {FRICTION_MODELS}")
         rank = np.linalg.matrix_rank(self.kinematic_matrix, tol=1e-9)
-        if rank != 3:
+        if rank != 3 and not self.omniwheel_ok:
             raise ParameterError(
                 "alpha/l",
                 (self.alpha, self.l),
