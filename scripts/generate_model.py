@@ -4,9 +4,11 @@
 Usage:  python scripts/generate_model.py            # (re)write the generated module
         python scripts/generate_model.py --check    # exit 1 if the checked-in file is stale
 
-The generated module is plain Python/numpy (no sympy at import). Every kernel is emitted once as
-source inside a factory ``_make(sin, cos)`` and instantiated twice: with numpy's ufuncs for
-batched arrays and with ``math``'s functions for a fast single-state path.
+The generated module is plain Python (no sympy at import). Every kernel is emitted once, as a
+module-level function of scalars that calls the globals ``sin`` and ``cos`` (``math``'s). The
+same code objects are re-bound to numpy's ufuncs for batched arrays (``NUMPY``), compiled by numba
+when available (``cmd_env/model/_fast.py``), and re-bound to sympy's functions for the symbolic
+analysis (``instantiate``).
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ def _trig_to_symbols(e):
     return e.subs({sp.sin(d.th): S_TH, sp.cos(d.th): C_TH})
 
 
-def _emit(name, args, outputs, doc, indent="    ", prelude=("s_th = sin(theta_p)", "c_th = cos(theta_p)")):
+def _emit(name, args, outputs, doc, indent="", prelude=("s_th = sin(theta_p)", "c_th = cos(theta_p)")):
     """Emit a function computing ``outputs`` (list of sympy exprs) with CSE."""
     exprs = [_trig_to_symbols(o) for o in outputs]
     repl, red = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
@@ -83,6 +85,7 @@ def build_source() -> str:
     out.append("# fmt: off")
     out.append("# ruff: noqa")
     out.append("import math")
+    out.append("import types")
     out.append("")
     out.append("import numpy as np")
     out.append("")
@@ -133,8 +136,8 @@ def build_source() -> str:
     rs = sp.Matrix(sp.symbols("r0:4"))
     sol = ms.LUsolve(rs)
 
-    out.append("def _make(sin, cos):")
-    out.append('    """Instantiate every kernel for one math backend (numpy ufuncs or math)."""')
+    out.append("sin, cos = math.sin, math.cos")
+    out.append("")
     out.append("")
     out.append(
         _emit("mass_matrix", ["theta_p", "k"], list(M), "M(p), row-major 16 entries (eq 26).")
@@ -172,34 +175,38 @@ def build_source() -> str:
     vdot_exprs = [sol[i].subs(msub).subs(rsub) for i in range(4)]
     # emit with explicit intermediate m.., r.. for compact code
     lines = [
-        "    def vdot(theta_p, v_x, v_y, dphi, dth, u1, u2, u3, k):",
-        '        """v_dot of eq (28) for inputs u (force b_x, force b_y, torque b_z)."""',
-        f"        ({', '.join(_LUMPED)},) = k",
-        "        s_th = sin(theta_p)",
-        "        c_th = cos(theta_p)",
+        "def vdot(theta_p, v_x, v_y, dphi, dth, u1, u2, u3, k):",
+        '    """v_dot of eq (28) for inputs u (force b_x, force b_y, torque b_z)."""',
+        f"    ({', '.join(_LUMPED)},) = k",
+        "    s_th = sin(theta_p)",
+        "    c_th = cos(theta_p)",
     ]
     pre = [(sym, _trig_to_symbols(e)) for sym, e in msub.items()] + [
         (rs[i], _trig_to_symbols(rhs[i])) for i in range(4)
     ]
     repl, red = sp.cse([e for _, e in pre], symbols=sp.numbered_symbols("t"), optimizations="basic")
     for sym, e in repl:
-        lines.append(f"        {sym} = {_pr(e)}")
+        lines.append(f"    {sym} = {_pr(e)}")
     for (sym, _), e in zip(pre, red):
-        lines.append(f"        {sym} = {_pr(e)}")
+        lines.append(f"    {sym} = {_pr(e)}")
     repl2, red2 = sp.cse(list(sol), symbols=sp.numbered_symbols("q"), optimizations="basic")
     for sym, e in repl2:
-        lines.append(f"        {sym} = {_pr(e)}")
-    lines.append(f"        return ({', '.join(_pr(e) for e in red2)},)")
+        lines.append(f"    {sym} = {_pr(e)}")
+    lines.append(f"    return ({', '.join(_pr(e) for e in red2)},)")
     out.append("\n".join(lines))
     out.append("")
-    out.append(
-        "    return dict(mass_matrix=mass_matrix, coriolis_matrix=coriolis_matrix, gravity=gravity,"
-    )
-    out.append("                friction_matrix=friction_matrix, energy=energy, vdot=vdot)")
+    out.append("")
+    out.append("KERNELS = ('mass_matrix', 'coriolis_matrix', 'gravity', 'friction_matrix', 'energy', 'vdot')")
     out.append("")
     out.append("")
-    out.append("NUMPY = _make(np.sin, np.cos)")
-    out.append("SCALAR = _make(math.sin, math.cos)")
+    out.append("def instantiate(sin, cos):")
+    out.append('    """The kernels re-bound to other ``sin``/``cos`` (numpy ufuncs, sympy functions)."""')
+    out.append("    g = dict(globals(), sin=sin, cos=cos)")
+    out.append("    return {n: types.FunctionType(globals()[n].__code__, g, n) for n in KERNELS}")
+    out.append("")
+    out.append("")
+    out.append("SCALAR = {n: globals()[n] for n in KERNELS}")
+    out.append("NUMPY = instantiate(np.sin, np.cos)")
     out.append(f"M_PATTERN = {tuple(tuple(bool(x) for x in row) for row in pattern)!r}")
     out.append("")
     src = "\n".join(out)

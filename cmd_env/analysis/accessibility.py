@@ -1,7 +1,7 @@
 """Accessibility distributions and feedback-linearisation indices (Theorem 2, eqs 33-50).
 
 The vector fields of the input-affine form (33) are obtained *symbolically from the generated
-model kernels*: ``cmd_env.model._generated._make(sympy.sin, sympy.cos)`` instantiates the very
+model kernels*: ``cmd_env.model._generated.instantiate(sympy.sin, sympy.cos)`` instantiates the very
 same generated source with sympy functions, so the Lie brackets differentiate the one model
 (no second copy of the equations). Parameters are substituted numerically; brackets are
 differentiated exactly by sympy and evaluated at sample states with ``lambdify``.
@@ -39,7 +39,7 @@ def _fields(params: CMDParams) -> Fields:
 
     from cmd_env.model import _generated as gen
 
-    K = gen._make(sp.sin, sp.cos)
+    K = gen.instantiate(sp.sin, sp.cos)
     X = sp.symbols("x1:9", real=True)
     Xv = sp.Matrix(X)
     k = params.lumped

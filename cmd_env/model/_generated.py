@@ -7,6 +7,7 @@ current). Kernels take scalars or broadcastable numpy arrays and the constant tu
 # fmt: off
 # ruff: noqa
 import math
+import types
 
 import numpy as np
 
@@ -95,120 +96,126 @@ def lumped_constants(params):
     return (params.m_p, params.h, params.I_p[0], params.I_p[1], params.I_p[2], params.g, params.r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22)
 
 
-def _make(sin, cos):
-    """Instantiate every kernel for one math backend (numpy ufuncs or math)."""
-
-    def mass_matrix(theta_p, k):
-        """M(p), row-major 16 entries (eq 26)."""
-        (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
-        s_th = sin(theta_p)
-        c_th = cos(theta_p)
-        t0 = h*m_p
-        t1 = MW02 + s_th*t0
-        t2 = -c_th*t0
-        t3 = (s_th*s_th)
-        t4 = (h*h)*m_p
-        return (MW00 + m_p, MW01, t1, 0, MW01, MW11 + m_p, MW12, t2, t1, MW12, I_py*t3 + I_pz*(c_th*c_th) + MW22 + t3*t4, 0, 0, t2, 0, I_px + t4,)
-
-    def coriolis_matrix(theta_p, v_x, v_y, dphi, dth, k):
-        """C(p, v), row-major 16 entries, from Christoffel symbols (M_dot - 2C skew)."""
-        (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
-        s_th = sin(theta_p)
-        c_th = cos(theta_p)
-        t0 = h*m_p
-        t1 = c_th*dth
-        t2 = dphi*t0
-        t3 = c_th*t2
-        t4 = s_th*t2
-        t5 = s_th*(I_py - I_pz + (h*h)*m_p)
-        t6 = c_th*dphi*t5
-        return (0, dphi*(CW201 - m_p), CW202*dphi + t0*t1, t3, dphi*(CW210 + m_p), 0, t4, dth*s_th*t0, CW220*dphi, -t4, t1*t5, t6, -t3, 0, -t6, 0,)
-
-    def gravity(theta_p, k):
-        """G(p), 4 entries."""
-        (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
-        s_th = sin(theta_p)
-        return (0, 0, 0, -g*h*m_p*s_th,)
-
-    def friction_matrix(k):
-        """F (constant), row-major 16 entries."""
-        (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
-        return (FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33,)
-
-    def energy(theta_p, v_x, v_y, dphi, dth, k):
-        """Total mechanical energy T + U (U = m_p g h cos(theta_p))."""
-        (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
-        s_th = sin(theta_p)
-        c_th = cos(theta_p)
-        t0 = c_th*h
-        t1 = (dth*dth)
-        t2 = (s_th*s_th)
-        t3 = (1/2)*(dphi*dphi)
-        return ((1/2)*I_px*t1 + I_py*t2*t3 + I_pz*(c_th*c_th)*t3 + (1/2)*dphi*(MW02*v_x + MW12*v_y + MW22*dphi) + g*m_p*t0 + (1/2)*m_p*((h*h)*t1*t2 + ((dth*t0 - v_y)*(dth*t0 - v_y)) + ((dphi*h*s_th + v_x)*(dphi*h*s_th + v_x))) + (1/2)*v_x*(MW00*v_x + MW01*v_y + MW02*dphi) + (1/2)*v_y*(MW01*v_x + MW11*v_y + MW12*dphi),)
-
-    def vdot(theta_p, v_x, v_y, dphi, dth, u1, u2, u3, k):
-        """v_dot of eq (28) for inputs u (force b_x, force b_y, torque b_z)."""
-        (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
-        s_th = sin(theta_p)
-        c_th = cos(theta_p)
-        t0 = h*m_p
-        t1 = s_th*t0
-        t2 = c_th*t0
-        t3 = (s_th*s_th)
-        t4 = (h*h)*m_p
-        t5 = dphi*v_y
-        t6 = (dphi*dphi)
-        t7 = 2*dphi*dth
-        t8 = dphi*v_x
-        t9 = c_th*s_th
-        t10 = t7*t9
-        t11 = t6*t9
-        m00 = MW00 + m_p
-        m01 = MW01
-        m02 = MW02 + t1
-        m11 = MW11 + m_p
-        m12 = MW12
-        m13 = -t2
-        m22 = I_py*t3 + I_pz*(c_th*c_th) + MW22 + t3*t4
-        m33 = I_px + t4
-        r0 = -CW201*t5 - CW202*t6 + FW00*v_x + FW01*v_y + FW02*dphi + FW03*dth + m_p*t5 - t2*t7 + u1
-        r1 = -CW210*t8 + FW10*v_x + FW11*v_y + FW12*dphi + FW13*dth - (dth*dth)*t1 - m_p*t8 - t1*t6 + u2
-        r2 = -CW220*t8 + FW20*v_x + FW21*v_y + FW22*dphi + FW23*dth - I_py*t10 + I_pz*t10 + t1*t5 - t10*t4 + u3
-        r3 = FW30*v_x + FW31*v_y + FW32*dphi + FW33*dth + I_py*t11 - I_pz*t11 + g*t1 + r_w*u2 + t11*t4 + t2*t8
-        q0 = 1/m00
-        q1 = m01*q0
-        q2 = -m02*q1 + m12
-        q3 = (q2*q2)
-        q4 = -(m01*m01)*q0 + m11
-        q5 = 1/q4
-        q6 = (m02*m02)*q0 - m22 + q3*q5
-        q7 = 1/q6
-        q8 = (m13*m13)
-        q9 = q5*q8
-        q10 = -1/q6
-        q11 = q3*q8/(q4*q4)
-        q12 = -m33 + q10*q11 + q9
-        q13 = m02*q0*r0
-        q14 = q1*r0
-        q15 = -q14 + r1
-        q16 = q15*q5
-        q17 = q16*q2
-        q18 = q13 + q17 - r2
-        q19 = m13*q5
-        q20 = -m13*q16 + r3
-        q21 = q18*q19*q2*q7 + q20
-        q22 = m13*q21/q12
-        q23 = q2*q5
-        q24 = q18 + q22*q23
-        q25 = -q24*q7
-        q26 = q10*q2
-        q27 = -m13*(-q18*q19*q26 + q20)/q12
-        return (q0*(m01*q5*(q14 + q26*(-q13 - q17 + q23*q27 + r2) + q27 - r1) + m02*q25 + r0), -q5*(-q15 - q2*q25 - q22), q24*q7, -q21/(-m33 - q11*q7 + q9),)
-
-    return dict(mass_matrix=mass_matrix, coriolis_matrix=coriolis_matrix, gravity=gravity,
-                friction_matrix=friction_matrix, energy=energy, vdot=vdot)
+sin, cos = math.sin, math.cos
 
 
-NUMPY = _make(np.sin, np.cos)
-SCALAR = _make(math.sin, math.cos)
+def mass_matrix(theta_p, k):
+    """M(p), row-major 16 entries (eq 26)."""
+    (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
+    s_th = sin(theta_p)
+    c_th = cos(theta_p)
+    t0 = h*m_p
+    t1 = MW02 + s_th*t0
+    t2 = -c_th*t0
+    t3 = (s_th*s_th)
+    t4 = (h*h)*m_p
+    return (MW00 + m_p, MW01, t1, 0, MW01, MW11 + m_p, MW12, t2, t1, MW12, I_py*t3 + I_pz*(c_th*c_th) + MW22 + t3*t4, 0, 0, t2, 0, I_px + t4,)
+
+def coriolis_matrix(theta_p, v_x, v_y, dphi, dth, k):
+    """C(p, v), row-major 16 entries, from Christoffel symbols (M_dot - 2C skew)."""
+    (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
+    s_th = sin(theta_p)
+    c_th = cos(theta_p)
+    t0 = h*m_p
+    t1 = c_th*dth
+    t2 = dphi*t0
+    t3 = c_th*t2
+    t4 = s_th*t2
+    t5 = s_th*(I_py - I_pz + (h*h)*m_p)
+    t6 = c_th*dphi*t5
+    return (0, dphi*(CW201 - m_p), CW202*dphi + t0*t1, t3, dphi*(CW210 + m_p), 0, t4, dth*s_th*t0, CW220*dphi, -t4, t1*t5, t6, -t3, 0, -t6, 0,)
+
+def gravity(theta_p, k):
+    """G(p), 4 entries."""
+    (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
+    s_th = sin(theta_p)
+    return (0, 0, 0, -g*h*m_p*s_th,)
+
+def friction_matrix(k):
+    """F (constant), row-major 16 entries."""
+    (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
+    return (FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33,)
+
+def energy(theta_p, v_x, v_y, dphi, dth, k):
+    """Total mechanical energy T + U (U = m_p g h cos(theta_p))."""
+    (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
+    s_th = sin(theta_p)
+    c_th = cos(theta_p)
+    t0 = c_th*h
+    t1 = (dth*dth)
+    t2 = (s_th*s_th)
+    t3 = (1/2)*(dphi*dphi)
+    return ((1/2)*I_px*t1 + I_py*t2*t3 + I_pz*(c_th*c_th)*t3 + (1/2)*dphi*(MW02*v_x + MW12*v_y + MW22*dphi) + g*m_p*t0 + (1/2)*m_p*((h*h)*t1*t2 + ((dth*t0 - v_y)*(dth*t0 - v_y)) + ((dphi*h*s_th + v_x)*(dphi*h*s_th + v_x))) + (1/2)*v_x*(MW00*v_x + MW01*v_y + MW02*dphi) + (1/2)*v_y*(MW01*v_x + MW11*v_y + MW12*dphi),)
+
+def vdot(theta_p, v_x, v_y, dphi, dth, u1, u2, u3, k):
+    """v_dot of eq (28) for inputs u (force b_x, force b_y, torque b_z)."""
+    (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
+    s_th = sin(theta_p)
+    c_th = cos(theta_p)
+    t0 = h*m_p
+    t1 = s_th*t0
+    t2 = c_th*t0
+    t3 = (s_th*s_th)
+    t4 = (h*h)*m_p
+    t5 = dphi*v_y
+    t6 = (dphi*dphi)
+    t7 = 2*dphi*dth
+    t8 = dphi*v_x
+    t9 = c_th*s_th
+    t10 = t7*t9
+    t11 = t6*t9
+    m00 = MW00 + m_p
+    m01 = MW01
+    m02 = MW02 + t1
+    m11 = MW11 + m_p
+    m12 = MW12
+    m13 = -t2
+    m22 = I_py*t3 + I_pz*(c_th*c_th) + MW22 + t3*t4
+    m33 = I_px + t4
+    r0 = -CW201*t5 - CW202*t6 + FW00*v_x + FW01*v_y + FW02*dphi + FW03*dth + m_p*t5 - t2*t7 + u1
+    r1 = -CW210*t8 + FW10*v_x + FW11*v_y + FW12*dphi + FW13*dth - (dth*dth)*t1 - m_p*t8 - t1*t6 + u2
+    r2 = -CW220*t8 + FW20*v_x + FW21*v_y + FW22*dphi + FW23*dth - I_py*t10 + I_pz*t10 + t1*t5 - t10*t4 + u3
+    r3 = FW30*v_x + FW31*v_y + FW32*dphi + FW33*dth + I_py*t11 - I_pz*t11 + g*t1 + r_w*u2 + t11*t4 + t2*t8
+    q0 = 1/m00
+    q1 = m01*q0
+    q2 = -m02*q1 + m12
+    q3 = (q2*q2)
+    q4 = -(m01*m01)*q0 + m11
+    q5 = 1/q4
+    q6 = (m02*m02)*q0 - m22 + q3*q5
+    q7 = 1/q6
+    q8 = (m13*m13)
+    q9 = q5*q8
+    q10 = -1/q6
+    q11 = q3*q8/(q4*q4)
+    q12 = -m33 + q10*q11 + q9
+    q13 = m02*q0*r0
+    q14 = q1*r0
+    q15 = -q14 + r1
+    q16 = q15*q5
+    q17 = q16*q2
+    q18 = q13 + q17 - r2
+    q19 = m13*q5
+    q20 = -m13*q16 + r3
+    q21 = q18*q19*q2*q7 + q20
+    q22 = m13*q21/q12
+    q23 = q2*q5
+    q24 = q18 + q22*q23
+    q25 = -q24*q7
+    q26 = q10*q2
+    q27 = -m13*(-q18*q19*q26 + q20)/q12
+    return (q0*(m01*q5*(q14 + q26*(-q13 - q17 + q23*q27 + r2) + q27 - r1) + m02*q25 + r0), -q5*(-q15 - q2*q25 - q22), q24*q7, -q21/(-m33 - q11*q7 + q9),)
+
+
+KERNELS = ('mass_matrix', 'coriolis_matrix', 'gravity', 'friction_matrix', 'energy', 'vdot')
+
+
+def instantiate(sin, cos):
+    """The kernels re-bound to other ``sin``/``cos`` (numpy ufuncs, sympy functions)."""
+    g = dict(globals(), sin=sin, cos=cos)
+    return {n: types.FunctionType(globals()[n].__code__, g, n) for n in KERNELS}
+
+
+SCALAR = {n: globals()[n] for n in KERNELS}
+NUMPY = instantiate(np.sin, np.cos)
 M_PATTERN = ((True, True, True, False), (True, True, True, True), (True, True, True, False), (False, True, False, True))

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from cmd_env.errors import ParameterError
+from cmd_env.model import _fast
 from cmd_env.model import _generated as gen
 from cmd_env.model.dynamics import kinematics_rhs, scalar_rhs_u
 from cmd_env.model.params import CMDParams
@@ -16,7 +17,7 @@ _VDOT = gen.NUMPY["vdot"]
 
 
 def _check_step(dt, substeps):
-    if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+    if not (isinstance(dt, (int, float, np.floating)) and 0 < dt < math.inf):
         raise ParameterError("dt", dt, "a finite float > 0 [s]")
     if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
         raise ParameterError("substeps", substeps, "an integer >= 1")
@@ -51,8 +52,10 @@ def _rk4_scalar(p, v, u, k, h, n):
 def rk4_step_u(p, v, u, params: CMDParams, dt: float, substeps: int = 1):
     """Advance (p, v) by ``dt`` with body inputs ``u`` (..., 3) held constant.
 
-    ``substeps`` RK4 steps of ``dt / substeps`` each. Single states (shape (4,)) use a
-    pure-Python path; batches use numpy on the whole batch at once.
+    ``substeps`` RK4 steps of ``dt / substeps`` each. Uses the numba-compiled kernel
+    (``cmd_env.model._fast``) when available; otherwise single states (shape (4,)) take a
+    pure-Python path and batches use numpy on the whole batch at once. All three evaluate the
+    same generated code and agree to rounding (tested).
     """
     _check_step(dt, substeps)
     p = check_last_dim(p, 4, "p")
@@ -60,8 +63,23 @@ def rk4_step_u(p, v, u, params: CMDParams, dt: float, substeps: int = 1):
     u = check_last_dim(u, 3, "u")
     k = params.lumped
     h = dt / substeps
+    if _fast.AVAILABLE and p.dtype.kind == v.dtype.kind == u.dtype.kind == "f":
+        if p.ndim == 1 and v.ndim == 1 and u.ndim == 1:
+            x = _fast.rk4_single(np.concatenate((p, v)), u, k, float(h), int(substeps))
+            return x[:4], x[4:]
+        shape = np.broadcast_shapes(p.shape[:-1], v.shape[:-1], u.shape[:-1])
+        X = np.empty(shape + (8,))
+        X[..., :4] = p
+        X[..., 4:] = v
+        U = np.ascontiguousarray(np.broadcast_to(u, shape + (3,))).reshape(-1, 3)
+        out = _fast.rk4_batch(X.reshape(-1, 8), U, k, float(h), int(substeps)).reshape(X.shape)
+        return out[..., :4], out[..., 4:]
     if p.ndim == 1 and v.ndim == 1 and u.ndim == 1:
         return _rk4_scalar(p, v, u, k, h, substeps)
+    return _rk4_numpy(p, v, u, k, h, substeps)
+
+
+def _rk4_numpy(p, v, u, k, h, substeps):
     for _ in range(substeps):
         k1p, k1v = _f_batched(p, v, u, k)
         k2p, k2v = _f_batched(p + (h / 2) * k1p, v + (h / 2) * k1v, u, k)

@@ -57,6 +57,11 @@ _POSITIVE = ("m_p", "m_w", "h", "I_wx", "I_wyz", "r_w", "r_r", "g", "tau_max")
 _NONNEGATIVE = ("k_vw", "k_vr", "k_rw")
 
 
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
 @dataclass(frozen=True)
 class CMDParams:
     """Parameters of an ``n_w``-wheeled Collinear Mecanum Drive, SI units.
@@ -239,39 +244,40 @@ class CMDParams:
         return self.replace(k_vw=0.0, k_vr=0.0, k_rw=0.0)
 
     # ------------------------------------------------------------------ derived
+    # cached arrays are returned read-only: a frozen parameter set cannot be corrupted in place
     @property
     def n_w(self) -> int:
         return len(self.l)
 
     @cached_property
     def alpha_arr(self) -> np.ndarray:
-        return np.asarray(self.alpha)
+        return _readonly(np.asarray(self.alpha))
 
     @cached_property
     def l_arr(self) -> np.ndarray:
-        return np.asarray(self.l)
+        return _readonly(np.asarray(self.l))
 
     @cached_property
     def kinematic_matrix(self) -> np.ndarray:
         """J (n_w x 3): wheel rates = J @ (v_x, v_y, phi_dot). Equals ``Lambda.T``."""
         a = np.asarray(self.alpha)
         lv = np.asarray(self.l)
-        return -np.stack([1.0 / np.tan(a), np.ones_like(a), lv], axis=1) / self.r_w
+        return _readonly(-np.stack([1.0 / np.tan(a), np.ones_like(a), lv], axis=1) / self.r_w)
 
     @cached_property
     def Lambda(self) -> np.ndarray:
         """The paper's Lambda (3 x n_w): ``u = Lambda @ tau``."""
-        return self.kinematic_matrix.T.copy()
+        return _readonly(self.kinematic_matrix.T.copy())
 
     @cached_property
     def Lambda_pinv(self) -> np.ndarray:
         """Minimum-norm allocation ``tau = Lambda^+ u`` (n_w x 3)."""
-        return np.linalg.pinv(self.Lambda)
+        return _readonly(np.linalg.pinv(self.Lambda))
 
     @cached_property
     def B_hat(self) -> np.ndarray:
         """The paper's B_hat (4 x 3): generalised force of ``u`` on ``v``."""
-        return np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [0, self.r_w, 0]])
+        return _readonly(np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [0, self.r_w, 0]]))
 
     @cached_property
     def B(self) -> np.ndarray:
@@ -280,7 +286,7 @@ class CMDParams:
         The torque ``tau_i`` does work on the relative rate ``theta_i_dot - theta_p_dot``, so
         ``B = [J^T; -1^T]``. ``B == B_hat @ Lambda`` is tested, not assumed.
         """
-        return np.vstack([self.kinematic_matrix.T, -np.ones((1, self.n_w))])
+        return _readonly(np.vstack([self.kinematic_matrix.T, -np.ones((1, self.n_w))]))
 
     @cached_property
     def lumped(self) -> tuple:

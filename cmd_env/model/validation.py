@@ -6,9 +6,13 @@ import numpy as np
 
 from cmd_env.errors import StateShapeError
 
+_F64 = np.dtype(np.float64)
+
 
 def check_last_dim(x, n: int, name: str, finite: bool = False) -> np.ndarray:
     """Return ``x`` as a float array whose last axis has length ``n``; raise otherwise."""
+    if type(x) is np.ndarray and x.dtype == _F64 and x.ndim and x.shape[-1] == n and not finite:
+        return x  # fast path (hot loops)
     arr = np.asarray(x)
     if not np.iscomplexobj(arr):  # complex inputs are kept (complex-step differentiation)
         arr = arr.astype(float, copy=False)
