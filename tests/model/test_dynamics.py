@@ -340,3 +340,23 @@ def test_wrong_shapes_raise_typed_errors():
         rk4_step(np.zeros(4), np.zeros(4), np.zeros(4), P, 1e-3, substeps=0)
     with pytest.raises(ValueError):  # StateShapeError is a ValueError
         rhs(np.zeros((2, 3)), np.zeros((2, 4)), np.zeros((2, 4)), P)
+
+
+def test_compiled_numpy_and_python_paths_agree():
+    """The numba kernel, the numpy path and the pure-Python path run the same generated code."""
+    from cmd_env.model import _fast, integrate
+
+    if not _fast.AVAILABLE:
+        pytest.skip("numba not installed: only the numpy/Python paths exist")
+    P = CMDParams.prototype()
+    rng = np.random.default_rng(5)
+    p, v = _random_states(rng, 16)
+    u = rng.normal(size=(16, 3))
+    k, h = P.lumped, 1e-3
+    X = np.hstack([p, v])
+    fast = _fast.rk4_batch(X, u, k, h, 3)
+    pn, vn = integrate._rk4_numpy(p, v, u, k, h, 3)
+    np.testing.assert_allclose(fast, np.hstack([pn, vn]), rtol=1e-12, atol=1e-13)
+    for i in range(3):
+        ps, vs = integrate._rk4_scalar(p[i], v[i], u[i], k, h, 3)
+        np.testing.assert_allclose(fast[i], np.concatenate([ps, vs]), rtol=1e-12, atol=1e-13)
