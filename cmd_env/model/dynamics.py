@@ -101,14 +101,14 @@ def drift_and_input(p, v, params: CMDParams):
     """Input-affine form (eq 33) of the velocity dynamics: ``v_dot = f + G u``.
 
     Returns ``f`` (..., 4) and ``G = M^-1 B_hat`` (..., 4, 3). Exact, since ``v_dot`` is affine
-    in ``u``.
+    in ``u``. Complex inputs give complex outputs (complex-step differentiation).
     """
     p, v = _pv(p, v)
     shape = np.broadcast_shapes(p.shape[:-1], v.shape[:-1])
     k = params.lumped
     args = (p[..., 3], v[..., 0], v[..., 1], v[..., 2], v[..., 3])
     f = np.stack(np.broadcast_arrays(*_NP["vdot"](*args, 0.0, 0.0, 0.0, k)), -1)
-    Gm = np.empty(shape + (4, 3))
+    Gm = np.empty(shape + (4, 3), dtype=np.result_type(p, v))
     for j in range(3):
         e = [0.0, 0.0, 0.0]
         e[j] = 1.0
