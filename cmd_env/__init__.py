@@ -1,0 +1,55 @@
+"""cmd-bench: an RL + model-based-control benchmark for the Collinear Mecanum Drive.
+
+Importing ``cmd_env`` is cheap: it must not import sympy, mujoco, torch or gymnasium (a test
+checks this). Heavy subpackages are imported by their users (``cmd_env.model``,
+``cmd_env.envs``, ...).
+
+Repository paths
+----------------
+``configs/`` and ``results/`` are top-level directories of the repository, not package data.
+The supported install is editable (``pip install -e .``, what ``make venv`` does), so the
+repository root is the parent of this package directory. Set ``CMD_BENCH_ROOT`` to point the
+helpers below at another checkout, or ``CMD_BENCH_CONFIGS`` for just the configs directory.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+__version__ = "0.1.0"
+
+__all__ = ["__version__", "repo_root", "configs_dir", "results_dir"]
+
+
+def repo_root() -> Path:
+    """The repository root (``$CMD_BENCH_ROOT`` if set, else the parent of this package)."""
+    env = os.environ.get("CMD_BENCH_ROOT")
+    if env:
+        return Path(env).expanduser().resolve()
+    return Path(__file__).resolve().parent.parent
+
+
+def configs_dir() -> Path:
+    """The YAML configs directory (``$CMD_BENCH_CONFIGS`` if set, else ``<root>/configs``)."""
+    env = os.environ.get("CMD_BENCH_CONFIGS")
+    if env:
+        return Path(env).expanduser().resolve()
+    return repo_root() / "configs"
+
+
+def results_dir() -> Path:
+    """The results directory, ``<root>/results``."""
+    return repo_root() / "results"
+
+
+# --------------------------------------------------------------------------------------------
+# Gymnasium registration hook (reserved for cmd_env.envs).
+#
+# The envs helper adds ``register_envs()`` in ``cmd_env/envs``. Registration is lazy: it must not
+# run here at import time (that would import gymnasium). Users reach the envs through
+# ``gymnasium.make("cmd_env.envs:<EnvId>-v0")`` (gymnasium imports ``cmd_env.envs``, whose import
+# registers the IDs) or an explicit ``from cmd_env.envs import register_envs; register_envs()``.
+# If an eager hook is ever wanted, add it HERE, guarded so that ``import cmd_env`` stays free of
+# gymnasium.
+# --------------------------------------------------------------------------------------------
