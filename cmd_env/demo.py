@@ -18,14 +18,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from cmd_env.provenance import git_commit, write_atomic
 
 #: LQR weights (Bryson's rule): 1 / (acceptable excursion)^2 per state and input.
 #: state x = [x, y, phi, theta_p, v_x, v_y, phi_dot, theta_p_dot]; input u = [F_x, F_y, T_z].
@@ -150,22 +149,6 @@ def simulate(params, tilt: float = 0.05, duration: float = 5.0, dt: float = 1e-3
     }
 
 
-def _commit() -> str:
-    from cmd_env import repo_root
-
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=repo_root(),
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "uncommitted"
-
-
 def _fmt(x: float) -> str:
     return f"{x:+.3e}"
 
@@ -182,7 +165,7 @@ def report(params, sim: dict, tilt: float, duration: float, dt: float) -> str:
     lines.append("")
     lines.append(
         f"Preset `{params.name}`, initial tilt theta_p = {tilt:g} rad, {duration:g} s at "
-        f"{1 / dt:g} Hz (RK4, torque held over each step), commit `{_commit()}`."
+        f"{1 / dt:g} Hz (RK4, torque held over each step), commit `{git_commit()}`."
     )
     lines.append("Regenerate with `cmd-bench demo` (or `make demo`).")
     lines.append("")
@@ -259,24 +242,6 @@ def report(params, sim: dict, tilt: float, duration: float, dt: float) -> str:
     )
     lines.append("")
     return "\n".join(lines)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temp file in the same directory and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual file mode
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def main(argv=None) -> int:
