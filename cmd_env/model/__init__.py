@@ -18,7 +18,7 @@ from cmd_env.model.dynamics import (
     rhs,
     rhs_u,
 )
-from cmd_env.model.integrate import rk4_step, rk4_step_u, rollout
+from cmd_env.model.integrate import rk4_integrate, rk4_step, rk4_step_u, rollout
 from cmd_env.model.kinematics import (
     body_to_inertial,
     forward_kinematics,
@@ -49,6 +49,7 @@ __all__ = [
     "mass_matrix",
     "rhs",
     "rhs_u",
+    "rk4_integrate",
     "rk4_step",
     "rk4_step_u",
     "roller_rates",

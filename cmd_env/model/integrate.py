@@ -111,3 +111,22 @@ def rollout(p0, v0, tau_fn, params: CMDParams, dt: float, n_steps: int, substeps
         V.append(v)
         TAU.append(tau)
     return np.arange(n_steps + 1) * dt, np.array(P), np.array(V), np.array(TAU)
+
+
+def rk4_integrate(fun, x0, dt: float, n_steps: int, t0: float = 0.0):
+    """Fixed-step RK4 of a general ``x_dot = fun(t, x)`` (closed loops whose input depends on
+    the state inside the step, e.g. the PFL of ``cmd_env.pfl``). Returns ``(t, X)``."""
+    _check_step(dt, 1)
+    x = np.asarray(x0, dtype=float)
+    X = np.empty((int(n_steps) + 1,) + x.shape)
+    X[0] = x
+    t = t0
+    for i in range(int(n_steps)):
+        k1 = fun(t, x)
+        k2 = fun(t + dt / 2, x + (dt / 2) * k1)
+        k3 = fun(t + dt / 2, x + (dt / 2) * k2)
+        k4 = fun(t + dt, x + dt * k3)
+        x = x + (dt / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+        t = t0 + (i + 1) * dt
+        X[i + 1] = x
+    return t0 + dt * np.arange(int(n_steps) + 1), X
