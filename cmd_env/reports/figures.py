@@ -82,9 +82,9 @@ def fig3(out_dir: Path, params: CMDParams) -> tuple[str, list[tuple[str, str, st
     fig.savefig(path, dpi=110)
     plt.close(fig)
     rows = [
-        ("Fig 3: max |(v_x, phi_dot, theta_p_dot) - integral of w| over 8 s", f"{err:.1e}", "0 (linear)"),
+        ("Fig 3: max abs((v_x, phi_dot, theta_p_dot) - integral of w) over 8 s", f"{err:.1e}", "0 (linear)"),
         ("Fig 3: v_y at t = 8 s (grows without bound)", f"{X[-1, 5]:.3f} m/s", "unbounded"),
-        ("Fig 3: max |tau| (well defined, singularity avoided)", f"{np.max(np.abs(tau)):.3f} N m", "finite"),
+        ("Fig 3: max abs(tau) (well defined, singularity avoided)", f"{np.max(np.abs(tau)):.3f} N m", "finite"),
     ]
     return str(path), rows
 
