@@ -25,6 +25,7 @@ from cmd_env import __version__
 
 #: name -> (module path, function name, one-line help). Keep the rows sorted by name.
 COMMANDS: dict[str, tuple[str, str, str]] = {
+    "baseline": ("baselines.run", "main", "run a baseline controller on the analytic model"),
     "bench": ("cmd_env.cli", "run_benchmarks", "run every benchmarks/*.py script and summarise"),
     "check-paper": (
         "cmd_env.reports.paper_checks",
