@@ -158,7 +158,8 @@ def main(argv=None) -> int:
     if rows:
         lines = [f"Numbers from `cmd-bench figures` at commit `{git_commit()}` "
                  f"({', '.join(sorted(paths))}):", "", "| quantity | ours | paper |", "|---|---|---|"]
-        lines += [f"| {q} | {o} | {p} |" for q, o, p in rows]
+        cell = lambda c: str(c).replace("|", "\\|")  # noqa: E731
+        lines += [f"| {cell(q)} | {cell(o)} | {cell(p)} |" for q, o, p in rows]
         write_atomic(out / NUMBERS_FILE, "\n".join(lines) + "\n")
     return 0
 
