@@ -81,7 +81,7 @@ def main(argv=None) -> int:
     print("|---:|---:|---:|---:|---:|")
     for N, c, b, r, us in rows:
         print(f"| {N} | {c:,.0f} | {b:,.0f} | {r:.2f}x | {us:.1f} |")
-    print("\nN = 1: single state (pure-Python fast path) vs a single CartPole-v1 env;"
+    print("\nN = 1: one state (compiled single-state path, with the Python wrapper) vs one CartPole-v1 env;"
           " target at N = 1024: >= 0.25x.")
     return 0
 

@@ -68,6 +68,45 @@ def _emit(name, args, outputs, doc, indent="", prelude=("s_th = sin(theta_p)", "
     return "\n".join(lines)
 
 
+def _sparse_solve(A: sp.Matrix, b: sp.Matrix):
+    """Gaussian elimination on the structural pattern of ``A`` (no pivoting: M is SPD).
+
+    Returns assignment statements and the solution symbols. One division per pivot (the
+    reciprocal ``d_k``), every other operation a multiply-add; entries that are structurally
+    zero are skipped. Compared with sympy's ``LUsolve`` + CSE this halves the divisions, which
+    dominate the cost of a model step.
+    """
+    n = A.shape[0]
+    A = A.copy()
+    b = b.copy()
+    stmts = []
+    for k in range(n):
+        d = sp.Symbol(f"d{k}")
+        stmts.append((d, 1 / A[k, k]))
+        A[k, k] = 1 / d
+        for i in range(k + 1, n):
+            if A[i, k] == 0:
+                continue
+            f = sp.Symbol(f"l{i}{k}")
+            stmts.append((f, A[i, k] * d))
+            for j in range(k + 1, n):
+                if A[k, j] != 0:
+                    a = sp.Symbol(f"a{i}{j}_{k}")
+                    stmts.append((a, A[i, j] - f * A[k, j]))
+                    A[i, j] = a
+            bb = sp.Symbol(f"b{i}_{k}")
+            stmts.append((bb, b[i] - f * b[k]))
+            b[i] = bb
+            A[i, k] = 0
+    x = [None] * n
+    for i in reversed(range(n)):
+        acc = b[i] - sum((A[i, j] * x[j] for j in range(i + 1, n) if A[i, j] != 0), sp.S(0))
+        xi = sp.Symbol(f"x{i}")
+        stmts.append((xi, acc * sp.Symbol(f"d{i}")))
+        x[i] = xi
+    return stmts, x
+
+
 def build_source() -> str:
     A = d.assembled()
     entries = A["entries"]
@@ -134,7 +173,7 @@ def build_source() -> str:
     pattern = [[sp.simplify(M[i, j]) != 0 for j in range(4)] for i in range(4)]
     ms = sp.Matrix(4, 4, lambda i, j: sp.Symbol(f"m{min(i, j)}{max(i, j)}") if pattern[i][j] else 0)
     rs = sp.Matrix(sp.symbols("r0:4"))
-    sol = ms.LUsolve(rs)
+    solve_stmts, sol = _sparse_solve(ms, rs)
 
     out.append("sin, cos = math.sin, math.cos")
     out.append("")
@@ -172,7 +211,6 @@ def build_source() -> str:
             if pattern[i][j]:
                 msub[sp.Symbol(f"m{i}{j}")] = M[i, j]
     rsub = {rs[i]: rhs[i] for i in range(4)}
-    vdot_exprs = [sol[i].subs(msub).subs(rsub) for i in range(4)]
     # emit with explicit intermediate m.., r.. for compact code
     lines = [
         "def vdot(theta_p, v_x, v_y, dphi, dth, u1, u2, u3, k):",
@@ -189,10 +227,9 @@ def build_source() -> str:
         lines.append(f"    {sym} = {_pr(e)}")
     for (sym, _), e in zip(pre, red):
         lines.append(f"    {sym} = {_pr(e)}")
-    repl2, red2 = sp.cse(list(sol), symbols=sp.numbered_symbols("q"), optimizations="basic")
-    for sym, e in repl2:
+    for sym, e in solve_stmts:
         lines.append(f"    {sym} = {_pr(e)}")
-    lines.append(f"    return ({', '.join(_pr(e) for e in red2)},)")
+    lines.append(f"    return ({', '.join(_pr(e) for e in sol)},)")
     out.append("\n".join(lines))
     out.append("")
     out.append("")
@@ -210,7 +247,6 @@ def build_source() -> str:
     out.append(f"M_PATTERN = {tuple(tuple(bool(x) for x in row) for row in pattern)!r}")
     out.append("")
     src = "\n".join(out)
-    del vdot_exprs
     return src
 
 

@@ -23,42 +23,59 @@ except ImportError:  # numba is a dependency; the fallback keeps the package imp
 
 AVAILABLE = numba is not None
 
-if AVAILABLE:
-    _vdot = numba.njit(cache=True, nogil=True)(gen.vdot)
+# error_model="numpy": no zero-division checks (a division by zero gives inf/nan, which the
+# callers detect); fastmath without nnan/ninf: reassociation and FMA contraction only, so
+# NaN/inf still propagate and are still detected.
+_JIT = dict(cache=True, nogil=True, error_model="numpy", fastmath={"contract", "arcp", "reassoc", "nsz"})
 
-    @numba.njit(cache=True, nogil=True)
+if AVAILABLE:
+    _vdot = numba.njit(**_JIT)(gen.vdot)
+
+    @numba.njit(**_JIT)
     def _deriv(p2, p3, v0, v1, v2, v3, u0, u1, u2, k):
         c = math.cos(p2)
         s = math.sin(p2)
         a0, a1, a2, a3 = _vdot(p3, v0, v1, v2, v3, u0, u1, u2, k)
         return c * v0 - s * v1, s * v0 + c * v1, v2, v3, a0, a1, a2, a3
 
-    @numba.njit(cache=True, nogil=True)
-    def _rk4_one(x, u0, u1, u2, k, h, n):
-        # x: 8 floats (p, v), updated in place
-        y = np.empty(8)
-        for _ in range(n):
-            k1 = _deriv(x[2], x[3], x[4], x[5], x[6], x[7], u0, u1, u2, k)
-            for i in range(8):
-                y[i] = x[i] + 0.5 * h * k1[i]
-            k2 = _deriv(y[2], y[3], y[4], y[5], y[6], y[7], u0, u1, u2, k)
-            for i in range(8):
-                y[i] = x[i] + 0.5 * h * k2[i]
-            k3 = _deriv(y[2], y[3], y[4], y[5], y[6], y[7], u0, u1, u2, k)
-            for i in range(8):
-                y[i] = x[i] + h * k3[i]
-            k4 = _deriv(y[2], y[3], y[4], y[5], y[6], y[7], u0, u1, u2, k)
-            for i in range(8):
-                x[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    @numba.njit(**_JIT)
+    def _axpy(x, a, d):
+        return (
+            x[0] + a * d[0], x[1] + a * d[1], x[2] + a * d[2], x[3] + a * d[3],
+            x[4] + a * d[4], x[5] + a * d[5], x[6] + a * d[6], x[7] + a * d[7],
+        )
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(**_JIT)
+    def _f(y, u0, u1, u2, k):
+        return _deriv(y[2], y[3], y[4], y[5], y[6], y[7], u0, u1, u2, k)
+
+    @numba.njit(**_JIT)
+    def _rk4_tuple(x, u0, u1, u2, k, h, n):
+        # x: 8-tuple (p, v); everything stays in registers (no heap allocation per state)
+        for _ in range(n):
+            k1 = _f(x, u0, u1, u2, k)
+            k2 = _f(_axpy(x, 0.5 * h, k1), u0, u1, u2, k)
+            k3 = _f(_axpy(x, 0.5 * h, k2), u0, u1, u2, k)
+            k4 = _f(_axpy(x, h, k3), u0, u1, u2, k)
+            s = _axpy(_axpy(_axpy(k1, 2.0, k2), 2.0, k3), 1.0, k4)
+            x = _axpy(x, h / 6.0, s)
+        return x
+
+    @numba.njit(**_JIT)
+    def _rk4_one(x, u0, u1, u2, k, h, n):
+        # x: array of 8 floats (p, v), updated in place
+        y = _rk4_tuple((x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]), u0, u1, u2, k, h, n)
+        for i in range(8):
+            x[i] = y[i]
+
+    @numba.njit(**_JIT)
     def _rk4_serial(X, U, k, h, n):
         out = X.copy()
         for j in range(X.shape[0]):
             _rk4_one(out[j], U[j, 0], U[j, 1], U[j, 2], k, h, n)
         return out
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(**_JIT)
     def rk4_single(x, u, k, h, n):
         out = x.copy()
         _rk4_one(out, u[0], u[1], u[2], k, h, n)
