@@ -10,10 +10,13 @@ Three controllers, each with the inner PFL pitch loop (eq 76)
   the inertial-velocity controller's reference.
 
 Internal states (``theta_pr, w_1, w_2`` and, for the position controller, the velocity
-references) are integrated with explicit Euler at the control period ``dt``.
+references) are integrated with explicit Euler at the control period ``dt``. ``dt`` is
+validated against the inner-loop gains (``dt K_thdp <= 0.5`` and ``dt sqrt(K_thp) <= 0.5``,
+see :mod:`baselines.config`).
 
 Differences from the printed equations (all derived from the paper's own Lyapunov functions;
-docs/baselines.md gives the derivation):
+docs/baselines.md gives the derivation; ``V_dot`` of the implemented laws is checked against
+its closed form in tests/baselines/test_backstepping.py):
 
 1. The first term of (82)/(96) is ``-d/dt[f^-1_vy,ss] (theta_bar^2 - theta_pr^2) / D`` (the
    time derivative of the steady-state lean, a feed-forward; the dot is lost in the printed
@@ -27,18 +30,31 @@ docs/baselines.md gives the derivation):
    printed sign: ours is ``K_r = -K_r,author``.
 3. (97) as printed is garbled; from (95): with ``q = w_1 - phi_dot v_y``,
    ``w_1_dot = phi_dot f_ss(theta_pr) + v_y w_2 + (-K_w1 q + K_v (v_xr - v_x)(v_bar^2 - q^2)^2) / v_bar^2``.
-4. The L'Hopital limit (86): ``(f(theta_pr) - f(theta*)) / (theta_pr - theta*)`` is a divided
-   difference; for ``|theta_pr - theta*| < 1e-6`` rad it is replaced by ``f'(theta*)`` (its
-   limit; the Newton solve returns it), so no division by zero occurs.
-5. ``theta* = f^-1_vy,ss`` is bounded to ``theta_ss_frac * theta_bar_p`` (paper: "addressed by
+4. (98) is printed with the *first* power ``K_phidot (phi_dot_r - phi_dot)(w_bar_2^2 - w_2^2)``;
+   the barrier term ``1 / (2 (w_bar_2^2 - w_2^2))`` of (95) has the time derivative
+   ``w_2 w_2_dot / (w_bar_2^2 - w_2^2)^2``, so cancelling the cross term
+   ``-K_phidot (phi_dot_r - phi_dot) w_2`` needs the *square*, as in (84):
+   ``w_2_dot = -K_w2 w_2 + K_phidot (phi_dot_r - phi_dot)(w_bar_2^2 - w_2^2)^2`` (implemented;
+   then ``V_dot`` contains ``-K_w2 w_2^2 / (w_bar_2^2 - w_2^2)^2 <= 0``).
+5. The L'Hopital limit (86): ``R = (f(theta_pr) - f(theta*)) / (theta_pr - theta*)`` is a
+   divided difference; for ``|theta_pr - theta*| < 1e-6`` rad it is replaced by
+   ``f'(theta*)`` (its limit; the Newton solve returns it), so no division by zero occurs.
+   ``f(theta*)`` is the target (``0`` or ``-v_x phi_dot``) when the root exists and
+   ``f_ss(theta*)`` at the saturated ``theta*`` otherwise (item 6), so ``R`` stays a divided
+   difference of the same function in both cases.
+6. ``theta* = f^-1_vy,ss`` is bounded to ``theta_ss_frac * theta_bar_p`` (paper: "addressed by
    bounding the solution"): when no root exists within that bound (transients with large
    ``v_x phi_dot``) it saturates at the bound on the side of the root and ``d theta*/dt = 0``;
-   the number of saturated steps is reported in ``diagnostics``. A *reference* whose steady
-   state lies outside the bound raises :class:`cmd_env.errors.InfeasibleError` at ``reset``.
-6. The barrier laws are stiff near ``w = 0`` for large bounds (``K (w_bar^2 - w^2)^2`` grows
+   the number of saturated steps is reported in ``diagnostics["theta_star_saturated"]`` (they
+   are not counted in ``newton_iterations``). A *reference* whose steady state lies outside
+   the bound raises :class:`cmd_env.errors.InfeasibleError` when it is set (and is then not
+   stored). A state at which ``f_vy,ss`` cannot be evaluated (the PFL is singular, e.g. after
+   the closed loop diverged) raises :class:`cmd_env.pfl.core.SingularityError` naming the state.
+7. The barrier laws are stiff near ``w = 0`` for large bounds (``K (w_bar^2 - w^2)^2`` grows
    with ``w_bar^4``): ``w_1``, ``w_2`` and the velocity references are integrated with explicit
    Euler substeps over the control period (plant state held; ``h L <= 0.5`` with ``L`` a bound
-   on the right-hand side's Lipschitz constant), ``theta_pr`` with one Euler step. A step that
+   on the right-hand side's Lipschitz constant), ``theta_pr`` with one Euler step. More than
+   :data:`MAX_SUBSTEPS` substeps raise :class:`cmd_env.errors.ConvergenceError`. A step that
    would still cross a barrier is projected back to ``(1 - 1e-9)`` of the bound and counted in
    ``diagnostics["barrier_projections"]`` (0 in all the paper scenarios, tested).
 """
@@ -52,13 +68,17 @@ import numpy as np
 from baselines.config import BodyVelocityGains, InertialVelocityGains, PositionGains
 from cmd_env.allocation import allocate_qp
 from cmd_env.analysis.steady_state import newton_theta_ss
-from cmd_env.errors import InfeasibleError, ParameterError, StateShapeError
+from cmd_env.errors import ConvergenceError, InfeasibleError, ParameterError, StateShapeError
+from cmd_env.model.kinematics import body_to_inertial, inertial_to_body
 from cmd_env.model.params import CMDParams
+from cmd_env.pfl.core import SingularityError
 from cmd_env.pfl.scalar import scalar_pfl
 
 _H = 1e-30
 _LHOPITAL_EPS = 1e-6
 _PROJ = 1.0 - 1e-9
+#: most explicit-Euler substeps of a barrier law per control period (beyond: ConvergenceError)
+MAX_SUBSTEPS = 1000
 
 
 def _state8(state):
@@ -71,7 +91,10 @@ def _state8(state):
     elif isinstance(state, np.ndarray) and state.shape == (8,):
         s = state.tolist()
     else:
-        s = [float(a) for a in np.asarray(state, dtype=float).reshape(-1)]
+        try:
+            s = [float(a) for a in np.asarray(state, dtype=float).reshape(-1)]
+        except (TypeError, ValueError):
+            raise StateShapeError(f"state must be 8 numbers [p (4), v (4)]; got {state!r}") from None
     if len(s) != 8:
         raise StateShapeError(f"state must have 8 entries [p (4), v (4)]; got {len(s)}")
     if not math.isfinite(sum(s)):
@@ -79,16 +102,20 @@ def _state8(state):
     return s
 
 
-def _ref3(reference, name="reference"):
-    if type(reference) in (tuple, list) and len(reference) == 3:
-        try:
-            r = [float(a) for a in reference]
-        except (TypeError, ValueError):
-            raise StateShapeError(f"{name} must be 3 finite numbers; got {reference!r}") from None
-    else:
-        r = [float(a) for a in np.asarray(reference, dtype=float).reshape(-1)]
-    if len(r) != 3 or not all(math.isfinite(a) for a in r):
-        raise StateShapeError(f"{name} must be 3 finite numbers; got {reference!r}")
+def _ref3(reference, name="reference", names=()):
+    """3 finite floats from ``reference``; :class:`StateShapeError` naming ``name`` (and the
+    components ``names``) otherwise."""
+    try:
+        if type(reference) in (tuple, list) and len(reference) == 3:
+            a, b, c = reference
+            r = [float(a), float(b), float(c)]
+        else:
+            r = [float(a) for a in np.asarray(reference, dtype=float).reshape(-1)]
+    except (TypeError, ValueError):
+        r = None
+    if r is None or len(r) != 3 or not (math.isfinite(r[0]) and math.isfinite(r[1]) and math.isfinite(r[2])):
+        what = f"{name} {tuple(names)}" if names else name
+        raise StateShapeError(f"{what} must be 3 finite numbers; got {reference!r}")
     return r
 
 
@@ -108,17 +135,27 @@ def _project(x, bar, diag):
     return x
 
 
-def _barrier_ode(x, bar, K, drive, ff, dt, diag):
+def _substeps(dt, L, what):
+    """Explicit-Euler substeps keeping ``h L <= 0.5``; ConvergenceError above MAX_SUBSTEPS."""
+    n = int(dt * L / 0.5) + 1
+    if n > MAX_SUBSTEPS:
+        raise ConvergenceError(
+            f"the barrier law of {what} is too stiff for the control period: it needs {n} Euler "
+            f"substeps (Lipschitz bound L = {L:.6g} /s, dt = {dt:.6g} s) > MAX_SUBSTEPS = "
+            f"{MAX_SUBSTEPS}; the tracking error driving it is extreme (diverged state?) -- "
+            "reduce dt, the cost gain or the bound"
+        )
+    return n
+
+
+def _barrier_ode(x, bar, K, drive, ff, dt, diag, what="w"):
     """Integrate ``x_dot = ff - K x + drive (bar^2 - x^2)^2`` over ``dt`` (state held).
 
     Explicit Euler with enough substeps for stability: the Lipschitz constant of the right-hand
     side on ``|x| < bar`` is below ``K + 1.54 |drive| bar^3``; substeps keep ``h L <= 0.5``.
     """
     b2 = bar * bar
-    L = K + 1.54 * abs(drive) * b2 * bar
-    n = int(dt * L / 0.5) + 1
-    if n > 1000:
-        n = 1000
+    n = _substeps(dt, K + 1.54 * abs(drive) * b2 * bar, what)
     h = dt / n
     for _ in range(n):
         W = b2 - x * x
@@ -129,10 +166,62 @@ def _barrier_ode(x, bar, K, drive, ff, dt, diag):
     return x
 
 
-class _PFLController:
-    """Shared pieces: the inner loop (76), the PFL, allocation, theta* solve, diagnostics."""
+class _ReferenceTracking:
+    """Reference handling shared by every backstepping controller (check first, then store)."""
 
     reference_names: tuple = ()
+    reference = None
+    _initialised = False
+    t = 0.0
+
+    def _ref(self, reference):
+        return _ref3(reference, "reference", self.reference_names)
+
+    def _check_reference(self, ref):
+        """Raise if ``ref`` cannot be tracked (the default accepts every finite reference)."""
+
+    def set_reference(self, reference):
+        """Check, then store ``reference``; a rejected reference leaves the old one in place."""
+        ref = self._ref(reference)
+        self._check_reference(ref)
+        self.reference = ref
+
+    def control(self, state, reference=None, t=None):
+        """Wheel torques (list of n_w floats) at ``state`` for ``reference``; advances the
+        internal states by ``dt``. ``t`` is informational (the controller is time-invariant)."""
+        s = _state8(state)
+        if reference is not None:
+            ref = self._ref(reference)
+            if ref != self.reference:
+                self._check_reference(ref)
+                self.reference = ref
+        if self.reference is None:
+            raise ParameterError("reference", None, f"3 numbers {self.reference_names}")
+        return self._advance(s, self.reference, t)
+
+    def _advance(self, s, ref, t=None):
+        """One control step at a parsed state ``s`` (list of 8 floats) for a checked ``ref``."""
+        if not self._initialised:
+            self.reset(s)
+        tau = self._step(s, ref)
+        self.t = (t if t is not None else self.t) + self.dt
+        return tau
+
+    def __call__(self, state, reference=None, t=None):
+        return self.control(state, reference, t)
+
+
+class _PFLController(_ReferenceTracking):
+    """Shared pieces: the inner loop (76), the PFL, allocation, theta* solve, the theta_pr law
+    (82)/(96), the ``w_2`` law (84)/(98), reset and the control step.
+
+    Subclasses define the reference frame (:meth:`_body_reference`), the steady-state target
+    (:meth:`_target`), where (87) applies (:attr:`slow_feedforward`) and the ``w_1`` law.
+    """
+
+    #: (87) multiplies the feed-forward (first) term of the theta_pr law as well (body (82):
+    #: True) or only the second and third terms (inertial (96): False, paper section V-B)
+    slow_feedforward: bool = True
     #: Newton stops when a step is below this [rad]; by quadratic convergence the returned
     #: theta* is then within ~|f''/(2 f')| * xtol^2 ~ 1e-12 rad of the root. Warm-started at
     #: 1 kHz this is one iteration in steady tracking, two in fast transients.
@@ -144,33 +233,45 @@ class _PFLController:
         self.sp = scalar_pfl(params)
         self.dt = float(gains.dt)
         self.n_w = params.n_w
-        self.reference = None if reference is None else _ref3(reference)
+        self.reference = None
         self.diagnostics = {}
         self.last = {}
         self.t = 0.0
         self._theta_star = 0.0
         self._initialised = False
+        if reference is not None:
+            self.set_reference(reference)
 
     # --------------------------------------------------------------- building blocks
     def _theta_star_solve(self, target, vx, vy, dphi):
-        """Bounded theta* = f^-1_vy,ss(target); returns (theta*, F_theta, saturated)."""
+        """Bounded theta* = f^-1_vy,ss(target); returns ``(theta*, F_theta, f_star, saturated)``
+        with ``f_star = f_ss(theta*)`` (``= target`` when the root exists)."""
         g = self.gains
         bound = g.theta_ss_frac * g.theta_bar_p
         sp = self.sp
         try:
             th, dF, it = newton_theta_ss(target, vx, vy, dphi, sp, bound, self._theta_star,
                                          xtol=self.newton_xtol)
+        except SingularityError as e:
+            raise SingularityError(
+                f"theta* = f^-1_vy,ss({target:.6g}) cannot be evaluated at v_x = {vx:.6g} m/s, "
+                f"v_y = {vy:.6g} m/s, phi_dot = {dphi:.6g} rad/s: {e} (a diverged closed loop? "
+                f"check the control period dt = {self.dt:g} s against the inner-loop gains)",
+                theta_p=e.theta_p, singular_pitch_value=e.singular_pitch,
+            ) from e
         except InfeasibleError as e:
-            th = float(e.saturated_theta)
-            dF = sp.f_vy(complex(th, _H), vx, vy, dphi, 0.0).imag / _H
+            th = getattr(e, "saturated_theta", None)
+            if th is None:  # pragma: no cover - every other InfeasibleError of the solve has it
+                raise
+            th = float(th)
+            z = sp.f_vy(complex(th, _H), vx, vy, dphi, 0.0)
             self.diagnostics["theta_star_saturated"] += 1
-            self.diagnostics["newton_iterations"] += 1
             self._theta_star = th
-            return th, dF, True
+            return th, z.imag / _H, z.real, True
         self.diagnostics["newton_iterations"] += it
         self.diagnostics["newton_max_iterations"] = max(self.diagnostics["newton_max_iterations"], it)
         self._theta_star = th
-        return th, dF, False
+        return th, dF, target, False
 
     def _ratio(self, f_r, f_star, th_r, th_star, dF_star):
         """(f(theta_pr) - f(theta*)) / (theta_pr - theta*), its limit f'(theta*) when close (86)."""
@@ -178,6 +279,41 @@ class _PFLController:
         if abs(d) < _LHOPITAL_EPS:
             return dF_star
         return (f_r - f_star) / d
+
+    def _theta_pr_rate(self, th, th_r, vx, vy, dphi, w1, a, w2, vyr, target_rate, solve, f_r,
+                       slow_feedforward: bool):
+        """``theta_pr_dot`` of (82) (body) / (96) (inertial) with the slow-down (87).
+
+        ``solve = (theta*, F_theta, f(theta*), saturated)`` from :meth:`_theta_star_solve`,
+        ``target_rate`` the time derivative of the target of ``f^-1`` (0 or
+        ``-d(v_x phi_dot)/dt``), ``q_dot = (w_1, a = v_y_dot, w_2)``. With
+        ``S = theta_bar^2 - theta_pr^2``, ``D = theta* theta_pr - theta_bar^2``,
+        ``k = exp(-K_slow |theta_p - theta_pr|)``, the feed-forward
+        ``FF = -theta*_dot S / D`` (``theta*_dot`` by the implicit-function theorem, 0 when
+        saturated) and ``FB = K_r (theta_pr - theta*) D - S^2 K_v R (v_yr - v_y) / D``::
+
+            slow_feedforward=True  (82, 87):  theta_pr_dot = k (FF + FB)
+            slow_feedforward=False (96, 87):  theta_pr_dot = FF + k FB
+
+        Returns ``(theta_pr_dot, k, theta*_dot)``.
+        """
+        g = self.gains
+        th_s, dF, f_star, sat = solve
+        if sat:
+            th_s_dot = 0.0
+        else:
+            # d/dt F(theta*, q) = 0 with F = f_ss - target, along q_dot = (w1, a, w2)
+            dq = self.sp.f_vy(th_s, complex(vx, _H * w1), complex(vy, _H * a), complex(dphi, _H * w2), 0.0).imag / _H
+            th_s_dot = -(dq - target_rate) / dF
+        R = self._ratio(f_r, f_star, th_r, th_s, dF)
+        tb2 = g.theta_bar_p * g.theta_bar_p
+        S = tb2 - th_r * th_r
+        D = th_s * th_r - tb2
+        k = math.exp(-g.K_slow * abs(th - th_r))
+        ff = -th_s_dot * S / D
+        fb = g.K_r * (th_r - th_s) * D - S * S * g.K_v * R * (vyr - vy) / D
+        rate = k * (ff + fb) if slow_feedforward else ff + k * fb
+        return rate, k, th_s_dot
 
     def _torque(self, th, vx, vy, dphi, dth, w1, w2, w3):
         u, a = self.sp.u(th, vx, vy, dphi, dth, w1, w2, w3)
@@ -200,34 +336,62 @@ class _PFLController:
             barrier_projections=0,
         )
 
-    # --------------------------------------------------------------- public API
-    def set_reference(self, reference):
-        self.reference = _ref3(reference)
-        self._check_reference(self.reference)
+    # --------------------------------------------------------------- subclass hooks
+    def _body_reference(self, ref, phi):  # pragma: no cover - overridden
+        raise NotImplementedError
 
-    def _check_reference(self, ref):  # pragma: no cover - overridden
-        pass
+    def _target(self, vx, dphi, w1, w2):  # pragma: no cover - overridden
+        """``(target of f^-1, its time derivative)``."""
+        raise NotImplementedError
 
-    def control(self, state, reference=None, t=None):
-        """Wheel torques (list of n_w floats) at ``state`` for ``reference``; advances the
-        internal states by ``dt``. ``t`` is informational (the controller is time-invariant)."""
-        s = _state8(state)
-        if reference is not None:
-            ref = _ref3(reference)
-            if ref != self.reference:
-                self.reference = ref
-                self._check_reference(ref)
-        if self.reference is None:
-            raise ParameterError("reference", None, f"3 numbers {self.reference_names}")
-        if not self._initialised:
-            self.reset(s)
-        tau = self._step(s, self.reference)
-        self.diagnostics["steps"] += 1
-        self.t = (t if t is not None else self.t) + self.dt
+    def _w1_initial(self, s, w1_0):  # pragma: no cover - overridden
+        """``(w_1, barrier name, barrier value, bound)`` at reset."""
+        raise NotImplementedError
+
+    def _w1_update(self, w1, w2, vx, vy, dphi, vxr, f_r, diag):  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    # --------------------------------------------------------------- reset and step
+    def reset(self, state=None, theta_pr0=None, w1_0=None, w2_0=0.0):
+        """Reset the internal states; ``theta_pr`` starts at the measured ``theta_p`` by default
+        (``w_1``: see the subclass). Raises InfeasibleError if an initial value violates its
+        barrier."""
+        g = self.gains
+        s = _state8(state) if state is not None else [0.0] * 8
+        theta_pr = float(s[3] if theta_pr0 is None else theta_pr0)
+        w1, name, value, bar = self._w1_initial(s, w1_0)
+        w2 = float(w2_0)
+        _barrier_check("theta_pr", theta_pr, g.theta_bar_p)
+        _barrier_check(name, value, bar)
+        _barrier_check("w_2", w2, g.w_bar_2)
+        self.theta_pr, self.w1, self.w2 = theta_pr, w1, w2
+        self._theta_star = 0.0
+        self._reset_diag()
+        self.t = 0.0
+        self._initialised = True
+
+    def _step(self, s, ref):
+        g = self.gains
+        _, _, phi, th, vx, vy, dphi, dth = s
+        vxr, vyr, dphir = self._body_reference(ref, phi)
+        th_r, w1, w2 = self.theta_pr, self.w1, self.w2
+        w3 = self._inner(th, dth, th_r)
+        u, a, tau = self._torque(th, vx, vy, dphi, dth, w1, w2, w3)
+        target, target_rate = self._target(vx, dphi, w1, w2)
+        solve = self._theta_star_solve(target, vx, vy, dphi)
+        f_r = self.sp.f_vy(th_r, vx, vy, dphi, 0.0)
+        th_r_dot, k, _ = self._theta_pr_rate(th, th_r, vx, vy, dphi, w1, a, w2, vyr, target_rate, solve,
+                                             f_r, self.slow_feedforward)
+        dt = self.dt
+        diag = self.diagnostics
+        self.theta_pr = _project(th_r + dt * th_r_dot, g.theta_bar_p, diag)
+        self.w1 = self._w1_update(w1, w2, vx, vy, dphi, vxr, f_r, diag)
+        # (84) / (98) with the square (module docstring, item 4), substepped (stiff)
+        self.w2 = _barrier_ode(w2, g.w_bar_2, g.K_w2, g.K_phidot * (dphir - dphi), 0.0, dt, diag, "w_2")
+        diag["steps"] += 1
+        self.last = dict(theta_pr=th_r, w1=w1, w2=w2, w3=w3, theta_star=solve[0], slow=k, u=u,
+                         vy_dot=a, saturated=solve[3], vxr=vxr, vyr=vyr)
         return tau
-
-    def __call__(self, state, reference=None, t=None):
-        return self.control(state, reference, t)
 
 
 class BodyVelocityController(_PFLController):
@@ -241,14 +405,15 @@ class BodyVelocityController(_PFLController):
                            - S^2 K_v R (v_yr - v_y) / D ]                          (82, 87)
         w_1_dot = -K_w1 w_1 + K_v (v_xr - v_x) (w_bar_1^2 - w_1^2)^2               (83)
         w_2_dot = -K_w2 w_2 + K_phidot (phi_dot_r - phi_dot) (w_bar_2^2 - w_2^2)^2 (84)
+
+    ``reset(state, theta_pr0=None, w1_0=None, w2_0=0.0)``: ``w_1`` starts at 0 by default.
     """
 
     reference_names = ("v_xr [m/s]", "v_yr [m/s]", "phi_dot_r [rad/s]")
+    slow_feedforward = True
 
     def __init__(self, params: CMDParams, gains: BodyVelocityGains | None = None, reference=None):
         super().__init__(params, gains or BodyVelocityGains(), reference)
-        if reference is not None:
-            self._check_reference(self.reference)
 
     def _check_reference(self, ref):
         g = self.gains
@@ -263,54 +428,20 @@ class BodyVelocityController(_PFLController):
             ) from None
         self.theta_ss_ref = th
 
-    def reset(self, state=None, theta_pr0=None, w1_0=0.0, w2_0=0.0):
-        """Reset the internal states; ``theta_pr`` starts at the measured ``theta_p`` by default.
+    def _body_reference(self, ref, phi):
+        return ref
 
-        Raises InfeasibleError if an initial value violates its barrier.
-        """
-        g = self.gains
-        s = _state8(state) if state is not None else [0.0] * 8
-        self.theta_pr = float(s[3] if theta_pr0 is None else theta_pr0)
-        self.w1, self.w2 = float(w1_0), float(w2_0)
-        _barrier_check("theta_pr", self.theta_pr, g.theta_bar_p)
-        _barrier_check("w_1", self.w1, g.w_bar_1)
-        _barrier_check("w_2", self.w2, g.w_bar_2)
-        self._theta_star = 0.0
-        self._reset_diag()
-        self.t = 0.0
-        self._initialised = True
+    def _target(self, vx, dphi, w1, w2):
+        return 0.0, 0.0
 
-    def _step(self, s, ref):
+    def _w1_initial(self, s, w1_0):
+        w1 = 0.0 if w1_0 is None else float(w1_0)
+        return w1, "w_1", w1, self.gains.w_bar_1
+
+    def _w1_update(self, w1, w2, vx, vy, dphi, vxr, f_r, diag):
         g = self.gains
-        sp = self.sp
-        _, _, phi, th, vx, vy, dphi, dth = s
-        vxr, vyr, dphir = ref
-        th_r, w1, w2 = self.theta_pr, self.w1, self.w2
-        w3 = self._inner(th, dth, th_r)
-        u, a, tau = self._torque(th, vx, vy, dphi, dth, w1, w2, w3)
-        # steady-state lean and its time derivative (implicit function theorem)
-        th_s, dF, sat = self._theta_star_solve(0.0, vx, vy, dphi)
-        if sat:
-            th_s_dot = 0.0
-        else:
-            dq = sp.f_vy(th_s, complex(vx, _H * w1), complex(vy, _H * a), complex(dphi, _H * w2), 0.0).imag / _H
-            th_s_dot = -dq / dF
-        f_r = sp.f_vy(th_r, vx, vy, dphi, 0.0)
-        R = self._ratio(f_r, 0.0, th_r, th_s, dF)
-        tb2 = g.theta_bar_p * g.theta_bar_p
-        S = tb2 - th_r * th_r
-        D = th_s * th_r - tb2
-        k = math.exp(-g.K_slow * abs(th - th_r))
-        th_r_dot = k * (-th_s_dot * S / D + g.K_r * (th_r - th_s) * D - S * S * g.K_v * R * (vyr - vy) / D)
-        dt = self.dt
-        diag = self.diagnostics
-        self.theta_pr = _project(th_r + dt * th_r_dot, g.theta_bar_p, diag)
-        # (83), (84): w_dot = -K_w w + K (ref - y) (w_bar^2 - w^2)^2, substepped (stiff)
-        self.w1 = _barrier_ode(w1, g.w_bar_1, g.K_w1, g.K_v * (vxr - vx), 0.0, dt, diag)
-        self.w2 = _barrier_ode(w2, g.w_bar_2, g.K_w2, g.K_phidot * (dphir - dphi), 0.0, dt, diag)
-        self.last = dict(theta_pr=th_r, w1=w1, w2=w2, w3=w3, theta_star=th_s, slow=k, u=u,
-                         vy_dot=a, saturated=sat)
-        return tau
+        # (83), substepped (stiff)
+        return _barrier_ode(w1, g.w_bar_1, g.K_w1, g.K_v * (vxr - vx), 0.0, self.dt, diag, "w_1")
 
 
 class InertialVelocityController(_PFLController):
@@ -323,17 +454,19 @@ class InertialVelocityController(_PFLController):
                        + k [ K_r (theta_pr - theta*) D - S^2 K_v R (v_yr - v_y) / D ]   (96, 87)
         w_1_dot = phi_dot f_ss(theta_pr) + v_y w_2
                   + (-K_w1 q + K_v (v_xr - v_x) (v_bar_xf^2 - q^2)^2) / v_bar_xf^2       (97)
-        w_2_dot = -K_w2 w_2 + K_phidot (phi_dot_r - phi_dot) (w_bar_2^2 - w_2^2)^2      (98)
+        w_2_dot = -K_w2 w_2 + K_phidot (phi_dot_r - phi_dot) (w_bar_2^2 - w_2^2)^2      (98, squared)
+
+    ``reset(state, theta_pr0=None, w1_0=None, w2_0=0.0)``: ``w_1`` starts at ``phi_dot v_y``
+    (zero forced acceleration) by default.
     """
 
     reference_names = ("x_dot_r [m/s]", "y_dot_r [m/s]", "phi_dot_r [rad/s]")
+    slow_feedforward = False
 
     def __init__(self, params: CMDParams, gains: InertialVelocityGains | None = None, reference=None,
                  check_reference: bool = True):
-        super().__init__(params, gains or InertialVelocityGains(), reference)
         self.check_reference_enabled = check_reference
-        if reference is not None:
-            self._check_reference(self.reference)
+        super().__init__(params, gains or InertialVelocityGains(), reference)
 
     def _check_reference(self, ref):
         """The steady-state lean of the rotating body-frame reference must lie within the bound
@@ -343,9 +476,8 @@ class InertialVelocityController(_PFLController):
         g = self.gains
         bound = g.theta_ss_frac * g.theta_bar_p
         for phi in np.linspace(0.0, 2 * math.pi, 32, endpoint=False):
-            c, s_ = math.cos(phi), math.sin(phi)
-            vx = c * ref[0] + s_ * ref[1]
-            vy = -s_ * ref[0] + c * ref[1]
+            vx, vy = inertial_to_body(phi, ref[0], ref[1])
+            vx, vy = float(vx), float(vy)
             try:
                 newton_theta_ss(-vx * ref[2], vx, vy, ref[2], self.sp, bound, 0.0)
             except InfeasibleError as e:
@@ -355,64 +487,35 @@ class InertialVelocityController(_PFLController):
                     f"phi = {phi:.3f} rad: {e}"
                 ) from None
 
-    def reset(self, state=None, theta_pr0=None, w1_0=None, w2_0=0.0):
-        """Reset; ``w_1`` starts at ``phi_dot v_y`` (zero forced acceleration) by default."""
-        g = self.gains
-        s = _state8(state) if state is not None else [0.0] * 8
-        self.theta_pr = float(s[3] if theta_pr0 is None else theta_pr0)
-        self.w1 = float(s[6] * s[5] if w1_0 is None else w1_0)
-        self.w2 = float(w2_0)
-        _barrier_check("theta_pr", self.theta_pr, g.theta_bar_p)
-        _barrier_check("w_1 - phi_dot v_y", self.w1 - s[6] * s[5], g.v_bar_xf)
-        _barrier_check("w_2", self.w2, g.w_bar_2)
-        self._theta_star = 0.0
-        self._reset_diag()
-        self.t = 0.0
-        self._initialised = True
+    def _body_reference(self, ref, phi):
+        vxr, vyr = inertial_to_body(phi, ref[0], ref[1])
+        return float(vxr), float(vyr), ref[2]
 
-    def _step(self, s, ref):
+    def _target(self, vx, dphi, w1, w2):
+        # target -v_x phi_dot and its derivative along (v_x_dot, phi_ddot) = (w_1, w_2)
+        return -vx * dphi, -(w1 * dphi + vx * w2)
+
+    def _w1_initial(self, s, w1_0):
+        w1 = float(s[6] * s[5] if w1_0 is None else w1_0)
+        return w1, "w_1 - phi_dot v_y", w1 - s[6] * s[5], self.gains.v_bar_xf
+
+    def _w1_update(self, w1, w2, vx, vy, dphi, vxr, f_r, diag):
         g = self.gains
-        sp = self.sp
-        _, _, phi, th, vx, vy, dphi, dth = s
-        xdr, ydr, dphir = ref
-        c, sn = math.cos(phi), math.sin(phi)
-        vxr = c * xdr + sn * ydr
-        vyr = -sn * xdr + c * ydr
-        th_r, w1, w2 = self.theta_pr, self.w1, self.w2
-        w3 = self._inner(th, dth, th_r)
-        u, a, tau = self._torque(th, vx, vy, dphi, dth, w1, w2, w3)
-        target = -vx * dphi
-        th_s, dF, sat = self._theta_star_solve(target, vx, vy, dphi)
-        if sat:
-            th_s_dot = 0.0
-        else:
-            # d/dt [f_ss(theta*, q) + v_x phi_dot] = 0 along q_dot = (w1, a, w2)
-            dq = sp.f_vy(th_s, complex(vx, _H * w1), complex(vy, _H * a), complex(dphi, _H * w2), 0.0).imag / _H
-            dq += w1 * dphi + vx * w2
-            th_s_dot = -dq / dF
-        f_r = sp.f_vy(th_r, vx, vy, dphi, 0.0)
-        R = self._ratio(f_r, target, th_r, th_s, dF)
-        tb2 = g.theta_bar_p * g.theta_bar_p
-        S = tb2 - th_r * th_r
-        D = th_s * th_r - tb2
-        k = math.exp(-g.K_slow * abs(th - th_r))
-        th_r_dot = -th_s_dot * S / D + k * (g.K_r * (th_r - th_s) * D - S * S * g.K_v * R * (vyr - vy) / D)
-        q = w1 - dphi * vy
-        vb2 = g.v_bar_xf * g.v_bar_xf
-        dt = self.dt
-        diag = self.diagnostics
-        self.theta_pr = _project(th_r + dt * th_r_dot, g.theta_bar_p, diag)
         # (97) for q = w_1 - phi_dot v_y (phi_dot, v_y held over the period, so q_dot = w_1_dot):
         # q_dot = phi_dot f_ss(theta_pr) + v_y w_2 + (-K_w1 q + K_v (v_xr - v_x)(v_bar^2 - q^2)^2) / v_bar^2
-        qn = _barrier_ode(q, g.v_bar_xf, g.K_w1 / vb2, g.K_v * (vxr - vx) / vb2, dphi * f_r + vy * w2, dt, diag)
-        self.w1 = qn + dphi * vy
-        self.w2 = _barrier_ode(w2, g.w_bar_2, g.K_w2, g.K_phidot * (dphir - dphi), 0.0, dt, diag)
-        self.last = dict(theta_pr=th_r, w1=w1, w2=w2, w3=w3, theta_star=th_s, slow=k, u=u,
-                         vy_dot=a, saturated=sat, q=q, vxr=vxr, vyr=vyr)
+        q = w1 - dphi * vy
+        vb2 = g.v_bar_xf * g.v_bar_xf
+        qn = _barrier_ode(q, g.v_bar_xf, g.K_w1 / vb2, g.K_v * (vxr - vx) / vb2, dphi * f_r + vy * w2, self.dt,
+                          diag, "w_1 - phi_dot v_y")
+        return qn + dphi * vy
+
+    def _step(self, s, ref):
+        tau = super()._step(s, ref)
+        self.last["q"] = self.last["w1"] - s[6] * s[5]  # w_1 - phi_dot v_y at the step's start
         return tau
 
 
-class PositionController:
+class PositionController(_ReferenceTracking):
     """Backstepping position control (eqs 99-103) cascaded on :class:`InertialVelocityController`.
 
     Internal states: the velocity references ``(x_dot_r, y_dot_r, phi_dot_r)``::
@@ -433,19 +536,19 @@ class PositionController:
         self.inner = InertialVelocityController(params, velocity_gains, check_reference=False)
         self.dt = self.inner.dt
         self.n_w = params.n_w
-        self.reference = None if reference is None else _ref3(reference)
+        self.reference = None
         self._initialised = False
         self.last = {}
         self.t = 0.0
+        self._proj = 0
+        if reference is not None:
+            self.set_reference(reference)
 
     @property
     def diagnostics(self):
         d = dict(self.inner.diagnostics)
         d["barrier_projections"] = d.get("barrier_projections", 0) + self._proj
         return d
-
-    def set_reference(self, reference):
-        self.reference = _ref3(reference)
 
     def reset(self, state=None):
         s = _state8(state) if state is not None else [0.0] * 8
@@ -455,22 +558,17 @@ class PositionController:
         self.t = 0.0
         self._initialised = True
 
-    def control(self, state, reference=None, t=None):
-        s = _state8(state)
-        if reference is not None:
-            self.reference = _ref3(reference)
-        if self.reference is None:
-            raise ParameterError("reference", None, f"3 numbers {self.reference_names}")
-        if not self._initialised:
-            self.reset(s)
+    def _step(self, s, ref):
         g = self.gains
         x, y, phi = s[0], s[1], s[2]
-        c, sn = math.cos(phi), math.sin(phi)
-        xd = c * s[4] - sn * s[5]
-        yd = sn * s[4] + c * s[5]
+        xd, yd = body_to_inertial(phi, s[4], s[5])
+        xd, yd = float(xd), float(yd)
         xdr, ydr, phidr = self.xdr, self.ydr, self.phidr
-        tau = self.inner.control(s, (xdr, ydr, phidr))
-        xr, yr, phir = self.reference
+        # the inner controller's reference is generated here (finite, not checked against A_ss:
+        # check_reference=False), so the state is not parsed and the reference not re-validated
+        self.inner.reference = vref = [xdr, ydr, phidr]
+        tau = self.inner._advance(s, vref)
+        xr, yr, phir = ref
         ex = math.exp(-g.K_slow_r * abs(xdr - xd))
         ey = math.exp(-g.K_slow_r * abs(ydr - yd))
         ep = math.exp(-g.K_slow_r * abs(phidr - s[6]))
@@ -478,8 +576,7 @@ class PositionController:
         # (100)-(101): Euler with substeps (h L <= 0.5, L bounded as in _barrier_ode)
         vb2 = g.v_bar * g.v_bar
         ex_, ey_ = xr - x, yr - y
-        L = g.K_vr + 1.54 * g.K_p * math.hypot(ex_, ey_) * vb2 * g.v_bar
-        n = min(1000, int(dt * L / 0.5) + 1)
+        n = _substeps(dt, g.K_vr + 1.54 * g.K_p * math.hypot(ex_, ey_) * vb2 * g.v_bar, "(x_dot_r, y_dot_r)")
         h = dt / n
         nx, ny = xdr, ydr
         for _ in range(n):
@@ -493,12 +590,9 @@ class PositionController:
                 nx, ny = nx * sc, ny * sc
         # (102)
         d = {"barrier_projections": 0}
-        np_ = _barrier_ode(phidr, g.phidot_bar, ep * g.K_phidot_r, ep * g.K_phi * (phir - phi), 0.0, dt, d)
+        np_ = _barrier_ode(phidr, g.phidot_bar, ep * g.K_phidot_r, ep * g.K_phi * (phir - phi), 0.0, dt, d,
+                           "phi_dot_r")
         self._proj += d["barrier_projections"]
         self.xdr, self.ydr, self.phidr = nx, ny, np_
         self.last = dict(self.inner.last, x_dot_r=xdr, y_dot_r=ydr, phi_dot_r=phidr)
-        self.t = (t if t is not None else self.t) + dt
         return tau
-
-    def __call__(self, state, reference=None, t=None):
-        return self.control(state, reference, t)

@@ -6,6 +6,18 @@ The dataclass defaults below are the same numbers, so the package works without 
 test checks that the YAML files and the dataclasses agree.
 
 Overrides: ``load_gains("body_velocity", ["K_v=5", "theta_bar_p=0.6"])`` or a dict.
+
+Control period of the backstepping controllers: the inner pitch loop (76) is a PD loop on the
+exactly linearised ``theta_p_ddot = w_3``, sampled with a zero-order hold. Its discrete poles
+solve ``z^2 - (2 - K_thdp dt - K_thp dt^2/2) z + 1 - K_thdp dt + K_thp dt^2/2 = 0``, which is
+unstable for ``K_thdp dt >= 2`` (Jury), and the continuous-time Lyapunov argument of section V
+needs the sampled loop to be close to the continuous one. We require
+
+    dt * K_thdp <= 0.5   and   dt * sqrt(K_thp) <= 0.5        (DT_INNER_BOUND = 0.5)
+
+(a factor 4 inside the Jury limit; with the defaults K_thp = 1000, K_thdp = 60: dt <= 8.3 ms,
+the equivalent continuous poles then stay within ~50 % of ``s^2 + K_thdp s + K_thp = 0``).
+A violation raises ParameterError naming ``dt`` and the allowed range.
 """
 
 from __future__ import annotations
@@ -49,6 +61,8 @@ class _Gains:
             raise ParameterError("theta_bar_p", self.theta_bar_p, "in (0, pi/2) [rad]")
         if "theta_ss_frac" in {f.name for f in fields(self)} and not 0 < self.theta_ss_frac < 1:
             raise ParameterError("theta_ss_frac", self.theta_ss_frac, "in (0, 1)")
+        if all(n in {f.name for f in fields(self)} for n in _INNER):
+            _check_dt_inner(self)
 
     _positive: ClassVar[tuple] = ()
     _nonnegative: ClassVar[tuple] = ()
@@ -65,6 +79,22 @@ class _Gains:
 
 
 _INNER = ("K_thp", "K_thdp", "dt")
+#: bound on dt * K_thdp and dt * sqrt(K_thp) (module docstring)
+DT_INNER_BOUND = 0.5
+
+
+def _check_dt_inner(g):
+    """ParameterError unless ``dt K_thdp <= DT_INNER_BOUND`` and ``dt sqrt(K_thp) <= DT_INNER_BOUND``."""
+    dt_max = DT_INNER_BOUND / max(g.K_thdp, math.sqrt(g.K_thp))
+    if not g.dt <= dt_max:
+        raise ParameterError(
+            "dt", g.dt,
+            f"(0, {dt_max:.4g}] s for K_thp = {g.K_thp:g}, K_thdp = {g.K_thdp:g} "
+            f"(dt * K_thdp <= {DT_INNER_BOUND:g} and dt * sqrt(K_thp) <= {DT_INNER_BOUND:g}; "
+            f"here {g.dt * g.K_thdp:.3g} and {g.dt * math.sqrt(g.K_thp):.3g})",
+            "the sampled inner pitch loop (76) must approximate the continuous one; reduce dt "
+            "or the inner-loop gains",
+        )
 
 
 @dataclass(frozen=True)
@@ -177,7 +207,13 @@ def _parse_overrides(overrides) -> dict:
         k, v = item.split("=", 1)
         k = k.strip()
         v = v.strip()
-        out[k] = None if v.lower() in ("none", "null") else float(v)
+        if v.lower() in ("none", "null"):
+            out[k] = None
+        else:
+            try:
+                out[k] = float(v)
+            except ValueError:
+                raise ParameterError(k, v, "a real number (or none / null)", f"in override {item!r}") from None
     return out
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from baselines.config import LQRGains
 from cmd_env.allocation import allocate_qp
-from cmd_env.errors import MissingDependencyError, ParameterError
+from cmd_env.errors import MissingDependencyError, ParameterError, StateShapeError
 from cmd_env.model import linearize
 from cmd_env.model.params import CMDParams
 
@@ -99,9 +99,12 @@ class LQRController:
         self.diagnostics = {"steps": 0}
 
     def u(self, state) -> np.ndarray:
-        x = np.asarray(state, dtype=float).reshape(-1)
+        try:
+            x = np.asarray(state, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise StateShapeError(f"state must be 8 finite numbers [p (4), v (4)]; got {state!r}") from None
         if x.shape != (8,) or not np.all(np.isfinite(x)):
-            raise ParameterError("state", state, "8 finite numbers [p, v]")
+            raise StateShapeError(f"state must be 8 finite numbers [p (4), v (4)]; got shape {x.shape}: {state!r}")
         xi = x[list(IDX)]
         return self.u_ref - self.K @ (xi - self.xi_ref)
 

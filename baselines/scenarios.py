@@ -11,10 +11,18 @@ Metrics (all computed from the simulated trajectories):
   (``inf`` if never);
 * constraint maxima: ``max |theta_pr| / theta_bar_p``, ``max |w_1| / w_bar_1`` (body) or
   ``max |w_1 - phi_dot v_y| / v_bar_xf`` (inertial), ``max |w_2| / w_bar_2`` -- all must be < 1;
-* RMS velocity error (inertial velocity, Figs 7-8):
-  ``100 * sqrt(mean_window((x_dot - x_dot_r)^2 + (y_dot - y_dot_r)^2)) / |(x_dot_r, y_dot_r)|``
-  [%] over the scenario's ``rms_window`` (the steady-state limit cycle), plus the per-axis
-  ``100 * rms(x_dot - x_dot_r) / |(x_dot_r, y_dot_r)|`` and the same for ``y``;
+* RMS velocity error (inertial velocity, Figs 7-8), over the scenario's ``rms_window`` (the
+  steady-state limit cycle). The paper does not define its normalisation, so two are given:
+
+  - headline ``rms velocity error %``:
+    ``100 * sqrt(mean_window((x_dot - x_dot_r)^2 + (y_dot - y_dot_r)^2)) / |(x_dot_r, y_dot_r)|``
+    (combined error over the reference speed, ``sqrt 2`` m/s in Fig 7);
+  - ``rms velocity error % (per-axis ref)``: the same combined error over the RMS per-axis
+    reference ``sqrt((x_dot_r^2 + y_dot_r^2) / 2)`` (1 m/s in Fig 7), i.e. ``sqrt 2`` times
+    the headline;
+
+  plus the per-axis ``100 * rms(x_dot - x_dot_r) / |(x_dot_r, y_dot_r)|`` and the same for
+  ``y`` (and both over the RMS per-axis reference, keys ``... (per-axis ref)``);
 * position (Figs 11-12): final position error, time to within 2 cm, overshoots.
 """
 
@@ -101,9 +109,13 @@ def run_scenario(name: str):
             w = (t >= a) & (t <= b)
             spd = math.hypot(ref[0], ref[1])
             m["rms window"] = (float(a), float(b))
-            m["rms velocity error %"] = 100 * float(np.sqrt(np.mean((xd[w] - ref[0]) ** 2 + (yd[w] - ref[1]) ** 2))) / spd
+            comb = float(np.sqrt(np.mean((xd[w] - ref[0]) ** 2 + (yd[w] - ref[1]) ** 2)))
+            m["rms velocity error %"] = 100 * comb / spd
+            m["rms velocity error % (per-axis ref)"] = 100 * comb / (spd / math.sqrt(2))
             m["rms x_dot error %"] = 100 * float(np.sqrt(np.mean((xd[w] - ref[0]) ** 2))) / spd
             m["rms y_dot error %"] = 100 * float(np.sqrt(np.mean((yd[w] - ref[1]) ** 2))) / spd
+            for ax in ("x", "y"):
+                m[f"rms {ax}_dot error % (per-axis ref)"] = m[f"rms {ax}_dot error %"] * math.sqrt(2)
             m["final phi_dot"] = float(v[-1, 2])
             m["t_s(phi_dot)"] = settling_time(t, v[:, 2] - ref[2], 0.02 * abs(ref[2]))
         else:

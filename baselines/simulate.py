@@ -12,6 +12,7 @@ import numpy as np
 
 from cmd_env.errors import StateShapeError
 from cmd_env.model import rk4_step
+from cmd_env.model.kinematics import body_to_inertial
 from cmd_env.model.params import CMDParams
 
 TRACE_KEYS = ("theta_pr", "w1", "w2", "w3", "theta_star", "slow", "vy_dot")
@@ -57,8 +58,7 @@ def simulate(controller, params: CMDParams, reference, t_end: float, x0=None, su
 
 def inertial_velocities(p, v):
     """(x_dot, y_dot) arrays from simulated p, v (n, 4)."""
-    c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
-    return c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]
+    return body_to_inertial(p[:, 2], v[:, 0], v[:, 1])
 
 
 def settling_time(t, err, tol):

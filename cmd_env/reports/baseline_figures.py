@@ -136,9 +136,16 @@ def paper_check_rows() -> list[tuple[str, str, str]]:
     _, m, s = run_scenario("fig7")
     a, b = m["rms window"]
     rows += [
-        (f"Fig 7 RMS inertial velocity error, t in [{a:g}, {b:g}] s [%]", _f(m["rms velocity error %"]), "4.1"),
-        ("Fig 7 RMS x_dot / y_dot error (per axis, of |v_r|) [%]",
-         f"{_f(m['rms x_dot error %'])} / {_f(m['rms y_dot error %'])}", "-"),
+        # the paper does not define the normalisation of its 4.1 %: both readings are reported
+        (f"Fig 7 RMS inertial velocity error, t in [{a:g}, {b:g}] s [%]; headline: "
+         "sqrt(mean(e_x^2 + e_y^2)) / |(x_dot_r, y_dot_r)| (= sqrt 2 m/s)",
+         _f(m["rms velocity error %"]), "4.1 (normalisation not stated)"),
+        (f"Fig 7 RMS inertial velocity error, t in [{a:g}, {b:g}] s [%]; alternative: "
+         "sqrt(mean(e_x^2 + e_y^2)) / per-axis reference (1 m/s)",
+         _f(m["rms velocity error % (per-axis ref)"]), "4.1 (normalisation not stated)"),
+        ("Fig 7 RMS x_dot / y_dot error (per axis) [%]: of |v_r|; of the per-axis reference (1 m/s)",
+         f"{_f(m['rms x_dot error %'])} / {_f(m['rms y_dot error %'])}; "
+         f"{_f(m['rms x_dot error % (per-axis ref)'])} / {_f(m['rms y_dot error % (per-axis ref)'])}", "-"),
         ("Fig 7 max |theta_pr|/0.4, |w_1 - phi_dot v_y|/2, |w_2|/4",
          f"{_f(m['max |theta_pr|/theta_bar'])}, {_f(m['max |w1 - phidot vy|/v_bar_xf'])}, {_f(m['max |w2|/w_bar_2'])}",
          "all < 1"),

@@ -28,7 +28,9 @@ fig11:
   gains: {v_bar: 1.0}
   velocity_gains: {theta_bar_p: 0.6, v_bar_xf: 3.0, w_bar_2: 15.0}
   t_end: 15.0
-fig12:  # experiment, simulated: same reference and gains as Fig 11
+fig12:  # experiment, simulated: the text says "exactly the same reference trajectories with
+        # identical control gains" as Fig 11 (followed here); the caption gives reference
+        # (0, 2, 4 pi) and theta_bar = 0.4 (v_bar_xf 3, w_bar_2 15, phidot_bar 6)
   controller: position
   reference: [2.0, 2.0, 6.283185307179586]
   gains: {v_bar: 1.0}

@@ -11,8 +11,8 @@ from baselines.config import GAINS, BodyVelocityGains, load_gains
 from baselines.lqr import LQRController, lqr_cost, reduced_linearisation
 from baselines.policy import ControllerPolicy, Policy
 from baselines.simulate import simulate
-from cmd_env.errors import ParameterError
-from cmd_env.model import CMDParams, rk4_step
+from cmd_env.errors import ParameterError, StateShapeError
+from cmd_env.model import CMDParams, rhs_u, rk4_step
 
 PAR = CMDParams.paper()
 
@@ -33,8 +33,40 @@ def test_lqr_closed_loop_stable_and_riccati():
     # continuous algebraic Riccati equation residual
     res = c.A_r.T @ c.P + c.P @ c.A_r - c.P @ c.B_r @ np.linalg.solve(c.R, c.B_r.T) @ c.P + c.Q
     assert np.max(np.abs(res)) < 1e-8 * np.max(np.abs(c.P))
-    A, B = reduced_linearisation(PAR)
-    np.testing.assert_array_equal(A, c.A_r)
+
+
+
+def test_reduced_linearisation_equals_finite_difference_jacobian():
+    """Known answer from a second route: central differences of the nonlinear model
+    (cmd_env.model.rhs_u) at upright rest, on (theta_p, v_x, v_y, phi_dot, theta_p_dot)."""
+    A_r, B_r = reduced_linearisation(PAR)
+    idx = (3, 4, 5, 6, 7)
+
+    def xdot(x, u):
+        pd, vd = rhs_u(x[:4], x[4:], u, PAR)
+        return np.concatenate([pd, vd])[list(idx)]
+
+    h = 1e-6
+    A_fd = np.empty((5, 5))
+    for j, k in enumerate(idx):
+        e = np.zeros(8)
+        e[k] = h
+        A_fd[:, j] = (xdot(e, np.zeros(3)) - xdot(-e, np.zeros(3))) / (2 * h)
+    B_fd = np.empty((5, 3))
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        B_fd[:, j] = (xdot(np.zeros(8), e) - xdot(np.zeros(8), -e)) / (2 * h)
+    np.testing.assert_allclose(A_r, A_fd, atol=1e-6 * max(1.0, np.max(np.abs(A_fd))))
+    np.testing.assert_allclose(B_r, B_fd, atol=1e-6 * max(1.0, np.max(np.abs(B_fd))))
+
+
+def test_lqr_bad_state_is_state_shape_error():
+    c = LQRController(PAR)
+    with pytest.raises(StateShapeError):
+        c.control(np.zeros(7))
+    with pytest.raises(StateShapeError):
+        c.control(np.full(8, np.nan))
 
 
 @pytest.mark.parametrize("ref", [(0.5, 0.5, 1.0), (1.0, 1.0, 4.0)])
