@@ -44,12 +44,7 @@ def results_dir() -> Path:
 
 
 # --------------------------------------------------------------------------------------------
-# Gymnasium registration hook (reserved for cmd_env.envs).
-#
-# The envs helper adds ``register_envs()`` in ``cmd_env/envs``. Registration is lazy: it must not
-# run here at import time (that would import gymnasium). Users reach the envs through
-# ``gymnasium.make("cmd_env.envs:<EnvId>-v0")`` (gymnasium imports ``cmd_env.envs``, whose import
-# registers the IDs) or an explicit ``from cmd_env.envs import register_envs; register_envs()``.
-# If an eager hook is ever wanted, add it HERE, guarded so that ``import cmd_env`` stays free of
-# gymnasium.
+# Gymnasium registration. ``import cmd_env`` does not import gymnasium. The env IDs are registered
+# by ``import cmd_env.envs`` (``cmd_env.envs.registration.register_envs``), or on demand through
+# gymnasium's module-prefixed form ``gymnasium.make("cmd_env.envs:cmd_env/<Task>-v0")``.
 # --------------------------------------------------------------------------------------------

@@ -37,6 +37,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "main",
         "LQR balancing rollout of the paper robot (< 1 min); writes results/demo.md",
     ),
+    "envs": ("cmd_env.envs.cli", "main", "list the Gymnasium env IDs, describe one, or smoke-run/record it"),
     "figures": ("cmd_env.reports.figures", "main", "regenerate the paper-figure reproductions"),
     "render": ("cmd_env.mujoco.render", "main", "render a MuJoCo rollout to a video"),
 }

@@ -1,0 +1,147 @@
+"""Env throughput: cmd_env envs against named Gymnasium baselines run in the same process.
+
+    .venv/bin/python benchmarks/bench_envs.py [--quick] [--out results/bench_envs.md]
+
+Rows (env steps per second, random actions drawn beforehand, auto-reset on episode end):
+
+* single env (``gymnasium.make``, with its default wrappers) vs ``Pendulum-v1``;
+* batched analytic env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) at
+  N = 64, 1024, 4096 vs Gymnasium's numpy ``CartPole-v1`` vector env at the same N (its
+  ``vector_entry_point``), plus the SB3 ``VecEnv`` at the same N;
+* MuJoCo-backed env vs ``InvertedPendulum-v5``.
+
+The ratio column is cmd_env / baseline. Timings are wall-clock, best of ``--repeats`` runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import cmd_env.envs  # noqa: F401  (registers the IDs)
+
+
+def _time_single(env, n_steps, repeats, seed=0):
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    acts = [env.action_space.sample() for _ in range(1000)]
+    best = np.inf
+    for _ in range(repeats):
+        env.reset(seed=seed)
+        t0 = time.perf_counter()
+        for k in range(n_steps):
+            _, _, term, trunc, _ = env.step(acts[k % 1000])
+            if term or trunc:
+                env.reset()
+        best = min(best, time.perf_counter() - t0)
+    return n_steps / best
+
+
+def _time_vector(venv, n_steps, repeats, seed=0):
+    venv.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    space = venv.action_space
+    if isinstance(space, gym.spaces.MultiDiscrete):
+        acts = [rng.integers(0, 2, space.shape) for _ in range(16)]
+    else:
+        acts = [rng.uniform(-1, 1, space.shape).astype(np.float32) for _ in range(16)]
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(n_steps):
+            venv.step(acts[k % 16])
+        best = min(best, time.perf_counter() - t0)
+    return n_steps * venv.num_envs / best
+
+
+def _time_sb3(venv, n_steps, repeats, seed=0):
+    venv.seed(seed)
+    venv.reset()
+    rng = np.random.default_rng(seed)
+    acts = [rng.uniform(-1, 1, (venv.num_envs,) + venv.action_space.shape).astype(np.float32) for _ in range(16)]
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(n_steps):
+            venv.step(acts[k % 16])
+        best = min(best, time.perf_counter() - t0)
+    return n_steps * venv.num_envs / best
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=None, help="also write the markdown table here")
+    ap.add_argument("--sizes", default="64,1024,4096")
+    args = ap.parse_args(argv)
+    q = args.quick
+    n_single = 2000 if q else 20000
+    n_mj = 200 if q else 2000
+    rows = []
+
+    def row(what, ours, base_name, base):
+        rows.append((what, ours, base_name, base, ours / base))
+        print(f"{what:48s} {ours:12.0f} | {base_name:34s} {base:12.0f} | ratio {ours / base:6.3f}", flush=True)
+
+    # ---------------------------------------------------------------- single envs
+    pend = _time_single(gym.make("Pendulum-v1"), n_single, args.repeats)
+    for eid in ("cmd_env/Balance-v0", "cmd_env/BodyVelocity-v0", "cmd_env/InertialVelocity-v0",
+                "cmd_env/Position-v0", "cmd_env/Trajectory-v0"):
+        row(f"{eid} (single, make)", _time_single(gym.make(eid), n_single, args.repeats),
+            "Pendulum-v1 (make)", pend)
+    row("cmd_env/BodyVelocity-v0 action_mode=w (single)",
+        _time_single(gym.make("cmd_env/BodyVelocity-v0", action_mode="w"), n_single // 4, args.repeats),
+        "Pendulum-v1 (make)", pend)
+    row("cmd_env/BodyVelocity-v0 param. randomisation (single)",
+        _time_single(gym.make("cmd_env/BodyVelocity-v0", robustness={"param_randomization": {"m_p": 0.1}}),
+                     n_single // 10, args.repeats), "Pendulum-v1 (make)", pend)
+
+    # ---------------------------------------------------------------- batched
+    from cmd_env.envs.sb3 import make_sb3_vec_env
+
+    for n in [int(s) for s in args.sizes.split(",")]:
+        steps = max(20, (20000 if not q else 2000) // n * 10) if n <= 1024 else (50 if not q else 10)
+        cart = _time_vector(gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"),
+                            steps, args.repeats)
+        ours = _time_vector(gym.make_vec("cmd_env/BodyVelocity-v0", num_envs=n,
+                                         vectorization_mode="vector_entry_point"), steps, args.repeats)
+        row(f"cmd_env/BodyVelocity-v0 VectorEnv N={n}", ours, f"CartPole-v1 vector_entry_point N={n}", cart)
+        ours_r = _time_vector(gym.make_vec("cmd_env/BodyVelocity-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                                           robustness={"param_randomization": {"m_p": 0.1}}), steps, args.repeats)
+        row(f"  same, param. randomisation N={n}", ours_r, f"CartPole-v1 vector_entry_point N={n}", cart)
+        sb3 = _time_sb3(make_sb3_vec_env("cmd_env/BodyVelocity-v0", n), steps, args.repeats)
+        row(f"cmd_env/BodyVelocity-v0 SB3 VecEnv N={n}", sb3, f"CartPole-v1 vector_entry_point N={n}", cart)
+
+    # ---------------------------------------------------------------- MuJoCo
+    try:
+        inv = _time_single(gym.make("InvertedPendulum-v5"), n_mj * 5, args.repeats)
+        row("cmd_env/Balance-MuJoCo-v0 (single, make)",
+            _time_single(gym.make("cmd_env/Balance-MuJoCo-v0"), n_mj, args.repeats), "InvertedPendulum-v5 (make)", inv)
+    except Exception as e:  # noqa: BLE001
+        print(f"MuJoCo rows skipped: {type(e).__name__}: {e}")
+
+    lines = [
+        f"Env throughput (env steps/s, best of {args.repeats}; {platform.processor() or platform.machine()}, "
+        f"numpy {np.__version__}, gymnasium {gym.__version__}{', quick' if q else ''})",
+        "",
+        "| cmd_env | steps/s | baseline (same process) | steps/s | ratio |",
+        "|---|---:|---|---:|---:|",
+    ]
+    for what, ours, bname, base, ratio in rows:
+        lines.append(f"| {what.strip()} | {ours:,.0f} | {bname} | {base:,.0f} | {ratio:.3f} |")
+    table = "\n".join(lines)
+    print()
+    print(table)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(table + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

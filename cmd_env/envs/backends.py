@@ -1,0 +1,297 @@
+"""Physics backends behind the tasks: the analytic model (batched) and MuJoCo (single).
+
+A backend owns the state ``(p, v)`` of ``n_envs`` robots and advances it by one control period
+under wheel torques held constant (zero-order hold). Tasks never see which backend runs: they
+read ``p``, ``v`` and write torques, so switching backend changes nothing else.
+
+* :class:`AnalyticBackend`: :func:`cmd_env.model.rk4_step_u`, ``substeps`` RK4 steps per control
+  period, all envs in one call on ``(N, 4)`` arrays. ``N = 1`` uses the model's pure-Python
+  single-state path (same generated source with ``math`` instead of numpy; bitwise equal on
+  this platform, checked by ``tests/envs/test_vector.py``). Per-env parameters (randomisation)
+  are supported: the generated kernels broadcast over a batch of lumped constants.
+* :class:`MujocoBackend`: :class:`cmd_env.mujoco.sim.MujocoCMD` (one robot with rollers in
+  contact), ``round(dt / timestep)`` MuJoCo steps per control period.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from cmd_env.envs.render import ensure_headless_gl
+from cmd_env.errors import MissingDependencyError, ParameterError
+from cmd_env.model import CMDParams, rk4_step_u
+from cmd_env.model.integrate import _rk4_numpy  # batched constants (see AnalyticBackend.step)
+
+
+# Headless by default: MuJoCo picks its GL backend when it is first imported, so choose EGL
+# (if neither MUJOCO_GL nor a display is set) before anything here imports mujoco.
+ensure_headless_gl()
+
+
+@runtime_checkable
+class Backend(Protocol):
+    """What a task needs from a physics backend."""
+
+    n_envs: int
+    n_w: int
+    supports_batch: bool
+
+    def set_params(self, idx: np.ndarray, params: list[CMDParams]) -> None:
+        """Give envs ``idx`` new parameters (called at reset)."""
+
+    def set_state(self, idx: np.ndarray, p: np.ndarray, v: np.ndarray) -> None:
+        """Change the state of envs ``idx`` mid-episode (p, v of shape (len(idx), 4)): pushes."""
+
+    def reset_state(self, idx: np.ndarray, p: np.ndarray, v: np.ndarray) -> None:
+        """Start envs ``idx`` from (p, v) (a fresh episode)."""
+
+    def get_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current ``(p, v)``, shape (n_envs, 4) each (copies)."""
+
+    def lambda_matrix(self) -> np.ndarray:
+        """``Lambda`` per env, (n_envs, 3, n_w): ``u = Lambda tau``."""
+
+    def model_params(self):
+        """Parameters as the analytic model takes them for all envs (for the PFL w-mode)."""
+
+    def step(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Advance every env by one control period with torques ``tau`` (n_envs, n_w)."""
+
+    def render_pose(self, index: int, width: int, height: int) -> np.ndarray:
+        """An RGB frame (height, width, 3) uint8 of env ``index``."""
+
+    def close(self) -> None: ...
+
+
+def batched_matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``A @ x`` per env with a fixed summation order: ``A`` (m, n) or (N, m, n), ``x`` (N, n).
+
+    (``numpy.matmul`` picks BLAS kernels by shape, so its rounding depends on N; this does
+    not, which keeps the batched env bitwise equal to N single envs.)
+    """
+    out = A[..., :, 0] * x[:, None, 0]
+    for j in range(1, x.shape[1]):
+        out = out + A[..., :, j] * x[:, None, j]
+    return out
+
+
+class ParamBatch:
+    """Per-env parameters in the form the generated model kernels take: lumped constants as
+    arrays of shape (N,) (broadcast elementwise by the kernels). Only ``lumped`` is read by
+    :func:`cmd_env.model.rk4_step_u` and :func:`cmd_env.model.drift_and_input`."""
+
+    def __init__(self, params: list[CMDParams]):
+        self.n = len(params)
+        self._cols = np.array([p.lumped for p in params], dtype=float).T.copy()  # (K, N)
+        self.lumped = tuple(self._cols)
+
+    def update(self, idx: np.ndarray, params: list[CMDParams]) -> None:
+        self._cols[:, idx] = np.array([p.lumped for p in params], dtype=float).T
+        self.lumped = tuple(self._cols)
+
+
+class AnalyticBackend:
+    """Batched RK4 on the analytic model (``cmd_env.model``)."""
+
+    supports_batch = True
+
+    def __init__(self, params: CMDParams, n_envs: int, dt: float, substeps: int):
+        self.base = params
+        self.n_envs = int(n_envs)
+        self.n_w = params.n_w
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.p = np.zeros((self.n_envs, 4))
+        self.v = np.zeros((self.n_envs, 4))
+        self._params = [params] * self.n_envs
+        self._uniform = True  # all envs share self.base
+        self._batch: ParamBatch | None = None
+        self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
+        self._renderer = None
+        self.render_quality = "fast"
+
+    # -------------------------------------------------------------- parameters
+    def set_params(self, idx, params):
+        idx = np.asarray(idx, dtype=int)
+        for j, i in enumerate(idx):
+            self._params[i] = params[j]
+        self._uniform = all(p is self.base or p == self.base for p in self._params)
+        if self._uniform:
+            self._batch = None
+            self._lam[:] = self.base.Lambda
+            return
+        if self._batch is None:
+            self._batch = ParamBatch(self._params)
+        else:
+            self._batch.update(idx, [self._params[i] for i in idx])
+        for i in idx:
+            self._lam[i] = self._params[i].Lambda
+
+    def model_params(self):
+        if self._uniform:
+            return self.base
+        return self._batch
+
+    def lambda_matrix(self):
+        return self._lam
+
+    def params_of(self, i: int) -> CMDParams:
+        return self._params[i]
+
+    # -------------------------------------------------------------- state
+    def set_state(self, idx, p, v):
+        self.p[idx] = p
+        self.v[idx] = v
+
+    reset_state = set_state
+
+    def get_state(self):
+        return self.p.copy(), self.v.copy()
+
+    def body_inputs(self, tau: np.ndarray) -> np.ndarray:
+        """``u = Lambda tau`` per env, (N, 3)."""
+        if self._uniform:
+            return batched_matvec(self.base.Lambda, tau)
+        return batched_matvec(self._lam, tau)
+
+    def step(self, tau):
+        u = self.body_inputs(tau)
+        prm = self.model_params()
+        with np.errstate(all="ignore"):  # divergence is detected by the caller, never hidden
+            if not self._uniform:
+                # per-env lumped constants: the model's numpy RK4 path broadcasts them (the
+                # compiled path takes one constant tuple); used for N = 1 too, so that a
+                # randomised single env and a randomised batch run the same code
+                self.p, self.v = _rk4_numpy(self.p, self.v, u, self._batch.lumped, self.dt / self.substeps,
+                                            self.substeps)
+            elif self.n_envs == 1:
+                p, v = rk4_step_u(self.p[0], self.v[0], u[0], prm, self.dt, self.substeps)
+                self.p[0] = p
+                self.v[0] = v
+            else:
+                self.p, self.v = rk4_step_u(self.p, self.v, u, prm, self.dt, self.substeps)
+        return self.p, self.v
+
+    # -------------------------------------------------------------- rendering
+    def render_pose(self, index, width, height):
+        if self._renderer is None:
+            from cmd_env.envs.render import PoseRenderer
+
+            self._renderer = PoseRenderer(self._params[index], width, height, self.render_quality)
+        return self._renderer.render(self.p[index], self.v[index], self._params[index])
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class MujocoBackend:
+    """One robot simulated by MuJoCo (rollers in contact), ``cmd_env.mujoco.sim.MujocoCMD``."""
+
+    supports_batch = False
+
+    def __init__(self, params: CMDParams, n_envs: int, dt: float, substeps: int, options: dict):
+        if n_envs != 1:
+            raise ParameterError("n_envs", n_envs, "1 for backend='mujoco' (the batched env is analytic only)")
+        try:
+            from cmd_env.mujoco.sim import MujocoCMD
+        except ImportError as e:  # the simulator module or mujoco itself is missing
+            raise MissingDependencyError("mujoco", purpose=f"backend='mujoco' ({e})") from e
+        self._cls = MujocoCMD
+        self.options = dict(options)
+        self.n_envs = 1
+        self.n_w = params.n_w
+        self.dt = float(dt)
+        self._substeps_cfg = int(substeps)
+        self._params = params
+        self._build(params)
+        self._renderer = None
+        self.render_quality = "fast"
+
+    def _build(self, params):
+        self.sim = self._cls(params, **self.options)
+        n = self.dt / self.sim.dt
+        self.n_sub = max(1, int(round(n)))
+        if abs(self.n_sub * self.sim.dt - self.dt) > 1e-9 * max(1.0, self.dt):
+            raise ParameterError(
+                "dt", self.dt, f"a multiple of the MuJoCo timestep {self.sim.dt} s "
+                "(or pass mujoco={'timestep': ...})"
+            )
+        self._lam = params.Lambda[None].copy()
+
+    def set_params(self, idx, params):
+        if params[0] != self._params:
+            self._params = params[0]
+            self.close_renderer()
+            self._build(params[0])
+
+    def model_params(self):
+        return self._params
+
+    def params_of(self, i):
+        return self._params
+
+    def lambda_matrix(self):
+        return self._lam
+
+    def reset_state(self, idx, p, v):
+        self.sim.reset()
+        self.sim.set_state(np.asarray(p, float).reshape(4), np.asarray(v, float).reshape(4))
+
+    def set_state(self, idx, p, v):
+        self.sim.set_state(np.asarray(p, float).reshape(4), np.asarray(v, float).reshape(4))
+
+    def get_state(self):
+        p, v = self.sim.get_state()
+        return np.asarray(p, float).reshape(1, 4).copy(), np.asarray(v, float).reshape(1, 4).copy()
+
+    def body_inputs(self, tau):
+        return batched_matvec(self._params.Lambda, tau)
+
+    def _bad_count(self):
+        import mujoco
+
+        w = self.sim.data.warning
+        return sum(int(w[int(k)].number) for k in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                                    mujoco.mjtWarning.mjWARN_BADQPOS))
+
+    def step(self, tau):
+        before = self._bad_count()
+        self.sim.step(np.asarray(tau, float).reshape(self.n_w), self.n_sub)
+        p, v = self.get_state()
+        if self._bad_count() > before:
+            # MuJoCo reset its data after a numerical blow-up: report it as divergence (NaN
+            # state -> the core flags info["diverged"] and keeps the last finite observation)
+            p[:] = np.nan
+            v[:] = np.nan
+        return p, v
+
+    def render_pose(self, index, width, height):
+        if self._renderer is None:
+            from cmd_env.envs.render import set_render_quality
+            from cmd_env.mujoco.render import make_renderer
+
+            set_render_quality(self.sim.model, self.render_quality)
+            self._renderer = make_renderer(self.sim.model, int(width), int(height))
+        return np.array(self.sim.render_frame(self._renderer), dtype=np.uint8, copy=True)
+
+    def close_renderer(self):
+        if self._renderer is not None and hasattr(self._renderer, "close"):
+            self._renderer.close()
+        self._renderer = None
+
+    def close(self):
+        self.close_renderer()
+        if hasattr(self.sim, "close"):
+            self.sim.close()
+
+
+def make_backend(name: str, params: CMDParams, n_envs: int, dt: float, substeps: int, options=None):
+    if name == "analytic":
+        return AnalyticBackend(params, n_envs, dt, substeps)
+    if name == "mujoco":
+        return MujocoBackend(params, n_envs, dt, substeps, options or {})
+    raise ParameterError("backend", name, "one of ('analytic', 'mujoco')")

@@ -1,0 +1,41 @@
+"""BodyVelocity: track piecewise-constant body-frame velocities (v_xr, v_yr, phi_dot_r)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cmd_env.envs.env import CMDEnv
+from cmd_env.envs.tasks import ALL, PiecewiseConstantTask
+
+VMAX, WMAX = 50.0, 200.0
+
+
+class BodyVelocityTask(PiecewiseConstantTask):
+    """Section V-A: drive ``(v_x, v_y, phi_dot) -> (v_xr, v_yr, phi_dot_r)``."""
+
+    name = "BodyVelocity"
+    config_name = "body_velocity"
+    obs_spec = (
+        ("v_x_ref", "m/s", -VMAX, VMAX),
+        ("v_y_ref", "m/s", -VMAX, VMAX),
+        ("phi_dot_ref", "rad/s", -WMAX, WMAX),
+        ("e_v_x", "m/s", -2 * VMAX, 2 * VMAX),
+        ("e_v_y", "m/s", -2 * VMAX, 2 * VMAX),
+        ("e_phi_dot", "rad/s", -2 * WMAX, 2 * WMAX),
+    )
+    error_spec = (("e_v_x", "m/s"), ("e_v_y", "m/s"), ("e_phi_dot", "rad/s"))
+
+    def observe(self, pm, vm, sel=ALL):
+        ref = self.ref[sel]
+        return np.concatenate([ref, ref - vm[:, :3]], axis=1)
+
+    def error(self, p, v):
+        return self.ref - v[:, :3]
+
+
+class BodyVelocityEnv(CMDEnv):
+    """Track piecewise-constant body-frame velocities ``(v_xr, v_yr, phi_dot_r)`` (paper section
+    V-A). Tracking error ``(v_xr - v_x, v_yr - v_y, phi_dot_r - phi_dot)``.
+    """
+
+    task_cls = BodyVelocityTask

@@ -1,0 +1,96 @@
+"""Position: reach (x_r, y_r, phi_r) waypoints."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cmd_env.envs.config import _Section, _check_range, _pair
+from cmd_env.envs.env import CMDEnv
+from cmd_env.envs.tasks import ALL, Task, wrap_angle, world_to_body
+
+POS_MAX = 100.0
+
+
+@dataclass
+class PositionOptions(_Section):
+    """Waypoints uniform in the square [-radius, radius]^2 (and heading in
+    [-phi_max, phi_max]), each held for a time uniform in ``hold_time``."""
+
+    radius: float = 1.5
+    phi_max: float = math.pi
+    hold_time: tuple = (4.0, 6.0)
+
+    def validate(self, prefix):
+        p = prefix + "."
+        self.radius = _check_range(p + "radius", self.radius, 0.0, POS_MAX / 2)
+        self.phi_max = _check_range(p + "phi_max", self.phi_max, 0.0, 4 * math.pi)
+        self.hold_time = _pair(p + "hold_time", self.hold_time, 0.0)
+        if self.hold_time[0] <= 0:
+            from cmd_env.errors import ParameterError
+
+            raise ParameterError(p + "hold_time", self.hold_time, "low > 0 [s]")
+
+
+class PositionTask(Task):
+    """Section V-C: point-to-point moves in the inertial frame."""
+
+    name = "Position"
+    config_name = "position"
+    Options = PositionOptions
+    obs_spec = (
+        ("x_ref", "m", -POS_MAX, POS_MAX),
+        ("y_ref", "m", -POS_MAX, POS_MAX),
+        ("phi_ref", "rad", -4 * np.pi, 4 * np.pi),
+        ("e_x_body", "m", -POS_MAX, POS_MAX),
+        ("e_y_body", "m", -POS_MAX, POS_MAX),
+        ("e_phi", "rad", -np.pi, np.pi),
+    )
+    error_spec = (("e_x", "m"), ("e_y", "m"), ("e_phi", "rad"))
+
+    def __init__(self, n_envs, options, dt, horizon):
+        super().__init__(n_envs, options, dt, horizon)
+        self.K = int(math.ceil(horizon / options.hold_time[0])) + 1
+        self.starts = np.zeros((self.n, self.K))
+        self.values = np.zeros((self.n, self.K, 3))
+        self.ref = np.zeros((self.n, 3))
+
+    def reset(self, idx, key):
+        K = self.K
+        u = self._segments(key, K, 4)
+        lo, hi = self.opt.hold_time
+        dur = lo + (hi - lo) * u[:, :, 0]
+        self.starts[idx] = np.concatenate([np.zeros((len(idx), 1)), np.cumsum(dur[:, :-1], axis=1)], axis=1)
+        w = 2 * u[:, :, 1:4] - 1
+        self.values[idx] = w * np.array([self.opt.radius, self.opt.radius, self.opt.phi_max])
+
+    def update(self, t, sel=ALL):
+        starts = self.starts[sel]
+        seg = np.sum(starts <= t[sel][:, None] + 1e-9, axis=1) - 1
+        self.ref[sel] = self.values[sel][np.arange(len(seg)), seg]
+
+    @staticmethod
+    def _err(p, ref):
+        return ref[:, 0] - p[:, 0], ref[:, 1] - p[:, 1], wrap_angle(ref[:, 2] - p[:, 2])
+
+    def observe(self, pm, vm, sel=ALL):
+        ref = self.ref[sel]
+        ex, ey, ephi = self._err(pm, ref)
+        bx, by = world_to_body(pm[:, 2], ex, ey)
+        return np.concatenate([ref, np.stack([bx, by, ephi], axis=1)], axis=1)
+
+    def error(self, p, v):
+        return np.stack(self._err(p, self.ref), axis=1)
+
+    def reference_info(self):
+        return {"reference": self.ref.copy()}
+
+
+class PositionEnv(CMDEnv):
+    """Reach waypoints ``(x_r, y_r, phi_r)`` held for a few seconds each (paper section V-C).
+    Tracking error ``(x_r - x, y_r - y, wrap(phi_r - phi))``.
+    """
+
+    task_cls = PositionTask

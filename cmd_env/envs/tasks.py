@@ -1,0 +1,147 @@
+"""The common base of the tasks: reference generation, task observation, tracking error.
+
+A task is vectorised over ``N`` environments (arrays with a leading axis ``N``); the single env
+is ``N = 1``. The task sees only the state ``(p, v)`` (true, for rewards and scoring) and the
+measured state (with sensor noise and bias, for observations), never the backend.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cmd_env.envs import rng
+from cmd_env.errors import ParameterError
+from cmd_env.envs.config import _Section, _check_range, _pair
+
+
+ALL = slice(None)  # "every env" selector for Task.update / Task.observe
+
+
+def wrap_angle(a):
+    """Angle wrapped to [-pi, pi)."""
+    return np.mod(np.asarray(a) + math.pi, 2 * math.pi) - math.pi
+
+
+def world_to_body(phi, ex, ey):
+    """Rotate an inertial vector (ex, ey) into the body frame at heading phi."""
+    c, s = np.cos(phi), np.sin(phi)
+    return c * ex + s * ey, -s * ex + c * ey
+
+
+@dataclass
+class NoOptions(_Section):
+    """This task has no options."""
+
+    def validate(self, prefix):
+        pass
+
+
+class Task:
+    """Base class. Subclasses set the class attributes and implement the four methods."""
+
+    name = "Task"
+    config_name = "task"
+    Options = NoOptions
+    #: (name, SI unit, low, high) of the task's part of the observation
+    obs_spec: tuple = ()
+    #: (name, SI unit) of the tracking error used for the reward and reported in info
+    error_spec: tuple = ()
+
+    def __init__(self, n_envs: int, options, dt: float, horizon: float):
+        self.n = int(n_envs)
+        self.opt = options
+        self.dt = float(dt)
+        self.horizon = float(horizon)
+
+    # -- to implement ---------------------------------------------------------------------------
+    def reset(self, idx: np.ndarray, key: np.ndarray) -> None:
+        """Sample new references for envs ``idx`` (``key`` their episode keys)."""
+
+    def update(self, t: np.ndarray, sel=ALL) -> None:
+        """Evaluate the reference of envs ``sel`` (an index array or ``ALL``) at times
+        ``t[sel]`` (``t`` has shape (N,))."""
+
+    def observe(self, pm: np.ndarray, vm: np.ndarray, sel=ALL) -> np.ndarray:
+        """Task observation (len(sel), k) of envs ``sel`` from their measured state."""
+        return np.zeros((len(pm), 0))
+
+    def error(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Tracking error (N, e) from the true state, SI units."""
+        return np.zeros((self.n, 0))
+
+    def reference_info(self) -> dict:
+        """The current reference (arrays with leading axis N), for ``info``."""
+        return {}
+
+    # -- helpers -------------------------------------------------------------------------------
+    @staticmethod
+    def _uniform(key, n, counter=0):
+        return rng.uniform(key, rng.STREAM_REFERENCE, counter, n)
+
+    @staticmethod
+    def _segments(key, K, n):
+        """(len(key), K, n) uniforms; segment j uses draw number j, so the first segments do
+        not depend on K (the horizon)."""
+        return np.stack([rng.uniform(key, rng.STREAM_REFERENCE, j + 1, n) for j in range(K)], axis=1)
+
+
+# ----------------------------------------------------------------------------- piecewise-constant
+@dataclass
+class PiecewiseOptions(_Section):
+    """Options of a piecewise-constant reference: segments of random duration, values uniform
+    in [-max, max] per component, a segment is zero with probability ``zero_prob``."""
+
+    segment_duration: tuple = (2.0, 4.0)
+    ref_max: tuple = (0.5, 0.5, 2.0)
+    zero_prob: float = 0.1
+
+    def validate(self, prefix):
+        p = prefix + "."
+        self.segment_duration = _pair(p + "segment_duration", self.segment_duration, 0.0)
+        if self.segment_duration[0] <= 0:
+            raise ParameterError(p + "segment_duration", self.segment_duration, "low > 0 [s]")
+        try:
+            rm = tuple(self.ref_max)
+        except TypeError:
+            rm = ()
+        if len(rm) != 3:
+            raise ParameterError(p + "ref_max", self.ref_max, "three numbers >= 0")
+        self.ref_max = tuple(_check_range(f"{p}ref_max[{i}]", x, 0.0) for i, x in enumerate(rm))
+        self.zero_prob = _check_range(p + "zero_prob", self.zero_prob, 0.0, 1.0)
+
+
+class PiecewiseConstantTask(Task):
+    """A task whose reference is a piecewise-constant 3-vector (velocity tasks)."""
+
+    Options = PiecewiseOptions
+
+    def __init__(self, n_envs, options, dt, horizon):
+        super().__init__(n_envs, options, dt, horizon)
+        lo = max(options.segment_duration[0], dt)
+        self.K = int(math.ceil(horizon / lo)) + 1
+        self.starts = np.zeros((self.n, self.K))
+        self.values = np.zeros((self.n, self.K, 3))
+        self.ref = np.zeros((self.n, 3))
+
+    def reset(self, idx, key):
+        K = self.K
+        u = self._segments(key, K, 5)
+        lo, hi = self.opt.segment_duration
+        dur = lo + (hi - lo) * u[:, :, 0]
+        starts = np.concatenate([np.zeros((len(idx), 1)), np.cumsum(dur[:, :-1], axis=1)], axis=1)
+        vals = (2 * u[:, :, 1:4] - 1) * np.asarray(self.opt.ref_max)
+        zero = u[:, :, 4] < self.opt.zero_prob
+        vals[zero] = 0.0
+        self.starts[idx] = starts
+        self.values[idx] = vals
+
+    def update(self, t, sel=ALL):
+        starts = self.starts[sel]
+        seg = np.sum(starts <= t[sel][:, None] + 1e-9, axis=1) - 1
+        self.ref[sel] = self.values[sel][np.arange(len(seg)), seg]
+
+    def reference_info(self):
+        return {"reference": self.ref.copy()}

@@ -1,0 +1,149 @@
+"""Trajectory: follow time-parametrised paths that use the lateral freedom of the CMD."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cmd_env.envs import trajectories as trj
+from cmd_env.envs.config import _Section, _check_range, _closest, _pair
+from cmd_env.envs.env import CMDEnv
+from cmd_env.envs.tasks import ALL, Task, wrap_angle, world_to_body
+from cmd_env.errors import ParameterError
+
+POS_MAX, VMAX, WMAX = 100.0, 50.0, 200.0
+
+
+def _default_ranges():
+    return {
+        # name: ((A lo, hi), (period lo, hi) [s], (W lo, hi))
+        "sideways": [[0.3, 0.8], [6.0, 10.0], [0.0, 0.0]],
+        "circle": [[0.3, 0.8], [8.0, 12.0], [0.0, 0.0]],
+        "figure8": [[0.4, 0.8], [10.0, 14.0], [0.0, 0.0]],
+        "pirouette": [[0.2, 0.5], [8.0, 12.0], [1.0, 3.0]],
+        "gap": [[0.2, 0.4], [10.0, 12.0], [1.0, 2.0]],
+    }
+
+
+@dataclass
+class TrajectoryOptions(_Section):
+    """``paths``: path types sampled uniformly per episode (see
+    :mod:`cmd_env.envs.trajectories`); ``ranges[path] = [[A lo, hi], [period lo, hi],
+    [W lo, hi]]`` (amplitude [m] or speed [m/s] for gap; period [s]; spin rate [rad/s] for
+    pirouette, turn duration [s] for gap); ``ramp``: smooth-start time [s]."""
+
+    paths: tuple = trj.PATHS
+    ranges: dict = field(default_factory=_default_ranges)
+    ramp: float = 2.0
+
+    def validate(self, prefix):
+        p = prefix + "."
+        paths = tuple(self.paths) if not isinstance(self.paths, str) else (self.paths,)
+        if not paths:
+            raise ParameterError(p + "paths", self.paths, f"a non-empty subset of {trj.PATHS}")
+        for name in paths:
+            if name not in trj.PATHS:
+                raise ParameterError(p + "paths", name, f"one of {trj.PATHS}", _closest(name, trj.PATHS))
+        self.paths = paths
+        rng_all = _default_ranges()
+        for k, v in dict(self.ranges).items():
+            if k not in trj.PATHS:
+                raise ParameterError(f"{p}ranges.{k}", v, f"one of {trj.PATHS}", _closest(k, trj.PATHS))
+            try:
+                a, per, w = v
+            except (TypeError, ValueError):
+                raise ParameterError(f"{p}ranges.{k}", v, "[[A lo, hi], [period lo, hi], [W lo, hi]]") from None
+            a = _pair(f"{p}ranges.{k}[0]", a, 0.0)
+            per = _pair(f"{p}ranges.{k}[1]", per, 0.0)
+            if per[0] <= 0:
+                raise ParameterError(f"{p}ranges.{k}[1]", per, "period > 0 [s]")
+            w = _pair(f"{p}ranges.{k}[2]", w, 0.0)
+            if k == "gap" and (w[0] <= 0 or w[1] >= 0.25 * per[0]):
+                raise ParameterError(f"{p}ranges.gap[2]", w, f"turn duration in (0, period/4 = {0.25 * per[0]}) [s]")
+            rng_all[k] = [list(a), list(per), list(w)]
+        self.ranges = rng_all
+        self.ramp = _check_range(p + "ramp", self.ramp, 0.0, 100.0)
+
+
+class TrajectoryTask(Task):
+    """Follow ``(x_r(t), y_r(t), phi_r(t))`` from :mod:`cmd_env.envs.trajectories`."""
+
+    name = "Trajectory"
+    config_name = "trajectory"
+    Options = TrajectoryOptions
+    obs_spec = (
+        ("e_x_body", "m", -POS_MAX, POS_MAX),
+        ("e_y_body", "m", -POS_MAX, POS_MAX),
+        ("e_phi", "rad", -np.pi, np.pi),
+        ("x_dot_ref_body", "m/s", -VMAX, VMAX),
+        ("y_dot_ref_body", "m/s", -VMAX, VMAX),
+        ("phi_dot_ref", "rad/s", -WMAX, WMAX),
+        ("x_ddot_ref_body", "m/s^2", -100.0, 100.0),
+        ("y_ddot_ref_body", "m/s^2", -100.0, 100.0),
+        ("phi_ddot_ref", "rad/s^2", -100.0, 100.0),
+    )
+    error_spec = (("e_x", "m"), ("e_y", "m"), ("e_phi", "rad"))
+
+    def __init__(self, n_envs, options, dt, horizon):
+        super().__init__(n_envs, options, dt, horizon)
+        self.code = np.zeros(self.n, dtype=int)
+        self.A = np.zeros(self.n)
+        self.w = np.ones(self.n)
+        self.W = np.zeros(self.n)
+        self.sign = np.ones(self.n)
+        self.pos = np.zeros((self.n, 3))
+        self.vel = np.zeros((self.n, 3))
+        self.acc = np.zeros((self.n, 3))
+        paths = options.paths
+        self._codes = np.array([trj.PATH_CODES[p] for p in paths])
+        rg = np.array([options.ranges[p] for p in paths], dtype=float)  # (P, 3, 2)
+        self._lo = rg[:, :, 0]
+        self._hi = rg[:, :, 1]
+
+    def reset(self, idx, key):
+        u = self._uniform(key, 5)
+        j = np.minimum((u[:, 0] * len(self._codes)).astype(int), len(self._codes) - 1)
+        lo, hi = self._lo[j], self._hi[j]
+        val = lo + (hi - lo) * u[:, 1:4]
+        self.code[idx] = self._codes[j]
+        self.A[idx] = val[:, 0]
+        self.w[idx] = 2 * math.pi / val[:, 1]
+        self.W[idx] = val[:, 2]
+        self.sign[idx] = np.where(u[:, 4] < 0.5, -1.0, 1.0)
+
+    def update(self, t, sel=ALL):
+        # the sign mirrors the path (x -> sign x for the lateral paths, spin direction)
+        code, sign, Wr = self.code[sel], self.sign[sel], self.W[sel]
+        W = np.where(code == trj.PATH_CODES["gap"], Wr, sign * Wr)
+        pos, vel, acc = trj.evaluate(code, self.A[sel] * sign, self.w[sel], W, t[sel], self.opt.ramp)
+        self.pos[sel], self.vel[sel], self.acc[sel] = pos, vel, acc
+
+    @staticmethod
+    def _err(p, pos):
+        return pos[:, 0] - p[:, 0], pos[:, 1] - p[:, 1], wrap_angle(pos[:, 2] - p[:, 2])
+
+    def observe(self, pm, vm, sel=ALL):
+        pos, vel, acc = self.pos[sel], self.vel[sel], self.acc[sel]
+        ex, ey, ephi = self._err(pm, pos)
+        phi = pm[:, 2]
+        bx, by = world_to_body(phi, ex, ey)
+        vx, vy = world_to_body(phi, vel[:, 0], vel[:, 1])
+        ax, ay = world_to_body(phi, acc[:, 0], acc[:, 1])
+        return np.stack([bx, by, ephi, vx, vy, vel[:, 2], ax, ay, acc[:, 2]], axis=1)
+
+    def error(self, p, v):
+        return np.stack(self._err(p, self.pos), axis=1)
+
+    def reference_info(self):
+        return {"reference": self.pos.copy(), "reference_velocity": self.vel.copy(),
+                "path": self.code.copy()}
+
+
+class TrajectoryEnv(CMDEnv):
+    """Follow a time-parametrised path (sideways, circle, figure-8, pirouette, gap passing; see
+    :mod:`cmd_env.envs.trajectories`). Tracking error ``(x_r - x, y_r - y, wrap(phi_r - phi))``.
+    """
+
+    task_cls = TrajectoryTask

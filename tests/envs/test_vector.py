@@ -1,0 +1,147 @@
+"""The batched analytic env equals N independent single envs step for step.
+
+Second implementations: Gymnasium's ``SyncVectorEnv`` (autoreset logic, seeding ``s + i``) and
+SB3's ``DummyVecEnv`` (``terminal_observation``, ``TimeLimit.truncated``) over N single envs
+made by ``gymnasium.make`` (with its ``TimeLimit``). Every robustness option is on, so the
+per-env random streams (noise, bias, pushes, parameters) are compared too.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import cmd_env.envs  # noqa: F401
+from cmd_env.envs.registration import TASKS
+
+ROBUST = dict(
+    sensor_noise={"theta_p": 0.01, "theta_p_dot": 0.05, "v_x": 0.02, "pose": 0.01},
+    sensor_bias={"phi_dot": 0.05, "v_y": 0.01},
+    param_randomization={"m_p": 0.2, "h": 0.1, "r_w": 0.05, "I_p": 0.1},
+    roller_friction_scale=[0.5, 2.0],
+    action_delay=1,
+    actuator_lag=0.02,
+    push={"enabled": True, "interval": [0.1, 0.3]},
+)
+
+
+def _compare(env_id, mode, n_envs, n_steps, kw, seed=3, action_mode="torque"):
+    kw = dict(kw, action_mode=action_mode)
+    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", autoreset_mode=mode, **kw)
+    ref = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **kw)
+    o1, _ = venv.reset(seed=seed)
+    o2, _ = ref.reset(seed=seed)
+    assert np.array_equal(o1, o2)
+    rng = np.random.default_rng(0)
+    dones = 0
+    for k in range(n_steps):
+        a = rng.uniform(-1.1, 1.1, venv.action_space.shape).astype(np.float32)
+        r1, r2 = venv.step(a), ref.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            assert np.array_equal(x, y), f"step {k}"
+        for key in ("cost", "fell"):
+            m = r2[4].get(f"_{key}", np.zeros(n_envs, dtype=bool))  # absent: every env was reset
+            assert np.array_equal(r1[4][f"_{key}"], m)
+            if m.any():
+                assert np.array_equal(r1[4][key][m], r2[4][key][m])
+        if mode == AutoresetMode.SAME_STEP and "final_obs" in r2[4]:
+            m = r2[4]["_final_obs"]
+            assert np.array_equal(r1[4]["_final_obs"], m)
+            for i in np.nonzero(m)[0]:
+                assert np.array_equal(r1[4]["final_obs"][i], r2[4]["final_obs"][i])
+        dones += int(np.sum(r1[2] | r1[3]))
+    venv.close()
+    ref.close()
+    return dones
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_batched_equals_sync_vector_env(task, mode):
+    dones = _compare(f"cmd_env/{task}-v0", mode, 4, 90, dict(max_episode_steps=25, robustness=ROBUST))
+    assert dones >= 4  # resets (falls and time limits) were exercised
+
+
+@pytest.mark.parametrize("action_mode", ["u", "w"])
+def test_batched_equals_sync_other_action_modes(action_mode):
+    dones = _compare("cmd_env/BodyVelocity-v0", AutoresetMode.NEXT_STEP, 4, 80,
+                     dict(max_episode_steps=25, robustness=ROBUST), action_mode=action_mode)
+    assert dones >= 4
+
+
+def test_batched_equals_sync_without_robustness():
+    # the compiled-model path (uniform parameters) rather than the per-env-constant path
+    dones = _compare("cmd_env/Trajectory-v0", AutoresetMode.NEXT_STEP, 6, 150, dict(max_episode_steps=40))
+    assert dones >= 6
+
+
+def test_seed_list_and_partial_reset():
+    venv = gym.make_vec("cmd_env/Balance-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    ref = gym.make_vec("cmd_env/Balance-v0", num_envs=3, vectorization_mode="sync")
+    o1, _ = venv.reset(seed=[5, 9, 2])
+    o2, _ = ref.reset(seed=[5, 9, 2])
+    assert np.array_equal(o1, o2)
+    mask = np.array([False, True, False])
+    o1, i1 = venv.reset(seed=[None, 11, None], options={"reset_mask": mask})
+    o2, i2 = ref.reset(seed=[None, 11, None], options={"reset_mask": mask.copy()})
+    assert np.array_equal(o1, o2)
+    assert np.array_equal(i1["_t"], mask)
+
+
+def test_sb3_vec_env_equals_dummy_vec_env():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from cmd_env.envs.sb3 import make_sb3_vec_env
+
+    env_id = "cmd_env/Position-v0"
+    kw = dict(robustness=ROBUST)
+    n = 4
+    ref = DummyVecEnv([lambda: gym.make(env_id, max_episode_steps=35, **kw) for _ in range(n)])
+    ref.seed(11)
+    venv = make_sb3_vec_env(env_id, n, seed=11, max_episode_steps=35, **kw)
+    o1, o2 = venv.reset(), ref.reset()
+    assert np.array_equal(o1, o2)
+    rng = np.random.default_rng(1)
+    n_term = n_trunc = 0
+    for k in range(100):
+        a = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+        s1, r1, d1, inf1 = venv.step(a)
+        s2, r2, d2, inf2 = ref.step(a)
+        assert np.array_equal(s1, s2) and np.array_equal(r1, r2) and np.array_equal(d1, d2), k
+        for a_i, b_i in zip(inf1, inf2):
+            assert a_i["TimeLimit.truncated"] == b_i["TimeLimit.truncated"]
+            assert ("terminal_observation" in a_i) == ("terminal_observation" in b_i)
+            if "terminal_observation" in a_i:
+                assert np.array_equal(a_i["terminal_observation"], b_i["terminal_observation"])
+                n_trunc += a_i["TimeLimit.truncated"]
+                n_term += not a_i["TimeLimit.truncated"]
+            assert a_i["cost"] == b_i["cost"]
+    assert n_term > 0 and n_trunc > 0  # both kinds of episode end were compared
+
+
+def test_sb3_vec_env_works_with_sb3_algorithms():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from cmd_env.envs.sb3 import make_sb3_vec_env
+
+    venv = VecMonitor(make_sb3_vec_env("cmd_env/Balance-v0", 8, seed=0))
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, verbose=0, seed=0, device="cpu")
+    model.learn(256)
+    obs = venv.reset()
+    act, _ = model.predict(obs, deterministic=True)
+    assert act.shape == (8, 4) and np.all(np.abs(act) <= 1)
+
+
+def test_vector_env_spaces_and_metadata():
+    venv = gym.make_vec("cmd_env/Trajectory-v0", num_envs=7, vectorization_mode="vector_entry_point")
+    single = gym.make("cmd_env/Trajectory-v0")
+    assert venv.single_observation_space == single.observation_space
+    assert venv.single_action_space == single.action_space
+    assert venv.observation_space.shape == (7, single.observation_space.shape[0])
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    # default registration: the vector entry point is the default vectorization mode
+    venv2 = gym.make_vec("cmd_env/Trajectory-v0", num_envs=2)
+    assert type(venv2).__name__ == "TrajectoryVectorEnv"
