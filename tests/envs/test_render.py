@@ -46,7 +46,7 @@ def test_record_video_wrapper(tmp_path):
         _, _, term, trunc, _ = env.step(env.action_space.sample())
         done = term or trunc
     env.close()
-    assert list(tmp_path.glob("*.mp4"))
+    assert list((tmp_path / "videos").glob("*.mp4"))
 
 
 def test_render_without_mode_warns_and_returns_none():
