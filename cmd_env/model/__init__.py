@@ -18,7 +18,7 @@ from cmd_env.model.dynamics import (
     rhs,
     rhs_u,
 )
-from cmd_env.model.integrate import rk4_integrate, rk4_step, rk4_step_u, rollout
+from cmd_env.model.integrate import body_inputs, rk4_integrate, rk4_step, rk4_step_u, rollout
 from cmd_env.model.kinematics import (
     body_to_inertial,
     forward_kinematics,
@@ -27,11 +27,13 @@ from cmd_env.model.kinematics import (
     roller_rates,
 )
 from cmd_env.model.linear import jacobians, linearize, state_derivative
-from cmd_env.model.params import FRICTION_MODELS, CMDParams
+from cmd_env.model.params import FRICTION_MODELS, CMDParams, CMDParamsBatch
 
 __all__ = [
     "CMDParams",
+    "CMDParamsBatch",
     "FRICTION_MODELS",
+    "body_inputs",
     "body_to_inertial",
     "coriolis_matrix",
     "drift_and_input",

@@ -18,6 +18,7 @@ try:  # pragma: no branch
     if os.environ.get("CMD_BENCH_NO_NUMBA", "") not in ("", "0"):
         raise ImportError("disabled by CMD_BENCH_NO_NUMBA")
     import numba
+    from numba.np.unsafe.ndarray import to_fixed_tuple
 except ImportError:  # numba is a dependency; the fallback keeps the package importable
     numba = None
 
@@ -80,6 +81,20 @@ if AVAILABLE:
         out = x.copy()
         _rk4_one(out, u[0], u[1], u[2], k, h, n)
         return out
+
+    N_LUMPED = len(gen.LUMPED_NAMES)
+
+    @numba.njit(**_JIT)
+    def _rk4_serial_k(X, U, K, h, n):
+        out = X.copy()
+        for j in range(X.shape[0]):
+            k = to_fixed_tuple(K[j], N_LUMPED)
+            _rk4_one(out[j], U[j, 0], U[j, 1], U[j, 2], k, h, n)
+        return out
+
+    def rk4_batch_k(X, U, K, h, n):
+        """Like :func:`rk4_batch` with one row of lumped constants per state (K: (N, n_k))."""
+        return _rk4_serial_k(X, U, K, h, n)
 
     def rk4_batch(X, U, k, h, n):
         """X (N, 8) states [p, v], U (N, 3) inputs u; returns the advanced copy of X.

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from cmd_env.model import _generated as gen
-from cmd_env.model.params import CMDParams
+from cmd_env.model.params import CMDParams, CMDParamsBatch
 from cmd_env.model.validation import check_last_dim
 
 _NP = gen.NUMPY
@@ -51,9 +51,15 @@ def rhs_u(p, v, u, params: CMDParams):
 
 
 def rhs(p, v, tau, params: CMDParams):
-    """(p_dot, v_dot) for wheel torques ``tau`` of shape (..., n_w) (eq 27)."""
+    """(p_dot, v_dot) for wheel torques ``tau`` of shape (..., n_w) (eq 27).
+
+    ``params`` may be a :class:`cmd_env.model.params.CMDParamsBatch` for states (N, 4)."""
     tau = check_last_dim(tau, params.n_w, "tau")
-    return rhs_u(p, v, tau @ params.Lambda.T, params)
+    if isinstance(params, CMDParamsBatch):
+        u = params.body_inputs(tau)
+    else:
+        u = tau @ params.Lambda.T
+    return rhs_u(p, v, u, params)
 
 
 def mass_matrix(p, params: CMDParams) -> np.ndarray:

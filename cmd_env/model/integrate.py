@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from cmd_env.errors import ParameterError
+from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model import _fast
 from cmd_env.model import _generated as gen
 from cmd_env.model.dynamics import kinematics_rhs, scalar_rhs_u
-from cmd_env.model.params import CMDParams
+from cmd_env.model.params import CMDParams, CMDParamsBatch
 from cmd_env.model.validation import check_last_dim
 
 _VDOT = gen.NUMPY["vdot"]
@@ -63,6 +63,8 @@ def rk4_step_u(p, v, u, params: CMDParams, dt: float, substeps: int = 1):
     u = check_last_dim(u, 3, "u")
     k = params.lumped
     h = dt / substeps
+    if isinstance(params, CMDParamsBatch):
+        return _rk4_param_batch(p, v, u, params, h, substeps)
     if _fast.AVAILABLE and p.dtype.kind == v.dtype.kind == u.dtype.kind == "f":
         if p.ndim == 1 and v.ndim == 1 and u.ndim == 1:
             x = _fast.rk4_single(np.concatenate((p, v)), u, k, float(h), int(substeps))
@@ -79,6 +81,21 @@ def rk4_step_u(p, v, u, params: CMDParams, dt: float, substeps: int = 1):
     return _rk4_numpy(p, v, u, k, h, substeps)
 
 
+def _rk4_param_batch(p, v, u, batch, h, substeps):
+    n = len(batch)
+    shape = np.broadcast_shapes(p.shape[:-1], v.shape[:-1], u.shape[:-1])
+    if shape != (n,):
+        raise StateShapeError(f"a CMDParamsBatch of {n} sets needs states of shape ({n}, 4); got {shape}")
+    if _fast.AVAILABLE and p.dtype.kind == v.dtype.kind == u.dtype.kind == "f":
+        X = np.empty((n, 8))
+        X[:, :4] = p
+        X[:, 4:] = v
+        U = np.ascontiguousarray(np.broadcast_to(u, (n, 3)))
+        out = _fast.rk4_batch_k(X, U, batch.lumped_array, float(h), int(substeps))
+        return out[:, :4], out[:, 4:]
+    return _rk4_numpy(p, v, u, batch.lumped, h, substeps)
+
+
 def _rk4_numpy(p, v, u, k, h, substeps):
     for _ in range(substeps):
         k1p, k1v = _f_batched(p, v, u, k)
@@ -91,9 +108,18 @@ def _rk4_numpy(p, v, u, k, h, substeps):
 
 
 def rk4_step(p, v, tau, params: CMDParams, dt: float, substeps: int = 1):
-    """Advance (p, v) by ``dt`` with wheel torques ``tau`` (..., n_w) held constant."""
+    """Advance (p, v) by ``dt`` with wheel torques ``tau`` (..., n_w) held constant.
+
+    ``params`` may be a :class:`CMDParamsBatch` (one parameter set per state)."""
     tau = check_last_dim(tau, params.n_w, "tau")
-    return rk4_step_u(p, v, tau @ params.Lambda.T, params, dt, substeps)
+    return rk4_step_u(p, v, body_inputs(tau, params), params, dt, substeps)
+
+
+def body_inputs(tau, params) -> np.ndarray:
+    """``u = Lambda tau`` (..., 3), per state for a :class:`CMDParamsBatch`."""
+    if isinstance(params, CMDParamsBatch):
+        return params.body_inputs(tau)
+    return tau @ params.Lambda.T
 
 
 def rollout(p0, v0, tau_fn, params: CMDParams, dt: float, n_steps: int, substeps: int = 1):

@@ -294,3 +294,43 @@ class CMDParams:
         from cmd_env.model import _generated
 
         return _generated.lumped_constants(self)
+
+
+class CMDParamsBatch:
+    """One parameter set per state of a batch (domain randomisation), for the batched model.
+
+    ``rhs``, ``rhs_u``, ``rk4_step``, ``rk4_step_u``, ``drift_and_input`` accept it in place of a
+    :class:`CMDParams` when the state batch has shape ``(N, 4)`` with ``N = len(batch)``. All
+    sets must have the same number of wheels.
+
+    Attributes: ``params`` (tuple of CMDParams), ``lumped_array`` (N, n_k), ``lumped`` (tuple of
+    (N,) arrays, one per constant: the numpy kernels broadcast it), ``Lambda`` (N, 3, n_w).
+    """
+
+    def __init__(self, params_list):
+        params = tuple(params_list)
+        if not params or not all(isinstance(p, CMDParams) for p in params):
+            raise ParameterError("params_list", params_list, "a non-empty sequence of CMDParams")
+        n_w = params[0].n_w
+        if any(p.n_w != n_w for p in params):
+            raise ParameterError("params_list", [p.n_w for p in params], "the same n_w for every set")
+        self.params = params
+        self.n_w = n_w
+        self.lumped_array = _readonly(np.array([p.lumped for p in params], dtype=float))
+        self.lumped = tuple(_readonly(np.ascontiguousarray(c)) for c in self.lumped_array.T)
+        self.Lambda = _readonly(np.stack([p.Lambda for p in params]))
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+    def body_inputs(self, tau) -> np.ndarray:
+        """``u_n = Lambda_n tau_n`` (N, 3) for torques ``tau`` of shape (N, n_w)."""
+        from cmd_env.errors import StateShapeError
+
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (len(self), self.n_w):
+            raise StateShapeError(
+                f"a CMDParamsBatch of {len(self)} sets needs tau of shape ({len(self)}, {self.n_w}); "
+                f"got {tau.shape}"
+            )
+        return np.einsum("nij,nj->ni", self.Lambda, tau)

@@ -360,3 +360,29 @@ def test_compiled_numpy_and_python_paths_agree():
     for i in range(3):
         ps, vs = integrate._rk4_scalar(p[i], v[i], u[i], k, h, 3)
         np.testing.assert_allclose(fast[i], np.concatenate([ps, vs]), rtol=1e-12, atol=1e-13)
+
+
+def test_param_batch_equals_per_state_calls():
+    """One parameter set per state (domain randomisation): compiled and numpy batch paths
+    equal per-state calls with each set."""
+    from cmd_env.model import CMDParamsBatch, _fast, integrate
+
+    rng = np.random.default_rng(6)
+    sets = [CMDParams.paper(m_p=2.64 * (1 + 0.2 * rng.uniform(-1, 1)), k_vr=1e-4 * rng.uniform(0.5, 2)) for _ in range(6)]
+    batch = CMDParamsBatch(sets)
+    p, v = _random_states(rng, 6)
+    tau = rng.normal(size=(6, 4)) * 0.2
+    pb, vb = rk4_step(p, v, tau, batch, 2e-3, substeps=2)
+    _, vdb = rhs(p, v, tau, batch)
+    for i, P in enumerate(sets):
+        ps, vs = rk4_step(p[i], v[i], tau[i], P, 2e-3, substeps=2)
+        np.testing.assert_allclose(np.concatenate([pb[i], vb[i]]), np.concatenate([ps, vs]), rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(vdb[i], rhs(p[i], v[i], tau[i], P)[1], rtol=1e-12, atol=1e-14)
+    if _fast.AVAILABLE:
+        u = np.einsum("nij,nj->ni", batch.Lambda, tau)
+        pn, vn = integrate._rk4_numpy(p, v, u, batch.lumped, 1e-3, 2)
+        np.testing.assert_allclose(np.hstack([pn, vn]), np.hstack([pb, vb]), rtol=1e-12, atol=1e-14)
+    with pytest.raises(StateShapeError, match="CMDParamsBatch of 6"):
+        rk4_step(p[:3], v[:3], tau[:3], batch, 1e-3)
+    with pytest.raises(ParameterError, match="n_w"):
+        CMDParamsBatch([CMDParams.paper(), _random_design(np.random.default_rng(1), 3)])
