@@ -1,0 +1,462 @@
+"""Build the MuJoCo roller model of a CMD from a :class:`CMDParams` with ``mujoco.MjSpec``.
+
+Tree (names in quotes are the MJCF names)::
+
+    world
+    ├── geom "floor" (plane, z = 0)
+    └── body "pendulum"  (free joint "root"; frame origin = B on the axle, axes = pendulum frame P)
+        │   mass m_p at (0, 0, h), principal inertia I_p = (pitch, roll, yaw) about the CoM
+        │   sites "imu" (at the CoM), "base" (at B)
+        └── body "wheel{i}" at (l_i, 0, 0)   hinge "wheel{i}" about x, damping k_vw, motor "motor{i}"
+            └── body "roller{i}_{k}"  k = 0..N-1, hinge "roller{i}_{k}" about its own axis,
+                                      damping k_vr, geom ellipsoid/sphere (the only floor contact)
+
+Coordinates: the free joint carries the pendulum (position of B, orientation
+``Rz(phi) Rx(theta_p)`` when the axle is level). The wheel hinge measures the wheel angle
+*relative to the pendulum*, ``q_i = theta_i - theta_p`` (what a motor encoder on the body
+reads); the analytic ``theta_i`` is relative to the non-pitching frame B. The motor acts on that
+hinge, so ``tau_i`` acts on the wheel and ``-tau_i`` on the pendulum exactly as in eq (21), and
+the hinge damping ``k_vw`` acts on ``theta_i_dot - theta_p_dot`` exactly as in the paper.
+Roller hinge damping is ``k_vr`` about the roller axis (the paper's ``-k_vr Omega_i``). Rolling
+friction ``-k_rw theta_i_dot`` acts on the *absolute* wheel rate with its reaction in the
+ground; MuJoCo has no such passive element, so it is applied by :class:`MujocoCMD` each step as
+a body torque on the wheel (``rolling_friction="torque"``, exact), or approximated by adding
+``k_rw`` to the hinge damping (``rolling_friction="damping"``: differs by ``k_rw theta_p_dot``,
+usable with ``mujoco.rollout``).
+
+Masses: the analytic model has massless rollers inside ``m_w``, ``I_wx``, ``I_wyz``. Here a
+fraction ``roller_mass_fraction`` of ``m_w`` is spread over the N rollers of a wheel and the hub
+gets the rest, with its inertia reduced so that hub + rollers have exactly the wheel's
+``(m_w, I_wx, I_wyz)`` about the wheel centre (checked in the tests).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+
+from cmd_env.errors import ParameterError
+from cmd_env.model.params import CMDParams
+from cmd_env.mujoco.geometry import SHAPES, RollerGeometry, design_rollers
+
+try:
+    import mujoco
+except ImportError as exc:  # pragma: no cover - mujoco is a hard dependency of this subpackage
+    from cmd_env.errors import MissingDependencyError
+
+    raise MissingDependencyError("mujoco", purpose="the MuJoCo roller model") from exc
+
+INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+CONES = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+JACOBIANS = {
+    "auto": mujoco.mjtJacobian.mjJAC_AUTO,
+    "dense": mujoco.mjtJacobian.mjJAC_DENSE,
+    "sparse": mujoco.mjtJacobian.mjJAC_SPARSE,
+}
+ROLLING_FRICTION = ("torque", "damping")
+
+# collision bits: rollers (and the chassis) collide with the floor only, never with each other
+_BIT_ROBOT, _BIT_FLOOR = 2, 1
+
+
+@dataclass(frozen=True)
+class MujocoOptions:
+    """Simulation and contact settings of the roller model (defaults chosen in docs/mujoco.md).
+
+    Attributes:
+        timestep: physics step [s].
+        integrator: ``"euler"`` (default: MuJoCo's Euler integrates joint damping implicitly,
+            which the ~1e-8 kg m^2 rollers with ``k_vr`` need; identical results to
+            ``"implicitfast"`` here and ~4 % faster), ``"implicitfast"``, ``"implicit"`` or
+            ``"rk4"`` (unstable with these rollers: no implicit damping).
+        cone: friction cone, ``"elliptic"`` or ``"pyramidal"``.
+        impratio: ratio of frictional to normal constraint impedance (higher: less creep).
+        solref_timeconst: contact time constant [s]; MuJoCo needs ``>= 2 * timestep``
+            (``None``: ``2 * timestep``, the stiffest that MuJoCo allows).
+        solref_dampratio: contact damping ratio.
+        solimp: contact impedance ``(d0, dwidth, width, midpoint, power)``.
+        friction: roller--floor sliding friction coefficient.
+        condim: contact dimensionality (3: sliding friction only).
+        noslip_iterations: MuJoCo's post-hoc no-slip solver iterations (0 = off).
+        solver_iterations: main constraint-solver iterations.
+        jacobian: ``"sparse"`` (default: rollers are leaves of the tree, ~10 % faster than
+            dense at 12 rollers), ``"dense"`` or ``"auto"``.
+        contact_pairs: declare every roller--floor (and chassis--floor) contact as an explicit
+            ``<pair>`` and switch the broad phase off for them (faster: no all-geom sweep);
+            ``False`` uses contype/conaffinity bits instead (same physics).
+        roller_shape: ``"ellipsoid"`` (barrels) or ``"sphere"`` (tangent spheres).
+        roller_semi_axis: barrel semi-axis ``A`` along the roller axis [m] (``None``: the value
+            that makes the wheel roundest; see :func:`~cmd_env.mujoco.geometry.design_rollers`).
+        roller_mass_fraction: share of ``m_w`` carried by the rollers of a wheel, in (0, 1).
+        rolling_friction: how ``k_rw`` is modelled: ``"torque"`` (exact, applied each step by
+            :class:`MujocoCMD`) or ``"damping"`` (added to the wheel hinge damping).
+        accelerometer_sensor: compile MuJoCo's accelerometer sensor (default; evaluated every
+            step, which needs ``mj_rnePostConstraint``, ~8 % of a step). ``False``:
+            ``CMDSensors.imu_accel()`` computes it on demand, once per query, from the current
+            velocities and the last step's accelerations (the sensor uses the velocities at the
+            start of the last step; the two differ by O(dt), ~1e-4 relative).
+        visual: add non-colliding visual geoms (body box, hubs) and the tracking camera.
+    """
+
+    timestep: float = 0.002
+    integrator: str = "euler"
+    cone: str = "elliptic"
+    impratio: float = 10.0
+    solref_timeconst: float | None = None
+    solref_dampratio: float = 1.0
+    solimp: tuple[float, ...] = (0.9, 0.95, 0.001, 0.5, 2.0)
+    friction: float = 1.0
+    condim: int = 3
+    noslip_iterations: int = 0
+    solver_iterations: int = 50
+    jacobian: str = "sparse"
+    contact_pairs: bool = True
+    roller_shape: str = "ellipsoid"
+    roller_semi_axis: float | None = None
+    roller_mass_fraction: float = 0.2
+    rolling_friction: str = "torque"
+    accelerometer_sensor: bool = True
+    visual: bool = True
+
+    def __post_init__(self):
+        def chk(name, ok, allowed):
+            if not ok:
+                raise ParameterError(name, getattr(self, name), allowed)
+
+        chk("timestep", _finite(self.timestep) and 0 < self.timestep <= 0.02, "0 < timestep <= 0.02 s")
+        chk("integrator", self.integrator in INTEGRATORS, f"one of {sorted(INTEGRATORS)}")
+        chk("cone", self.cone in CONES, f"one of {sorted(CONES)}")
+        chk("impratio", _finite(self.impratio) and self.impratio >= 1, ">= 1")
+        if self.solref_timeconst is not None:
+            chk(
+                "solref_timeconst",
+                _finite(self.solref_timeconst) and self.solref_timeconst >= 2 * self.timestep,
+                f">= 2 * timestep = {2 * self.timestep:g} s (MuJoCo's stability limit), or None",
+            )
+        chk("solref_dampratio", _finite(self.solref_dampratio) and self.solref_dampratio > 0, "> 0")
+        si = tuple(float(x) for x in self.solimp)
+        object.__setattr__(self, "solimp", si)
+        chk(
+            "solimp",
+            len(si) == 5 and 0 < si[0] <= si[1] < 1 and si[2] > 0,
+            "(d0, dwidth, width, midpoint, power) with 0 < d0 <= dwidth < 1, width > 0",
+        )
+        chk("friction", _finite(self.friction) and self.friction > 0, "> 0")
+        chk("condim", self.condim in (1, 3, 4, 6), "one of 1, 3, 4, 6")
+        chk("noslip_iterations", int(self.noslip_iterations) >= 0, "an integer >= 0")
+        chk("solver_iterations", int(self.solver_iterations) >= 1, "an integer >= 1")
+        chk("jacobian", self.jacobian in JACOBIANS, f"one of {sorted(JACOBIANS)}")
+        chk("roller_shape", self.roller_shape in SHAPES, f"one of {SHAPES}")
+        chk(
+            "roller_mass_fraction",
+            _finite(self.roller_mass_fraction) and 0 < self.roller_mass_fraction < 1,
+            "0 < fraction < 1",
+        )
+        chk("rolling_friction", self.rolling_friction in ROLLING_FRICTION, f"one of {ROLLING_FRICTION}")
+
+    @property
+    def timeconst(self) -> float:
+        return 2.0 * self.timestep if self.solref_timeconst is None else self.solref_timeconst
+
+    @classmethod
+    def from_kwargs(cls, timestep: float | None = None, **options) -> "MujocoOptions":
+        names = {f.name for f in fields(cls)}
+        bad = sorted(set(options) - names)
+        if bad:
+            raise ParameterError(bad[0], options[bad[0]], f"one of the MujocoOptions fields {sorted(names)}")
+        if timestep is not None:
+            options["timestep"] = timestep
+        return cls(**options)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _finite(x) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
+@dataclass
+class ModelIndex:
+    """Addresses into qpos/qvel/ctrl/sensordata, so no code indexes them by magic numbers."""
+
+    n_w: int
+    n_rollers: int
+    root_qpos: int  # 7 entries: x y z qw qx qy qz
+    root_dof: int  # 6 entries: world linear velocity, local angular velocity
+    pendulum_body: int
+    wheel_bodies: np.ndarray  # (n_w,)
+    wheel_qpos: np.ndarray  # (n_w,)
+    wheel_dof: np.ndarray  # (n_w,)
+    roller_qpos: np.ndarray  # (n_w, N)
+    roller_dof: np.ndarray  # (n_w, N)
+    roller_geoms: np.ndarray  # (n_w, N)
+    roller_psi: np.ndarray  # (N,) wheel angle of roller k at rest
+    actuators: np.ndarray  # (n_w,)
+    floor_geom: int
+    imu_site: int
+    sensor: dict = field(default_factory=dict)  # name -> (adr, dim)
+
+
+@dataclass
+class BuiltModel:
+    """The compiled model, its spec, the index, and what the builder chose."""
+
+    spec: "mujoco.MjSpec"
+    model: "mujoco.MjModel"
+    index: ModelIndex
+    params: CMDParams
+    options: MujocoOptions
+    geometry: RollerGeometry
+    roller_mass: float
+    hub_inertia: tuple[float, float, float]
+
+    def to_xml(self) -> str:
+        return self.spec.to_xml()
+
+
+def _rx(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _mat2quat(mat: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=float).ravel())
+    return q
+
+
+def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None = None) -> BuiltModel:
+    """Build and compile the roller model. Raises :class:`ParameterError` on bad input."""
+    if not isinstance(params, CMDParams):
+        raise ParameterError("params", type(params).__name__, "a cmd_env.model.CMDParams")
+    if isinstance(n_rollers, bool) or not isinstance(n_rollers, (int, np.integer)) or n_rollers < 3:
+        raise ParameterError("n_rollers", n_rollers, "an integer >= 3 rollers per wheel")
+    n_rollers = int(n_rollers)
+    opt = options or MujocoOptions()
+    p = params
+    a_design = float(np.median(np.abs(p.alpha_arr)))
+    # every wheel gets its own design angle (the envelope depends on sin^2 alpha_i)
+    geoms = [design_rollers(p.r_w, p.r_r, n_rollers, a, opt.roller_shape, opt.roller_semi_axis)
+             for a in p.alpha]
+    geo0 = design_rollers(p.r_w, p.r_r, n_rollers, a_design, opt.roller_shape, opt.roller_semi_axis)
+
+    m_roll = opt.roller_mass_fraction * p.m_w / n_rollers
+    m_hub = p.m_w - n_rollers * m_roll
+    psi = 2.0 * math.pi * np.arange(n_rollers) / n_rollers
+
+    spec = mujoco.MjSpec()
+    spec.modelname = f"cmd_{p.name}_{p.n_w}w_{n_rollers}r"
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.degree = False
+    o = spec.option
+    o.timestep = opt.timestep
+    o.integrator = INTEGRATORS[opt.integrator]
+    o.cone = CONES[opt.cone]
+    o.impratio = opt.impratio
+    o.noslip_iterations = int(opt.noslip_iterations)
+    o.iterations = int(opt.solver_iterations)
+    o.jacobian = JACOBIANS[opt.jacobian]
+    o.gravity = [0.0, 0.0, -p.g]
+
+    solref = [opt.timeconst, opt.solref_dampratio]
+    wb = spec.worldbody
+    bits = (lambda a, b: (0, 0)) if opt.contact_pairs else (lambda a, b: (a, b))
+    floor = wb.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
+        contype=bits(_BIT_FLOOR, _BIT_ROBOT)[0], conaffinity=bits(_BIT_FLOOR, _BIT_ROBOT)[1],
+        condim=opt.condim,
+        friction=[opt.friction, 0.005, 0.0001], solref=solref, solimp=list(opt.solimp),
+    )
+    if opt.visual:
+        _add_visual_assets(spec, floor)
+        wb.add_light(name="sun", pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+
+    body = wb.add_body(name="pendulum", pos=[0, 0, p.r_w])
+    body.add_freejoint(name="root")
+    body.explicitinertial = True
+    body.mass = p.m_p
+    body.ipos = [0.0, 0.0, p.h]
+    body.iquat = [1.0, 0.0, 0.0, 0.0]
+    body.inertia = list(p.I_p)
+    body.add_site(name="base", pos=[0, 0, 0], size=[0.005, 0, 0])
+    body.add_site(name="imu", pos=[0, 0, p.h], size=[0.005, 0, 0])
+    if opt.visual:
+        half_w = max(abs(x) for x in p.l) + 0.01
+        zlen = max(p.h * 2.0, 2.5 * p.r_w)
+        body.add_geom(
+            name="chassis", type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[half_w, 0.6 * p.r_w, zlen / 2], pos=[0, 0, zlen / 2 + 0.2 * p.r_w],
+            contype=bits(_BIT_ROBOT, _BIT_FLOOR)[0], conaffinity=bits(_BIT_ROBOT, _BIT_FLOOR)[1],
+            group=1, rgba=[0.25, 0.45, 0.8, 1.0],
+        )
+        body.add_geom(
+            name="com_marker", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.6 * p.r_r, 0, 0],
+            pos=[0, -0.6 * p.r_w - 0.002, p.h], contype=0, conaffinity=0, group=1,
+            rgba=[1, 0.8, 0, 1],
+        )
+        body.add_camera(name="side", pos=[0, -0.75, 0.3], xyaxes=[1, 0, 0, 0, 0.35, 1],
+                        mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM)
+
+    damping_w = p.k_vw + (p.k_rw if opt.rolling_friction == "damping" else 0.0)
+    hub_inertia = None
+    for i in range(p.n_w):
+        g = geoms[i]
+        alpha = p.alpha[i]
+        i_ax, i_perp = g.roller_mass_inertia(m_roll)
+        # inertia of the N rollers about the wheel centre, in the wheel frame (diagonal by symmetry)
+        J = np.zeros((3, 3))
+        for k in range(n_rollers):
+            Rk = _rx(psi[k]) @ _roller_frame(alpha)
+            c = _rx(psi[k]) @ np.array([0.0, 0.0, -g.R_c])
+            J += Rk @ np.diag([i_ax, i_perp, i_perp]) @ Rk.T + m_roll * (c @ c * np.eye(3) - np.outer(c, c))
+        hub = (p.I_wx - J[0, 0], p.I_wyz - J[1, 1], p.I_wyz - J[2, 2])
+        if min(hub) <= 0:
+            raise ParameterError(
+                "roller_mass_fraction", opt.roller_mass_fraction,
+                "small enough that the hub keeps a positive inertia",
+                f"rollers alone give ({J[0, 0]:.3g}, {J[1, 1]:.3g}) > (I_wx, I_wyz)",
+            )
+        hub_inertia = hub
+        wheel = body.add_body(name=f"wheel{i}", pos=[p.l[i], 0.0, 0.0])
+        wheel.explicitinertial = True
+        wheel.mass = m_hub
+        wheel.ipos = [0.0, 0.0, 0.0]
+        wheel.iquat = [1.0, 0.0, 0.0, 0.0]
+        wheel.inertia = list(hub)
+        wheel.add_joint(name=f"wheel{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1, 0, 0], damping=damping_w)
+        if opt.visual:
+            wheel.add_geom(
+                name=f"hub{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                size=[0.55 * p.r_w, 0.35 * g.A * abs(math.cos(alpha)) + 1e-3, 0],
+                quat=[math.cos(math.pi / 4), 0, math.sin(math.pi / 4), 0],
+                contype=0, conaffinity=0, group=1, rgba=[0.3, 0.3, 0.3, 1],
+            )
+        for k in range(n_rollers):
+            Rk = _rx(psi[k]) @ _roller_frame(alpha)
+            c = _rx(psi[k]) @ np.array([0.0, 0.0, -g.R_c])
+            rb = wheel.add_body(name=f"roller{i}_{k}", pos=list(c), quat=list(_mat2quat(Rk)))
+            rb.explicitinertial = True
+            rb.mass = m_roll
+            rb.ipos = [0.0, 0.0, 0.0]
+            rb.iquat = [1.0, 0.0, 0.0, 0.0]
+            rb.inertia = [i_ax, i_perp, i_perp]
+            rb.add_joint(name=f"roller{i}_{k}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1, 0, 0], damping=p.k_vr)
+            shade = 0.85 if k % 2 == 0 else 0.6
+            if g.shape == "ellipsoid":
+                rb.add_geom(
+                    name=f"roller{i}_{k}", type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=[g.A, g.b, g.b],
+                    contype=bits(_BIT_ROBOT, _BIT_FLOOR)[0],
+                    conaffinity=bits(_BIT_ROBOT, _BIT_FLOOR)[1], condim=opt.condim,
+                    friction=[opt.friction, 0.005, 0.0001], solref=solref, solimp=list(opt.solimp),
+                    rgba=[shade, 0.2, 0.2, 1],
+                )
+            else:
+                rb.add_geom(
+                    name=f"roller{i}_{k}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[g.b, 0, 0],
+                    contype=bits(_BIT_ROBOT, _BIT_FLOOR)[0],
+                    conaffinity=bits(_BIT_ROBOT, _BIT_FLOOR)[1], condim=opt.condim,
+                    friction=[opt.friction, 0.005, 0.0001], solref=solref, solimp=list(opt.solimp),
+                    rgba=[shade, 0.2, 0.2, 1],
+                )
+        spec.add_actuator(
+            name=f"motor{i}", target=f"wheel{i}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            gainprm=[1.0] + [0.0] * 9, ctrllimited=True, ctrlrange=[-p.tau_max, p.tau_max],
+        )
+
+    if opt.contact_pairs:
+        friction5 = [opt.friction, opt.friction, 0.005, 0.0001, 0.0001]
+        names = [f"roller{i}_{k}" for i in range(p.n_w) for k in range(n_rollers)]
+        if opt.visual:
+            names.append("chassis")
+        for gname in names:
+            spec.add_pair(geomname1="floor", geomname2=gname, condim=opt.condim,
+                          friction=friction5, solref=solref, solimp=list(opt.solimp))
+
+    # sensors: IMU (gyro, accelerometer, orientation), encoders, ground truth
+    def sens(name, typ, objtype, objname):
+        spec.add_sensor(name=name, type=typ, objtype=objtype, objname=objname)
+
+    S, O = mujoco.mjtSensor, mujoco.mjtObj
+    sens("imu_gyro", S.mjSENS_GYRO, O.mjOBJ_SITE, "imu")
+    if opt.accelerometer_sensor:
+        sens("imu_accel", S.mjSENS_ACCELEROMETER, O.mjOBJ_SITE, "imu")
+    sens("imu_quat", S.mjSENS_FRAMEQUAT, O.mjOBJ_SITE, "imu")
+    for i in range(p.n_w):
+        sens(f"enc_pos{i}", S.mjSENS_JOINTPOS, O.mjOBJ_JOINT, f"wheel{i}")
+        sens(f"enc_vel{i}", S.mjSENS_JOINTVEL, O.mjOBJ_JOINT, f"wheel{i}")
+    sens("base_pos", S.mjSENS_FRAMEPOS, O.mjOBJ_SITE, "base")
+    sens("base_quat", S.mjSENS_FRAMEQUAT, O.mjOBJ_SITE, "base")
+    sens("base_linvel", S.mjSENS_FRAMELINVEL, O.mjOBJ_SITE, "base")
+    sens("base_angvel", S.mjSENS_FRAMEANGVEL, O.mjOBJ_SITE, "base")
+
+    model = spec.compile()
+    index = _make_index(model, p.n_w, n_rollers, psi)
+    return BuiltModel(spec, model, index, p, opt, geo0 if len(set(abs(a) for a in p.alpha)) == 1 else geoms[0],
+                      m_roll, tuple(hub_inertia))
+
+
+def roller_geometries(built: BuiltModel) -> list[RollerGeometry]:
+    """The roller geometry of each wheel (they differ only if the |alpha_i| differ)."""
+    p, opt = built.params, built.options
+    return [design_rollers(p.r_w, p.r_r, built.index.n_rollers, a, opt.roller_shape,
+                           opt.roller_semi_axis) for a in p.alpha]
+
+
+def _roller_frame(alpha: float) -> np.ndarray:
+    """Columns: roller axis Rz(alpha) b_x, its in-plane normal, b_z (roller at the bottom)."""
+    c, s = math.cos(alpha), math.sin(alpha)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _add_visual_assets(spec, floor) -> None:
+    spec.add_texture(
+        name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.82, 0.82, 0.82], rgb2=[0.62, 0.62, 0.62], width=256, height=256,
+    )
+    mat = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.05)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
+    floor.material = "grid"
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 720
+
+
+def _make_index(model, n_w: int, n_rollers: int, psi: np.ndarray) -> ModelIndex:
+    def jid(name):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+
+    root = jid("root")
+    wq = np.array([model.jnt_qposadr[jid(f"wheel{i}")] for i in range(n_w)])
+    wd = np.array([model.jnt_dofadr[jid(f"wheel{i}")] for i in range(n_w)])
+    rq = np.array([[model.jnt_qposadr[jid(f"roller{i}_{k}")] for k in range(n_rollers)] for i in range(n_w)])
+    rd = np.array([[model.jnt_dofadr[jid(f"roller{i}_{k}")] for k in range(n_rollers)] for i in range(n_w)])
+    rg = np.array(
+        [[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"roller{i}_{k}") for k in range(n_rollers)]
+         for i in range(n_w)]
+    )
+    sensor = {}
+    for s in range(model.nsensor):
+        sensor[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, s)] = (
+            int(model.sensor_adr[s]), int(model.sensor_dim[s]))
+    return ModelIndex(
+        n_w=n_w, n_rollers=n_rollers,
+        root_qpos=int(model.jnt_qposadr[root]), root_dof=int(model.jnt_dofadr[root]),
+        pendulum_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "pendulum"),
+        wheel_bodies=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"wheel{i}") for i in range(n_w)]),
+        wheel_qpos=wq, wheel_dof=wd, roller_qpos=rq, roller_dof=rd, roller_geoms=rg,
+        roller_psi=psi.copy(),
+        actuators=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor{i}") for i in range(n_w)]),
+        floor_geom=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor"),
+        imu_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "imu"),
+        sensor=sensor,
+    )
