@@ -41,11 +41,11 @@ except Exception as exc:  # noqa: BLE001 - a broken GL backend (e.g. osmesa with
     import mujoco  # noqa: F401
 
 from cmd_env.mujoco.bridge import qpos_qvel_to_state, set_analytic_pose, state_to_qpos_qvel
-from cmd_env.mujoco.builder import BuiltModel, ModelIndex, MujocoOptions, build
+from cmd_env.mujoco.builder import BuiltModel, ModelIndex, MujocoOptions, TippingWarning, build
 from cmd_env.mujoco.sensors import CMDSensors
 from cmd_env.mujoco.sim import MujocoCMD
 
 __all__ = [
     "BuiltModel", "CMDSensors", "ModelIndex", "MujocoCMD", "MujocoOptions", "build",
-    "qpos_qvel_to_state", "set_analytic_pose", "state_to_qpos_qvel",
+    "TippingWarning", "qpos_qvel_to_state", "set_analytic_pose", "state_to_qpos_qvel",
 ]

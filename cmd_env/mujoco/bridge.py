@@ -12,7 +12,8 @@ consistent with rolling without slip: wheel rates from eq (8) (``theta_dot = J v
 roller envelope at the current absolute wheel angles (wheel and roller angles are kept, so the
 roller phase carries over). MuJoCo -> analytic reads the yaw from the axle direction and the pitch
 from the pendulum's rotation about the axle; it is exact when the axle is level (no roll) and
-ignores the heave/roll the analytic model does not have.
+ignores the heave/roll the analytic model does not have (read them with
+:func:`roll_from_qpos`, ``MujocoCMD.roll()``/``tipped()`` and ``sensors.base_height()``).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import math
 
 import numpy as np
 
-from cmd_env.model.kinematics import body_to_inertial, inertial_to_body
+from cmd_env.model.kinematics import body_to_inertial, inertial_to_body, inverse_kinematics, roller_rates
 from cmd_env.model.validation import check_last_dim
 
 import mujoco
@@ -99,13 +100,16 @@ def state_to_qpos_qvel(built, qpos: np.ndarray, qvel: np.ndarray, p, v, geometri
     qvel[d : d + 3] = (xd, yd, 0.0)
     # angular velocity phi_dot e_z + theta_dot p_x, in the pendulum frame
     qvel[d + 3 : d + 6] = (thd, phid * math.sin(theta), phid * math.cos(theta))
-    wheel_abs = prm.kinematic_matrix @ np.array([vx, vy, phid])
-    qvel[idx.wheel_dof] = wheel_abs - thd
+    body_vel = np.array([vx, vy, phid])
+    qvel[idx.wheel_dof] = inverse_kinematics(body_vel, prm) - thd  # eq (8), relative to the body
     from cmd_env.mujoco.builder import roller_geometries
 
     geos = geometries or roller_geometries(built)
+    # eq (7) at the roller's own radius b at the contact: roller_rates uses r_r, and b = r_r for
+    # the barrels (default), b = the sphere radius for roller_shape="sphere"
+    omega = roller_rates(body_vel, prm)
     for i in range(prm.n_w):
-        qvel[idx.roller_dof[i]] = vx / (geos[i].b * math.sin(prm.alpha[i]))
+        qvel[idx.roller_dof[i]] = omega[i] * (prm.r_r / geos[i].b)
 
 
 def qpos_qvel_to_state(built, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -122,6 +126,18 @@ def qpos_qvel_to_state(built, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.nd
     p = np.array([qpos[r], qpos[r + 1], phi, theta])
     v = np.array([vx, vy, w_world[2], float(w_world @ axle)])
     return p, v
+
+
+def roll_from_qpos(built, qpos: np.ndarray) -> float:
+    """Roll of the pendulum in ``qpos`` [rad]: the tilt of the axle out of the floor plane.
+
+    Positive when the ``+b_x`` end of the axle is higher. The analytic state has no roll, so
+    :func:`qpos_qvel_to_state` drops it; a robot that tips over sideways shows it here.
+    """
+    r = built.index.root_qpos
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(qpos[r + 3 : r + 7], dtype=float))
+    return float(yaw_pitch_roll_from_mat(R.reshape(3, 3))[2])
 
 
 def set_analytic_pose(built, data, p, v=None, z_offset: float | None = None) -> None:

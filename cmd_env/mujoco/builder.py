@@ -22,7 +22,9 @@ friction ``-k_rw theta_i_dot`` acts on the *absolute* wheel rate with its reacti
 ground; MuJoCo has no such passive element, so it is applied by :class:`MujocoCMD` each step as
 a body torque on the wheel (``rolling_friction="torque"``, exact), or approximated by adding
 ``k_rw`` to the hinge damping (``rolling_friction="damping"``: differs by ``k_rw theta_p_dot``,
-usable with ``mujoco.rollout``).
+usable with ``mujoco.rollout``). Joint damping is the Rayleigh dissipation, i.e. the analytic
+``CMDParams.friction="rayleigh"``; ``"eq23"``/``"author"`` raise :class:`ParameterError`
+(``SUPPORTED_FRICTION``) rather than simulate a different robot than the analytic backend.
 
 Masses: the analytic model has massless rollers inside ``m_w``, ``I_wx``, ``I_wyz``. Here a
 fraction ``roller_mass_fraction`` of ``m_w`` is spread over the N rollers of a wheel and the hub
@@ -33,6 +35,7 @@ gets the rest, with its inertia reduced so that hub + rollers have exactly the w
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
@@ -62,6 +65,39 @@ JACOBIANS = {
 }
 ROLLING_FRICTION = ("torque", "damping")
 
+#: CMDParams.friction models the MuJoCo model reproduces (joint damping = Rayleigh dissipation)
+SUPPORTED_FRICTION = ("rayleigh",)
+
+
+class TippingWarning(UserWarning):
+    """The design cannot stand on its wheels about the roll axis (see ``build``)."""
+
+
+def com_axle_offset(params: CMDParams) -> float:
+    """Position along the axle (b_x) of the whole robot's centre of mass [m].
+
+    The pendulum's CoM is on the axle's origin B (x = 0); each wheel adds ``m_w`` at ``l_i``.
+    """
+    return float(params.m_w * np.sum(params.l_arr) / (params.m_p + params.n_w * params.m_w))
+
+
+def _warn_if_com_outside_wheels(params: CMDParams) -> None:
+    """Warn when the CoM does not project strictly between the outermost wheels.
+
+    The analytic model has no roll degree of freedom; in MuJoCo such a robot falls over
+    sideways (about b_y) whatever the wheel torques (``MujocoCMD.tipped()`` reports it).
+    """
+    x = com_axle_offset(params)
+    lo, hi = float(np.min(params.l_arr)), float(np.max(params.l_arr))
+    if not lo < x < hi:
+        warnings.warn(
+            f"the centre of mass projects to x = {x:.4g} m on the axle, outside the wheels "
+            f"[min l, max l] = [{lo:.4g}, {hi:.4g}] m: in MuJoCo this robot tips over about the "
+            "roll axis (the analytic model has no roll); check MujocoCMD.tipped()",
+            TippingWarning, stacklevel=3,
+        )
+
+
 # collision bits: rollers (and the chassis) collide with the floor only, never with each other
 _BIT_ROBOT, _BIT_FLOOR = 2, 1
 
@@ -73,24 +109,26 @@ class MujocoOptions:
     Attributes:
         timestep: physics step [s].
         integrator: ``"euler"`` (default: MuJoCo's Euler integrates joint damping implicitly,
-            which the ~1e-8 kg m^2 rollers with ``k_vr`` need; identical results to
-            ``"implicitfast"`` here and ~4 % faster), ``"implicitfast"``, ``"implicit"`` or
+            which the rollers with ``k_vr`` need -- axial inertia 2.9e-8 kg m^2 at 12 rollers,
+            4.4e-8 at 8, 1.7e-8 at 20; identical results to ``"implicitfast"`` here and 1-2 %
+            faster, measured in docs/mujoco.md), ``"implicitfast"``, ``"implicit"`` or
             ``"rk4"`` (unstable with these rollers: no implicit damping).
         cone: friction cone, ``"elliptic"`` or ``"pyramidal"``.
         impratio: ratio of frictional to normal constraint impedance (higher: less creep).
         solref_timeconst: contact time constant [s]; MuJoCo needs ``>= 2 * timestep``
             (``None``: ``2 * timestep``, the stiffest that MuJoCo allows).
         solref_dampratio: contact damping ratio.
-        solimp: contact impedance ``(d0, dwidth, width, midpoint, power)``.
+        solimp: contact impedance ``(d0, dwidth, width, midpoint, power)``,
+            ``0 < d0 <= dwidth < 1``, ``width > 0``, ``0 < midpoint < 1``, ``power >= 1``.
         friction: roller--floor sliding friction coefficient.
-        condim: contact dimensionality (3: sliding friction only).
-        noslip_iterations: MuJoCo's post-hoc no-slip solver iterations (0 = off).
-        solver_iterations: main constraint-solver iterations.
+        condim: contact dimensionality, an integer 1, 3, 4 or 6 (3: sliding friction only).
+        noslip_iterations: MuJoCo's post-hoc no-slip solver iterations, an integer (0 = off).
+        solver_iterations: main constraint-solver iterations, an integer >= 1.
         jacobian: ``"sparse"`` (default: rollers are leaves of the tree, ~10 % faster than
             dense at 12 rollers), ``"dense"`` or ``"auto"``.
         contact_pairs: declare every roller--floor (and chassis--floor) contact as an explicit
             ``<pair>`` and switch the broad phase off for them (faster: no all-geom sweep);
-            ``False`` uses contype/conaffinity bits instead (same physics).
+            ``False`` uses contype/conaffinity bits instead (same physics). A ``bool``.
         roller_shape: ``"ellipsoid"`` (barrels) or ``"sphere"`` (tangent spheres).
         roller_semi_axis: barrel semi-axis ``A`` along the roller axis [m] (``None``: the value
             that makes the wheel roundest; see :func:`~cmd_env.mujoco.geometry.design_rollers`).
@@ -102,7 +140,10 @@ class MujocoOptions:
             ``CMDSensors.imu_accel()`` computes it on demand, once per query, from the current
             velocities and the last step's accelerations (the sensor uses the velocities at the
             start of the last step; the two differ by O(dt), ~1e-4 relative).
-        visual: add non-colliding visual geoms (body box, hubs) and the tracking camera.
+        visual: add visual geoms (hubs, CoM marker; the body box also collides with the
+            floor, so a robot that tips over rests on it) and the tracking camera. A ``bool``.
+
+    Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
 
     timestep: float = 0.002
@@ -131,8 +172,8 @@ class MujocoOptions:
                 raise ParameterError(name, getattr(self, name), allowed)
 
         chk("timestep", _finite(self.timestep) and 0 < self.timestep <= 0.02, "0 < timestep <= 0.02 s")
-        chk("integrator", self.integrator in INTEGRATORS, f"one of {sorted(INTEGRATORS)}")
-        chk("cone", self.cone in CONES, f"one of {sorted(CONES)}")
+        chk("integrator", _choice(self.integrator, INTEGRATORS), f"one of {sorted(INTEGRATORS)}")
+        chk("cone", _choice(self.cone, CONES), f"one of {sorted(CONES)}")
         chk("impratio", _finite(self.impratio) and self.impratio >= 1, ">= 1")
         if self.solref_timeconst is not None:
             chk(
@@ -141,25 +182,42 @@ class MujocoOptions:
                 f">= 2 * timestep = {2 * self.timestep:g} s (MuJoCo's stability limit), or None",
             )
         chk("solref_dampratio", _finite(self.solref_dampratio) and self.solref_dampratio > 0, "> 0")
-        si = tuple(float(x) for x in self.solimp)
+        solimp_allowed = ("5 numbers (d0, dwidth, width, midpoint, power) with "
+                          "0 < d0 <= dwidth < 1, width > 0, 0 < midpoint < 1, power >= 1")
+        try:
+            si = tuple(float(x) for x in self.solimp)
+        except (TypeError, ValueError):
+            si = None
+        chk("solimp", si is not None and len(si) == 5 and all(map(math.isfinite, si))
+            and 0 < si[0] <= si[1] < 1 and si[2] > 0 and 0 < si[3] < 1 and si[4] >= 1,
+            solimp_allowed)
         object.__setattr__(self, "solimp", si)
-        chk(
-            "solimp",
-            len(si) == 5 and 0 < si[0] <= si[1] < 1 and si[2] > 0,
-            "(d0, dwidth, width, midpoint, power) with 0 < d0 <= dwidth < 1, width > 0",
-        )
         chk("friction", _finite(self.friction) and self.friction > 0, "> 0")
-        chk("condim", self.condim in (1, 3, 4, 6), "one of 1, 3, 4, 6")
-        chk("noslip_iterations", int(self.noslip_iterations) >= 0, "an integer >= 0")
-        chk("solver_iterations", int(self.solver_iterations) >= 1, "an integer >= 1")
-        chk("jacobian", self.jacobian in JACOBIANS, f"one of {sorted(JACOBIANS)}")
-        chk("roller_shape", self.roller_shape in SHAPES, f"one of {SHAPES}")
+        chk("condim", _int(self.condim) and self.condim in (1, 3, 4, 6), "an integer, one of 1, 3, 4, 6")
+        chk("noslip_iterations", _int(self.noslip_iterations) and self.noslip_iterations >= 0,
+            "an integer >= 0")
+        chk("solver_iterations", _int(self.solver_iterations) and self.solver_iterations >= 1,
+            "an integer >= 1")
+        chk("jacobian", _choice(self.jacobian, JACOBIANS), f"one of {sorted(JACOBIANS)}")
+        chk("contact_pairs", _bool(self.contact_pairs), "True or False")
+        chk("roller_shape", _choice(self.roller_shape, SHAPES), f"one of {SHAPES}")
+        if self.roller_semi_axis is not None:
+            chk("roller_semi_axis", _finite(self.roller_semi_axis) and self.roller_semi_axis > 0,
+                "None or a finite length > 0 m (the geometry then checks r_r <= A <= 3 A_curv)")
         chk(
             "roller_mass_fraction",
             _finite(self.roller_mass_fraction) and 0 < self.roller_mass_fraction < 1,
             "0 < fraction < 1",
         )
-        chk("rolling_friction", self.rolling_friction in ROLLING_FRICTION, f"one of {ROLLING_FRICTION}")
+        chk("rolling_friction", _choice(self.rolling_friction, ROLLING_FRICTION),
+            f"one of {ROLLING_FRICTION}")
+        chk("accelerometer_sensor", _bool(self.accelerometer_sensor), "True or False")
+        chk("visual", _bool(self.visual), "True or False")
+        # store plain Python types (numpy scalars are accepted on input)
+        for name in ("condim", "noslip_iterations", "solver_iterations"):
+            object.__setattr__(self, name, int(getattr(self, name)))
+        for name in ("contact_pairs", "accelerometer_sensor", "visual"):
+            object.__setattr__(self, name, bool(getattr(self, name)))
 
     @property
     def timeconst(self) -> float:
@@ -180,10 +238,25 @@ class MujocoOptions:
 
 
 def _finite(x) -> bool:
+    if isinstance(x, (bool, np.bool_, str)):
+        return False
     try:
         return math.isfinite(float(x))
     except (TypeError, ValueError):
         return False
+
+
+def _int(x) -> bool:
+    """An integer (Python or numpy), not a bool and not a float such as 3.0 or 1.7."""
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _bool(x) -> bool:
+    return isinstance(x, (bool, np.bool_))
+
+
+def _choice(x, choices) -> bool:
+    return isinstance(x, str) and x in choices
 
 
 @dataclass
@@ -237,14 +310,30 @@ def _mat2quat(mat: np.ndarray) -> np.ndarray:
 
 
 def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None = None) -> BuiltModel:
-    """Build and compile the roller model. Raises :class:`ParameterError` on bad input."""
+    """Build and compile the roller model.
+
+    Raises :class:`ParameterError` on bad input, including ``params.friction`` other than
+    ``"rayleigh"``. Warns (:class:`TippingWarning`) when the robot's centre of mass does not
+    project strictly between the outermost wheels (it then tips over about the roll axis).
+    """
     if not isinstance(params, CMDParams):
         raise ParameterError("params", type(params).__name__, "a cmd_env.model.CMDParams")
     if isinstance(n_rollers, bool) or not isinstance(n_rollers, (int, np.integer)) or n_rollers < 3:
         raise ParameterError("n_rollers", n_rollers, "an integer >= 3 rollers per wheel")
     n_rollers = int(n_rollers)
+    if options is not None and not isinstance(options, MujocoOptions):
+        raise ParameterError("options", type(options).__name__, "a MujocoOptions or None")
     opt = options or MujocoOptions()
     p = params
+    if p.friction not in SUPPORTED_FRICTION:
+        raise ParameterError(
+            "friction", p.friction, f"one of {SUPPORTED_FRICTION} for the MuJoCo model",
+            "CMDParams.friction selects the analytic friction model; the MuJoCo model has joint "
+            "damping k_vw, k_vr (and the k_rw ground torque), i.e. the Rayleigh dissipation, and "
+            "cannot reproduce 'eq23'/'author'. Use params.replace(friction='rayleigh') -- and the "
+            "same params in the analytic model -- so both backends simulate the same robot",
+        )
+    _warn_if_com_outside_wheels(p)
     a_design = float(np.median(np.abs(p.alpha_arr)))
     # every wheel gets its own design angle (the envelope depends on sin^2 alpha_i)
     geoms = [design_rollers(p.r_w, p.r_r, n_rollers, a, opt.roller_shape, opt.roller_semi_axis)

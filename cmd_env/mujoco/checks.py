@@ -21,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cmd_env.model.kinematics import forward_kinematics, inverse_kinematics
+from cmd_env.analysis import steady_state as _steady_state
+from cmd_env.model.dynamics import friction_matrix
+from cmd_env.model.kinematics import forward_kinematics, inertial_to_body, inverse_kinematics
 from cmd_env.mujoco.sim import MujocoCMD
 
 
@@ -143,15 +145,10 @@ def dominant_frequency(t: np.ndarray, x: np.ndarray) -> tuple[float, float]:
 def f_vy_ss(theta_p, v_x, v_y, phi_dot, params) -> float:
     """Steady-state ``v_y_dot`` (paper, after eq 80): ``w = 0``, ``theta_p_dot = 0``.
 
-    Uses ``cmd_env.analysis.steady_state.f_vy_ss`` when it exists; otherwise solves the model's
-    ``v_dot = f + G u`` (``cmd_env.model.drift_and_input``) for the ``u`` that makes
-    ``v_x_dot = phi_ddot = theta_p_ddot = 0`` and returns the resulting ``v_y_dot``.
+    ``cmd_env.analysis.steady_state.f_vy_ss`` (scalar). :func:`f_vy_ss_from_model` is a second
+    implementation straight from ``cmd_env.model.drift_and_input`` (the tests compare them).
     """
-    try:
-        from cmd_env.analysis.steady_state import f_vy_ss as _f
-    except ImportError:  # pragma: no cover - depends on another package's progress
-        return f_vy_ss_from_model(theta_p, v_x, v_y, phi_dot, params)
-    return float(_f(theta_p, v_x, v_y, phi_dot, params))
+    return float(_steady_state.f_vy_ss(theta_p, v_x, v_y, phi_dot, params))
 
 
 def f_vy_ss_from_model(theta_p, v_x, v_y, phi_dot, params) -> float:
@@ -175,12 +172,12 @@ def steady_input(theta_p, v_x, v_y, phi_dot, params) -> np.ndarray:
     return _steady(theta_p, v_x, v_y, phi_dot, params)[0]
 
 
-def lean_for(a_y: float, v_x: float, v_y: float, phi_dot: float, params, bracket=1.2) -> float:
-    """The steady lean ``theta_p`` with ``f_vy_ss(theta_p, ...) = a_y`` (monotone, brentq)."""
-    from scipy.optimize import brentq
-
-    return float(brentq(lambda th: f_vy_ss(th, v_x, v_y, phi_dot, params) - a_y, -bracket, bracket,
-                        xtol=1e-12))
+def lean_for(a_y: float, v_x: float, v_y: float, phi_dot: float, params,
+             bound: float = math.pi / 2) -> float:
+    """The steady lean ``theta_p`` with ``f_vy_ss(theta_p, ...) = a_y``:
+    ``cmd_env.analysis.steady_state.theta_ss`` (raises ``InfeasibleError`` without a root
+    within ``|theta_p| <= bound``)."""
+    return float(_steady_state.theta_ss(a_y, v_x, v_y, phi_dot, params, bound=bound))
 
 
 STATE_NAMES = ("x", "y", "phi", "theta_p", "v_x", "v_y", "phi_dot", "theta_p_dot")
@@ -229,8 +226,7 @@ class LQRController:
                 r, u_ff = r
             xr = np.asarray(r, dtype=float)
         e = x - xr
-        c, s = math.cos(p[2]), math.sin(p[2])
-        e[0], e[1] = c * e[0] + s * e[1], -s * e[0] + c * e[1]
+        e[0], e[1] = inertial_to_body(p[2], e[0], e[1])
         e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
         u = u_ff - self.K @ e[self.states]
         tau = self.params.Lambda_pinv @ u
@@ -469,7 +465,8 @@ def strafing_drag(params, n_rollers: int, v_x: float = 0.2, t_end: float = 3.0,
                   t_window: float = 1.5, dt_ctrl: float = 0.002, **options) -> dict:
     """Same torque-level controller (velocity LQR + the analytic feedforward for ``v_x``) on
     both backends; the strafing speed each reaches, and the roller damping power of MuJoCo
-    against the analytic ``k_vr`` dissipation at the speed reached."""
+    (measured on its hinges) against the analytic model's roller dissipation at the speed
+    reached (:func:`analytic_roller_power`, from ``cmd_env.model.friction_matrix``)."""
     th = lean_for(0.0, v_x, 0.0, 0.0, params)
     u = steady_input(th, v_x, 0.0, 0.0, params)
 
@@ -496,12 +493,29 @@ def strafing_drag(params, n_rollers: int, v_x: float = 0.2, t_end: float = 3.0,
         sim.step(tau)
         k += 1
         if sim.time >= t_end - t_window:
-            om = sim.data.qvel[sim.index.roller_dof]
-            pw.append(params.k_vr * float(np.sum(om**2)))
+            # MuJoCo's own roller-hinge power (a measurement, not a model formula): the hinges'
+            # damping coefficients (model.dof_damping, = k_vr) times the simulated roller rates
+            # squared (Euler integrates the damping implicitly, i.e. on the end-of-step rates)
+            rd = sim.index.roller_dof.ravel()
+            om = sim.data.qvel[rd]
+            pw.append(float(sim.model.dof_damping[rd] @ (om * om)))
             vx.append(sim.get_state()[1][0])
             nc.append(sim.data.ncon)
     vx_mj = float(np.mean(vx))
-    p_an = float(np.sum(params.k_vr * (vx_mj / (params.r_r * np.sin(params.alpha_arr))) ** 2))
+    p_an = analytic_roller_power(np.array([vx_mj, 0.0, 0.0, 0.0]), params)
     return {"n_rollers": n_rollers, "v_x_analytic": vx_an, "v_x_mujoco": vx_mj,
             "roller_power_mujoco": float(np.mean(pw)), "roller_power_analytic": p_an,
             "contacts_per_wheel": float(np.mean(nc)) / params.n_w}
+
+
+def analytic_roller_power(v, params) -> float:
+    """Power the analytic model dissipates in the rollers at body velocity ``v`` (4,) [W].
+
+    ``-v^T F v`` with ``F = cmd_env.model.friction_matrix`` of ``params`` with the other
+    dampings (``k_vw``, ``k_rw``) set to zero and the Rayleigh friction model (the MuJoCo
+    model's): the paper's ``sum k_vr Omega_i^2`` with eq (7)'s ``Omega_i``
+    (``cmd_env.model.kinematics.roller_rates``; the tests check the two agree).
+    """
+    v = np.asarray(v, dtype=float)
+    F = friction_matrix(params.replace(k_vw=0.0, k_rw=0.0, friction="rayleigh"))
+    return float(-v @ F @ v)

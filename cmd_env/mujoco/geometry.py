@@ -163,9 +163,12 @@ def design_rollers(
 
     a_curv = math.sqrt(b**2 + (r_w - r_r) * b / sa**2)
     if semi_axis is not None:
-        A = float(semi_axis)
-        if not (b <= A <= 3 * a_curv):
-            raise ParameterError("roller_semi_axis", A, f"{b:g} <= A <= {3 * a_curv:g} m")
+        try:
+            A = float(semi_axis)
+        except (TypeError, ValueError):
+            A = float("nan")
+        if isinstance(semi_axis, (bool, np.bool_, str)) or not (b <= A <= 3 * a_curv):
+            raise ParameterError("roller_semi_axis", semi_axis, f"a length {b:g} <= A <= {3 * a_curv:g} m")
         return RollerGeometry("ellipsoid", n, rc_for(A), A, b, abs(alpha))
     res = minimize_scalar(ptp, bounds=(b, 1.5 * a_curv), method="bounded", options={"xatol": 1e-8})
     A = float(res.x)

@@ -15,6 +15,7 @@ import numpy as np
 
 import mujoco
 
+from cmd_env.model.kinematics import inertial_to_body
 from cmd_env.mujoco.bridge import yaw_pitch_roll_from_mat
 
 
@@ -66,7 +67,11 @@ class CMDSensors:
         return float(self._ypr()[1])
 
     def roll(self) -> float:
-        """Tilt of the axle out of the floor plane [rad] (zero in the analytic model)."""
+        """Tilt of the axle out of the floor plane [rad] (zero in the analytic model).
+
+        Positive when the ``+b_x`` end of the axle is higher. Like every sensor it lags
+        ``get_state()`` by one physics step; ``MujocoCMD.roll()`` reads the current ``qpos``.
+        """
         return float(self._ypr()[2])
 
     def pitch_rate(self) -> float:
@@ -100,6 +105,5 @@ class CMDSensors:
         """Ground-truth ``(v_x, v_y, phi_dot)`` of B in the body frame [m/s, m/s, rad/s]."""
         lin = self._s("base_linvel")
         ang = self._s("base_angvel")
-        phi = self._ypr()[0]
-        c, s = np.cos(phi), np.sin(phi)
-        return np.array([c * lin[0] + s * lin[1], -s * lin[0] + c * lin[1], ang[2]])
+        vx, vy = inertial_to_body(self._ypr()[0], lin[0], lin[1])
+        return np.array([vx, vy, ang[2]])

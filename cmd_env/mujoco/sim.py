@@ -2,7 +2,8 @@
 
 Torque limits: ``step(tau)`` writes ``tau`` into ``data.ctrl``; the motors have
 ``ctrlrange = [-tau_max, tau_max]`` with ``ctrllimited``, so MuJoCo clips every torque to
-``+-tau_max`` (what reaches the wheel is :meth:`MujocoCMD.applied_torque`). The clipping is the
+``+-tau_max``: what reaches the wheel is :meth:`MujocoCMD.applied_torque` (the torque
+actually applied -- report that one). The clipping is the
 actuator's, documented, not silent: :attr:`MujocoCMD.last_clipped` says whether it happened.
 Non-finite torques raise :class:`StateShapeError`.
 """
@@ -16,7 +17,8 @@ import mujoco
 from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model.params import CMDParams
 from cmd_env.model.validation import check_last_dim
-from cmd_env.mujoco.bridge import qpos_qvel_to_state, set_analytic_pose, state_to_qpos_qvel
+from cmd_env.mujoco.bridge import (qpos_qvel_to_state, roll_from_qpos, set_analytic_pose,
+                                   state_to_qpos_qvel)
 from cmd_env.mujoco.builder import BuiltModel, MujocoOptions, build, roller_geometries
 from cmd_env.mujoco.sensors import CMDSensors
 
@@ -72,17 +74,28 @@ class MujocoCMD:
         """Axle height at rest minus the roller envelope [m] (negative: contact penetration).
 
         Measured once at construction: the robot is set upright at rest on the floor, held
-        upright by a stiff PD torque about the axle, and settled for ``t_settle``. ``set_state``
+        upright and level by stiff PD torques about the axle and the roll axis, and settled
+        for ``t_settle``. ``set_state``
         then starts every state at this height, so no drop transient follows it.
         """
         mujoco.mj_resetData(self.model, self.data)
         self.set_state(np.zeros(4), np.zeros(4))
         env = self.sensors.base_height()
         b = self.index.pendulum_body
+        d = self.index.root_dof
+        roll_int = 0.0
         for _ in range(int(round(t_settle / self.dt))):
             th, thd = self.sensors.pitch(), self.sensors.pitch_rate()
-            axle = self.data.xmat[b].reshape(3, 3)[:, 0]
-            self.data.xfrc_applied[b, 3:6] = (-60.0 * th - 3.0 * thd) * axle
+            R = self.data.xmat[b].reshape(3, 3)
+            axle = R[:, 0]
+            # and level about the roll axis n = axle x e_z (a design whose CoM lies outside its
+            # wheels would tip over during the settle and measure a wrong height)
+            n = np.cross(axle, [0.0, 0.0, 1.0])
+            n /= np.linalg.norm(n)
+            roll, roll_rate = self.roll(), float((R @ self.data.qvel[d + 3 : d + 6]) @ n)
+            roll_int += roll * self.dt
+            self.data.xfrc_applied[b, 3:6] = ((-60.0 * th - 3.0 * thd) * axle
+                                              - (60.0 * roll + 3.0 * roll_rate + 1200.0 * roll_int) * n)
             mujoco.mj_step(self.model, self.data)
         z = self.sensors.base_height()
         self.data.xfrc_applied[:] = 0
@@ -118,8 +131,47 @@ class MujocoCMD:
             mujoco.mj_step(self.model, self.data)
 
     def applied_torque(self) -> np.ndarray:
-        """The torques the motors apply (ctrl clipped to ``+-tau_max``)."""
+        """The wheel torques actually applied in the last physics step [N m], (n_w,).
+
+        MuJoCo's ``actuator_force``: the commanded ``tau`` clipped by the motors' ``ctrlrange``
+        ``[-tau_max, tau_max]`` (gear 1, so this is also the generalised force on each wheel
+        hinge, ``+tau_i`` on the wheel and ``-tau_i`` on the body). Report this, not the command,
+        as the torque the robot used (:attr:`last_clipped` says whether they differ).
+        """
         return np.array(self.data.actuator_force[self.index.actuators])
+
+    # ------------------------------------------------------------------ what the analytic state drops
+    def roll(self) -> float:
+        """Current roll [rad]: tilt of the axle out of the floor plane (from ``qpos``, no lag).
+
+        Positive when the ``+b_x`` end of the axle is higher. ``get_state()`` drops it (the
+        analytic model has none); a robot whose CoM lies outside its wheels tips over here.
+        """
+        return roll_from_qpos(self.built, self.data.qpos)
+
+    def tipped(self, threshold: float = 0.2) -> bool:
+        """Whether ``|roll()| > threshold`` [rad]: the robot has fallen over sideways.
+
+        A termination test for the envs: ``get_state()`` cannot show it (no roll in the
+        analytic state). ``threshold`` must be finite and in ``(0, pi/2]``.
+        """
+        if isinstance(threshold, (bool, np.bool_)) or not isinstance(threshold, (int, float, np.floating, np.integer)) \
+                or not np.isfinite(threshold) or not 0 < threshold <= np.pi / 2:
+            raise ParameterError("threshold", threshold, "a roll angle 0 < threshold <= pi/2 rad")
+        return bool(abs(self.roll()) > threshold)
+
+    def diagnostics(self) -> dict:
+        """What the MuJoCo state has beyond the analytic ``(p, v)`` (current ``qpos``/``data``).
+
+        ``roll`` [rad] (see :meth:`roll`), ``axle_height`` [m] (ground truth, of B),
+        ``heave`` [m] (``axle_height - r_w``; ~ the contact penetration at rest),
+        ``n_contacts``, ``applied_torque`` (n_w,) [N m] and ``clipped`` (last ``step``).
+        """
+        r = self.index.root_qpos
+        z = float(self.data.qpos[r + 2])
+        return {"roll": self.roll(), "axle_height": z, "heave": z - self.params.r_w,
+                "n_contacts": int(self.data.ncon), "applied_torque": self.applied_torque(),
+                "clipped": self.last_clipped}
 
     def _apply_rolling_friction(self) -> None:
         """Ground torque ``-k_rw theta_i_dot`` about the axle on each wheel (theta_i abs. rate)."""

@@ -52,10 +52,23 @@ def test_f_vy_ss_matches_the_paper_sign_and_gravity_term():
     assert slope == pytest.approx(-9.81 / 1.54, rel=0.02)
     th = lean_for(0.5, 0, 0, 0, P)
     assert f_vy_ss(th, 0, 0, 0, P) == pytest.approx(0.5, abs=1e-9)
+    assert f_vy_ss(lean_for(-1.0, 0.3, 0.1, 1.5, P), 0.3, 0.1, 1.5, P) == pytest.approx(-1.0, abs=1e-9)
+
+
+def test_analytic_roller_power_is_k_vr_times_eq7_rates_squared():
+    """The model's roller dissipation (friction_matrix, other dampings off) equals the paper's
+    sum k_vr Omega_i^2 with eq (7)'s Omega_i (roller_rates) -- two routes to one number."""
+    from cmd_env.model.kinematics import roller_rates
+    from cmd_env.mujoco.checks import analytic_roller_power
+
+    for v in ([0.2, 0, 0, 0], [0.1, -0.3, 0.7, 0.4], [-0.5, 0.2, -1.0, 0.0]):
+        om = roller_rates(np.array(v[:3]), P)
+        assert analytic_roller_power(v, P) == pytest.approx(P.k_vr * float(om @ om), rel=1e-12)
+    assert analytic_roller_power([0.2, 0, 0, 0], P.replace(k_vr=0.0)) == 0.0
 
 
 def test_f_vy_ss_from_the_model_equals_the_analysis_package():
-    ss = pytest.importorskip("cmd_env.analysis.steady_state")
+    from cmd_env.analysis import steady_state as ss
     from cmd_env.mujoco.checks import f_vy_ss_from_model
 
     for args in [(0.1, 0.0, 0.0, 0.0), (-0.2, 0.3, 0.5, 1.5), (0.05, -0.5, -1.0, 2.0)]:

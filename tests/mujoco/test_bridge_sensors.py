@@ -196,3 +196,82 @@ def test_on_demand_accelerometer_equals_mujocos_sensor():
     # after steps the sensor is from the start of the last step, the on-demand value uses the
     # current velocities: they differ by O(dt)
     np.testing.assert_allclose(a0, a1, rtol=0, atol=5e-3)
+
+
+def test_applied_torque_is_the_generalised_force_on_each_wheel_hinge():
+    """applied_torque() is what MuJoCo applied: the clipped command, equal to the actuator's
+    generalised force on the wheel hinge (gear 1) -- the figure the envs report."""
+    sim = MujocoCMD(CMDParams.paper(), n_rollers=8)
+    tmax = sim.params.tau_max
+    cmd = np.array([0.3 * tmax, -2.0 * tmax, 1.5 * tmax, -0.1 * tmax])
+    sim.step(cmd)
+    expected = np.clip(cmd, -tmax, tmax)
+    np.testing.assert_allclose(sim.applied_torque(), expected, rtol=1e-12)
+    np.testing.assert_allclose(sim.data.qfrc_actuator[sim.index.wheel_dof], expected, rtol=1e-12)
+    assert sim.last_clipped and sim.diagnostics()["clipped"]
+    np.testing.assert_allclose(sim.diagnostics()["applied_torque"], expected, rtol=1e-12)
+
+
+def test_roll_is_read_from_the_orientation_and_the_sensor_agrees(sim):
+    """A pose rotated about the forward axis: roll() reads the axle's tilt (known answer), the
+    analytic state drops it, sensors.roll() agrees after mj_forward."""
+    sim.reset()
+    r = sim.index.root_qpos
+    for a in (0.05, -0.3, 0.25):
+        # orientation Rz(phi) Ry(-a): the +b_x end of the axle rises by a
+        phi = 0.4
+        qz = np.array([math.cos(phi / 2), 0, 0, math.sin(phi / 2)])
+        qy = np.array([math.cos(-a / 2), 0, math.sin(-a / 2), 0])
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, qz, qy)
+        sim.data.qpos[r + 3 : r + 7] = q
+        mujoco.mj_forward(sim.model, sim.data)
+        assert sim.roll() == pytest.approx(a, abs=1e-12)
+        assert sim.sensors.roll() == pytest.approx(a, abs=1e-9)
+        assert sim.tipped() == (abs(a) > 0.2)
+        assert sim.tipped(threshold=0.04)
+        p, _ = sim.get_state()
+        assert p[2] == pytest.approx(phi, abs=1e-12) and p[3] == pytest.approx(0.0, abs=1e-12)
+    sim.reset()
+    assert sim.roll() == 0.0 and not sim.tipped()
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, 2.0, float("nan"), "0.2", True])
+def test_tipped_threshold_is_validated(sim, bad):
+    from cmd_env.errors import ParameterError
+
+    with pytest.raises(ParameterError) as e:
+        sim.tipped(threshold=bad)
+    assert e.value.field == "threshold"
+
+
+def test_diagnostics_report_heave_at_rest():
+    sim = MujocoCMD(CMDParams.paper(), n_rollers=12)
+    dg = sim.diagnostics()
+    assert set(dg) == {"roll", "axle_height", "heave", "n_contacts", "applied_torque", "clipped"}
+    # at rest the axle sits at the roller envelope plus the measured static penetration
+    top = float(sim.geometries[0].wheel_height(0.0))
+    assert dg["axle_height"] == pytest.approx(top + sim.z_offset, abs=1e-12)
+    assert dg["heave"] == pytest.approx(dg["axle_height"] - sim.params.r_w, abs=1e-15)
+    assert -2e-4 < sim.z_offset < 0  # penetration, tens of um
+    assert dg["n_contacts"] >= sim.n_w
+
+
+def test_roller_rates_after_set_state_are_eq7_at_the_roller_radius():
+    """Barrels: b = r_r, so every roller spins at cmd_env.model.kinematics.roller_rates; spheres:
+    the same no-slip rate at the sphere radius."""
+    from cmd_env.model.kinematics import roller_rates
+
+    prm = CMDParams.paper()
+    v = np.array([0.25, -0.1, 0.4, 0.2])
+    for shape in ("ellipsoid", "sphere"):
+        s = MujocoCMD(prm, n_rollers=8, roller_shape=shape)
+        s.set_state(np.zeros(4), v)
+        om = s.data.qvel[s.index.roller_dof]
+        b = s.geometries[0].b
+        expected = roller_rates(v[:3], prm) * prm.r_r / b
+        np.testing.assert_allclose(om, np.repeat(expected[:, None], 8, axis=1), rtol=1e-12)
+        if shape == "ellipsoid":
+            assert b == prm.r_r
+        # and independent of the model: |v_x| / (b |sin alpha|)
+        np.testing.assert_allclose(np.abs(om[:, 0]), 0.25 / (b * np.abs(np.sin(prm.alpha_arr))), rtol=1e-12)

@@ -9,6 +9,7 @@ import pytest
 from cmd_env.errors import ParameterError
 from cmd_env.model.params import CMDParams
 from cmd_env.mujoco import MujocoCMD, MujocoOptions, build
+from cmd_env.mujoco.checks import hold_upright, run_wheel_rates
 from cmd_env.mujoco.geometry import design_rollers
 
 PRESETS = ["paper", "prototype"]
@@ -44,7 +45,10 @@ def test_presets_build_with_the_parameters_masses(preset, n_rollers):
     pend = b.index.pendulum_body
     np.testing.assert_allclose(m.body_mass[pend], p.m_p)
     np.testing.assert_allclose(m.body_ipos[pend], [0, 0, p.h], atol=1e-12)
-    np.testing.assert_allclose(np.sort(m.body_inertia[pend]), np.sort(p.I_p), rtol=1e-12)
+    # I_p = (pitch, roll, yaw) about the pendulum's (x = axle, y = forward, z = up): unsorted,
+    # and no rotation of the inertia frame, so a pitch/yaw swap cannot pass
+    np.testing.assert_allclose(m.body_inertia[pend], p.I_p, rtol=1e-12)
+    np.testing.assert_allclose(m.body_iquat[pend], [1.0, 0.0, 0.0, 0.0], atol=1e-12)
     for i, wb in enumerate(b.index.wheel_bodies):
         mass, J = _wheel_inertia_about_centre(m, d, wb)
         assert mass == pytest.approx(p.m_w, rel=1e-12)
@@ -68,14 +72,48 @@ def test_roller_axes_are_at_alpha_when_at_the_bottom():
         np.testing.assert_allclose(axis, [math.cos(p.alpha[i]), math.sin(p.alpha[i]), 0.0], atol=1e-12)
 
 
-@pytest.mark.parametrize("n_w, alpha_deg", [(3, (30, -60, 45)), (5, (45, -45, 60, -30, 45))])
-def test_other_wheel_counts_and_angles_build_and_stand(n_w, alpha_deg):
-    p = CMDParams.paper(l=tuple(np.linspace(-0.1, 0.1, n_w)), alpha=tuple(np.radians(alpha_deg)))
+OTHER_DESIGNS = {
+    # 3 wheels, unevenly spaced (the reviewer's l), mixed roller angles
+    "3w": dict(l=(-0.09, 0.02, 0.1), alpha_deg=(30, -60, 45)),
+    "5w": dict(l=tuple(np.linspace(-0.1, 0.1, 5)), alpha_deg=(45, -45, 60, -30, 45)),
+}
+SIGNED_COMMANDS = [(0.2, 0, 0), (-0.2, 0, 0), (0, 0.2, 0), (0, -0.2, 0), (0, 0, 1.0), (0, 0, -1.0)]
+
+
+@pytest.mark.parametrize("design", list(OTHER_DESIGNS))
+def test_other_wheel_counts_and_angles_build_and_stand(design):
+    d = OTHER_DESIGNS[design]
+    p = CMDParams.paper(l=d["l"], alpha=tuple(np.radians(d["alpha_deg"])))
+    n_w = p.n_w
     sim = MujocoCMD(p, n_rollers=10)
+    m, data = sim.model, sim.data
+    pend = sim.index.pendulum_body
+    # closed forms: total mass m_p + n_w m_w; CoM m_p h / M above the axle (wheel + roller
+    # centroids are on the axle) and m_w sum(l) / M along it
+    M = p.m_p + n_w * p.m_w
+    assert m.body_subtreemass[pend] == pytest.approx(M, rel=1e-12)
+    com = data.subtree_com[pend] - data.xpos[pend]
+    np.testing.assert_allclose(com, [p.m_w * sum(p.l) / M, 0.0, p.m_p * p.h / M], atol=1e-12)
     for _ in range(300):
         sim.step(np.zeros(n_w))
     p_, v_ = sim.get_state()
     assert np.all(np.isfinite(p_)) and abs(sim.sensors.base_height() - p.r_w) < 1e-3
+
+
+@pytest.mark.parametrize("design", list(OTHER_DESIGNS))
+def test_other_wheel_counts_drive_as_eq8_predicts_with_the_right_signs(design):
+    """Wheels servoed to inverse_kinematics' rates for +-v_x, +-v_y, +-phi_dot (held upright):
+    the measured body velocity has the commanded sign and magnitude within 3 %, and the other
+    components stay within 3 % of the command (a sign or l_i/alpha_i mix-up cannot pass)."""
+    d = OTHER_DESIGNS[design]
+    p = CMDParams.paper(l=d["l"], alpha=tuple(np.radians(d["alpha_deg"])))
+    for cmd in SIGNED_COMMANDS:
+        r = run_wheel_rates(MujocoCMD(p, n_rollers=10), cmd)
+        assert r.servo_error < 0.01, (cmd, r.servo_error)  # else the test is moot
+        i = int(np.argmax(np.abs(cmd)))
+        assert np.sign(r.measured[i]) == np.sign(cmd[i]), (cmd, r.measured)
+        assert r.measured[i] / cmd[i] == pytest.approx(1.0, abs=0.03), (cmd, r.measured)
+        assert r.rel_error < 0.03, (cmd, r.measured)
 
 
 def test_xml_dump_compiles_to_the_same_model():
@@ -105,12 +143,71 @@ def test_invalid_params_raise_the_analytic_models_error():
     (dict(roller_mass_fraction=1.5), "roller_mass_fraction"),
     (dict(impratio=0.1), "impratio"),
     (dict(no_such_option=1), "no_such_option"),
+    # wrong types: a typed error naming the field, never a TypeError or a silent int(1.7)
+    (dict(solimp=5), "solimp"),
+    (dict(solimp=(0.9, 0.95, 0.001, 0.5)), "solimp"),
+    (dict(solimp=(0.9, 0.95, 0.001, 0.5, "x")), "solimp"),
+    (dict(solimp=(0.9, 0.95, 0.001, 1.5, 2.0)), "solimp"),
+    (dict(solimp=(0.9, 0.95, 0.001, 0.5, 0.5)), "solimp"),
+    (dict(noslip_iterations="x"), "noslip_iterations"),
+    (dict(noslip_iterations=1.7), "noslip_iterations"),
+    (dict(noslip_iterations=-1), "noslip_iterations"),
+    (dict(solver_iterations=2.0), "solver_iterations"),
+    (dict(condim=3.0), "condim"),
+    (dict(condim=2), "condim"),
+    (dict(condim=True), "condim"),
+    (dict(roller_semi_axis="a"), "roller_semi_axis"),
+    (dict(roller_semi_axis=-0.01), "roller_semi_axis"),
+    (dict(roller_semi_axis=float("nan")), "roller_semi_axis"),
+    (dict(roller_semi_axis=1.0), "roller_semi_axis"),  # valid type, beyond the geometry's range
+    (dict(contact_pairs="no"), "contact_pairs"),
+    (dict(contact_pairs=1), "contact_pairs"),
+    (dict(visual="yes"), "visual"),
+    (dict(visual=None), "visual"),
+    (dict(accelerometer_sensor=0), "accelerometer_sensor"),
+    (dict(integrator=["euler"]), "integrator"),
+    (dict(jacobian=None), "jacobian"),
+    (dict(rolling_friction="none"), "rolling_friction"),
+    (dict(timestep="0.002"), "timestep"),
+    (dict(friction=True), "friction"),
 ])
 def test_builder_options_raise_parameter_error_naming_the_field(kwargs, field):
     with pytest.raises(ParameterError) as e:
         MujocoCMD(CMDParams.paper(), **kwargs)
     assert e.value.field == field
     assert field in str(e.value)
+
+
+def test_valid_option_types_are_accepted_and_normalised():
+    o = MujocoOptions(condim=np.int64(4), noslip_iterations=np.int32(2), contact_pairs=np.bool_(False),
+                      solimp=[0.8, 0.9, 0.002, 0.4, 3], roller_semi_axis=0.02)
+    assert (o.condim, o.noslip_iterations, o.contact_pairs) == (4, 2, False)
+    assert type(o.condim) is int and type(o.contact_pairs) is bool
+    assert o.solimp == (0.8, 0.9, 0.002, 0.4, 3.0)
+    b = build(CMDParams.paper(), 8, o)
+    assert b.model.npair == 0 and b.model.opt.noslip_iterations == 2
+
+
+@pytest.mark.parametrize("friction", ["eq23", "author"])
+def test_analytic_friction_models_mujoco_cannot_reproduce_are_rejected(friction):
+    """The MuJoCo model's joint damping is the Rayleigh dissipation: a params object asking
+    for the paper's eq (23) or the author's variant would silently simulate a different robot
+    than the analytic backend, so it is refused, naming the field and the allowed value."""
+    prm = CMDParams.paper(friction=friction)
+    with pytest.raises(ParameterError) as e:
+        build(prm, 12)
+    assert e.value.field == "friction" and e.value.value == friction
+    assert "rayleigh" in str(e.value)
+    with pytest.raises(ParameterError):
+        MujocoCMD(prm)
+    # the documented fix builds
+    assert build(prm.replace(friction="rayleigh"), 8).params.friction == "rayleigh"
+
+
+def test_bad_options_object_is_rejected():
+    with pytest.raises(ParameterError) as e:
+        build(CMDParams.paper(), 12, {"timestep": 0.001})
+    assert e.value.field == "options"
 
 
 def test_heavy_rollers_that_leave_no_hub_inertia_are_rejected():
@@ -210,3 +307,46 @@ def test_contact_point_moves_along_the_axle_as_the_geometry_predicts():
             assert xs
             assert deepest - p.l[i] == pytest.approx(float(g.contact_dx(beta, p.alpha[i])), abs=2e-5)
             assert abs(deepest - p.l[i]) > 1e-3  # it really moves (mm), unlike the analytic model
+
+
+# ------------------------------------------------------------------ roll: what the analytic model lacks
+ONE_SIDED = dict(l=(0.03, 0.066, 0.095), alpha=tuple(np.radians((45, -45, 45))))
+
+
+def test_centre_of_mass_outside_the_wheels_warns_at_build_time():
+    from cmd_env.mujoco.builder import TippingWarning, com_axle_offset
+
+    p = CMDParams.paper(**ONE_SIDED)
+    # closed form: pendulum CoM at x = 0, wheels m_w at l_i
+    assert com_axle_offset(p) == pytest.approx(p.m_w * sum(p.l) / (p.m_p + 3 * p.m_w), rel=1e-12)
+    assert com_axle_offset(p) < min(p.l)
+    with pytest.warns(TippingWarning, match="outside the wheels"):
+        build(p, 8)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TippingWarning)
+        build(CMDParams.paper(), 8)  # symmetric: no warning
+        build(CMDParams.paper(l=(-0.09, 0.02, 0.1), alpha=tuple(np.radians((30, -60, 45)))), 8)
+
+
+def test_a_robot_with_every_wheel_on_one_side_tips_over_and_tipped_reports_it():
+    """Held upright in pitch, zero wheel torques: the one-sided design falls about the roll
+    axis towards -b_x (the +b_x end of the axle rises: roll > 0) until the chassis rests on the
+    floor; the paper's symmetric robot stays level under the same hold."""
+    from cmd_env.mujoco.builder import TippingWarning
+
+    with pytest.warns(TippingWarning):
+        tip = MujocoCMD(CMDParams.paper(**ONE_SIDED), n_rollers=12)
+    level = MujocoCMD(CMDParams.paper(), n_rollers=12)
+    for sim in (tip, level):
+        assert abs(sim.roll()) < 1e-2 and not sim.tipped()
+        for _ in range(250):  # 0.5 s
+            hold_upright(sim)
+            sim.step(np.zeros(sim.n_w))
+    assert tip.roll() > 0.2 and tip.tipped() and tip.tipped(threshold=0.2)
+    assert not tip.tipped(threshold=1.0)
+    assert tip.diagnostics()["roll"] == tip.roll()
+    # the analytic state cannot show it: pitch still ~ 0 (held)
+    assert abs(tip.get_state()[0][3]) < 0.05
+    assert abs(level.roll()) < 1e-6 and not level.tipped()
