@@ -4,10 +4,12 @@
 
 Rows (env steps per second, random actions drawn beforehand, auto-reset on episode end):
 
-* single env (``gymnasium.make``, with its default wrappers) vs ``Pendulum-v1``;
+* single env (``gymnasium.make``, with its default wrappers) vs ``Pendulum-v1``, and the
+  model's single-state RK4 alone (the ceiling);
 * batched analytic env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) at
   N = 64, 1024, 4096 vs Gymnasium's numpy ``CartPole-v1`` vector env at the same N (its
-  ``vector_entry_point``), plus the SB3 ``VecEnv`` at the same N;
+  ``vector_entry_point``), plus the SB3 ``VecEnv`` at the same N, and the model's batched RK4
+  alone at the same N (the ceiling of any env on this model);
 * MuJoCo-backed env vs ``InvertedPendulum-v5``.
 
 The ratio column is cmd_env / baseline. Timings are wall-clock, best of ``--repeats`` runs.
@@ -72,6 +74,28 @@ def _time_sb3(venv, n_steps, repeats, seed=0):
     return n_steps * venv.num_envs / best
 
 
+def _time_physics(n, n_steps, repeats):
+    """The model's batched RK4 alone (2 substeps of the 10 ms period, as the envs step it): the
+    ceiling of any env built on it, bookkeeping excluded."""
+    from cmd_env.model import CMDParams, rk4_step_u
+
+    prm = CMDParams.paper()
+    rng = np.random.default_rng(0)
+    shape = () if n is None else (n,)  # None: one state of shape (4,), as the single env steps it
+    p = np.zeros(shape + (4,))
+    p[..., 3] = rng.uniform(-0.05, 0.05, shape)
+    v = rng.uniform(-0.05, 0.05, shape + (4,))
+    u = rng.uniform(-1, 1, shape + (3,))
+    rk4_step_u(p, v, u, prm, 0.01, 2)
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n_steps):
+            rk4_step_u(p, v, u, prm, 0.01, 2)
+        best = min(best, time.perf_counter() - t0)
+    return n_steps * (1 if n is None else n) / best
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
@@ -100,6 +124,8 @@ def main(argv=None):
     row("cmd_env/BodyVelocity-v0 param. randomisation (single)",
         _time_single(gym.make("cmd_env/BodyVelocity-v0", robustness={"param_randomization": {"m_p": 0.1}}),
                      n_single // 10, args.repeats), "Pendulum-v1 (make)", pend)
+    row("  physics alone: model rk4_step_u, one state (ceiling)", _time_physics(None, n_single, args.repeats),
+        "Pendulum-v1 (make)", pend)
 
     # ---------------------------------------------------------------- batched
     from cmd_env.envs.sb3 import make_sb3_vec_env
@@ -116,6 +142,8 @@ def main(argv=None):
         row(f"  same, param. randomisation N={n}", ours_r, f"CartPole-v1 vector_entry_point N={n}", cart)
         sb3 = _time_sb3(make_sb3_vec_env("cmd_env/BodyVelocity-v0", n), steps, args.repeats)
         row(f"cmd_env/BodyVelocity-v0 SB3 VecEnv N={n}", sb3, f"CartPole-v1 vector_entry_point N={n}", cart)
+        row(f"  physics alone: model rk4_step_u N={n} (ceiling)", _time_physics(n, steps, args.repeats),
+            f"CartPole-v1 vector_entry_point N={n}", cart)
 
     # ---------------------------------------------------------------- MuJoCo
     try:

@@ -8,7 +8,8 @@ read ``p``, ``v`` and write torques, so switching backend changes nothing else.
   period, all envs in one call on ``(N, 4)`` arrays. ``N = 1`` uses the model's pure-Python
   single-state path (same generated source with ``math`` instead of numpy; bitwise equal on
   this platform, checked by ``tests/envs/test_vector.py``). Per-env parameters (randomisation)
-  are supported: the generated kernels broadcast over a batch of lumped constants.
+  go through a :class:`cmd_env.model.CMDParamsBatch` (the model's compiled per-state-constants
+  RK4), rebuilt once after the resets that changed parameters.
 * :class:`MujocoBackend`: :class:`cmd_env.mujoco.sim.MujocoCMD` (one robot with rollers in
   contact), ``round(dt / timestep)`` MuJoCo steps per control period.
 """
@@ -21,8 +22,7 @@ import numpy as np
 
 from cmd_env.envs.render import ensure_headless_gl
 from cmd_env.errors import MissingDependencyError, ParameterError
-from cmd_env.model import CMDParams, rk4_step_u
-from cmd_env.model.integrate import _rk4_numpy  # batched constants (see AnalyticBackend.step)
+from cmd_env.model import CMDParams, CMDParamsBatch, rk4_step_u
 
 
 # Headless by default: MuJoCo picks its GL backend when it is first imported, so choose EGL
@@ -71,25 +71,22 @@ def batched_matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     (``numpy.matmul`` picks BLAS kernels by shape, so its rounding depends on N; this does
     not, which keeps the batched env bitwise equal to N single envs.)
     """
+    if A.ndim == 2 and x.shape[0] == 1:
+        # one env: the same products and left-to-right sums on Python floats (IEEE double, as
+        # numpy's elementwise multiply / add), without ~2 n numpy calls on length-m arrays
+        xs = x[0].tolist()
+        return np.array([[_dot_row(row, xs) for row in A.tolist()]])
     out = A[..., :, 0] * x[:, None, 0]
     for j in range(1, x.shape[1]):
         out = out + A[..., :, j] * x[:, None, j]
     return out
 
 
-class ParamBatch:
-    """Per-env parameters in the form the generated model kernels take: lumped constants as
-    arrays of shape (N,) (broadcast elementwise by the kernels). Only ``lumped`` is read by
-    :func:`cmd_env.model.rk4_step_u` and :func:`cmd_env.model.drift_and_input`."""
-
-    def __init__(self, params: list[CMDParams]):
-        self.n = len(params)
-        self._cols = np.array([p.lumped for p in params], dtype=float).T.copy()  # (K, N)
-        self.lumped = tuple(self._cols)
-
-    def update(self, idx: np.ndarray, params: list[CMDParams]) -> None:
-        self._cols[:, idx] = np.array([p.lumped for p in params], dtype=float).T
-        self.lumped = tuple(self._cols)
+def _dot_row(row, xs):
+    acc = row[0] * xs[0]
+    for j in range(1, len(xs)):
+        acc = acc + row[j] * xs[j]
+    return acc
 
 
 class AnalyticBackend:
@@ -107,7 +104,8 @@ class AnalyticBackend:
         self.v = np.zeros((self.n_envs, 4))
         self._params = [params] * self.n_envs
         self._uniform = True  # all envs share self.base
-        self._batch: ParamBatch | None = None
+        self._custom = np.zeros(self.n_envs, dtype=bool)  # env i has parameters != self.base
+        self._batch: CMDParamsBatch | None = None
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
         self._renderer = None
         self.render_quality = "fast"
@@ -117,21 +115,20 @@ class AnalyticBackend:
         idx = np.asarray(idx, dtype=int)
         for j, i in enumerate(idx):
             self._params[i] = params[j]
-        self._uniform = all(p is self.base or p == self.base for p in self._params)
+            self._custom[i] = not (params[j] is self.base or params[j] == self.base)
+        self._uniform = not self._custom.any()  # (only the reset envs are compared, not all N)
+        self._batch = None  # rebuilt (once) by the next step or model_params() call
         if self._uniform:
-            self._batch = None
             self._lam[:] = self.base.Lambda
             return
-        if self._batch is None:
-            self._batch = ParamBatch(self._params)
-        else:
-            self._batch.update(idx, [self._params[i] for i in idx])
         for i in idx:
             self._lam[i] = self._params[i].Lambda
 
     def model_params(self):
         if self._uniform:
             return self.base
+        if self._batch is None:
+            self._batch = CMDParamsBatch(self._params)
         return self._batch
 
     def lambda_matrix(self):
@@ -142,6 +139,9 @@ class AnalyticBackend:
 
     # -------------------------------------------------------------- state
     def set_state(self, idx, p, v):
+        # copy on write: the arrays handed out by get_state/step (info["p"], ...) never change
+        self.p = self.p.copy()
+        self.v = self.v.copy()
         self.p[idx] = p
         self.v[idx] = v
 
@@ -157,20 +157,16 @@ class AnalyticBackend:
         return batched_matvec(self._lam, tau)
 
     def step(self, tau):
+        """One control period; returns new arrays ``(p, v)`` (never written into later)."""
         u = self.body_inputs(tau)
         prm = self.model_params()
         with np.errstate(all="ignore"):  # divergence is detected by the caller, never hidden
-            if not self._uniform:
-                # per-env lumped constants: the model's numpy RK4 path broadcasts them (the
-                # compiled path takes one constant tuple); used for N = 1 too, so that a
-                # randomised single env and a randomised batch run the same code
-                self.p, self.v = _rk4_numpy(self.p, self.v, u, self._batch.lumped, self.dt / self.substeps,
-                                            self.substeps)
-            elif self.n_envs == 1:
+            if self.n_envs == 1 and self._uniform:
                 p, v = rk4_step_u(self.p[0], self.v[0], u[0], prm, self.dt, self.substeps)
-                self.p[0] = p
-                self.v[0] = v
+                self.p, self.v = p.reshape(1, 4), v.reshape(1, 4)
             else:
+                # per-env parameters (a CMDParamsBatch, compiled kernel) are used for N = 1 too,
+                # so that a randomised single env and a randomised batch run the same code
                 self.p, self.v = rk4_step_u(self.p, self.v, u, prm, self.dt, self.substeps)
         return self.p, self.v
 
@@ -268,6 +264,10 @@ class MujocoBackend:
             p[:] = np.nan
             v[:] = np.nan
         return p, v
+
+    def tipped(self):
+        """(1,) bool: the robot rolled over about b_y (|roll| > 0.2 rad, ``MujocoCMD.tipped``)."""
+        return np.array([self.sim.tipped()])
 
     def render_pose(self, index, width, height):
         if self._renderer is None:

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from cmd_env.errors import ParameterError
 
 BACKENDS = ("analytic", "mujoco")
@@ -36,6 +38,8 @@ def _closest(key: str, allowed) -> str:
 
 
 def _check_range(name, val, lo=None, hi=None, lo_open=False, integer=False):
+    if isinstance(val, (bool, np.bool_)):
+        raise ParameterError(name, val, "a number, not a bool")
     try:
         fval = float(val)
     except (TypeError, ValueError):
@@ -292,6 +296,8 @@ class EnvConfig(_Section):
         self.substeps = _check_range(p + "substeps", self.substeps, 1, 1000, integer=True)
         self.max_episode_steps = _check_range(p + "max_episode_steps", self.max_episode_steps, 1, 10**9, integer=True)
         self.fall_threshold = _check_range(p + "fall_threshold", self.fall_threshold, 0.0, 1.8, lo_open=True)
+        if not isinstance(self.privileged, (bool, np.bool_)):
+            raise ParameterError(p + "privileged", self.privileged, "True or False")
         self.privileged = bool(self.privileged)
         self.init_theta_p = _check_range(p + "init_theta_p", self.init_theta_p, 0.0, 0.5)
         self.init_velocity = _check_range(p + "init_velocity", self.init_velocity, 0.0, 2.0)

@@ -25,6 +25,9 @@ Step, in order (all per env, vectorised):
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
+
 import math
 
 import numpy as np
@@ -59,6 +62,10 @@ PRIVILEGED_SPEC = (
 )
 CONSTRAINT_NAMES = ("theta_p", "v_x_dot", "phi_ddot", "tau")
 # sensor channel -> index in the 8-vector (theta_p, theta_p_dot, v_x, v_y, phi_dot, x, y, phi)
+# numpy reductions as ufunc methods: the functions np.sum / np.any / np.max call these after a
+# Python-level dispatch that costs more than the reduction itself on small arrays
+_SUM, _ANY, _ALL, _MAXR = np.add.reduce, np.logical_or.reduce, np.logical_and.reduce, np.maximum.reduce
+_MIN, _MAX = np.minimum, np.maximum
 _CHANNELS = {"theta_p": [0], "theta_p_dot": [1], "v_x": [2], "v_y": [3], "phi_dot": [4], "pose": [5, 6, 7]}
 
 
@@ -74,6 +81,12 @@ def resolve_params(params) -> CMDParams:
         preset = d.pop("preset", "paper")
         if preset not in ("paper", "prototype"):
             raise ParameterError("params.preset", preset, "'paper' or 'prototype'")
+        fields = {f.name for f in dataclasses.fields(CMDParams)} - {"name", "h_zero_ok", "omniwheel_ok"}
+        for key in d:
+            if key not in fields:
+                near = difflib.get_close_matches(key, sorted(fields), n=1)
+                raise ParameterError(f"params.{key}", d[key], f"a CMDParams field ({', '.join(sorted(fields))})",
+                                     f"did you mean {near[0]!r}?" if near else "")
         return CMDParams.preset(preset, **d)
     raise ParameterError("params", params, "a CMDParams, a preset name or a dict {preset:, field: value}")
 
@@ -86,7 +99,13 @@ class CMDCore:
         self.time_limit = bool(time_limit)
         self.n = int(n_envs)
         self.params = resolve_params(cfg.params)
-        self.tau_max = float(cfg.constraints.tau_limit or self.params.tau_max)
+        lim = cfg.constraints.tau_limit
+        if lim is not None and lim > self.params.tau_max:
+            # the actuators (and MuJoCo's motor ctrlrange) saturate at params.tau_max: a larger
+            # limit would make the backends disagree and misreport the applied torque
+            raise ParameterError("constraints.tau_limit", lim, f"(0, params.tau_max = {self.params.tau_max}] N m",
+                                 "raise params.tau_max to allow larger torques")
+        self.tau_max = float(lim or self.params.tau_max)
         self.dt = cfg.dt
         self.backend = make_backend(cfg.backend, self.params, self.n, cfg.dt, cfg.substeps, cfg.mujoco)
         self.backend.render_quality = cfg.render_quality
@@ -115,6 +134,7 @@ class CMDCore:
         self.obs_low = np.array([s[2] for s in spec], dtype=np.float32)
         self.obs_high = np.array([s[3] for s in spec], dtype=np.float32)
         self.obs_dim = len(spec)
+        self._n_task_obs = len(task_cls.obs_spec)
 
         # ---- robustness
         rb = cfg.robustness
@@ -130,6 +150,17 @@ class CMDCore:
         self._delay = rb.action_delay
         self._lag = 1.0 - math.exp(-cfg.dt / rb.actuator_lag) if rb.actuator_lag > 0 else 1.0
         self._push = rb.push if rb.push.enabled else None
+        self._push_dv = np.asarray(self._push.dv_max, float) if self._push is not None else None
+
+        # ---- per-step constants (hot path)
+        cc = cfg.constraints
+        self._mode = cfg.action_mode
+        self._forced = cc.accel_mode == "forced"
+        self._sat_thr = self.tau_max * (1 + 1e-9)
+        self._bounds = np.array([cc.theta_bar_p, cc.w_bar_1, cc.w_bar_2, self.tau_max])
+        self._viol_thr = self._bounds * (1 + 1e-9)
+        self._v_lim = np.array([V_LIMIT, V_LIMIT, W_LIMIT, W_LIMIT])
+        self._track_scale = np.asarray(cfg.reward.track_scale, float) if cfg.reward.track_scale else None
 
         # ---- per-env state
         n = self.n
@@ -179,7 +210,8 @@ class CMDCore:
         self.done[idx] = False
         p, v = self.backend.get_state()
         self.task.update(self.t, idx)
-        obs = self._observe(p[idx], v[idx], idx)
+        with np.errstate(all="ignore"):
+            obs = self._observe(p[idx], v[idx], idx)
         self.last_obs[idx] = obs
         return obs
 
@@ -215,7 +247,7 @@ class CMDCore:
                 f"action must have shape {(self.n, self.action_dim) if self.n > 1 else (self.action_dim,)}"
                 f" ({self.cfg.action_mode} mode); got shape {np.shape(action)}"
             )
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             bad = np.argwhere(~np.isfinite(a))[0]
             raise StateShapeError(f"action contains NaN or inf (at index {tuple(int(i) for i in bad)})")
         return a
@@ -232,16 +264,42 @@ class CMDCore:
 
     def step(self, action):
         """Step all envs; returns (obs, reward, terminated, truncated, info) with arrays (N, ...)."""
+        with np.errstate(all="ignore"):  # one context for the step: divergence is detected, never hidden
+            return self._step(action)
+
+    def _step(self, action):
+        """The body of :meth:`step`.
+
+        Hot path: the robustness branches run only when their option is on, per-episode
+        constants are precomputed in ``__init__``, and numpy reductions are called as ufunc
+        methods (``np.add.reduce`` is what ``np.sum`` / ``np.mean`` call, so results are the
+        same bits). The batched env equals N single envs bit for bit (tests/envs/test_vector.py).
+        """
+        n = self.n
         a = self.check_action(action)
-        ac = np.clip(a, -1.0, 1.0)
-        clipped = np.any(ac != a, axis=1)
+        ac = _MIN(_MAX(a, -1.0), 1.0)  # == np.clip(a, -1, 1) for finite a (checked above)
+        clipped = _ANY(ac != a, axis=1)
         p0, v0 = self.backend.get_state()
-        with np.errstate(all="ignore"):
+        mode = self._mode
+        if mode == "torque":
+            # |a| <= 1 so |a tau_max| <= tau_max exactly (rounding is monotonic): no saturation
+            tau_cmd = ac * self.tau_max
+            tau_dem = _MAXR(np.abs(tau_cmd), axis=1)
+            tau_sat = tau_cmd
+            saturated = np.zeros(n, dtype=bool)
+            tau_ok = None
+        else:
             tau_cmd = self.demanded_torque(ac, p0, v0)
-        tau_ok = np.isfinite(tau_cmd).all(axis=1)
-        tau_cmd = np.where(tau_ok[:, None], tau_cmd, 0.0)
-        tau_sat = np.clip(tau_cmd, -self.tau_max, self.tau_max)
-        saturated = np.any(np.abs(tau_cmd) > self.tau_max * (1 + 1e-9), axis=1)
+            # the PFL transform (w) or a huge u_scale (u) can overflow
+            tau_ok = _ALL(np.isfinite(tau_cmd), axis=1)
+            if tau_ok.all():
+                tau_ok = None
+            else:
+                tau_cmd = np.where(tau_ok[:, None], tau_cmd, 0.0)
+            abs_cmd = np.abs(tau_cmd)
+            tau_dem = _MAXR(abs_cmd, axis=1)
+            saturated = _ANY(abs_cmd > self._sat_thr, axis=1)
+            tau_sat = _MIN(_MAX(tau_cmd, -self.tau_max), self.tau_max)
         if self._delay > 0:
             applied = self.delay_buf[:, 0].copy()
             self.delay_buf[:, :-1] = self.delay_buf[:, 1:]
@@ -253,13 +311,13 @@ class CMDCore:
         else:
             self.tau_act = applied.copy()
 
-        push = np.zeros((self.n, 3))
+        push = np.zeros((n, 3))
         if self._push is not None:
             due = np.nonzero(self.t >= self.next_push - 1e-9)[0]
             if due.size:
                 k = self.key[due]
                 u = rng.uniform(k, rng.STREAM_PUSH, self.push_count[due] + np.uint64(1), 4)
-                dv = (2 * u[:, :3] - 1) * np.asarray(self._push.dv_max)
+                dv = (2 * u[:, :3] - 1) * self._push_dv
                 push[due] = dv
                 v0[due, 0] += dv[:, 0]
                 v0[due, 1] += dv[:, 1]
@@ -269,57 +327,76 @@ class CMDCore:
                 self.next_push[due] += lo + (hi - lo) * u[:, 3]
                 self.push_count[due] += np.uint64(1)
 
+        # fresh arrays: the backends never write into the state arrays they return
         p, v = self.backend.step(self.tau_act)
-        p = p.copy()
-        v = v.copy()
         self.t += self.dt
         self.steps += 1
 
-        with np.errstate(all="ignore"):
-            finite = np.isfinite(p).all(axis=1) & np.isfinite(v).all(axis=1)
-            diverged = ~finite | (np.abs(v[:, :2]) > V_LIMIT).any(axis=1) | (np.abs(v[:, 2:]) > W_LIMIT).any(axis=1)
+        # |v| <= limit is False for NaN and inf: one test for "finite and within limits"
+        ok = _ALL(np.abs(v) <= self._v_lim, axis=1) & _ALL(np.isfinite(p), axis=1)
+        diverged = ~ok
+        if tau_ok is not None:
             diverged |= ~tau_ok
+        any_div = bool(diverged.any())
+        if any_div:
             ps = np.where(diverged[:, None], p0, p)  # finite stand-in for diverged envs
             vs = np.where(diverged[:, None], v0, v)
             ps = np.where(np.isfinite(ps), ps, 0.0)
             vs = np.where(np.isfinite(vs), vs, 0.0)
+        else:
+            ps, vs = p, v
 
-            # ---- constraints (values and violations)
-            cc = self.cfg.constraints
+        # ---- constraints (values and violations)
+        cvals = np.empty((n, 4))
+        np.abs(ps[:, 3], out=cvals[:, 0])
+        if self._forced:
             vx_dot = (vs[:, 0] - v0[:, 0]) / self.dt
-            if cc.accel_mode == "forced":
-                vx_dot = vx_dot - 0.5 * (v0[:, 1] * v0[:, 2] + vs[:, 1] * vs[:, 2])
+            vx_dot = vx_dot - 0.5 * (v0[:, 1] * v0[:, 2] + vs[:, 1] * vs[:, 2])
+            np.abs(vx_dot, out=cvals[:, 1])
             phi_ddot = (vs[:, 2] - v0[:, 2]) / self.dt
-            tau_dem = np.max(np.abs(tau_cmd), axis=1)
-            cvals = np.stack([np.abs(ps[:, 3]), np.abs(vx_dot), np.abs(phi_ddot), tau_dem], axis=1)
-            bounds = np.array([cc.theta_bar_p, cc.w_bar_1, cc.w_bar_2, self.tau_max])
-            viol = cvals > bounds * (1 + 1e-9)
-            excess = np.minimum(1.0, np.maximum(0.0, cvals / bounds - 1.0))
-            excess = np.where(np.isfinite(excess), excess, 1.0)
-        fell = (np.abs(ps[:, 3]) > self.cfg.fall_threshold) & ~diverged
-        terminated = fell | diverged
+            np.abs(phi_ddot, out=cvals[:, 2])
+        else:  # (v_x_dot, phi_ddot) as finite differences of columns 0 and 2 in one go
+            d = vs[:, 0:3:2] - v0[:, 0:3:2]
+            d /= self.dt
+            np.abs(d, out=cvals[:, 1:3])
+        cvals[:, 3] = tau_dem
+        viol = cvals > self._viol_thr
+        excess = cvals / self._bounds
+        excess -= 1.0
+        _MAX(excess, 0.0, out=excess)  # NaN stays NaN ...
+        np.fmin(excess, 1.0, out=excess)  # ... and becomes 1 here (fmin ignores NaN): min(1, max(0, x)), NaN -> 1
+        fell = cvals[:, 0] > self.cfg.fall_threshold  # cvals[:, 0] = |theta_p|
+        tipped = self._tipped()
+        if tipped is not None:
+            fell |= tipped  # MuJoCo only: rolled over about b_y (the analytic model has no roll)
+        if any_div:
+            fell &= ~diverged
+            terminated = fell | diverged
+        else:
+            terminated = fell.copy()
         # Gymnasium's TimeLimit rule (truncated may coincide with terminated); the single env
         # leaves this to the TimeLimit wrapper of gymnasium.make (time_limit=False)
         if self.time_limit:
             truncated = self.steps >= self.cfg.max_episode_steps
         else:
-            truncated = np.zeros(self.n, dtype=bool)
+            truncated = np.zeros(n, dtype=bool)
 
         # ---- observation, reward
         self.task.update(self.t)
         obs = self._observe(ps, vs)
-        obs = np.where(diverged[:, None], self.last_obs, obs)
+        if any_div:
+            obs = np.where(diverged[:, None], self.last_obs, obs)
         self.last_obs = obs
         err = self.task.error(ps, vs)
         rw = self.cfg.reward
-        scale = np.asarray(rw.track_scale, float) if rw.track_scale else np.ones(err.shape[1])
-        with np.errstate(all="ignore"):
-            track = np.exp(-np.sum((err / scale) ** 2, axis=1))
-        track = np.where(np.isfinite(track), track, 0.0)
-        effort = np.mean((self.tau_act / self.tau_max) ** 2, axis=1)
-        cpen = excess.sum(axis=1)
+        e = err / self._track_scale if self._track_scale is not None else err
+        track = np.exp(-_SUM(e * e, axis=1))  # in [0, 1] or NaN
+        np.fmax(track, 0.0, out=track)  # NaN -> 0
+        ta = self.tau_act / self.tau_max
+        effort = _SUM(ta * ta, axis=1) / self.n_w  # == np.mean(ta ** 2, axis=1)
+        cpen = _SUM(excess, axis=1)
         terms = {
-            "alive": np.full(self.n, rw.w_alive),
+            "alive": np.full(n, rw.w_alive),
             "tracking": rw.w_track * track,
             "effort": -rw.w_effort * effort,
             "constraint": -rw.w_constraint * cpen,
@@ -330,15 +407,17 @@ class CMDCore:
         info = {
             "t": self.t.copy(),
             "tracking_error": np.where(np.isfinite(err), err, 0.0),
-            "constraint_values": {n: cvals[:, i] for i, n in enumerate(CONSTRAINT_NAMES)},
-            "violations": {n: viol[:, i] for i, n in enumerate(CONSTRAINT_NAMES)},
-            "cost": viol.sum(axis=1).astype(np.float64),
+            "constraint_values": {"theta_p": cvals[:, 0], "v_x_dot": cvals[:, 1], "phi_ddot": cvals[:, 2],
+                                  "tau": cvals[:, 3]},
+            "violations": {"theta_p": viol[:, 0], "v_x_dot": viol[:, 1], "phi_ddot": viol[:, 2], "tau": viol[:, 3]},
+            "cost": _SUM(viol, axis=1, dtype=np.float64),
             "reward_terms": terms,
             "tau": self.tau_act.copy(),
             "tau_demanded": tau_cmd,
             "tau_saturated": saturated,
             "action_clipped": clipped,
             "fell": fell,
+            "tipped": tipped if tipped is not None else np.zeros(n, dtype=bool),
             "diverged": diverged,
             "push": push,
             "p": ps,
@@ -347,9 +426,17 @@ class CMDCore:
         info.update(self.task.reference_info())
         return obs, reward, terminated, truncated, info
 
+    def _tipped(self):
+        f = getattr(self.backend, "tipped", None)
+        return None if f is None else f()
+
     # ------------------------------------------------------------------ observation
     def _observe(self, p, v, sel=slice(None)):
-        """Observations of envs ``sel`` from their true state ``p``, ``v`` (len(sel), 4)."""
+        """Observations of envs ``sel`` from their true state ``p``, ``v`` (len(sel), 4).
+
+        Written straight into a float32 array and clipped there: clipping commutes with the
+        (monotonic, round-to-nearest) float64 -> float32 cast because the bounds are float32
+        numbers, so this equals clipping in float64 and casting after."""
         if self._noisy or self._biased:
             meas = np.concatenate([p[:, 3:4], v[:, 3:4], v[:, 0:3], p[:, 0:3]], axis=1) + self.bias[sel]
             if self._noisy:
@@ -358,15 +445,24 @@ class CMDCore:
             vm = np.stack([meas[:, 2], meas[:, 3], meas[:, 4], meas[:, 1]], axis=1)
         else:
             pm, vm = p, v
-        parts = [pm[:, 3:4], vm[:, 3:4], vm[:, 0:3], self.task.observe(pm, vm, sel)]
+        obs = np.empty((len(p), self.obs_dim), dtype=np.float32)
+        obs[:, 0] = pm[:, 3]
+        obs[:, 1] = vm[:, 3]
+        obs[:, 2:5] = vm[:, 0:3]
+        k = self._n_task_obs
+        obs[:, 5:5 + k] = self.task.observe(pm, vm, sel)
         if self.cfg.privileged:
-            parts.append(np.stack([p[:, 0], p[:, 1], np.sin(p[:, 2]), np.cos(p[:, 2]), p[:, 3],
-                                   v[:, 0], v[:, 1], v[:, 2], v[:, 3]], axis=1))
-        obs = np.concatenate(parts, axis=1)
-        with np.errstate(invalid="ignore"):
-            obs = np.clip(obs, self.obs_low, self.obs_high)
-        obs = np.where(np.isfinite(obs), obs, 0.0)
-        return obs.astype(np.float32)
+            j = 5 + k
+            obs[:, j:j + 2] = p[:, 0:2]
+            obs[:, j + 2] = np.sin(p[:, 2])
+            obs[:, j + 3] = np.cos(p[:, 2])
+            obs[:, j + 4] = p[:, 3]
+            obs[:, j + 5:j + 9] = v
+        _MIN(_MAX(obs, self.obs_low, out=obs), self.obs_high, out=obs)
+        nan = np.isnan(obs)  # after clipping only NaN is non-finite
+        if _ANY(nan, axis=None):
+            obs[nan] = 0.0
+        return obs
 
 
 def _state_arg(x, m, name):

@@ -130,8 +130,10 @@ class CMDEnv(gym.Env):
     def step(self, action):
         a = np.asarray(action)
         if a.shape != self.action_space.shape:
-            # route through the core's check for a uniform, typed error
-            self.core.check_action(a[None] if a.ndim == 1 else a)
+            from cmd_env.errors import StateShapeError
+
+            self.core.check_action(a[None] if a.ndim == 1 else a)  # typed error for bad values
+            raise StateShapeError(f"action must have shape {self.action_space.shape}; got {a.shape}")
         obs, rew, term, trunc, info = self.core.step(a.reshape(1, -1))
         if self.render_mode == "human":
             self.render()
@@ -181,7 +183,7 @@ def _index_info(info: dict, i: int) -> dict:
     out = {}
     for k, val in info.items():
         if type(val) is dict:
-            out[k] = _index_info(val, i)
+            out[k] = {kk: (vv.item(i) if vv.ndim == 1 else vv[i].copy()) for kk, vv in val.items()}
         elif val.ndim == 1:
             out[k] = val.item(i)
         else:

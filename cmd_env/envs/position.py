@@ -9,7 +9,7 @@ import numpy as np
 
 from cmd_env.envs.config import _Section, _check_range, _pair
 from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import ALL, Task, wrap_angle, world_to_body
+from cmd_env.envs.tasks import ALL, Task, segment_update, wrap_angle, world_to_body
 
 POS_MAX = 100.0
 
@@ -56,6 +56,7 @@ class PositionTask(Task):
         self.starts = np.zeros((self.n, self.K))
         self.values = np.zeros((self.n, self.K, 3))
         self.ref = np.zeros((self.n, 3))
+        self._next = np.zeros(self.n)  # start of each env's next segment (see segment_update)
 
     def reset(self, idx, key):
         K = self.K
@@ -67,9 +68,7 @@ class PositionTask(Task):
         self.values[idx] = w * np.array([self.opt.radius, self.opt.radius, self.opt.phi_max])
 
     def update(self, t, sel=ALL):
-        starts = self.starts[sel]
-        seg = np.sum(starts <= t[sel][:, None] + 1e-9, axis=1) - 1
-        self.ref[sel] = self.values[sel][np.arange(len(seg)), seg]
+        segment_update(self, t, sel)
 
     @staticmethod
     def _err(p, ref):

@@ -102,7 +102,8 @@ class PoseRenderer:
             return
         self._mj = mujoco
         self._to_q = state_to_qpos_qvel
-        self.sim = MujocoCMD(params)
+        # the renderer only draws poses: MujocoCMD accepts Rayleigh friction only
+        self.sim = MujocoCMD(params.replace(friction="rayleigh"))
         set_render_quality(self.sim.model, quality)
         self.renderer = make_renderer(self.sim.model, int(width), int(height))
 

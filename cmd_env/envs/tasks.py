@@ -85,10 +85,34 @@ class Task:
     def _segments(key, K, n):
         """(len(key), K, n) uniforms; segment j uses draw number j, so the first segments do
         not depend on K (the horizon)."""
-        return np.stack([rng.uniform(key, rng.STREAM_REFERENCE, j + 1, n) for j in range(K)], axis=1)
+        key = np.asarray(key, dtype=np.uint64)
+        # one call for all K draws: a number depends only on (key, stream, counter, index), so
+        # this equals stacking uniform(key, STREAM_REFERENCE, j + 1, n) over j bit for bit
+        ctr = np.tile(np.arange(1, K + 1, dtype=np.uint64), len(key))
+        return rng.uniform(np.repeat(key, K), rng.STREAM_REFERENCE, ctr, n).reshape(len(key), K, n)
 
 
 # ----------------------------------------------------------------------------- piecewise-constant
+def segment_update(task, t, sel=ALL):
+    """``task.ref[sel] = task.values[sel, seg]`` with ``seg`` the last segment whose start
+    ``task.starts`` (N, K), increasing along K, is ``<= t + 1e-9``.
+
+    A reset (``sel`` an index array) evaluates the segment of ``sel``; a step (``sel = ALL``,
+    times only growing since the reset) re-evaluates only the envs whose next segment start
+    ``task._next`` has been reached, which gives the same segment (starts increase)."""
+    if sel is ALL:
+        due = task._next <= t + 1e-9
+        if not due.any():
+            return
+        sel = np.nonzero(due)[0]
+    starts = task.starts[sel]
+    seg = np.sum(starts <= t[sel][:, None] + 1e-9, axis=1) - 1
+    rows = np.arange(len(seg))
+    task.ref[sel] = task.values[sel][rows, seg]
+    nxt = np.minimum(seg + 1, task.K - 1)
+    task._next[sel] = np.where(seg + 1 < task.K, starts[rows, nxt], np.inf)
+
+
 @dataclass
 class PiecewiseOptions(_Section):
     """Options of a piecewise-constant reference: segments of random duration, values uniform
@@ -125,6 +149,7 @@ class PiecewiseConstantTask(Task):
         self.starts = np.zeros((self.n, self.K))
         self.values = np.zeros((self.n, self.K, 3))
         self.ref = np.zeros((self.n, 3))
+        self._next = np.zeros(self.n)  # start of each env's next segment (see segment_update)
 
     def reset(self, idx, key):
         K = self.K
@@ -139,9 +164,7 @@ class PiecewiseConstantTask(Task):
         self.values[idx] = vals
 
     def update(self, t, sel=ALL):
-        starts = self.starts[sel]
-        seg = np.sum(starts <= t[sel][:, None] + 1e-9, axis=1) - 1
-        self.ref[sel] = self.values[sel][np.arange(len(seg)), seg]
+        segment_update(self, t, sel)
 
     def reference_info(self):
         return {"reference": self.ref.copy()}

@@ -90,7 +90,7 @@ class CMDVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
                  render_mode: str | None = None, **kwargs):
-        if int(num_envs) < 1:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ParameterError("num_envs", num_envs, "an integer >= 1")
         mode = _AUTORESET_ALIASES.get(autoreset_mode, autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
         try:

@@ -25,9 +25,9 @@ except ImportError:  # numba is a dependency; the fallback keeps the package imp
 AVAILABLE = numba is not None
 
 # error_model="numpy": no zero-division checks (a division by zero gives inf/nan, which the
-# callers detect); fastmath without nnan/ninf: reassociation and FMA contraction only, so
-# NaN/inf still propagate and are still detected.
-_JIT = dict(cache=True, nogil=True, error_model="numpy", fastmath={"contract", "arcp", "reassoc", "nsz"})
+# callers detect). No fastmath: reassociation/FMA contraction made a freshly compiled kernel and
+# one loaded from numba's cache differ by an ulp, so seeded runs in two processes could differ.
+_JIT = dict(cache=True, nogil=True, error_model="numpy")
 
 if AVAILABLE:
     _vdot = numba.njit(**_JIT)(gen.vdot)

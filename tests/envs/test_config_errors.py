@@ -142,3 +142,45 @@ def test_u_scale_default_is_the_largest_realisable_body_input():
     for j in range(3):
         tau = tmax * np.sign(lam[j])
         assert (lam @ tau)[j] == pytest.approx(core.u_scale[j])
+
+
+# ---- review findings (typed errors; backends must agree on the torque limit)
+def test_tau_limit_above_the_actuator_limit_is_rejected():
+    import gymnasium as gym
+
+    with pytest.raises(ParameterError, match="constraints.tau_limit"):
+        gym.make("cmd_env/Balance-v0", constraints={"tau_limit": 2.0})
+
+
+def test_params_field_typo_names_the_field_and_suggests():
+    import gymnasium as gym
+
+    with pytest.raises(ParameterError, match=r"params\.mp.*'m_p'"):
+        gym.make("cmd_env/Balance-v0", params={"preset": "paper", "mp": 1.0})
+
+
+@pytest.mark.parametrize("kw", [{"privileged": "yes"}, {"substeps": True}])
+def test_bools_and_strings_are_not_silently_coerced(kw):
+    import gymnasium as gym
+
+    with pytest.raises(ParameterError, match=list(kw)[0]):
+        gym.make("cmd_env/Balance-v0", **kw)
+
+
+def test_batched_action_shape_on_single_env_raises():
+    import gymnasium as gym
+    import numpy as np
+
+    from cmd_env.errors import StateShapeError
+
+    env = gym.make("cmd_env/Balance-v0")
+    env.reset(seed=0)
+    with pytest.raises(StateShapeError, match="action"):
+        env.step(np.zeros((1, 4), dtype=np.float32))
+
+
+def test_non_integer_num_envs_raises():
+    import gymnasium as gym
+
+    with pytest.raises(ParameterError, match="num_envs"):
+        gym.make_vec("cmd_env/Balance-v0", num_envs=2.5, vectorization_mode="vector_entry_point")

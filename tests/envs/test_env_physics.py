@@ -141,7 +141,7 @@ def test_fall_terminates_at_threshold():
 
 
 def test_divergence_flag_never_nan():
-    env = _make(constraints={"tau_limit": 1e7})
+    env = _make(constraints={"tau_limit": 1e7}, params={"preset": "paper", "tau_max": 1e7})
     obs0, _ = env.reset(seed=0)
     obs, r, term, trunc, info = env.step(np.ones(4, np.float32))
     assert term and info["diverged"] and not info["fell"]

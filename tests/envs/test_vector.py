@@ -145,3 +145,69 @@ def test_vector_env_spaces_and_metadata():
     # default registration: the vector entry point is the default vectorization mode
     venv2 = gym.make_vec("cmd_env/Trajectory-v0", num_envs=2)
     assert type(venv2).__name__ == "TrajectoryVectorEnv"
+
+
+@pytest.mark.parametrize("task,action_mode", [("Balance", "torque"), ("BodyVelocity", "u"), ("InertialVelocity", "w"),
+                                              ("Position", "torque")])
+def test_batched_equals_sync_without_robustness_each_task(task, action_mode):
+    # the option-off fast paths of the core (no saturation branch in torque mode, segment
+    # schedule of the piecewise references, no noise / delay / lag / push code) against N single envs
+    dones = _compare(f"cmd_env/{task}-v0", AutoresetMode.NEXT_STEP, 4, 70, dict(max_episode_steps=20),
+                     action_mode=action_mode)
+    assert dones >= 4
+
+
+def test_segment_schedule_equals_direct_count():
+    # the incremental segment lookup (re-evaluated only when the next start is reached) against
+    # the direct definition seg = #(starts <= t + 1e-9) - 1, over several episodes with resets
+    from cmd_env.envs.body_velocity import BodyVelocityTask
+    from cmd_env.envs.tasks import PiecewiseOptions
+
+    n, dt = 5, 0.01
+    opts = PiecewiseOptions(segment_duration=(0.05, 0.2))
+    opts.validate("task")
+    task = BodyVelocityTask(n, opts, dt, horizon=1.0)
+    rng_ = np.random.default_rng(0)
+    t = np.zeros(n)
+    idx = np.arange(n)
+    task.reset(idx, rng_.integers(0, 2**63, n, dtype=np.uint64))
+    task.update(t, idx)
+    for _ in range(300):
+        t += dt
+        ends = np.nonzero(rng_.uniform(size=n) < 0.01)[0]
+        task.update(t)
+        seg = np.sum(task.starts <= t[:, None] + 1e-9, axis=1) - 1
+        assert np.array_equal(task.ref, task.values[np.arange(n), seg])
+        if ends.size:  # a reset mid-run, as the vector env's autoreset does
+            t[ends] = 0.0
+            task.reset(ends, rng_.integers(0, 2**63, ends.size, dtype=np.uint64))
+            task.update(t, ends)
+    assert t.max() > 1.0  # past the horizon too: the last segment holds
+
+
+def test_segment_draws_equal_one_draw_per_segment():
+    # Task._segments draws all K segments in one call; the definition is draw number j + 1 of
+    # the reference stream for segment j
+    from cmd_env.envs import rng
+    from cmd_env.envs.tasks import Task
+
+    keys = np.array([3, 2**63 + 5, 77], dtype=np.uint64)
+    got = Task._segments(keys, 6, 5)
+    want = np.stack([rng.uniform(keys, rng.STREAM_REFERENCE, j + 1, 5) for j in range(6)], axis=1)
+    assert got.shape == (3, 6, 5) and np.array_equal(got, want)
+
+
+def test_batched_matvec_one_env_equals_the_array_path():
+    # the N = 1 scalar branch of batched_matvec against its array branch (rows of a batch)
+    from cmd_env.envs.backends import batched_matvec
+    from cmd_env.model import CMDParams
+
+    rng_ = np.random.default_rng(4)
+    for A in (CMDParams.paper().Lambda, CMDParams.paper().Lambda_pinv, rng_.normal(size=(3, 4)) * 1e3):
+        X = rng_.normal(size=(64, A.shape[1])) * rng_.choice([1e-6, 1.0, 1e6], size=(64, 1))
+        ref = batched_matvec(A, X)
+        assert ref.shape == (64, A.shape[0])
+        for i in range(64):
+            one = batched_matvec(A, X[i:i + 1])
+            assert one.shape == (1, A.shape[0]) and np.array_equal(one[0], ref[i])
+        assert np.allclose(ref, X @ A.T, rtol=1e-12, atol=1e-9 * np.abs(X).max())
