@@ -193,6 +193,15 @@ def build_source() -> str:
     out.append("")
     out.append(_emit("gravity", ["theta_p", "k"], list(G), "G(p), 4 entries."))
     out.append("")
+    out.append(
+        _emit(
+            "bias",
+            vargs + ["k"],
+            list(bias),
+            "C(p, v) v + G(p) - F v, 4 entries (the velocity-dependent and gravity forces).",
+        )
+    )
+    out.append("")
     out.append(_emit("friction_matrix", ["k"], list(F), "F (constant), row-major 16 entries.", prelude=()))
     out.append("")
     out.append(
@@ -233,7 +242,7 @@ def build_source() -> str:
     out.append("\n".join(lines))
     out.append("")
     out.append("")
-    out.append("KERNELS = ('mass_matrix', 'coriolis_matrix', 'gravity', 'friction_matrix', 'energy', 'vdot')")
+    out.append("KERNELS = ('mass_matrix', 'coriolis_matrix', 'gravity', 'bias', 'friction_matrix', 'energy', 'vdot')")
     out.append("")
     out.append("")
     out.append("def instantiate(sin, cos):")

@@ -131,6 +131,22 @@ def gravity(theta_p, k):
     s_th = sin(theta_p)
     return (0, 0, 0, -g*h*m_p*s_th,)
 
+def bias(theta_p, v_x, v_y, dphi, dth, k):
+    """C(p, v) v + G(p) - F v, 4 entries (the velocity-dependent and gravity forces)."""
+    (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
+    s_th = sin(theta_p)
+    c_th = cos(theta_p)
+    t0 = dphi*m_p*v_y
+    t1 = (dphi*dphi)
+    t2 = dphi*v_x
+    t3 = m_p*t2
+    t4 = s_th*t1
+    t5 = h*m_p
+    t6 = s_th*t5
+    t7 = (h*h)
+    t8 = c_th*t4
+    return (CW201*dphi*v_y + CW202*t1 - FW00*v_x - FW01*v_y - FW02*dphi - FW03*dth + 2*c_th*dphi*dth*h*m_p - t0, CW210*t2 - FW10*v_x - FW11*v_y - FW12*dphi - FW13*dth + (dth*dth)*t6 + t3 + t4*t5, CW220*dphi*v_x - FW20*v_x - FW21*v_y - FW22*dphi - FW23*dth + 2*I_py*c_th*dphi*dth*s_th - 2*I_pz*c_th*dphi*dth*s_th + 2*c_th*dphi*dth*m_p*s_th*t7 - h*s_th*t0, -FW30*v_x - FW31*v_y - FW32*dphi - FW33*dth - I_py*t8 + I_pz*c_th*s_th*t1 - c_th*h*t3 - g*t6 - m_p*t7*t8,)
+
 def friction_matrix(k):
     """F (constant), row-major 16 entries."""
     (m_p, h, I_px, I_py, I_pz, g, r_w, CW201, CW202, CW210, CW220, FW00, FW01, FW02, FW03, FW10, FW11, FW12, FW13, FW20, FW21, FW22, FW23, FW30, FW31, FW32, FW33, MW00, MW01, MW02, MW11, MW12, MW22,) = k
@@ -206,7 +222,7 @@ def vdot(theta_p, v_x, v_y, dphi, dth, u1, u2, u3, k):
     return (x0, x1, x2, x3,)
 
 
-KERNELS = ('mass_matrix', 'coriolis_matrix', 'gravity', 'friction_matrix', 'energy', 'vdot')
+KERNELS = ('mass_matrix', 'coriolis_matrix', 'gravity', 'bias', 'friction_matrix', 'energy', 'vdot')
 
 
 def instantiate(sin, cos):

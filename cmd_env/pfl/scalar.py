@@ -1,8 +1,8 @@
 """Scalar (pure Python float / complex) fast path of the PFL, for controllers.
 
 Same mathematics as :mod:`cmd_env.pfl.core`, organised for one state at a time without numpy
-overhead. It uses the model's generated kernels ``mass_matrix``, ``coriolis_matrix`` and
-``gravity`` (``cmd_env.model._generated``; nothing is retyped) and the identity
+overhead. It uses the model's generated kernels ``mass_matrix`` and ``bias``
+(``C v + G - F v``; ``cmd_env.model._generated``; nothing is retyped) and the identity
 
     M(p) v_dot = r(p, v) + B_hat u,        r = F v - C(p, v) v - G(p)     (eq 28)
 
@@ -26,7 +26,6 @@ import cmath
 import numpy as np
 
 from cmd_env.model import _generated as gen
-from cmd_env.model.dynamics import friction_matrix
 from cmd_env.model.params import CMDParams
 
 _REAL = gen.SCALAR
@@ -43,8 +42,6 @@ class ScalarPFL:
     def __init__(self, params: CMDParams, rcond: float = 1e-12):
         self.params = params
         self.k = params.lumped
-        F = friction_matrix(params)
-        self.F = tuple(tuple(float(x) for x in row) for row in F)
         Bh = params.B_hat
         # left null vector of B_hat (4 x 3, rank 3)
         U, s, Vt = np.linalg.svd(Bh)
@@ -53,7 +50,6 @@ class ScalarPFL:
         n[np.abs(n) < 1e-15] = 0.0
         self.n = tuple(float(x) for x in n)
         self._nz = tuple(i for i in range(4) if self.n[i] != 0.0)  # rows that f_vy needs
-        self._nF = tuple(float(x) for x in n @ F)  # n^T F
         self.Bp = tuple(tuple(float(x) for x in row) for row in np.linalg.pinv(Bh))
         self.rcond = rcond
         # scale of the denominator n.M e_1 at the upright pose, for the singularity test
@@ -67,19 +63,10 @@ class ScalarPFL:
                          or type(dphi) is C_ or type(dth) is C_) else _REAL
         k = self.k
         M = kern["mass_matrix"](theta, k)
-        C = kern["coriolis_matrix"](theta, vx, vy, dphi, dth, k)
-        Gv = kern["gravity"](theta, k)
-        v = (vx, vy, dphi, dth)
-        F = self.F
+        b = kern["bias"](theta, vx, vy, dphi, dth, k)  # C v + G - F v
         r = [0.0, 0.0, 0.0, 0.0]
         for i in rows:
-            Fi = F[i]
-            ci = 4 * i
-            r[i] = (
-                Fi[0] * vx + Fi[1] * vy + Fi[2] * dphi + Fi[3] * dth
-                - (C[ci] * v[0] + C[ci + 1] * v[1] + C[ci + 2] * v[2] + C[ci + 3] * v[3])
-                - Gv[i]
-            )
+            r[i] = -b[i]
         return M, r
 
     def _den(self, M):
@@ -93,17 +80,14 @@ class ScalarPFL:
                          or type(dphi) is C_ or type(dth) is C_) else _REAL
         k = self.k
         M = kern["mass_matrix"](theta, k)
-        C = kern["coriolis_matrix"](theta, vx, vy, dphi, dth, k)
-        Gv = kern["gravity"](theta, k)
-        nF = self._nF
-        num = nF[0] * vx + nF[1] * vy + nF[2] * dphi + nF[3] * dth
+        b = kern["bias"](theta, vx, vy, dphi, dth, k)  # C v + G - F v
+        num = 0.0
         den = 0.0
         n = self.n
         for i in self._nz:
             ni = n[i]
             c = 4 * i
-            num -= ni * (C[c] * vx + C[c + 1] * vy + C[c + 2] * dphi + C[c + 3] * dth + Gv[i]
-                         + M[c] * w1 + M[c + 2] * w2 + M[c + 3] * w3)
+            num -= ni * (b[i] + M[c] * w1 + M[c + 2] * w2 + M[c + 3] * w3)
             den += ni * M[c + 1]
         if not abs(den.real if type(den) is C_ else den) > self.rcond * self.den_scale:
             self._singular()

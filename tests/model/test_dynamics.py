@@ -386,3 +386,16 @@ def test_param_batch_equals_per_state_calls():
         rk4_step(p[:3], v[:3], tau[:3], batch, 1e-3)
     with pytest.raises(ParameterError, match="n_w"):
         CMDParamsBatch([CMDParams.paper(), _random_design(np.random.default_rng(1), 3)])
+
+
+def test_bias_kernel_equals_matrix_form():
+    """The generated ``bias`` kernel (used by the scalar PFL) is C v + G - F v."""
+    from cmd_env.model import _generated as gen
+
+    P = CMDParams.prototype()
+    rng = np.random.default_rng(7)
+    p, v = _random_states(rng, 10)
+    expect = np.einsum("nij,nj->ni", coriolis_matrix(p, v, P), v) + gravity(p, P) - v @ friction_matrix(P).T
+    for i in range(10):
+        b = gen.SCALAR["bias"](p[i, 3], *v[i], P.lumped)
+        np.testing.assert_allclose(b, expect[i], rtol=1e-12, atol=1e-13)
