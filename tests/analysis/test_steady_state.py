@@ -18,26 +18,14 @@ from cmd_env.analysis.steady_state import (
 from cmd_env.errors import ConvergenceError, InfeasibleError, ParameterError
 from cmd_env.model import CMDParams
 from cmd_env.pfl import f_vy, scalar_pfl
+from cmd_env.reports.paper_checks import eq78_closed_forms
 
 PAR = CMDParams.paper()
 
 
-def formula_coefficients(par):
-    """The lead's hand derivation of the eq (78) coefficients (Rayleigh friction)."""
-    n, mp, h, r = par.n_w, par.m_p, par.h, par.r_w
-    i = (r * (mp + n * par.m_w) + n * par.I_wx / r) / (mp * h)
-    b = h + (par.I_p[1] - par.I_p[2]) / (mp * h)
-    return dict(
-        a=r,
-        b=b,
-        c=(par.I_p[0] + mp * h * h) / (mp * h) - r * i,
-        d=n * par.k_rw / (r * mp * h),
-        e=b * i - r,
-        f=r,
-        g=par.g,
-        h=n * par.I_wx / (r * mp * h),
-        i=i,
-    )
+# the hand derivation of the eq (78) coefficients (Rayleigh friction), documented in
+# cmd_env/reports/paper_checks.py -- a second route to the numerical extraction
+formula_coefficients = eq78_closed_forms
 
 
 @pytest.fixture(params=["paper", "prototype"])
