@@ -9,7 +9,7 @@ import numpy as np
 
 from cmd_env.envs.config import _Section, _check_range, _pair
 from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import ALL, Task, segment_update, wrap_angle, world_to_body
+from cmd_env.envs.tasks import ALL, SegmentedTask, wrap_angle, world_to_body
 
 POS_MAX = 100.0
 
@@ -34,7 +34,7 @@ class PositionOptions(_Section):
             raise ParameterError(p + "hold_time", self.hold_time, "low > 0 [s]")
 
 
-class PositionTask(Task):
+class PositionTask(SegmentedTask):
     """Section V-C: point-to-point moves in the inertial frame."""
 
     name = "Position"
@@ -52,23 +52,11 @@ class PositionTask(Task):
 
     def __init__(self, n_envs, options, dt, horizon):
         super().__init__(n_envs, options, dt, horizon)
-        self.K = int(math.ceil(horizon / options.hold_time[0])) + 1
-        self.starts = np.zeros((self.n, self.K))
-        self.values = np.zeros((self.n, self.K, 3))
-        self.ref = np.zeros((self.n, 3))
-        self._next = np.zeros(self.n)  # start of each env's next segment (see segment_update)
+        self._init_segments(options.hold_time[0])
 
     def reset(self, idx, key):
-        K = self.K
-        u = self._segments(key, K, 4)
-        lo, hi = self.opt.hold_time
-        dur = lo + (hi - lo) * u[:, :, 0]
-        self.starts[idx] = np.concatenate([np.zeros((len(idx), 1)), np.cumsum(dur[:, :-1], axis=1)], axis=1)
-        w = 2 * u[:, :, 1:4] - 1
-        self.values[idx] = w * np.array([self.opt.radius, self.opt.radius, self.opt.phi_max])
-
-    def update(self, t, sel=ALL):
-        segment_update(self, t, sel)
+        o = self.opt
+        _, self.values[idx] = self._draw_segments(idx, key, 4, o.hold_time, (o.radius, o.radius, o.phi_max))
 
     @staticmethod
     def _err(p, ref):
@@ -82,9 +70,6 @@ class PositionTask(Task):
 
     def error(self, p, v):
         return np.stack(self._err(p, self.ref), axis=1)
-
-    def reference_info(self):
-        return {"reference": self.ref.copy()}
 
 
 class PositionEnv(CMDEnv):

@@ -137,34 +137,43 @@ class PiecewiseOptions(_Section):
         self.zero_prob = _check_range(p + "zero_prob", self.zero_prob, 0.0, 1.0)
 
 
-class PiecewiseConstantTask(Task):
-    """A task whose reference is a piecewise-constant 3-vector (velocity tasks)."""
+class SegmentedTask(Task):
+    """A task whose reference is a piecewise-constant 3-vector: segments of random duration
+    (shared by the velocity tasks and Position)."""
 
-    Options = PiecewiseOptions
-
-    def __init__(self, n_envs, options, dt, horizon):
-        super().__init__(n_envs, options, dt, horizon)
-        lo = max(options.segment_duration[0], dt)
-        self.K = int(math.ceil(horizon / lo)) + 1
+    def _init_segments(self, min_duration: float):
+        self.K = int(math.ceil(self.horizon / min_duration)) + 1
         self.starts = np.zeros((self.n, self.K))
         self.values = np.zeros((self.n, self.K, 3))
         self.ref = np.zeros((self.n, 3))
         self._next = np.zeros(self.n)  # start of each env's next segment (see segment_update)
 
-    def reset(self, idx, key):
-        K = self.K
-        u = self._segments(key, K, 5)
-        lo, hi = self.opt.segment_duration
+    def _draw_segments(self, idx, key, n_u: int, duration, scale):
+        """Draw the schedule of the envs ``idx``: durations uniform in ``duration``, values
+        uniform in ``[-scale, scale]``; returns the uniforms ``u`` and the values (to adjust)."""
+        u = self._segments(key, self.K, n_u)
+        lo, hi = duration
         dur = lo + (hi - lo) * u[:, :, 0]
-        starts = np.concatenate([np.zeros((len(idx), 1)), np.cumsum(dur[:, :-1], axis=1)], axis=1)
-        vals = (2 * u[:, :, 1:4] - 1) * np.asarray(self.opt.ref_max)
-        zero = u[:, :, 4] < self.opt.zero_prob
-        vals[zero] = 0.0
-        self.starts[idx] = starts
-        self.values[idx] = vals
+        self.starts[idx] = np.concatenate([np.zeros((len(idx), 1)), np.cumsum(dur[:, :-1], axis=1)], axis=1)
+        return u, (2 * u[:, :, 1:4] - 1) * np.asarray(scale)
 
     def update(self, t, sel=ALL):
         segment_update(self, t, sel)
 
     def reference_info(self):
         return {"reference": self.ref.copy()}
+
+
+class PiecewiseConstantTask(SegmentedTask):
+    """A task whose reference is a piecewise-constant 3-vector (velocity tasks)."""
+
+    Options = PiecewiseOptions
+
+    def __init__(self, n_envs, options, dt, horizon):
+        super().__init__(n_envs, options, dt, horizon)
+        self._init_segments(max(options.segment_duration[0], dt))
+
+    def reset(self, idx, key):
+        u, vals = self._draw_segments(idx, key, 5, self.opt.segment_duration, self.opt.ref_max)
+        vals[u[:, :, 4] < self.opt.zero_prob] = 0.0
+        self.values[idx] = vals
