@@ -73,11 +73,6 @@ class PFLTerms:
     det: np.ndarray
 
 
-def _drift_input(p, v, params: CMDParams):
-    """``(f, G)`` of ``v_dot = f + G u`` (:func:`cmd_env.model.drift_and_input`, complex-safe)."""
-    return drift_and_input(p, v, params)
-
-
 def _pv(p, v):
     return check_last_dim(p, 4, "p"), check_last_dim(v, 4, "v")
 
@@ -85,7 +80,7 @@ def _pv(p, v):
 def pfl_terms(p, v, params: CMDParams, rcond: float = RCOND) -> PFLTerms:
     """All PFL quantities at states ``(p, v)`` (..., 4); raises :class:`SingularityError`."""
     p, v = _pv(p, v)
-    f, G = _drift_input(p, v, params)
+    f, G = drift_and_input(p, v, params)
     P = G[..., _ROWS, :]
     det = np.linalg.det(P)
     scale = np.prod(np.linalg.norm(P.real, axis=-1), axis=-1)
@@ -108,7 +103,7 @@ def pfl_terms(p, v, params: CMDParams, rcond: float = RCOND) -> PFLTerms:
 def input_transform(p, v, params: CMDParams) -> np.ndarray:
     """``P(x)`` (..., 3, 3) of eq (51) (rows v_x, phi_dot, theta_p_dot of G)."""
     p, v = _pv(p, v)
-    return _drift_input(p, v, params)[1][..., _ROWS, :]
+    return drift_and_input(p, v, params)[1][..., _ROWS, :]
 
 
 def g_tilde6(p, v, params: CMDParams, rcond: float = RCOND) -> np.ndarray:
@@ -197,7 +192,7 @@ def singular_pitch(params: CMDParams) -> float:
     def det(th):
         p = np.zeros(np.shape(th) + (4,))
         p[..., 3] = th
-        G = _drift_input(p, np.zeros(4), params)[1]
+        G = drift_and_input(p, np.zeros(4), params)[1]
         return np.linalg.det(G[..., _ROWS, :])
 
     grid = np.linspace(0.0, math.pi, 2001)

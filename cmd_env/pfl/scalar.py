@@ -57,17 +57,17 @@ class ScalarPFL:
         self.den_scale = abs(sum(self.n[i] * M0[4 * i + 1] for i in range(4)))
 
     # ---------------------------------------------------------------- building blocks
-    def _Mr(self, theta, vx, vy, dphi, dth, rows=(0, 1, 2, 3)):
+    def _Mb(self, theta, vx, vy, dphi, dth):
+        """``M`` (16 entries) and ``b = C v + G - F v`` (4) from the generated kernels; the
+        complex instantiation when any argument is complex (complex-step derivatives)."""
         C_ = complex
         kern = _CPLX if (type(theta) is C_ or type(vx) is C_ or type(vy) is C_
                          or type(dphi) is C_ or type(dth) is C_) else _REAL
-        k = self.k
-        M = kern["mass_matrix"](theta, k)
-        b = kern["bias"](theta, vx, vy, dphi, dth, k)  # C v + G - F v
-        r = [0.0, 0.0, 0.0, 0.0]
-        for i in rows:
-            r[i] = -b[i]
-        return M, r
+        return kern["mass_matrix"](theta, self.k), kern["bias"](theta, vx, vy, dphi, dth, self.k)
+
+    def _Mr(self, theta, vx, vy, dphi, dth):
+        M, b = self._Mb(theta, vx, vy, dphi, dth)
+        return M, [-b[0], -b[1], -b[2], -b[3]]
 
     def _den(self, M):
         n = self.n
@@ -76,11 +76,7 @@ class ScalarPFL:
     def f_vy(self, theta, vx, vy, dphi, dth, w1=0.0, w2=0.0, w3=0.0):
         """v_y acceleration under the PFL (eq 77): ``n.(r - M e_w) / n.M e_1``, inlined."""
         C_ = complex
-        kern = _CPLX if (type(theta) is C_ or type(vx) is C_ or type(vy) is C_
-                         or type(dphi) is C_ or type(dth) is C_) else _REAL
-        k = self.k
-        M = kern["mass_matrix"](theta, k)
-        b = kern["bias"](theta, vx, vy, dphi, dth, k)  # C v + G - F v
+        M, b = self._Mb(theta, vx, vy, dphi, dth)
         num = 0.0
         den = 0.0
         n = self.n
