@@ -4,12 +4,10 @@ A backend owns the state ``(p, v)`` of ``n_envs`` robots and advances it by one 
 under wheel torques held constant (zero-order hold). Tasks never see which backend runs: they
 read ``p``, ``v`` and write torques, so switching backend changes nothing else.
 
-* :class:`AnalyticBackend`: :func:`cmd_env.model.rk4_step_u`, ``substeps`` RK4 steps per control
-  period, all envs in one call on ``(N, 4)`` arrays. ``N = 1`` uses the model's pure-Python
-  single-state path (same generated source with ``math`` instead of numpy; bitwise equal on
-  this platform, checked by ``tests/envs/test_vector.py``). Per-env parameters (randomisation)
-  go through a :class:`cmd_env.model.CMDParamsBatch` (the model's compiled per-state-constants
-  RK4), rebuilt once after the resets that changed parameters.
+* :class:`AnalyticBackend`: :func:`cmd_env.model._fast.rk4_tau` -- ``u = Lambda tau`` and
+  ``substeps`` RK4 steps of the generated model per control period, all envs in one compiled
+  call on an ``(N, 8)`` state array (``N = 1`` is the same call). Per-env parameters
+  (randomisation) are rows of per-env ``Lambda`` and lumped constants, updated at reset.
 * :class:`MujocoBackend`: :class:`cmd_env.mujoco.sim.MujocoCMD` (one robot with rollers in
   contact), ``round(dt / timestep)`` MuJoCo steps per control period.
 """
@@ -22,7 +20,7 @@ import numpy as np
 
 from cmd_env.envs.render import ensure_headless_gl
 from cmd_env.errors import MissingDependencyError, ParameterError
-from cmd_env.model import CMDParams, CMDParamsBatch, rk4_step_u
+from cmd_env.model import CMDParams, CMDParamsBatch, _fast
 
 
 # Headless by default: MuJoCo picks its GL backend when it is first imported, so choose EGL
@@ -90,7 +88,7 @@ def _dot_row(row, xs):
 
 
 class AnalyticBackend:
-    """Batched RK4 on the analytic model (``cmd_env.model``)."""
+    """Batched RK4 on the analytic model (``cmd_env.model``): one compiled call per period."""
 
     supports_batch = True
 
@@ -100,29 +98,30 @@ class AnalyticBackend:
         self.n_w = params.n_w
         self.dt = float(dt)
         self.substeps = int(substeps)
-        self.p = np.zeros((self.n_envs, 4))
-        self.v = np.zeros((self.n_envs, 4))
+        self._h = self.dt / self.substeps
+        self.X = np.zeros((self.n_envs, 8))  # [p, v] per env; replaced (never written) by step
         self._params = [params] * self.n_envs
         self._uniform = True  # all envs share self.base
         self._custom = np.zeros(self.n_envs, dtype=bool)  # env i has parameters != self.base
         self._batch: CMDParamsBatch | None = None
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
+        self._K = np.broadcast_to(np.array(params.lumped, dtype=float), (self.n_envs, _fast.N_LUMPED)).copy()
+        self._lam1 = np.ascontiguousarray(params.Lambda[None])
+        self._K1 = np.array([params.lumped], dtype=float)
         self._renderer = None
         self.render_quality = "fast"
 
     # -------------------------------------------------------------- parameters
     def set_params(self, idx, params):
         idx = np.asarray(idx, dtype=int)
-        for j, i in enumerate(idx):
-            self._params[i] = params[j]
-            self._custom[i] = not (params[j] is self.base or params[j] == self.base)
-        self._uniform = not self._custom.any()  # (only the reset envs are compared, not all N)
-        self._batch = None  # rebuilt (once) by the next step or model_params() call
-        if self._uniform:
-            self._lam[:] = self.base.Lambda
-            return
-        for i in idx:
-            self._lam[i] = self._params[i].Lambda
+        for j, i in enumerate(idx):  # reset-time only: rows of the per-env constants
+            prm = params[j]
+            self._params[i] = prm
+            self._custom[i] = not (prm is self.base or prm == self.base)
+            self._lam[i] = prm.Lambda
+            self._K[i] = prm.lumped
+        self._uniform = not self._custom.any()
+        self._batch = None  # rebuilt (once) by the next model_params() call (the w mode's PFL)
 
     def model_params(self):
         if self._uniform:
@@ -137,18 +136,30 @@ class AnalyticBackend:
     def params_of(self, i: int) -> CMDParams:
         return self._params[i]
 
+    def kernel_params(self):
+        """``(LAM, K)`` as :func:`cmd_env.model._fast.rk4_tau` takes them (one row if uniform)."""
+        return (self._lam1, self._K1) if self._uniform else (self._lam, self._K)
+
     # -------------------------------------------------------------- state
+    @property
+    def p(self):
+        return self.X[:, :4]
+
+    @property
+    def v(self):
+        return self.X[:, 4:]
+
     def set_state(self, idx, p, v):
         # copy on write: the arrays handed out by get_state/step (info["p"], ...) never change
-        self.p = self.p.copy()
-        self.v = self.v.copy()
-        self.p[idx] = p
-        self.v[idx] = v
+        X = self.X.copy()
+        X[idx, :4] = p
+        X[idx, 4:] = v
+        self.X = X
 
     reset_state = set_state
 
     def get_state(self):
-        return self.p.copy(), self.v.copy()
+        return self.X[:, :4].copy(), self.X[:, 4:].copy()
 
     def body_inputs(self, tau: np.ndarray) -> np.ndarray:
         """``u = Lambda tau`` per env, (N, 3)."""
@@ -157,18 +168,11 @@ class AnalyticBackend:
         return batched_matvec(self._lam, tau)
 
     def step(self, tau):
-        """One control period; returns new arrays ``(p, v)`` (never written into later)."""
-        u = self.body_inputs(tau)
-        prm = self.model_params()
-        with np.errstate(all="ignore"):  # divergence is detected by the caller, never hidden
-            if self.n_envs == 1 and self._uniform:
-                p, v = rk4_step_u(self.p[0], self.v[0], u[0], prm, self.dt, self.substeps)
-                self.p, self.v = p.reshape(1, 4), v.reshape(1, 4)
-            else:
-                # per-env parameters (a CMDParamsBatch, compiled kernel) are used for N = 1 too,
-                # so that a randomised single env and a randomised batch run the same code
-                self.p, self.v = rk4_step_u(self.p, self.v, u, prm, self.dt, self.substeps)
-        return self.p, self.v
+        """One control period (:func:`cmd_env.model._fast.rk4_tau`, ``u = Lambda tau`` inside);
+        returns views ``(p, v)`` of a new state array (never written into later)."""
+        lam, K = self.kernel_params()
+        self.X = X = _fast.rk4_tau(self.X, tau, lam, K, self._h, self.substeps)
+        return X[:, :4], X[:, 4:]
 
     # -------------------------------------------------------------- rendering
     def render_pose(self, index, width, height):

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import ALL, Task, wrap_angle, world_to_body
+from cmd_env.envs.tasks import Task, wrap_angle, world_to_body
+from cmd_env.model._fast import jit
 
 POS_MAX = 100.0
 
@@ -22,15 +23,25 @@ class BalanceTask(Task):
     )
     error_spec = (("e_x", "m"), ("e_y", "m"), ("e_phi", "rad"), ("theta_p", "rad"))
 
-    def observe(self, pm, vm, sel=ALL):
-        ex, ey = world_to_body(pm[:, 2], -pm[:, 0], -pm[:, 1])
-        return np.stack([ex, ey, wrap_angle(-pm[:, 2])], axis=1)
-
-    def error(self, p, v):
-        return np.stack([-p[:, 0], -p[:, 1], wrap_angle(-p[:, 2]), p[:, 3]], axis=1)
-
     def reference_info(self):
         return {"reference": np.zeros((self.n, 3))}
+
+
+@jit
+def observe_error(R, sel, S, tobs, err):
+    ps, pm = S[0], S[2]
+    for q in range(ps.shape[0]):
+        ex, ey = world_to_body(pm[q, 2], -pm[q, 0], -pm[q, 1])
+        tobs[q, 0] = ex
+        tobs[q, 1] = ey
+        tobs[q, 2] = wrap_angle(-pm[q, 2])
+        err[q, 0] = -ps[q, 0]
+        err[q, 1] = -ps[q, 1]
+        err[q, 2] = wrap_angle(-ps[q, 2])
+        err[q, 3] = ps[q, 3]
+
+
+BalanceTask.kernel = observe_error
 
 
 class BalanceEnv(CMDEnv):

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import ALL, PiecewiseConstantTask
+from cmd_env.envs.tasks import PiecewiseConstantTask
+from cmd_env.model._fast import jit
 
 VMAX, WMAX = 50.0, 200.0
 
@@ -25,12 +26,18 @@ class BodyVelocityTask(PiecewiseConstantTask):
     )
     error_spec = (("e_v_x", "m/s"), ("e_v_y", "m/s"), ("e_phi_dot", "rad/s"))
 
-    def observe(self, pm, vm, sel=ALL):
-        ref = self.ref[sel]
-        return np.concatenate([ref, ref - vm[:, :3]], axis=1)
 
-    def error(self, p, v):
-        return self.ref - v[:, :3]
+@jit
+def observe_error(ref, sel, S, tobs, err):
+    for q in range(S.shape[1]):
+        j = q if sel.shape[0] == 0 else sel[q]
+        for i in range(3):
+            tobs[q, i] = ref[j, i]
+            tobs[q, 3 + i] = ref[j, i] - S[3, q, i]
+            err[q, i] = ref[j, i] - S[1, q, i]
+
+
+BodyVelocityTask.kernel = observe_error
 
 
 class BodyVelocityEnv(CMDEnv):

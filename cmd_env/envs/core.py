@@ -2,7 +2,9 @@
 
 ``CMDCore`` holds ``N`` environments of one task over one backend and advances all of them with
 one backend call per control period (no Python loop over environments). The single env is
-``N = 1`` of the same code.
+``N = 1`` of the same code. The per-step arithmetic runs in compiled kernels that loop over the
+envs (:mod:`cmd_env.envs._kernels`, the task's kernel, the backend's RK4); the Python here only
+sequences them and runs the optional robustness features.
 
 Step, in order (all per env, vectorised):
 
@@ -32,9 +34,11 @@ import math
 
 import numpy as np
 
+from cmd_env.envs import _kernels as _k
 from cmd_env.envs import rng
-from cmd_env.envs.backends import batched_matvec, make_backend
+from cmd_env.envs.backends import AnalyticBackend, make_backend
 from cmd_env.envs.config import EnvConfig
+from cmd_env.envs.tasks import ALL
 from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model import CMDParams
 
@@ -61,11 +65,8 @@ PRIVILEGED_SPEC = (
     ("theta_p_dot_true", "rad/s", -W_LIMIT, W_LIMIT),
 )
 CONSTRAINT_NAMES = ("theta_p", "v_x_dot", "phi_ddot", "tau")
+REWARD_TERMS = ("alive", "tracking", "effort", "constraint", "fall")
 # sensor channel -> index in the 8-vector (theta_p, theta_p_dot, v_x, v_y, phi_dot, x, y, phi)
-# numpy reductions as ufunc methods: the functions np.sum / np.any / np.max call these after a
-# Python-level dispatch that costs more than the reduction itself on small arrays
-_SUM, _ANY, _ALL, _MAXR = np.add.reduce, np.logical_or.reduce, np.logical_and.reduce, np.maximum.reduce
-_MIN, _MAX = np.minimum, np.maximum
 _CHANNELS = {"theta_p": [0], "theta_p_dot": [1], "v_x": [2], "v_y": [3], "phi_dot": [4], "pose": [5, 6, 7]}
 
 
@@ -124,7 +125,6 @@ class CMDCore:
         else:
             self.u_scale = np.asarray(cfg.u_scale, float)
         self.w_scale = np.asarray(cfg.w_scale, float)
-        self.lam_pinv = np.broadcast_to(self.params.Lambda_pinv, (self.n, self.n_w, 3)).copy()
 
         # ---- observation layout
         spec = list(SENSOR_SPEC) + list(task_cls.obs_spec)
@@ -135,6 +135,7 @@ class CMDCore:
         self.obs_high = np.array([s[3] for s in spec], dtype=np.float32)
         self.obs_dim = len(spec)
         self._n_task_obs = len(task_cls.obs_spec)
+        self._n_err = len(task_cls.error_spec)
 
         # ---- robustness
         rb = cfg.robustness
@@ -146,21 +147,64 @@ class CMDCore:
             self._bias_std[_CHANNELS[ch]] = s
         self._noisy = bool(np.any(self._noise_std > 0))
         self._biased = bool(np.any(self._bias_std > 0))
+        self._measured = self._noisy or self._biased
         self._randomise = bool(rb.param_randomization) or rb.roller_friction_scale is not None
         self._delay = rb.action_delay
         self._lag = 1.0 - math.exp(-cfg.dt / rb.actuator_lag) if rb.actuator_lag > 0 else 1.0
         self._push = rb.push if rb.push.enabled else None
         self._push_dv = np.asarray(self._push.dv_max, float) if self._push is not None else None
 
-        # ---- per-step constants (hot path)
+        # ---- per-step constants of the kernels (hot path)
         cc = cfg.constraints
         self._mode = cfg.action_mode
+        self._direct = self._mode == "torque"
+        self._scale = self.u_scale if self._mode == "u" else np.ones(3)
         self._forced = cc.accel_mode == "forced"
         self._sat_thr = self.tau_max * (1 + 1e-9)
         self._bounds = np.array([cc.theta_bar_p, cc.w_bar_1, cc.w_bar_2, self.tau_max])
         self._viol_thr = self._bounds * (1 + 1e-9)
         self._v_lim = np.array([V_LIMIT, V_LIMIT, W_LIMIT, W_LIMIT])
-        self._track_scale = np.asarray(cfg.reward.track_scale, float) if cfg.reward.track_scale else None
+        rw = cfg.reward
+        self._has_tipped = hasattr(self.backend, "tipped")
+        lay = _k.float_layout(self.n_w, self._n_err)
+        self._nf = lay.pop("nf")
+        self._blocks = lay
+        self._info_spec = _info_spec(lay)
+        self._slices = tuple(slice(*lay[k]) for k in ("tracking_error", "tau", "tau_demanded", "push", "p", "v"))
+        # result_of() spells the record's columns out: keep it in step with the layout
+        assert (_k.F_T, _k.F_CV, _k.F_COST, _k.F_TERMS, _k.F_REWARD) == (0, 1, 5, 6, 11)
+        assert (_k.B_VIOL, _k.B_SATURATED, _k.B_DIVERGED, _k.B_TERMINATED, _k.B_TRUNCATED) == (0, 4, 8, 9, 10)
+        # the kernels' constants (layout: cmd_env.envs._kernels C_* and I_*)
+        C = np.zeros(_k.C_TS + self._n_err)
+        C[[_k.C_DT, _k.C_TAU_MAX, _k.C_SAT_THR, _k.C_LAG, _k.C_FALL]] = (
+            cfg.dt, self.tau_max, self._sat_thr, self._lag, cfg.fall_threshold)
+        C[_k.C_BOUNDS:_k.C_BOUNDS + 4] = self._bounds
+        C[_k.C_VIOL:_k.C_VIOL + 4] = self._viol_thr
+        C[_k.C_VLIM:_k.C_VLIM + 4] = self._v_lim
+        C[_k.C_W:_k.C_W + 5] = (rw.w_alive, rw.w_track, rw.w_effort, rw.w_constraint, rw.w_fall)
+        if rw.track_scale:
+            C[_k.C_TS:] = rw.track_scale
+        I = np.zeros(_k.NI, dtype=np.int64)
+        I[_k.I_DIRECT] = self._direct
+        I[_k.I_DELAY] = self._delay
+        I[_k.I_MAX_STEPS] = cfg.max_episode_steps if self.time_limit else -1
+        I[_k.I_FORCED] = self._forced
+        I[_k.I_MEASURED] = self._measured
+        I[_k.I_PRIVILEGED] = cfg.privileged
+        I[_k.I_HAS_TS] = bool(rw.track_scale)
+        I[[_k.I_O_DEM, _k.I_O_TAU, _k.I_O_P, _k.I_O_V, _k.I_O_ERR]] = (
+            lay["tau_demanded"][0], lay["tau"][0], lay["p"][0], lay["v"][0], lay["tracking_error"][0])
+        if isinstance(self.backend, AnalyticBackend):
+            C[_k.C_H] = self.backend._h
+            I[_k.I_SUBSTEPS] = self.backend.substeps
+        self._C, self._I = C, I
+        # fused kernels (cmd_env.envs._fused): the built-in tasks, and the analytic backend's step
+        from cmd_env.envs import _fused
+
+        self._fused = _fused
+        self._kind = _fused.kind_of(task_cls)
+        self._fused_head = isinstance(self.backend, AnalyticBackend)  # (the step fuses the physics too)
+        self.use_fused = True  # False: the separate kernels (tests compare the two)
 
         # ---- per-env state
         n = self.n
@@ -173,7 +217,18 @@ class CMDCore:
         self.next_push = np.full(n, np.inf)
         self.push_count = np.zeros(n, dtype=np.uint64)
         self.last_obs = np.zeros((n, self.obs_dim), dtype=np.float32)
-        self.done = np.ones(n, dtype=bool)
+        self.lam_pinv = (np.broadcast_to(self.params.Lambda_pinv, (n, self.n_w, 3)).copy() if self._randomise
+                         else np.ascontiguousarray(self.params.Lambda_pinv[None]))
+        self._p, self._v = self.backend.get_state()  # the state before the next step
+        # scratch rows written by the kernels each step (never handed out): true p, v, measured p, v
+        self._S = np.zeros((4, n, 4))
+        self._tobs = np.zeros((n, self._n_task_obs))
+        self._err = np.zeros((n, self._n_err))
+        self._off0 = np.zeros((1, 8))
+        self._no_tipped = np.zeros(n, dtype=bool)
+        self._F = np.zeros((n, self._nf))
+        self._B = np.zeros((n, _k.NB), dtype=bool)
+        self._obs = self.last_obs
 
     # ------------------------------------------------------------------ reset
     def reset(self, idx: np.ndarray, keys: np.ndarray, p0=None, v0=None):
@@ -207,13 +262,25 @@ class CMDCore:
             lo, hi = self._push.interval
             self.next_push[idx] = lo + (hi - lo) * rng.uniform(keys, rng.STREAM_PUSH, 0, 1)[:, 0]
         self.task.reset(idx, keys)
-        self.done[idx] = False
-        p, v = self.backend.get_state()
+        self._p, self._v = self.backend.get_state()
         self.task.update(self.t, idx)
-        with np.errstate(all="ignore"):
-            obs = self._observe(p[idx], v[idx], idx)
+        S = np.empty((4, m, 4))
+        S[0] = self._p[idx]
+        S[1] = self._v[idx]
+        _k.measure(S, self._I, self._offset(idx, self.steps[idx]) if self._measured else self._off0)
+        tobs = np.empty((m, self._n_task_obs))
+        self.task.observe_error(S, tobs, np.empty((m, self._n_err)), idx)
+        obs = np.empty((m, self.obs_dim), dtype=np.float32)
+        _k.observe(S, tobs, self._I, self.obs_low, self.obs_high, obs)
         self.last_obs[idx] = obs
         return obs
+
+    def _offset(self, sel, counter):
+        """Bias + noise (len(sel), 8) in sensor order; ``counter`` the noise draw numbers."""
+        off = self.bias[sel]
+        if self._noisy:
+            off = off + rng.normal(self.key[sel], rng.STREAM_NOISE, counter.astype(np.uint64), 8) * self._noise_std
+        return off
 
     def _sample_params(self, keys):
         rb = self.cfg.robustness
@@ -238,231 +305,195 @@ class CMDCore:
 
     # ------------------------------------------------------------------ step
     def check_action(self, action) -> np.ndarray:
+        """The action as a float64 (N, m) array, or a StateShapeError naming ``action``."""
         a = np.asarray(action)
         if a.dtype.kind not in "fiu":
             raise StateShapeError(f"action must be a real array; got dtype {a.dtype}")
-        a = a.astype(np.float64, copy=False)
         if a.shape != (self.n, self.action_dim):
             raise StateShapeError(
                 f"action must have shape {(self.n, self.action_dim) if self.n > 1 else (self.action_dim,)}"
                 f" ({self.cfg.action_mode} mode); got shape {np.shape(action)}"
             )
+        a = np.ascontiguousarray(a, dtype=np.float64)
         if not np.isfinite(a).all():
-            bad = np.argwhere(~np.isfinite(a))[0]
-            raise StateShapeError(f"action contains NaN or inf (at index {tuple(int(i) for i in bad)})")
+            self._non_finite(a, int(np.argmin(np.isfinite(a).ravel())))
         return a
 
-    def demanded_torque(self, a: np.ndarray, p, v) -> np.ndarray:
-        mode = self.cfg.action_mode
-        if mode == "torque":
-            return a * self.tau_max
-        if mode == "u":
-            u = a * self.u_scale
-        else:
-            u = pfl_body_inputs(p, v, a * self.w_scale, self.backend.model_params(), self.cfg.fall_threshold)
-        return batched_matvec(self.lam_pinv if self._randomise else self.lam_pinv[0], u)
+    def _non_finite(self, a, flat):
+        bad = np.unravel_index(flat, a.shape)
+        raise StateShapeError(f"action contains NaN or inf (at index {tuple(int(i) for i in bad)})")
 
     def step(self, action):
         """Step all envs; returns (obs, reward, terminated, truncated, info) with arrays (N, ...)."""
-        with np.errstate(all="ignore"):  # one context for the step: divergence is detected, never hidden
-            return self._step(action)
+        self.advance(action)
+        return self.result()
 
-    def _step(self, action):
-        """The body of :meth:`step`.
+    def advance(self, action) -> None:
+        """Step all envs (the results are read by :meth:`result` or :meth:`result_of`).
 
-        Hot path: the robustness branches run only when their option is on, per-episode
-        constants are precomputed in ``__init__``, and numpy reductions are called as ufunc
-        methods (``np.add.reduce`` is what ``np.sum`` / ``np.mean`` call, so results are the
-        same bits). The batched env equals N single envs bit for bit (tests/envs/test_vector.py).
-        """
+        Sequence (compiled, looping over envs): the task's reference update at the end of the
+        period, :func:`_kernels.command` (action -> torques), the optional push, the backend
+        step, :func:`_kernels.post_step`, the task's observation/error kernel and
+        :func:`_kernels.finish`. For the built-in tasks these run fused
+        (:mod:`cmd_env.envs._fused`): one call on the analytic backend, command + backend + one
+        call on MuJoCo. The batched env equals N single envs bit
+        for bit (tests/envs/test_vector.py)."""
+        a = np.asarray(action)
+        if a.dtype.kind != "f" or a.shape != (self.n, self.action_dim):
+            a = self.check_action(a)  # the typed error, or a float64 copy of an integer action
         n = self.n
-        a = self.check_action(action)
-        ac = _MIN(_MAX(a, -1.0), 1.0)  # == np.clip(a, -1, 1) for finite a (checked above)
-        clipped = _ANY(ac != a, axis=1)
-        p0, v0 = self.backend.get_state()
-        mode = self._mode
-        if mode == "torque":
-            # |a| <= 1 so |a tau_max| <= tau_max exactly (rounding is monotonic): no saturation
-            tau_cmd = ac * self.tau_max
-            tau_dem = _MAXR(np.abs(tau_cmd), axis=1)
-            tau_sat = tau_cmd
-            saturated = np.zeros(n, dtype=bool)
-            tau_ok = None
+        F = np.zeros((n, self._nf))
+        B = np.zeros((n, _k.NB), dtype=bool)
+        if self._mode == "w" or self._push is not None:
+            a = self.check_action(a)  # before anything changes (the PFL or a push)
+        if self._mode == "w":
+            ac = np.empty_like(a)
+            _k.clip_action(a, ac, B)
+            x = self._pfl_inputs(ac)  # from the state before a push, as the torque is commanded
+            clip = False
         else:
-            tau_cmd = self.demanded_torque(ac, p0, v0)
-            # the PFL transform (w) or a huge u_scale (u) can overflow
-            tau_ok = _ALL(np.isfinite(tau_cmd), axis=1)
-            if tau_ok.all():
-                tau_ok = None
-            else:
-                tau_cmd = np.where(tau_ok[:, None], tau_cmd, 0.0)
-            abs_cmd = np.abs(tau_cmd)
-            tau_dem = _MAXR(abs_cmd, axis=1)
-            saturated = _ANY(abs_cmd > self._sat_thr, axis=1)
-            tau_sat = _MIN(_MAX(tau_cmd, -self.tau_max), self.tau_max)
-        if self._delay > 0:
-            applied = self.delay_buf[:, 0].copy()
-            self.delay_buf[:, :-1] = self.delay_buf[:, 1:]
-            self.delay_buf[:, -1] = tau_sat
-        else:
-            applied = tau_sat
-        if self._lag < 1.0:
-            self.tau_act += self._lag * (applied - self.tau_act)
-        else:
-            self.tau_act = applied.copy()
-
-        push = np.zeros((n, 3))
+            x, clip = a, True
+        self.task.update(self.t, ALL, self.dt)
         if self._push is not None:
-            due = np.nonzero(self.t >= self.next_push - 1e-9)[0]
-            if due.size:
-                k = self.key[due]
-                u = rng.uniform(k, rng.STREAM_PUSH, self.push_count[due] + np.uint64(1), 4)
-                dv = (2 * u[:, :3] - 1) * self._push_dv
-                push[due] = dv
-                v0[due, 0] += dv[:, 0]
-                v0[due, 1] += dv[:, 1]
-                v0[due, 3] += dv[:, 2]
-                self.backend.set_state(due, p0[due], v0[due])
-                lo, hi = self._push.interval
-                self.next_push[due] += lo + (hi - lo) * u[:, 3]
-                self.push_count[due] += np.uint64(1)
-
-        # fresh arrays: the backends never write into the state arrays they return
-        p, v = self.backend.step(self.tau_act)
-        self.t += self.dt
-        self.steps += 1
-
-        # |v| <= limit is False for NaN and inf: one test for "finite and within limits"
-        ok = _ALL(np.abs(v) <= self._v_lim, axis=1) & _ALL(np.isfinite(p), axis=1)
-        diverged = ~ok
-        if tau_ok is not None:
-            diverged |= ~tau_ok
-        any_div = bool(diverged.any())
-        if any_div:
-            ps = np.where(diverged[:, None], p0, p)  # finite stand-in for diverged envs
-            vs = np.where(diverged[:, None], v0, v)
-            ps = np.where(np.isfinite(ps), ps, 0.0)
-            vs = np.where(np.isfinite(vs), vs, 0.0)
+            self._apply_pushes(F)
+        obs = np.empty((n, self.obs_dim), dtype=np.float32)
+        tipped = self._no_tipped
+        off = self._offset(ALL, self.steps + 1) if self._measured else self._off0
+        # compiled code raises no floating-point warnings: divergence is detected, never hidden
+        if self.use_fused and self._fused_head and self._kind >= 0:
+            be = self.backend
+            Xn = np.empty((n, 8))
+            lam, K = be.kernel_params()
+            bad = self._fused.step(self._kind, x, clip, self._C, self._I, self._scale, self.lam_pinv, self.delay_buf,
+                                   self.tau_act, be.X, lam, K, Xn, self.task.R, self.t, self.steps, tipped, off,
+                                   self._S, self._tobs, self._err, self.obs_low, self.obs_high, self.last_obs, obs,
+                                   F, B)
+            if bad >= 0:
+                self._non_finite(x, bad)
+            be.X = Xn
+            p, v = Xn[:, :4], Xn[:, 4:]
         else:
-            ps, vs = p, v
-
-        # ---- constraints (values and violations)
-        cvals = np.empty((n, 4))
-        np.abs(ps[:, 3], out=cvals[:, 0])
-        if self._forced:
-            vx_dot = (vs[:, 0] - v0[:, 0]) / self.dt
-            vx_dot = vx_dot - 0.5 * (v0[:, 1] * v0[:, 2] + vs[:, 1] * vs[:, 2])
-            np.abs(vx_dot, out=cvals[:, 1])
-            phi_ddot = (vs[:, 2] - v0[:, 2]) / self.dt
-            np.abs(phi_ddot, out=cvals[:, 2])
-        else:  # (v_x_dot, phi_ddot) as finite differences of columns 0 and 2 in one go
-            d = vs[:, 0:3:2] - v0[:, 0:3:2]
-            d /= self.dt
-            np.abs(d, out=cvals[:, 1:3])
-        cvals[:, 3] = tau_dem
-        viol = cvals > self._viol_thr
-        excess = cvals / self._bounds
-        excess -= 1.0
-        _MAX(excess, 0.0, out=excess)  # NaN stays NaN ...
-        np.fmin(excess, 1.0, out=excess)  # ... and becomes 1 here (fmin ignores NaN): min(1, max(0, x)), NaN -> 1
-        fell = cvals[:, 0] > self.cfg.fall_threshold  # cvals[:, 0] = |theta_p|
-        tipped = self._tipped()
-        if tipped is not None:
-            fell |= tipped  # MuJoCo only: rolled over about b_y (the analytic model has no roll)
-        if any_div:
-            fell &= ~diverged
-            terminated = fell | diverged
-        else:
-            terminated = fell.copy()
-        # Gymnasium's TimeLimit rule (truncated may coincide with terminated); the single env
-        # leaves this to the TimeLimit wrapper of gymnasium.make (time_limit=False)
-        if self.time_limit:
-            truncated = self.steps >= self.cfg.max_episode_steps
-        else:
-            truncated = np.zeros(n, dtype=bool)
-
-        # ---- observation, reward
-        self.task.update(self.t)
-        obs = self._observe(ps, vs)
-        if any_div:
-            obs = np.where(diverged[:, None], self.last_obs, obs)
+            bad = _k.command(x, clip, self._C, self._I, self._scale, self.lam_pinv, self.delay_buf, self.tau_act,
+                             F, B)
+            if bad >= 0:
+                self._non_finite(x, bad)
+            p, v = self.backend.step(self.tau_act)
+            if self._has_tipped:
+                tipped = self.backend.tipped()
+            if self.use_fused and self._kind >= 0:
+                self._fused.tail(self._kind, self.task.R, self._p, self._v, p, v, self.t, self.steps, self._C,
+                                 self._I, tipped, off, self._S, self._tobs, self._err, self.tau_act, self.obs_low,
+                                 self.obs_high, self.last_obs, obs, F, B)
+            else:
+                _k.post_step(self._p, self._v, p, v, self.t, self.steps, self._C, self._I, tipped, off, self._S, F,
+                             B)
+                self.task.observe_error(self._S, self._tobs, self._err)
+                _k.finish(self._S, self._tobs, self._err, self.tau_act, self._C, self._I, self.obs_low,
+                          self.obs_high, self.last_obs, obs, F, B)
+        self._p, self._v = p, v
         self.last_obs = obs
-        err = self.task.error(ps, vs)
-        rw = self.cfg.reward
-        e = err / self._track_scale if self._track_scale is not None else err
-        track = np.exp(-_SUM(e * e, axis=1))  # in [0, 1] or NaN
-        np.fmax(track, 0.0, out=track)  # NaN -> 0
-        ta = self.tau_act / self.tau_max
-        effort = _SUM(ta * ta, axis=1) / self.n_w  # == np.mean(ta ** 2, axis=1)
-        cpen = _SUM(excess, axis=1)
-        terms = {
-            "alive": np.full(n, rw.w_alive),
-            "tracking": rw.w_track * track,
-            "effort": -rw.w_effort * effort,
-            "constraint": -rw.w_constraint * cpen,
-            "fall": np.where(terminated, -rw.w_fall, 0.0),
-        }
-        reward = terms["alive"] + terms["tracking"] + terms["effort"] + terms["constraint"] + terms["fall"]
-        self.done = terminated | truncated
-        info = {
-            "t": self.t.copy(),
-            "tracking_error": np.where(np.isfinite(err), err, 0.0),
-            "constraint_values": {"theta_p": cvals[:, 0], "v_x_dot": cvals[:, 1], "phi_ddot": cvals[:, 2],
-                                  "tau": cvals[:, 3]},
-            "violations": {"theta_p": viol[:, 0], "v_x_dot": viol[:, 1], "phi_ddot": viol[:, 2], "tau": viol[:, 3]},
-            "cost": _SUM(viol, axis=1, dtype=np.float64),
-            "reward_terms": terms,
-            "tau": self.tau_act.copy(),
-            "tau_demanded": tau_cmd,
-            "tau_saturated": saturated,
-            "action_clipped": clipped,
-            "fell": fell,
-            "tipped": tipped if tipped is not None else np.zeros(n, dtype=bool),
-            "diverged": diverged,
-            "push": push,
-            "p": ps,
-            "v": vs,
-        }
+        self._F, self._B, self._obs = F, B, obs
+
+    def _pfl_inputs(self, ac):
+        """Body inputs ``u`` (N, 3) for the clipped w-mode action (the PFL, eqs 51-54)."""
+        with np.errstate(all="ignore"):  # an overflowing transform is flagged by command()
+            u = pfl_body_inputs(self._p, self._v, ac * self.w_scale, self.backend.model_params(),
+                                self.cfg.fall_threshold)
+        return np.ascontiguousarray(u, dtype=np.float64)
+
+    def _apply_pushes(self, F):
+        due = np.nonzero(self.t >= self.next_push - 1e-9)[0]
+        if not due.size:
+            return
+        k = self.key[due]
+        u = rng.uniform(k, rng.STREAM_PUSH, self.push_count[due] + np.uint64(1), 4)
+        dv = (2 * u[:, :3] - 1) * self._push_dv
+        a, _ = self._blocks["push"]
+        F[due, a:a + 3] = dv
+        p0, v0 = self.backend.get_state()
+        v0[due, 0] += dv[:, 0]
+        v0[due, 1] += dv[:, 1]
+        v0[due, 3] += dv[:, 2]
+        self.backend.set_state(due, p0[due], v0[due])
+        self._p, self._v = self.backend.get_state()
+        lo, hi = self._push.interval
+        self.next_push[due] += lo + (hi - lo) * u[:, 3]
+        self.push_count[due] += np.uint64(1)
+
+    # ------------------------------------------------------------------ results
+    def result(self):
+        """``(obs, reward, terminated, truncated, info)`` of the last step, arrays (N, ...); the
+        info arrays are views of that step's records (fresh every step, never written again)."""
+        F, B = self._F, self._B
+        info = {}
+        for key, kind, a, names in self._info_spec:
+            if kind == "f":
+                info[key] = F[:, a]
+            elif kind == "b":
+                info[key] = B[:, a]
+            elif kind == "block":
+                info[key] = F[:, a[0]:a[1]]
+            elif kind == "fdict":
+                info[key] = {nm: F[:, a + i] for i, nm in enumerate(names)}
+            else:
+                info[key] = {nm: B[:, a + i] for i, nm in enumerate(names)}
         info.update(self.task.reference_info())
-        return obs, reward, terminated, truncated, info
+        return (self._obs, F[:, _k.F_REWARD].copy(), B[:, _k.B_TERMINATED].copy(), B[:, _k.B_TRUNCATED].copy(),
+                info)
 
-    def _tipped(self):
-        f = getattr(self.backend, "tipped", None)
-        return None if f is None else f()
+    def result_of(self, i: int):
+        """:meth:`result` of env ``i`` with Python scalars (the single env's step return); array
+        entries are views of that step's record (fresh every step, never written again).
 
-    # ------------------------------------------------------------------ observation
-    def _observe(self, p, v, sel=slice(None)):
-        """Observations of envs ``sel`` from their true state ``p``, ``v`` (len(sel), 4).
+        Written out rather than looped over ``_info_spec`` (this is the single env's hot path);
+        ``tests/envs/test_vector.py`` checks it equals row ``i`` of :meth:`result`."""
+        F = self._F[i]
+        f = F.tolist()
+        b = self._B[i].tolist()
+        sl = self._slices
+        info = {
+            "t": f[0],
+            "tracking_error": F[sl[0]],
+            "constraint_values": {"theta_p": f[1], "v_x_dot": f[2], "phi_ddot": f[3], "tau": f[4]},
+            "violations": {"theta_p": b[0], "v_x_dot": b[1], "phi_ddot": b[2], "tau": b[3]},
+            "cost": f[5],
+            "reward_terms": {"alive": f[6], "tracking": f[7], "effort": f[8], "constraint": f[9], "fall": f[10]},
+            "tau": F[sl[1]],
+            "tau_demanded": F[sl[2]],
+            "tau_saturated": b[4],
+            "action_clipped": b[5],
+            "fell": b[6],
+            "tipped": b[7],
+            "diverged": b[8],
+            "push": F[sl[3]],
+            "p": F[sl[4]],
+            "v": F[sl[5]],
+        }
+        for key, val in self.task.reference_info().items():
+            info[key] = val.item(i) if val.ndim == 1 else val[i]
+        return self._obs[i].copy(), f[11], b[9], b[10], info
 
-        Written straight into a float32 array and clipped there: clipping commutes with the
-        (monotonic, round-to-nearest) float64 -> float32 cast because the bounds are float32
-        numbers, so this equals clipping in float64 and casting after."""
-        if self._noisy or self._biased:
-            meas = np.concatenate([p[:, 3:4], v[:, 3:4], v[:, 0:3], p[:, 0:3]], axis=1) + self.bias[sel]
-            if self._noisy:
-                meas = meas + rng.normal(self.key[sel], rng.STREAM_NOISE, self.steps[sel].astype(np.uint64), 8) * self._noise_std
-            pm = np.stack([meas[:, 5], meas[:, 6], meas[:, 7], meas[:, 0]], axis=1)
-            vm = np.stack([meas[:, 2], meas[:, 3], meas[:, 4], meas[:, 1]], axis=1)
-        else:
-            pm, vm = p, v
-        obs = np.empty((len(p), self.obs_dim), dtype=np.float32)
-        obs[:, 0] = pm[:, 3]
-        obs[:, 1] = vm[:, 3]
-        obs[:, 2:5] = vm[:, 0:3]
-        k = self._n_task_obs
-        obs[:, 5:5 + k] = self.task.observe(pm, vm, sel)
-        if self.cfg.privileged:
-            j = 5 + k
-            obs[:, j:j + 2] = p[:, 0:2]
-            obs[:, j + 2] = np.sin(p[:, 2])
-            obs[:, j + 3] = np.cos(p[:, 2])
-            obs[:, j + 4] = p[:, 3]
-            obs[:, j + 5:j + 9] = v
-        _MIN(_MAX(obs, self.obs_low, out=obs), self.obs_high, out=obs)
-        nan = np.isnan(obs)  # after clipping only NaN is non-finite
-        if _ANY(nan, axis=None):
-            obs[nan] = 0.0
-        return obs
+
+def _info_spec(blocks):
+    """The ``info`` entries as (key, kind, column(s), names) over the step records F and B."""
+    return (
+        ("t", "f", _k.F_T, None),
+        ("tracking_error", "block", blocks["tracking_error"], None),
+        ("constraint_values", "fdict", _k.F_CV, CONSTRAINT_NAMES),
+        ("violations", "bdict", _k.B_VIOL, CONSTRAINT_NAMES),
+        ("cost", "f", _k.F_COST, None),
+        ("reward_terms", "fdict", _k.F_TERMS, REWARD_TERMS),
+        ("tau", "block", blocks["tau"], None),
+        ("tau_demanded", "block", blocks["tau_demanded"], None),
+        ("tau_saturated", "b", _k.B_SATURATED, None),
+        ("action_clipped", "b", _k.B_CLIPPED, None),
+        ("fell", "b", _k.B_FELL, None),
+        ("tipped", "b", _k.B_TIPPED, None),
+        ("diverged", "b", _k.B_DIVERGED, None),
+        ("push", "block", blocks["push"], None),
+        ("p", "block", blocks["p"], None),
+        ("v", "block", blocks["v"], None),
+    )
 
 
 def _state_arg(x, m, name):

@@ -100,6 +100,7 @@ class CMDEnv(gym.Env):
         self.core = CMDCore(self.task_cls, self.config, n_envs=1, time_limit=False)
         self.observation_space = spaces.Box(self.core.obs_low, self.core.obs_high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.core.action_dim,), dtype=np.float32)
+        self._shape = self.action_space.shape
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.config.dt)))
         self._base_key = None
         self._episode = 0
@@ -129,15 +130,15 @@ class CMDEnv(gym.Env):
 
     def step(self, action):
         a = np.asarray(action)
-        if a.shape != self.action_space.shape:
+        if a.shape != self._shape:
             from cmd_env.errors import StateShapeError
 
             self.core.check_action(a[None] if a.ndim == 1 else a)  # typed error for bad values
             raise StateShapeError(f"action must have shape {self.action_space.shape}; got {a.shape}")
-        obs, rew, term, trunc, info = self.core.step(a.reshape(1, -1))
+        self.core.advance(a.reshape(1, -1))
         if self.render_mode == "human":
             self.render()
-        return obs[0].copy(), float(rew[0]), bool(term[0]), bool(trunc[0]), _index_info(info, 0)
+        return self.core.result_of(0)
 
     def render(self):
         if self.render_mode is None:
@@ -176,16 +177,3 @@ def episode_key(base: np.ndarray, episode: np.ndarray) -> np.ndarray:
     """Key of episode ``episode`` of an env whose seed gave ``base`` (vectorised)."""
     return rng.derive(np.asarray(base, dtype=np.uint64) ^ rng.mix(np.asarray(episode, dtype=np.uint64) + np.uint64(1)),
                       rng.STREAM_EPISODE)
-
-
-def _index_info(info: dict, i: int) -> dict:
-    """The info of env ``i``: Python scalars for per-env scalars, array copies otherwise."""
-    out = {}
-    for k, val in info.items():
-        if type(val) is dict:
-            out[k] = {kk: (vv.item(i) if vv.ndim == 1 else vv[i].copy()) for kk, vv in val.items()}
-        elif val.ndim == 1:
-            out[k] = val.item(i)
-        else:
-            out[k] = val[i].copy()
-    return out

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import ALL, PiecewiseConstantTask, world_to_body
-from cmd_env.model import body_to_inertial
+from cmd_env.envs.tasks import PiecewiseConstantTask, body_to_inertial, world_to_body
+from cmd_env.model._fast import jit
 
 VMAX, WMAX = 50.0, 200.0
 
@@ -31,20 +31,33 @@ class InertialVelocityTask(PiecewiseConstantTask):
     )
     error_spec = (("e_x_dot", "m/s"), ("e_y_dot", "m/s"), ("e_phi_dot", "rad/s"))
 
-    @staticmethod
-    def _err_inertial(p, v, ref):
-        xd, yd = body_to_inertial(p[:, 2], v[:, 0], v[:, 1])
-        return ref[:, 0] - xd, ref[:, 1] - yd, ref[:, 2] - v[:, 2]
 
-    def observe(self, pm, vm, sel=ALL):
-        ref = self.ref[sel]
-        ex, ey, ew = self._err_inertial(pm, vm, ref)
-        bx, by = world_to_body(pm[:, 2], ex, ey)
-        phi = pm[:, 2]
-        return np.concatenate([ref, np.stack([np.sin(phi), np.cos(phi), bx, by, ew], axis=1)], axis=1)
 
-    def error(self, p, v):
-        return np.stack(self._err_inertial(p, v, self.ref), axis=1)
+@jit
+def _err_inertial(p, v, ref, q, j):
+    xd, yd = body_to_inertial(p[q, 2], v[q, 0], v[q, 1])
+    return ref[j, 0] - xd, ref[j, 1] - yd, ref[j, 2] - v[q, 2]
+
+
+@jit
+def observe_error(ref, sel, S, tobs, err):
+    ps, vs, pm, vm = S[0], S[1], S[2], S[3]
+    for q in range(ps.shape[0]):
+        j = q if sel.shape[0] == 0 else sel[q]
+        ex, ey, ew = _err_inertial(pm, vm, ref, q, j)
+        bx, by = world_to_body(pm[q, 2], ex, ey)
+        phi = pm[q, 2]
+        for i in range(3):
+            tobs[q, i] = ref[j, i]
+        tobs[q, 3] = np.sin(phi)
+        tobs[q, 4] = np.cos(phi)
+        tobs[q, 5] = bx
+        tobs[q, 6] = by
+        tobs[q, 7] = ew
+        err[q, 0], err[q, 1], err[q, 2] = _err_inertial(ps, vs, ref, q, j)
+
+
+InertialVelocityTask.kernel = observe_error
 
 
 class InertialVelocityEnv(CMDEnv):

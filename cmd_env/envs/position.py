@@ -9,7 +9,8 @@ import numpy as np
 
 from cmd_env.envs.config import _Section, _check_range, _pair
 from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import ALL, SegmentedTask, wrap_angle, world_to_body
+from cmd_env.envs.tasks import SegmentedTask, wrap_angle, world_to_body
+from cmd_env.model._fast import jit
 
 POS_MAX = 100.0
 
@@ -58,18 +59,29 @@ class PositionTask(SegmentedTask):
         o = self.opt
         _, self.values[idx] = self._draw_segments(idx, key, 4, o.hold_time, (o.radius, o.radius, o.phi_max))
 
-    @staticmethod
-    def _err(p, ref):
-        return ref[:, 0] - p[:, 0], ref[:, 1] - p[:, 1], wrap_angle(ref[:, 2] - p[:, 2])
 
-    def observe(self, pm, vm, sel=ALL):
-        ref = self.ref[sel]
-        ex, ey, ephi = self._err(pm, ref)
-        bx, by = world_to_body(pm[:, 2], ex, ey)
-        return np.concatenate([ref, np.stack([bx, by, ephi], axis=1)], axis=1)
 
-    def error(self, p, v):
-        return np.stack(self._err(p, self.ref), axis=1)
+@jit
+def _err(p, ref, q, j):
+    return ref[j, 0] - p[q, 0], ref[j, 1] - p[q, 1], wrap_angle(ref[j, 2] - p[q, 2])
+
+
+@jit
+def observe_error(ref, sel, S, tobs, err):
+    ps, pm = S[0], S[2]
+    for q in range(ps.shape[0]):
+        j = q if sel.shape[0] == 0 else sel[q]
+        ex, ey, ephi = _err(pm, ref, q, j)
+        bx, by = world_to_body(pm[q, 2], ex, ey)
+        for i in range(3):
+            tobs[q, i] = ref[j, i]
+        tobs[q, 3] = bx
+        tobs[q, 4] = by
+        tobs[q, 5] = ephi
+        err[q, 0], err[q, 1], err[q, 2] = _err(ps, ref, q, j)
+
+
+PositionTask.kernel = observe_error
 
 
 class PositionEnv(CMDEnv):

@@ -14,7 +14,12 @@ generators"; it passes BigCrush as a counter-based generator.
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
+
+from cmd_env.model import _fast
+from cmd_env.model._fast import jit
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -32,13 +37,47 @@ STREAM_NOISE = 6
 STREAM_EPISODE = 7
 
 
+@jit
+def _mix1(z):
+    """The splitmix64 finaliser of one uint64 (wrapping arithmetic)."""
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@jit
+def _derive1(z, salt):
+    return _mix1(z + np.uint64(salt) * _GOLDEN + _GOLDEN)
+
+
+@jit
+def _mix_all(z, out):
+    for j in range(z.shape[0]):
+        out[j] = _mix1(z[j])
+
+
+@jit
+def _uniform_all(key, stream, ctr, n, out):
+    for j in range(key.shape[0]):
+        base = _derive1(key[j], stream)
+        for i in range(n):
+            idx = ctr[j] * np.uint64(n) + np.uint64(i)
+            z = _mix1(base + (idx + np.uint64(1)) * _GOLDEN)
+            out[j, i] = np.float64(z >> _S11) * _INV53
+
+
+def _quiet():
+    # the interpreted fallback does the wrapping uint64 arithmetic on numpy scalars, which warn
+    return contextlib.nullcontext() if _fast.AVAILABLE else np.errstate(over="ignore")
+
+
 def mix(z: np.ndarray) -> np.ndarray:
     """The splitmix64 finaliser, elementwise on a uint64 array (wrapping arithmetic)."""
-    z = np.asarray(z, dtype=np.uint64)
-    with np.errstate(over="ignore"):
-        z = (z ^ (z >> _S30)) * _M1
-        z = (z ^ (z >> _S27)) * _M2
-    return z ^ (z >> _S31)
+    z = np.ascontiguousarray(z, dtype=np.uint64)
+    out = np.empty(z.shape, dtype=np.uint64)
+    with _quiet():
+        _mix_all(z.reshape(-1), out.reshape(-1))
+    return out
 
 
 def derive(key: np.ndarray, *salts: int) -> np.ndarray:
@@ -51,14 +90,15 @@ def derive(key: np.ndarray, *salts: int) -> np.ndarray:
 
 
 def uniform(key: np.ndarray, stream: int, counter, n: int) -> np.ndarray:
-    """``(N, n)`` uniforms in [0, 1) for keys ``key`` (N,), draw number ``counter`` (N,) or int."""
-    key = np.asarray(key, dtype=np.uint64)
-    ctr = np.broadcast_to(np.asarray(counter, dtype=np.uint64), key.shape)
-    base = derive(key, stream)
-    with np.errstate(over="ignore"):
-        idx = ctr[:, None] * np.uint64(n) + np.arange(n, dtype=np.uint64)[None, :]
-        z = mix(base[:, None] + (idx + np.uint64(1)) * _GOLDEN)
-    return (z >> _S11).astype(np.float64) * _INV53
+    """``(N, n)`` uniforms in [0, 1) for keys ``key`` (N,), draw number ``counter`` (N,) or int:
+    number ``i`` of draw ``c`` is ``mix(derive(key, stream) + (c n + i + 1) golden) >> 11``
+    times 2^-53."""
+    key = np.ascontiguousarray(key, dtype=np.uint64)
+    ctr = np.ascontiguousarray(np.broadcast_to(np.asarray(counter, dtype=np.uint64), key.shape))
+    out = np.empty((key.shape[0], n))
+    with _quiet():
+        _uniform_all(key, stream, ctr, n, out)
+    return out
 
 
 def normal(key: np.ndarray, stream: int, counter, n: int) -> np.ndarray:

@@ -3,6 +3,10 @@
 A task is vectorised over ``N`` environments (arrays with a leading axis ``N``); the single env
 is ``N = 1``. The task sees only the state ``(p, v)`` (true, for rewards and scoring) and the
 measured state (with sensor noise and bias, for observations), never the backend.
+
+References are drawn at reset (numpy, counter-based random streams); the per-step work -- the
+reference update and :meth:`Task.observe_error` -- runs in small compiled kernels
+(:func:`cmd_env.model._fast.jit`) that loop over the envs, one per task module.
 """
 
 from __future__ import annotations
@@ -12,23 +16,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cmd_env.envs import rng
+from cmd_env.envs import _kernels, rng
 from cmd_env.errors import ParameterError
 from cmd_env.envs.config import _Section, _check_range, _pair
+from cmd_env.model._fast import jit
+from cmd_env.model.kinematics import body_to_inertial, inertial_to_body
+
+ALL = slice(None)  # "every env" selector for Task.update / Task.observe_error
+NO_INDEX = np.zeros(0, dtype=np.int64)  # the kernels' "every env" selector
 
 
-ALL = slice(None)  # "every env" selector for Task.update / Task.observe
-
-
+@jit
 def wrap_angle(a):
-    """Angle wrapped to [-pi, pi)."""
-    return np.mod(np.asarray(a) + math.pi, 2 * math.pi) - math.pi
+    """Angle wrapped to [-pi, pi) (scalars in the kernels, or numpy arrays)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def world_to_body(phi, ex, ey):
-    """Rotate an inertial vector (ex, ey) into the body frame at heading phi."""
-    c, s = np.cos(phi), np.sin(phi)
-    return c * ex + s * ey, -s * ex + c * ey
+# the model's kinematics (numpy functions of scalars or arrays), compiled for the task kernels
+world_to_body = jit(inertial_to_body)
+body_to_inertial = jit(body_to_inertial)
+
+
+def kernel_index(sel) -> np.ndarray:
+    """``sel`` (``ALL`` or indices) as the kernels take it (an empty array means every env)."""
+    return NO_INDEX if sel is ALL else np.asarray(sel, dtype=np.int64)
 
 
 @dataclass
@@ -55,22 +66,26 @@ class Task:
         self.opt = options
         self.dt = float(dt)
         self.horizon = float(horizon)
+        self.R = np.zeros((self.n, 0))  # reference data read by the kernel (set by subclasses)
 
     # -- to implement ---------------------------------------------------------------------------
     def reset(self, idx: np.ndarray, key: np.ndarray) -> None:
         """Sample new references for envs ``idx`` (``key`` their episode keys)."""
 
-    def update(self, t: np.ndarray, sel=ALL) -> None:
-        """Evaluate the reference of envs ``sel`` (an index array or ``ALL``) at times
-        ``t[sel]`` (``t`` has shape (N,))."""
+    def update(self, t: np.ndarray, sel=ALL, ahead: float = 0.0) -> None:
+        """Evaluate the reference data ``R`` of envs ``sel`` (an index array or ``ALL``) at times
+        ``t[sel] + ahead`` (``t`` has shape (N,); a step evaluates the end of the period,
+        ``ahead = dt``, before the kernels advance ``t`` by the same addition)."""
 
-    def observe(self, pm: np.ndarray, vm: np.ndarray, sel=ALL) -> np.ndarray:
-        """Task observation (len(sel), k) of envs ``sel`` from their measured state."""
-        return np.zeros((len(pm), 0))
+    #: the task's compiled observation/error kernel ``kernel(R, sel, S, tobs, err)``: for the
+    #: envs ``sel`` (kernel index) write the task observation ``tobs`` (len, k) from the measured
+    #: state ``S[2]``, ``S[3]`` (p, v) and the tracking error ``err`` (len, e), SI units, from the
+    #: true state ``S[0]``, ``S[1]`` (the state rows are those envs'); ``R`` the reference data
+    kernel = None
 
-    def error(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Tracking error (N, e) from the true state, SI units."""
-        return np.zeros((self.n, 0))
+    def observe_error(self, S, tobs, err, sel=ALL) -> None:
+        """Run :attr:`kernel` on this task's reference data ``R``."""
+        type(self).kernel(self.R, kernel_index(sel), S, tobs, err)
 
     def reference_info(self) -> dict:
         """The current reference (arrays with leading axis N), for ``info``."""
@@ -93,24 +108,13 @@ class Task:
 
 
 # ----------------------------------------------------------------------------- piecewise-constant
-def segment_update(task, t, sel=ALL):
+def segment_update(task, t, sel=ALL, ahead=0.0):
     """``task.ref[sel] = task.values[sel, seg]`` with ``seg`` the last segment whose start
-    ``task.starts`` (N, K), increasing along K, is ``<= t + 1e-9``.
-
-    A reset (``sel`` an index array) evaluates the segment of ``sel``; a step (``sel = ALL``,
-    times only growing since the reset) re-evaluates only the envs whose next segment start
-    ``task._next`` has been reached, which gives the same segment (starts increase)."""
-    if sel is ALL:
-        due = task._next <= t + 1e-9
-        if not due.any():
-            return
-        sel = np.nonzero(due)[0]
-    starts = task.starts[sel]
-    seg = np.sum(starts <= t[sel][:, None] + 1e-9, axis=1) - 1
-    rows = np.arange(len(seg))
-    task.ref[sel] = task.values[sel][rows, seg]
-    nxt = np.minimum(seg + 1, task.K - 1)
-    task._next[sel] = np.where(seg + 1 < task.K, starts[rows, nxt], np.inf)
+    ``task.starts`` (N, K), increasing along K, is ``<= t + 1e-9``
+    (:func:`cmd_env.envs._kernels.segment_update`). A reset (``sel`` an index array) evaluates the
+    segment of ``sel``; a step (``sel = ALL``, times only growing since the reset) re-evaluates
+    only the envs whose next segment start ``task._next`` has been reached. Times ``t + ahead``."""
+    _kernels.segment_update(t, ahead, kernel_index(sel), task.starts, task.values, task.ref, task._next)
 
 
 @dataclass
@@ -145,7 +149,7 @@ class SegmentedTask(Task):
         self.K = int(math.ceil(self.horizon / min_duration)) + 1
         self.starts = np.zeros((self.n, self.K))
         self.values = np.zeros((self.n, self.K, 3))
-        self.ref = np.zeros((self.n, 3))
+        self.ref = self.R = np.zeros((self.n, 3))
         self._next = np.zeros(self.n)  # start of each env's next segment (see segment_update)
 
     def _draw_segments(self, idx, key, n_u: int, duration, scale):
@@ -157,8 +161,8 @@ class SegmentedTask(Task):
         self.starts[idx] = np.concatenate([np.zeros((len(idx), 1)), np.cumsum(dur[:, :-1], axis=1)], axis=1)
         return u, (2 * u[:, :, 1:4] - 1) * np.asarray(scale)
 
-    def update(self, t, sel=ALL):
-        segment_update(self, t, sel)
+    def update(self, t, sel=ALL, ahead=0.0):
+        segment_update(self, t, sel, ahead)
 
     def reference_info(self):
         return {"reference": self.ref.copy()}

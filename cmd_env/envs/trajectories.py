@@ -1,4 +1,4 @@
-"""Time-parametrised reference paths that use the CMD's lateral freedom (vectorised).
+"""Time-parametrised reference paths that use the CMD's lateral freedom (compiled, per env).
 
 Every path starts at the origin with zero heading, zero velocity and zero acceleration: the
 path is written in a warped time ``s(t)`` that ramps smoothly from rest,
@@ -30,101 +30,107 @@ cannot do):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from cmd_env.model._fast import jit
 
 PATHS = ("sideways", "circle", "figure8", "pirouette", "gap")
 PATH_CODES = {name: i for i, name in enumerate(PATHS)}
+_SIDEWAYS, _CIRCLE, _FIGURE8, _PIROUETTE, _GAP = range(5)
+
+
+@jit
+def _warp(t, T):
+    """``(s, s', s'')`` of the smooth start at time ``t`` (ramp time ``T``)."""
+    if T <= 0:
+        return t, 1.0, 0.0
+    if t >= T:
+        return t - T / 2, 1.0, 0.0
+    return (t**3 / T**2 - t**4 / (2 * T**3), 3 * t**2 / T**2 - 2 * t**3 / T**3,
+            6 * t / T**2 - 6 * t**2 / T**3)
+
+
+@jit
+def _quintic(u):
+    """Smooth step S(u) = 10u^3 - 15u^4 + 6u^5 on [0, 1] (clamped) and its two derivatives."""
+    if u <= 0.0:
+        return 0.0, 0.0, 0.0
+    if u >= 1.0:
+        return 1.0, 0.0, 0.0
+    return (10 * u**3 - 15 * u**4 + 6 * u**5, 30 * u**2 - 60 * u**3 + 30 * u**4,
+            60 * u - 180 * u**2 + 120 * u**3)
+
+
+@jit
+def _path(code, A, w, W, s):
+    """``f(s), f'(s), f''(s)`` of one path: three (x, y, phi) triples."""
+    sn, cs = math.sin(w * s), math.cos(w * s)
+    fx = fy = fp = dx = dy = dp = ax = ay = ap = 0.0
+    if code == _SIDEWAYS or code == _CIRCLE or code == _FIGURE8:
+        fx = A * sn
+        dx = A * w * cs
+        ax = -A * w**2 * sn
+    if code == _CIRCLE:
+        fy = A * (1 - cs)
+        dy = A * w * sn
+        ay = A * w**2 * cs
+    elif code == _FIGURE8:
+        s2, c2 = math.sin(2 * w * s), math.cos(2 * w * s)
+        fy = 0.5 * A * s2
+        dy = A * w * c2
+        ay = -2 * A * w**2 * s2
+    elif code == _PIROUETTE:
+        fy = A * sn
+        dy = A * w * cs
+        ay = -A * w**2 * sn
+        fp = W * s
+        dp = W
+    elif code == _GAP:
+        period = 2 * math.pi / w
+        fy = A * s
+        dy = A
+        # in each period: turn in at 0.2 P, turn out at 0.2 P + turn + hold (hold = 0.3 P)
+        tau = s % period
+        a = 0.2 * period
+        b = a + W + 0.3 * period
+        S1, dS1, ddS1 = _quintic((tau - a) / W)
+        S2, dS2, ddS2 = _quintic((tau - b) / W)
+        fp = 0.5 * math.pi * (S1 - S2)
+        dp = 0.5 * math.pi * (dS1 - dS2) / W
+        ap = 0.5 * math.pi * (ddS1 - ddS2) / W**2
+    return (fx, fy, fp), (dx, dy, dp), (ax, ay, ap)
+
+
+@jit
+def evaluate_into(code, A, w, W, t, ahead, ramp, sel, pos, vel, acc):
+    """``pos[j], vel[j], acc[j]`` of env ``j`` at time ``t[j] + ahead`` for ``j`` in ``sel`` (all envs if
+    ``sel`` is empty): ``r = f(s)``, ``r' = f'(s) s'``, ``r'' = f''(s) s'^2 + f'(s) s''``."""
+    all_envs = sel.shape[0] == 0
+    n = t.shape[0] if all_envs else sel.shape[0]
+    for q in range(n):
+        j = q if all_envs else sel[q]
+        s, sd, sdd = _warp(t[j] + ahead, ramp)
+        f, d1, d2 = _path(code[j], A[j], w[j], W[j], s)
+        for i in range(3):
+            pos[j, i] = f[i]
+            vel[j, i] = d1[i] * sd
+            acc[j, i] = d2[i] * (sd * sd) + d1[i] * sdd
 
 
 def time_warp(t, ramp: float):
-    """``(s, s', s'')`` of the smooth start (see module docstring); ``t`` (N,)."""
-    t = np.asarray(t, dtype=float)
-    T = float(ramp)
-    if T <= 0:
-        return t.copy(), np.ones_like(t), np.zeros_like(t)
-    tc = np.minimum(t, T)
-    s_in = tc**3 / T**2 - tc**4 / (2 * T**3)
-    sd_in = 3 * tc**2 / T**2 - 2 * tc**3 / T**3
-    sdd_in = 6 * tc / T**2 - 6 * tc**2 / T**3
-    after = t >= T
-    s = np.where(after, t - T / 2, s_in)
-    sd = np.where(after, 1.0, sd_in)
-    sdd = np.where(after, 0.0, sdd_in)
-    return s, sd, sdd
-
-
-def _quintic(u):
-    """Smooth step S(u) = 10u^3 - 15u^4 + 6u^5 on [0, 1] (clamped) and its two derivatives."""
-    inside = (u > 0) & (u < 1)
-    uc = np.clip(u, 0.0, 1.0)
-    S = 10 * uc**3 - 15 * uc**4 + 6 * uc**5
-    dS = np.where(inside, 30 * uc**2 - 60 * uc**3 + 30 * uc**4, 0.0)
-    ddS = np.where(inside, 60 * uc - 180 * uc**2 + 120 * uc**3, 0.0)
-    return S, dS, ddS
-
-
-def path_functions(code, A, w, W, s):
-    """``f(s), f'(s), f''(s)`` for each env, arrays (N, 3); ``code`` (N,) path codes."""
-    N = s.shape[0]
-    f = np.zeros((N, 3))
-    d1 = np.zeros((N, 3))
-    d2 = np.zeros((N, 3))
-    sn, cs = np.sin(w * s), np.cos(w * s)
-
-    m = code == PATH_CODES["sideways"]
-    if m.any():
-        f[m, 0] = A[m] * sn[m]
-        d1[m, 0] = A[m] * w[m] * cs[m]
-        d2[m, 0] = -A[m] * w[m] ** 2 * sn[m]
-    m = code == PATH_CODES["circle"]
-    if m.any():
-        f[m, 0] = A[m] * sn[m]
-        f[m, 1] = A[m] * (1 - cs[m])
-        d1[m, 0] = A[m] * w[m] * cs[m]
-        d1[m, 1] = A[m] * w[m] * sn[m]
-        d2[m, 0] = -A[m] * w[m] ** 2 * sn[m]
-        d2[m, 1] = A[m] * w[m] ** 2 * cs[m]
-    m = code == PATH_CODES["figure8"]
-    if m.any():
-        s2, c2 = np.sin(2 * w[m] * s[m]), np.cos(2 * w[m] * s[m])
-        f[m, 0] = A[m] * sn[m]
-        f[m, 1] = 0.5 * A[m] * s2
-        d1[m, 0] = A[m] * w[m] * cs[m]
-        d1[m, 1] = A[m] * w[m] * c2
-        d2[m, 0] = -A[m] * w[m] ** 2 * sn[m]
-        d2[m, 1] = -2 * A[m] * w[m] ** 2 * s2
-    m = code == PATH_CODES["pirouette"]
-    if m.any():
-        f[m, 1] = A[m] * sn[m]
-        d1[m, 1] = A[m] * w[m] * cs[m]
-        d2[m, 1] = -A[m] * w[m] ** 2 * sn[m]
-        f[m, 2] = W[m] * s[m]
-        d1[m, 2] = W[m]
-    m = code == PATH_CODES["gap"]
-    if m.any():
-        v = A[m]
-        period = 2 * np.pi / w[m]
-        turn = W[m]
-        f[m, 1] = v * s[m]
-        d1[m, 1] = v
-        # in each period: turn in at 0.2 P, turn out at 0.2 P + turn + hold (hold = 0.3 P)
-        tau = np.mod(s[m], period)
-        a = 0.2 * period
-        b = a + turn + 0.3 * period
-        S1, dS1, ddS1 = _quintic((tau - a) / turn)
-        S2, dS2, ddS2 = _quintic((tau - b) / turn)
-        f[m, 2] = 0.5 * np.pi * (S1 - S2)
-        d1[m, 2] = 0.5 * np.pi * (dS1 - dS2) / turn
-        d2[m, 2] = 0.5 * np.pi * (ddS1 - ddS2) / turn**2
-    return f, d1, d2
+    """``(s, s', s'')`` of the smooth start (see module docstring) at times ``t`` (N,)."""
+    out = np.array([_warp(float(x), float(ramp)) for x in np.asarray(t, dtype=float)]).reshape(-1, 3)
+    return out[:, 0], out[:, 1], out[:, 2]
 
 
 def evaluate(code, A, w, W, t, ramp: float = 2.0):
     """Reference ``(pos, vel, acc)``, each (N, 3) = (x, y, phi) and derivatives, at times t."""
-    code = np.asarray(code)
-    t = np.asarray(t, dtype=float)
-    s, sd, sdd = time_warp(t, ramp)
-    f, d1, d2 = path_functions(code, np.asarray(A, float), np.asarray(w, float), np.asarray(W, float), s)
-    vel = d1 * sd[:, None]
-    acc = d2 * (sd**2)[:, None] + d1 * sdd[:, None]
-    return f, vel, acc
+    t = np.ascontiguousarray(t, dtype=float)
+    n = t.shape[0]
+    pos, vel, acc = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+    evaluate_into(np.ascontiguousarray(code, dtype=np.int64), np.ascontiguousarray(A, dtype=float),
+                  np.ascontiguousarray(w, dtype=float), np.ascontiguousarray(W, dtype=float), t, 0.0, float(ramp),
+                  np.zeros(0, dtype=np.int64), pos, vel, acc)
+    return pos, vel, acc

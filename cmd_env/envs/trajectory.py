@@ -10,7 +10,8 @@ import numpy as np
 from cmd_env.envs import trajectories as trj
 from cmd_env.envs.config import _Section, _check_range, _closest, _pair
 from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import ALL, Task, wrap_angle, world_to_body
+from cmd_env.envs.tasks import ALL, Task, kernel_index, wrap_angle, world_to_body
+from cmd_env.model._fast import jit
 from cmd_env.errors import ParameterError
 
 POS_MAX, VMAX, WMAX = 100.0, 50.0, 200.0
@@ -88,14 +89,17 @@ class TrajectoryTask(Task):
 
     def __init__(self, n_envs, options, dt, horizon):
         super().__init__(n_envs, options, dt, horizon)
-        self.code = np.zeros(self.n, dtype=int)
+        self.code = np.zeros(self.n, dtype=np.int64)
         self.A = np.zeros(self.n)
         self.w = np.ones(self.n)
         self.W = np.zeros(self.n)
         self.sign = np.ones(self.n)
-        self.pos = np.zeros((self.n, 3))
-        self.vel = np.zeros((self.n, 3))
-        self.acc = np.zeros((self.n, 3))
+        # the path as evaluated: the sign mirrors it (x -> sign x for the lateral paths, spin
+        # direction; the gap's W is a turn duration and keeps its sign)
+        self._A = np.zeros(self.n)
+        self._W = np.zeros(self.n)
+        self.R = np.zeros((self.n, 9))  # the kernel's reference data: pos | vel | acc
+        self.pos, self.vel, self.acc = self.R[:, 0:3], self.R[:, 3:6], self.R[:, 6:9]
         paths = options.paths
         self._codes = np.array([trj.PATH_CODES[p] for p in paths])
         rg = np.array([options.ranges[p] for p in paths], dtype=float)  # (P, 3, 2)
@@ -112,33 +116,41 @@ class TrajectoryTask(Task):
         self.w[idx] = 2 * math.pi / val[:, 1]
         self.W[idx] = val[:, 2]
         self.sign[idx] = np.where(u[:, 4] < 0.5, -1.0, 1.0)
+        self._A[idx] = self.A[idx] * self.sign[idx]
+        self._W[idx] = np.where(self.code[idx] == trj.PATH_CODES["gap"], self.W[idx], self.sign[idx] * self.W[idx])
 
-    def update(self, t, sel=ALL):
-        # the sign mirrors the path (x -> sign x for the lateral paths, spin direction)
-        code, sign, Wr = self.code[sel], self.sign[sel], self.W[sel]
-        W = np.where(code == trj.PATH_CODES["gap"], Wr, sign * Wr)
-        pos, vel, acc = trj.evaluate(code, self.A[sel] * sign, self.w[sel], W, t[sel], self.opt.ramp)
-        self.pos[sel], self.vel[sel], self.acc[sel] = pos, vel, acc
-
-    @staticmethod
-    def _err(p, pos):
-        return pos[:, 0] - p[:, 0], pos[:, 1] - p[:, 1], wrap_angle(pos[:, 2] - p[:, 2])
-
-    def observe(self, pm, vm, sel=ALL):
-        pos, vel, acc = self.pos[sel], self.vel[sel], self.acc[sel]
-        ex, ey, ephi = self._err(pm, pos)
-        phi = pm[:, 2]
-        bx, by = world_to_body(phi, ex, ey)
-        vx, vy = world_to_body(phi, vel[:, 0], vel[:, 1])
-        ax, ay = world_to_body(phi, acc[:, 0], acc[:, 1])
-        return np.stack([bx, by, ephi, vx, vy, vel[:, 2], ax, ay, acc[:, 2]], axis=1)
-
-    def error(self, p, v):
-        return np.stack(self._err(p, self.pos), axis=1)
+    def update(self, t, sel=ALL, ahead=0.0):
+        trj.evaluate_into(self.code, self._A, self.w, self._W, t, ahead, self.opt.ramp, kernel_index(sel),
+                          self.pos, self.vel, self.acc)
 
     def reference_info(self):
         return {"reference": self.pos.copy(), "reference_velocity": self.vel.copy(),
                 "path": self.code.copy()}
+
+
+@jit
+def _err(p, pos, q, j):
+    return pos[j, 0] - p[q, 0], pos[j, 1] - p[q, 1], wrap_angle(pos[j, 2] - p[q, 2])
+
+
+@jit
+def observe_error(R, sel, S, tobs, err):
+    ps, pm = S[0], S[2]
+    pos, vel, acc = R[:, 0:3], R[:, 3:6], R[:, 6:9]
+    for q in range(ps.shape[0]):
+        j = q if sel.shape[0] == 0 else sel[q]
+        ex, ey, ephi = _err(pm, pos, q, j)
+        phi = pm[q, 2]
+        tobs[q, 0], tobs[q, 1] = world_to_body(phi, ex, ey)
+        tobs[q, 2] = ephi
+        tobs[q, 3], tobs[q, 4] = world_to_body(phi, vel[j, 0], vel[j, 1])
+        tobs[q, 5] = vel[j, 2]
+        tobs[q, 6], tobs[q, 7] = world_to_body(phi, acc[j, 0], acc[j, 1])
+        tobs[q, 8] = acc[j, 2]
+        err[q, 0], err[q, 1], err[q, 2] = _err(ps, pos, q, j)
+
+
+TrajectoryTask.kernel = observe_error
 
 
 class TrajectoryEnv(CMDEnv):

@@ -1,8 +1,11 @@
-"""Compiled batched RK4 over the generated scalar kernels (numba), with a numpy fallback.
+"""Compiled batched RK4 over the generated scalar kernels (numba), with a pure-Python fallback.
 
 The same generated ``vdot`` code object (``_generated.vdot``, math-based) is compiled by numba;
-nothing is retyped. If numba is not installed, or ``CMD_BENCH_NO_NUMBA=1`` is set, callers use
-the numpy path of :mod:`cmd_env.model.integrate` instead (identical results to rounding; tested).
+nothing is retyped. The functions below are plain Python decorated with :data:`jit`: with numba
+they are compiled, without it (numba missing, or ``CMD_BENCH_NO_NUMBA=1``) they run as written,
+slowly but with the same arithmetic. :mod:`cmd_env.model.integrate` uses them only when numba
+is there (its numpy path is faster than interpreted loops over states); the environments
+(:mod:`cmd_env.envs`) always step through :func:`rk4_tau`.
 """
 
 from __future__ import annotations
@@ -22,6 +25,10 @@ try:  # pragma: no branch
 except ImportError:  # numba is a dependency; the fallback keeps the package importable
     numba = None
 
+    def to_fixed_tuple(a, n):
+        return tuple(a[:n].tolist())
+
+
 AVAILABLE = numba is not None
 
 # error_model="numpy": no zero-division checks (a division by zero gives inf/nan, which the
@@ -29,75 +36,127 @@ AVAILABLE = numba is not None
 # one loaded from numba's cache differ by an ulp, so seeded runs in two processes could differ.
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 
-if AVAILABLE:
-    _vdot = numba.njit(**_JIT)(gen.vdot)
 
-    @numba.njit(**_JIT)
-    def _deriv(p2, p3, v0, v1, v2, v3, u0, u1, u2, k):
-        c = math.cos(p2)
-        s = math.sin(p2)
-        a0, a1, a2, a3 = _vdot(p3, v0, v1, v2, v3, u0, u1, u2, k)
-        return c * v0 - s * v1, s * v0 + c * v1, v2, v3, a0, a1, a2, a3
+def jit(f):
+    """``numba.njit`` with the project's options, or ``f`` itself without numba."""
+    return numba.njit(**_JIT)(f) if AVAILABLE else f
 
-    @numba.njit(**_JIT)
-    def _axpy(x, a, d):
-        return (
-            x[0] + a * d[0], x[1] + a * d[1], x[2] + a * d[2], x[3] + a * d[3],
-            x[4] + a * d[4], x[5] + a * d[5], x[6] + a * d[6], x[7] + a * d[7],
-        )
 
-    @numba.njit(**_JIT)
-    def _f(y, u0, u1, u2, k):
-        return _deriv(y[2], y[3], y[4], y[5], y[6], y[7], u0, u1, u2, k)
+N_LUMPED = len(gen.LUMPED_NAMES)
+_vdot = jit(gen.vdot)
 
-    @numba.njit(**_JIT)
-    def _rk4_tuple(x, u0, u1, u2, k, h, n):
-        # x: 8-tuple (p, v); everything stays in registers (no heap allocation per state)
-        for _ in range(n):
-            k1 = _f(x, u0, u1, u2, k)
-            k2 = _f(_axpy(x, 0.5 * h, k1), u0, u1, u2, k)
-            k3 = _f(_axpy(x, 0.5 * h, k2), u0, u1, u2, k)
-            k4 = _f(_axpy(x, h, k3), u0, u1, u2, k)
-            s = _axpy(_axpy(_axpy(k1, 2.0, k2), 2.0, k3), 1.0, k4)
-            x = _axpy(x, h / 6.0, s)
-        return x
 
-    @numba.njit(**_JIT)
-    def _rk4_one(x, u0, u1, u2, k, h, n):
-        # x: array of 8 floats (p, v), updated in place
-        y = _rk4_tuple((x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]), u0, u1, u2, k, h, n)
+@jit
+def _deriv(p2, p3, v0, v1, v2, v3, u0, u1, u2, k):
+    c = math.cos(p2)
+    s = math.sin(p2)
+    a0, a1, a2, a3 = _vdot(p3, v0, v1, v2, v3, u0, u1, u2, k)
+    return c * v0 - s * v1, s * v0 + c * v1, v2, v3, a0, a1, a2, a3
+
+
+@jit
+def _axpy(x, a, d):
+    return (
+        x[0] + a * d[0], x[1] + a * d[1], x[2] + a * d[2], x[3] + a * d[3],
+        x[4] + a * d[4], x[5] + a * d[5], x[6] + a * d[6], x[7] + a * d[7],
+    )
+
+
+@jit
+def _f(y, u0, u1, u2, k):
+    return _deriv(y[2], y[3], y[4], y[5], y[6], y[7], u0, u1, u2, k)
+
+
+@jit
+def _rk4_tuple(x, u0, u1, u2, k, h, n):
+    # x: 8-tuple (p, v); everything stays in registers (no heap allocation per state)
+    for _ in range(n):
+        k1 = _f(x, u0, u1, u2, k)
+        k2 = _f(_axpy(x, 0.5 * h, k1), u0, u1, u2, k)
+        k3 = _f(_axpy(x, 0.5 * h, k2), u0, u1, u2, k)
+        k4 = _f(_axpy(x, h, k3), u0, u1, u2, k)
+        s = _axpy(_axpy(_axpy(k1, 2.0, k2), 2.0, k3), 1.0, k4)
+        x = _axpy(x, h / 6.0, s)
+    return x
+
+
+@jit
+def _rk4_one(x, u0, u1, u2, k, h, n):
+    # x: array of 8 floats (p, v), updated in place
+    y = _rk4_tuple((x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]), u0, u1, u2, k, h, n)
+    for i in range(8):
+        x[i] = y[i]
+
+
+@jit
+def _rk4_serial(X, U, k, h, n):
+    out = X.copy()
+    for j in range(X.shape[0]):
+        _rk4_one(out[j], U[j, 0], U[j, 1], U[j, 2], k, h, n)
+    return out
+
+
+@jit
+def rk4_single(x, u, k, h, n):
+    """One state ``x`` (8,) = [p, v], inputs ``u`` (3,); returns the advanced copy."""
+    out = x.copy()
+    _rk4_one(out, u[0], u[1], u[2], k, h, n)
+    return out
+
+
+@jit
+def _rk4_serial_k(X, U, K, h, n):
+    out = X.copy()
+    for j in range(X.shape[0]):
+        k = to_fixed_tuple(K[j], N_LUMPED)
+        _rk4_one(out[j], U[j, 0], U[j, 1], U[j, 2], k, h, n)
+    return out
+
+
+@jit
+def rk4_tau(X, TAU, LAM, K, h, n):
+    """Advance states ``X`` (N, 8) under wheel torques ``TAU`` (N, n_w); returns a new array.
+
+    ``u = Lambda tau`` per state with a fixed left-to-right summation order (the same bits for
+    any N), then ``n`` RK4 steps of ``h``. ``LAM`` (M, 3, n_w) and lumped constants ``K``
+    (M, n_k) are one row per state (M = N, per-env parameters) or one row for all (M = 1).
+    """
+    out = np.empty_like(X)
+    rk4_tau_into(X, TAU, LAM, K, h, n, out)
+    return out
+
+
+@jit
+def rk4_tau_into(X, TAU, LAM, K, h, n, out):
+    """:func:`rk4_tau` writing the advanced states into ``out`` (N, 8)."""
+    N = X.shape[0]
+    nw = TAU.shape[1]
+    per_env = LAM.shape[0] > 1
+    for j in range(N):
         for i in range(8):
-            x[i] = y[i]
+            out[j, i] = X[j, i]
+    k = to_fixed_tuple(K[0], N_LUMPED)
+    for j in range(N):
+        r = j if per_env else 0
+        if per_env:
+            k = to_fixed_tuple(K[r], N_LUMPED)
+        u0 = LAM[r, 0, 0] * TAU[j, 0]
+        u1 = LAM[r, 1, 0] * TAU[j, 0]
+        u2 = LAM[r, 2, 0] * TAU[j, 0]
+        for i in range(1, nw):
+            u0 = u0 + LAM[r, 0, i] * TAU[j, i]
+            u1 = u1 + LAM[r, 1, i] * TAU[j, i]
+            u2 = u2 + LAM[r, 2, i] * TAU[j, i]
+        _rk4_one(out[j], u0, u1, u2, k, h, n)
 
-    @numba.njit(**_JIT)
-    def _rk4_serial(X, U, k, h, n):
-        out = X.copy()
-        for j in range(X.shape[0]):
-            _rk4_one(out[j], U[j, 0], U[j, 1], U[j, 2], k, h, n)
-        return out
 
-    @numba.njit(**_JIT)
-    def rk4_single(x, u, k, h, n):
-        out = x.copy()
-        _rk4_one(out, u[0], u[1], u[2], k, h, n)
-        return out
+def rk4_batch_k(X, U, K, h, n):
+    """Like :func:`rk4_batch` with one row of lumped constants per state (K: (N, n_k))."""
+    return _rk4_serial_k(X, U, K, h, n)
 
-    N_LUMPED = len(gen.LUMPED_NAMES)
 
-    @numba.njit(**_JIT)
-    def _rk4_serial_k(X, U, K, h, n):
-        out = X.copy()
-        for j in range(X.shape[0]):
-            k = to_fixed_tuple(K[j], N_LUMPED)
-            _rk4_one(out[j], U[j, 0], U[j, 1], U[j, 2], k, h, n)
-        return out
+def rk4_batch(X, U, k, h, n):
+    """X (N, 8) states [p, v], U (N, 3) inputs u; returns the advanced copy of X.
 
-    def rk4_batch_k(X, U, K, h, n):
-        """Like :func:`rk4_batch` with one row of lumped constants per state (K: (N, n_k))."""
-        return _rk4_serial_k(X, U, K, h, n)
-
-    def rk4_batch(X, U, k, h, n):
-        """X (N, 8) states [p, v], U (N, 3) inputs u; returns the advanced copy of X.
-
-        (A numba ``prange`` version was measured slower on 2 shared cores and dropped.)"""
-        return _rk4_serial(X, U, k, h, n)
+    (A numba ``prange`` version was measured slower on 2 shared cores and dropped.)"""
+    return _rk4_serial(X, U, k, h, n)

@@ -1,0 +1,370 @@
+"""Compiled per-step bookkeeping of :class:`cmd_env.envs.core.CMDCore` (numba, loops over envs).
+
+The step of N environments is four compiled calls around the backend and the task:
+:func:`command` (action -> wheel torques, saturation, delay, lag), the backend's step,
+:func:`post_step` (divergence, constraints, fall, time limit, measured state), the task's
+observation/error kernel, and :func:`finish` (observation, reward). Each loops over the envs
+with scalar arithmetic, so env ``i`` of a batch does exactly what a single env does (the same
+operations in the same order: bit for bit, ``tests/envs/test_vector.py``), and there are no
+numpy temporaries per step (``benchmarks/bench_envs.py``).
+
+Results go into one float64 record ``F`` (N, nf) and one bool record ``B`` (N, nb) per step,
+whose columns are the ``info`` entries (:func:`float_layout`, ``B_*``); ``info`` arrays are
+column views of these fresh arrays, and the single env reads its row with one ``tolist``.
+
+Without numba the same functions run interpreted (:func:`cmd_env.model._fast.jit`): correct and
+slow.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cmd_env.model._fast import jit
+
+# ---- float record F: fixed columns, then the variable-width blocks of float_layout()
+F_T = 0
+F_CV = 1  # 4 constraint values: |theta_p|, |v_x_dot|, |phi_ddot|, max_i |tau_i| demanded
+F_COST = 5
+F_TERMS = 6  # 5 reward terms: alive, tracking, effort, constraint, fall
+F_REWARD = 11
+F_CPEN = 12  # sum of clipped constraint excesses (before the weight)
+N_FIXED = 13
+
+# ---- bool record B
+B_VIOL = 0  # 4 violations
+B_SATURATED = 4
+B_CLIPPED = 5
+B_FELL = 6
+B_TIPPED = 7
+B_DIVERGED = 8
+B_TERMINATED = 9
+B_TRUNCATED = 10
+B_TAU_BAD = 11  # demanded torque not finite (an overflowing u or w transform): counts as divergence
+NB = 12
+
+
+# ---- per-core constants: float C and int I (one array each, so a kernel call passes few args)
+C_DT, C_TAU_MAX, C_SAT_THR, C_LAG, C_FALL = 0, 1, 2, 3, 4
+C_BOUNDS, C_VIOL, C_VLIM, C_W = 5, 9, 13, 17  # 4 bounds, 4 violation thresholds, 4 limits, 5 weights
+C_H = 22  # the analytic backend's RK4 step dt / substeps
+C_TS = 23  # tracking scales (one per tracking error; I_HAS_TS says whether they are used)
+I_DIRECT, I_DELAY, I_MAX_STEPS, I_FORCED, I_MEASURED, I_PRIVILEGED, I_HAS_TS = range(7)
+I_O_DEM, I_O_TAU, I_O_P, I_O_V, I_O_ERR, I_SUBSTEPS = range(7, 13)
+NI = 13
+
+
+def float_layout(n_w: int, n_err: int) -> dict:
+    """Column slices of the variable-width blocks of ``F`` (and its width under ``"nf"``)."""
+    o = N_FIXED
+    out = {}
+    for name, width in (("tau_demanded", n_w), ("tau", n_w), ("p", 4), ("v", 4), ("push", 3),
+                        ("tracking_error", n_err)):
+        out[name] = (o, o + width)
+        o += width
+    out["nf"] = o
+    return out
+
+
+@jit
+def _clip_rows(a, ac, B):
+    """``ac = min(max(a, -1), 1)``, ``B[:, B_CLIPPED]``; the flat index of the first non-finite
+    entry of ``a`` (nothing is written then) or -1."""
+    N, m = a.shape
+    for j in range(N):
+        for i in range(m):
+            if not math.isfinite(a[j, i]):
+                return j * m + i
+    for j in range(N):
+        c = False
+        for i in range(m):
+            x = a[j, i]
+            y = min(max(x, -1.0), 1.0)
+            c = c or y != x
+            ac[j, i] = y
+        B[j, B_CLIPPED] = c
+    return -1
+
+
+@jit
+def clip_action(a, ac, B):
+    """Check and clip the raw action (the ``w`` mode, before its PFL transform)."""
+    return _clip_rows(a, ac, B)
+
+
+@jit
+def command(x, clip, C, I, scale, lam_pinv, delay_buf, tau_act, F, B):
+    """Wheel torques from the action (or, ``clip=False``, from body inputs ``u``: the w mode).
+
+    ``I_DIRECT``: ``tau = a tau_max`` (torque mode, no saturation possible); else ``u = x scale``,
+    ``tau = Lambda^+ u`` (summed left to right), non-finite rows zeroed (``B_TAU_BAD``), clipped
+    to ``+-tau_max`` per wheel (``B_SATURATED``). Then the delay line (``I_DELAY`` periods) and the
+    first-order lag (``C_LAG`` = 1 - exp(-dt/T), 1 for none) update ``tau_act`` in place.
+    ``F``'s ``tau_demanded`` block gets the demanded torques, ``F[:, F_CV + 3]`` their max |.|.
+    Returns the flat index of a non-finite action entry (nothing changed then) or -1."""
+    N, m = x.shape
+    nw = tau_act.shape[1]
+    per_env = lam_pinv.shape[0] > 1
+    direct = I[I_DIRECT] != 0
+    delay = I[I_DELAY]
+    o_dem = I[I_O_DEM]
+    tau_max = C[C_TAU_MAX]
+    sat_thr = C[C_SAT_THR]
+    lag = C[C_LAG]
+    ac = np.empty((N, m))
+    if clip:
+        bad = _clip_rows(x, ac, B)
+        if bad >= 0:
+            return bad
+    else:
+        for j in range(N):
+            for c in range(m):
+                ac[j, c] = x[j, c]
+    tau = np.empty(nw)
+    u = np.empty(m)
+    for j in range(N):
+        if direct:
+            for i in range(nw):
+                tau[i] = ac[j, i] * tau_max
+        else:
+            r = j if per_env else 0
+            for c in range(m):
+                u[c] = ac[j, c] * scale[c]
+            ok = True
+            for i in range(nw):
+                acc = lam_pinv[r, i, 0] * u[0]
+                for c in range(1, m):
+                    acc = acc + lam_pinv[r, i, c] * u[c]
+                tau[i] = acc
+                ok = ok and math.isfinite(acc)
+            if not ok:
+                for i in range(nw):
+                    tau[i] = 0.0
+            B[j, B_TAU_BAD] = not ok
+        dem = 0.0
+        sat = False
+        for i in range(nw):
+            t = tau[i]
+            F[j, o_dem + i] = t
+            a = abs(t)
+            dem = max(dem, a)
+            sat = sat or a > sat_thr
+            tau[i] = min(max(t, -tau_max), tau_max)
+        F[j, F_CV + 3] = dem
+        B[j, B_SATURATED] = sat
+        for i in range(nw):
+            if delay > 0:
+                applied = delay_buf[j, 0, i]
+                for d in range(delay - 1):
+                    delay_buf[j, d, i] = delay_buf[j, d + 1, i]
+                delay_buf[j, delay - 1, i] = tau[i]
+            else:
+                applied = tau[i]
+            if lag < 1.0:
+                tau_act[j, i] = tau_act[j, i] + lag * (applied - tau_act[j, i])
+            else:
+                tau_act[j, i] = applied
+    return -1
+
+
+@jit
+def post_step(p0, v0, p, v, t, steps, C, I, tipped, offset, S, F, B):
+    """After the backend step: time, divergence, finite stand-in state, constraints, fall, limit.
+
+    ``t``, ``steps`` advance in place. Diverged envs (non-finite or beyond ``C_VLIM``, or a
+    non-finite demanded torque) take their pre-step state as stand-in (non-finite entries 0).
+    ``S[0]``, ``S[1]`` get the (stand-in) true ``p``, ``v``; ``S[2]``, ``S[3]`` the measured ones
+    (``+ offset``, the (N, 8) bias + noise in sensor order, when ``I_MEASURED``).
+    ``I_MAX_STEPS < 0``: no time limit."""
+    N = p.shape[0]
+    dt = C[C_DT]
+    forced = I[I_FORCED] != 0
+    max_steps = I[I_MAX_STEPS]
+    o_p = I[I_O_P]
+    o_v = I[I_O_V]
+    ps = S[0]
+    vs = S[1]
+    for j in range(N):
+        t[j] += dt
+        steps[j] += 1
+        ok = not B[j, B_TAU_BAD]
+        for i in range(4):
+            ok = ok and abs(v[j, i]) <= C[C_VLIM + i] and math.isfinite(p[j, i])
+        div = not ok
+        for i in range(4):
+            a = p[j, i]
+            b = v[j, i]
+            if div:
+                a = p0[j, i] if math.isfinite(p0[j, i]) else 0.0
+                b = v0[j, i] if math.isfinite(v0[j, i]) else 0.0
+            ps[j, i] = a
+            vs[j, i] = b
+            F[j, o_p + i] = a
+            F[j, o_v + i] = b
+        F[j, F_T] = t[j]
+        c0 = abs(ps[j, 3])
+        if forced:
+            c1 = (vs[j, 0] - v0[j, 0]) / dt - 0.5 * (v0[j, 1] * v0[j, 2] + vs[j, 1] * vs[j, 2])
+        else:
+            c1 = (vs[j, 0] - v0[j, 0]) / dt
+        c2 = (vs[j, 2] - v0[j, 2]) / dt
+        F[j, F_CV] = c0
+        F[j, F_CV + 1] = abs(c1)
+        F[j, F_CV + 2] = abs(c2)
+        cost = 0.0
+        pen = 0.0
+        for c in range(4):
+            x = F[j, F_CV + c]
+            vio = x > C[C_VIOL + c]
+            B[j, B_VIOL + c] = vio
+            cost += 1.0 if vio else 0.0
+            e = x / C[C_BOUNDS + c] - 1.0
+            if e != e or e > 1.0:  # NaN counts as the largest excess
+                e = 1.0
+            elif e < 0.0:
+                e = 0.0
+            pen += e
+        F[j, F_COST] = cost
+        F[j, F_CPEN] = pen
+        fell = (c0 > C[C_FALL] or tipped[j]) and not div
+        B[j, B_FELL] = fell
+        B[j, B_TIPPED] = tipped[j]
+        B[j, B_DIVERGED] = div
+        B[j, B_TERMINATED] = fell or div
+        B[j, B_TRUNCATED] = max_steps >= 0 and steps[j] >= max_steps
+        _measure(S, I[I_MEASURED] != 0, offset, j)
+
+
+@jit
+def _measure(S, measured, offset, j):
+    """Measured state ``S[2, j]``, ``S[3, j]`` of env ``j`` from the true ``S[0, j]``, ``S[1, j]``;
+    the sensor order of ``offset`` is (theta_p, theta_p_dot, v_x, v_y, phi_dot, x, y, phi)."""
+    if measured:
+        S[2, j, 0] = S[0, j, 0] + offset[j, 5]
+        S[2, j, 1] = S[0, j, 1] + offset[j, 6]
+        S[2, j, 2] = S[0, j, 2] + offset[j, 7]
+        S[2, j, 3] = S[0, j, 3] + offset[j, 0]
+        S[3, j, 0] = S[1, j, 0] + offset[j, 2]
+        S[3, j, 1] = S[1, j, 1] + offset[j, 3]
+        S[3, j, 2] = S[1, j, 2] + offset[j, 4]
+        S[3, j, 3] = S[1, j, 3] + offset[j, 1]
+    else:
+        for i in range(4):
+            S[2, j, i] = S[0, j, i]
+            S[3, j, i] = S[1, j, i]
+
+
+@jit
+def measure(S, I, offset):
+    """:func:`_measure` for every row (the reset path)."""
+    for j in range(S.shape[1]):
+        _measure(S, I[I_MEASURED] != 0, offset, j)
+
+
+@jit
+def observe(S, tobs, I, low, high, obs):
+    """Observation rows (float32, clipped to ``[low, high]``, NaN -> 0) from the measured state,
+    the task part ``tobs`` and, ``I_PRIVILEGED``, the true state."""
+    N = S.shape[1]
+    k = tobs.shape[1]
+    D = obs.shape[1]
+    privileged = I[I_PRIVILEGED] != 0
+    row = np.empty(D)
+    for j in range(N):
+        row[0] = S[2, j, 3]
+        row[1] = S[3, j, 3]
+        row[2] = S[3, j, 0]
+        row[3] = S[3, j, 1]
+        row[4] = S[3, j, 2]
+        for i in range(k):
+            row[5 + i] = tobs[j, i]
+        if privileged:
+            o = 5 + k
+            row[o] = S[0, j, 0]
+            row[o + 1] = S[0, j, 1]
+            row[o + 2] = math.sin(S[0, j, 2])
+            row[o + 3] = math.cos(S[0, j, 2])
+            row[o + 4] = S[0, j, 3]
+            for i in range(4):
+                row[o + 5 + i] = S[1, j, i]
+        for i in range(D):
+            x = np.float32(row[i])  # clip after the cast: the bounds are float32 numbers
+            if x < low[i]:
+                x = low[i]
+            elif x > high[i]:
+                x = high[i]
+            obs[j, i] = x if x == x else np.float32(0.0)
+
+
+@jit
+def finish(S, tobs, err, tau_act, C, I, low, high, last_obs, obs, F, B):
+    """The observation (:func:`observe`; diverged envs keep their last one), the reward and its
+    terms, the reported tracking error and torques. Weights ``C_W..`` = (alive, track, effort,
+    constraint, fall). Reward: ``w_alive + w_track exp(-sum (e/s)^2) - w_effort
+    mean((tau/tau_max)^2) - w_constraint sum_c clip(|c|/c_bar - 1, 0, 1) - w_fall [terminated]``."""
+    observe(S, tobs, I, low, high, obs)
+    N, ne = err.shape
+    nw = tau_act.shape[1]
+    scaled = I[I_HAS_TS] != 0
+    o_err = I[I_O_ERR]
+    o_tau = I[I_O_TAU]
+    tau_max = C[C_TAU_MAX]
+    for j in range(N):
+        s = 0.0
+        for i in range(ne):
+            e = err[j, i]
+            F[j, o_err + i] = e if math.isfinite(e) else 0.0
+            if scaled:
+                e = e / C[C_TS + i]
+            s += e * e
+        track = math.exp(-s)
+        if track != track:
+            track = 0.0
+        eff = 0.0
+        for i in range(nw):
+            a = tau_act[j, i]
+            F[j, o_tau + i] = a
+            a = a / tau_max
+            eff += a * a
+        eff = eff / nw
+        t_alive = C[C_W]
+        t_track = C[C_W + 1] * track
+        t_eff = -C[C_W + 2] * eff
+        t_con = -C[C_W + 3] * F[j, F_CPEN]
+        t_fall = -C[C_W + 4] if B[j, B_TERMINATED] else 0.0
+        F[j, F_TERMS] = t_alive
+        F[j, F_TERMS + 1] = t_track
+        F[j, F_TERMS + 2] = t_eff
+        F[j, F_TERMS + 3] = t_con
+        F[j, F_TERMS + 4] = t_fall
+        F[j, F_REWARD] = t_alive + t_track + t_eff + t_con + t_fall
+        if B[j, B_DIVERGED]:
+            for i in range(obs.shape[1]):
+                obs[j, i] = last_obs[j, i]
+
+
+@jit
+def segment_update(t, ahead, sel, starts, values, ref, nxt):
+    """Piecewise-constant references: ``ref[j] = values[j, seg]`` with ``seg`` the last segment
+    whose start (``starts[j]``, increasing) is ``<= (t[j] + ahead) + 1e-9``; ``nxt[j]`` = the next start
+    (inf after the last). ``sel`` (indices) re-evaluates those envs; empty ``sel``: every env
+    whose next start is reached (times only grow between resets, so that is the same segment)."""
+    K = starts.shape[1]
+    all_envs = sel.shape[0] == 0
+    n = t.shape[0] if all_envs else sel.shape[0]
+    for q in range(n):
+        j = q if all_envs else sel[q]
+        tj = (t[j] + ahead) + 1e-9
+        if all_envs and not nxt[j] <= tj:
+            continue
+        seg = -1
+        for c in range(K):
+            if starts[j, c] <= tj:
+                seg += 1
+        if seg < 0:
+            seg = K - 1  # (python's index -1 of the former numpy code: never hit, starts[0] = 0)
+        for i in range(values.shape[2]):
+            ref[j, i] = values[j, seg, i]
+        nxt[j] = starts[j, seg + 1] if seg + 1 < K else np.inf
