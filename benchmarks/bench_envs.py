@@ -2,7 +2,8 @@
 
     .venv/bin/python benchmarks/bench_envs.py [--quick] [--out results/bench_envs.md]
 
-Rows (env steps per second, random actions drawn beforehand, auto-reset on episode end):
+Rows (env steps per second, random actions drawn beforehand, auto-reset on episode end; the
+single-env rows time each env and Pendulum-v1 alternately, best of ``--repeats`` rounds each):
 
 * single env (``gymnasium.make``, with its default wrappers) vs ``Pendulum-v1``, and the
   model's single-state RK4 alone (the ceiling);
@@ -27,20 +28,36 @@ import numpy as np
 import cmd_env.envs  # noqa: F401  (registers the IDs)
 
 
-def _time_single(env, n_steps, repeats, seed=0):
+def _single_runner(env, n_steps, seed=0):
+    """A function timing ``n_steps`` random-action steps of ``env`` (auto-reset on episode end)."""
     env.reset(seed=seed)
     env.action_space.seed(seed)
     acts = [env.action_space.sample() for _ in range(1000)]
-    best = np.inf
-    for _ in range(repeats):
+
+    def run():
         env.reset(seed=seed)
         t0 = time.perf_counter()
         for k in range(n_steps):
             _, _, term, trunc, _ = env.step(acts[k % 1000])
             if term or trunc:
                 env.reset()
-        best = min(best, time.perf_counter() - t0)
-    return n_steps / best
+        return n_steps / (time.perf_counter() - t0)
+
+    return run
+
+
+def _interleaved(runners, repeats):
+    """Best rate of each runner over ``repeats`` rounds, the runners alternating within a round
+    (so that a slow spell of a shared machine hits both sides of a ratio alike)."""
+    best = [0.0] * len(runners)
+    for _ in range(repeats):
+        for i, r in enumerate(runners):
+            best[i] = max(best[i], r())
+    return best
+
+
+def _time_single(env, n_steps, repeats, seed=0):
+    return _interleaved([_single_runner(env, n_steps, seed)], repeats)[0]
 
 
 def _time_vector(venv, n_steps, repeats, seed=0):
@@ -113,17 +130,22 @@ def main(argv=None):
         print(f"{what:48s} {ours:12.0f} | {base_name:34s} {base:12.0f} | ratio {ours / base:6.3f}", flush=True)
 
     # ---------------------------------------------------------------- single envs
-    pend = _time_single(gym.make("Pendulum-v1"), n_single, args.repeats)
+    pend_run = _single_runner(gym.make("Pendulum-v1"), n_single)
+
+    def single(what, env, n):
+        ours, pend = _interleaved([_single_runner(env, n), pend_run], args.repeats)
+        row(what, ours, "Pendulum-v1 (make)", pend)
+
     for eid in ("cmd_env/Balance-v0", "cmd_env/BodyVelocity-v0", "cmd_env/InertialVelocity-v0",
                 "cmd_env/Position-v0", "cmd_env/Trajectory-v0"):
-        row(f"{eid} (single, make)", _time_single(gym.make(eid), n_single, args.repeats),
-            "Pendulum-v1 (make)", pend)
-    row("cmd_env/BodyVelocity-v0 action_mode=w (single)",
-        _time_single(gym.make("cmd_env/BodyVelocity-v0", action_mode="w"), n_single // 4, args.repeats),
-        "Pendulum-v1 (make)", pend)
-    row("cmd_env/BodyVelocity-v0 param. randomisation (single)",
-        _time_single(gym.make("cmd_env/BodyVelocity-v0", robustness={"param_randomization": {"m_p": 0.1}}),
-                     n_single // 10, args.repeats), "Pendulum-v1 (make)", pend)
+        single(f"{eid} (single, make)", gym.make(eid), n_single)
+    single("cmd_env/BodyVelocity-v0 action_mode=u (single)", gym.make("cmd_env/BodyVelocity-v0", action_mode="u"),
+           n_single)
+    single("cmd_env/BodyVelocity-v0 action_mode=w (single)", gym.make("cmd_env/BodyVelocity-v0", action_mode="w"),
+           n_single // 4)
+    single("cmd_env/BodyVelocity-v0 param. randomisation (single)",
+           gym.make("cmd_env/BodyVelocity-v0", robustness={"param_randomization": {"m_p": 0.1}}), n_single // 4)
+    pend = _interleaved([pend_run], args.repeats)[0]
     row("  physics alone: model rk4_step_u, one state (ceiling)", _time_physics(None, n_single, args.repeats),
         "Pendulum-v1 (make)", pend)
 

@@ -1,10 +1,11 @@
-"""The step of the built-in tasks as two compiled calls (the kernels of :mod:`_kernels` composed).
+"""The step of the built-in tasks as one compiled call (the kernels of :mod:`_kernels` composed).
 
 Each kernel call from Python costs about 0.1 us per argument (numba's argument typing), which
 on one env is more than the arithmetic. For the five built-in tasks (their kernels have the
 same signature, selected here by ``kind``) :func:`tail` runs :func:`_kernels.post_step`, the
-task's observation/error kernel and :func:`_kernels.finish` in one call, and on the analytic
-backend :func:`step` runs :func:`_kernels.command`, the RK4 period and :func:`tail` in one call. Composition
+task's reference update and observation/error kernels and :func:`_kernels.finish` in one call,
+and on the analytic backend :func:`step` runs :func:`_kernels.command`, the RK4 period and the
+tail in one call. Composition
 only: no arithmetic is written here, so the fused step and the separate calls (which run for
 any other task or backend) give the same bits (``tests/envs/test_vector.py``).
 """
@@ -22,50 +23,106 @@ from cmd_env.model._fast import jit
 TASKS = (balance.BalanceTask, body_velocity.BodyVelocityTask, inertial_velocity.InertialVelocityTask,
          position.PositionTask, trajectory.TrajectoryTask)
 _K0, _K1, _K2, _K3, _K4 = (t.kernel for t in TASKS)
+_U0, _U1, _U2, _U3, _U4 = (t.update_kernel for t in TASKS)
 
 
 def kind_of(task_cls) -> int:
-    """The ``kind`` of a built-in task class (its own kernel unchanged), else -1."""
+    """The ``kind`` of a built-in task class (its own kernels unchanged), else -1."""
     for i, t in enumerate(TASKS):
-        if task_cls.kernel is t.kernel:
+        if task_cls.kernel is t.kernel and task_cls.update_kernel is t.update_kernel:
             return i
     return -1
 
 
 @jit
-def _task(kind, R, S, tobs, err):
+def _task(kind, R, t, S, tobs, err):
+    """The task's reference update at the (advanced) times ``t``, then its observation/error."""
     sel = np.zeros(0, dtype=np.int64)
     if kind == 0:
+        _U0(R, sel, t, 0.0)
         _K0(R, sel, S, tobs, err)
     elif kind == 1:
+        _U1(R, sel, t, 0.0)
         _K1(R, sel, S, tobs, err)
     elif kind == 2:
+        _U2(R, sel, t, 0.0)
         _K2(R, sel, S, tobs, err)
     elif kind == 3:
+        _U3(R, sel, t, 0.0)
         _K3(R, sel, S, tobs, err)
     else:
+        _U4(R, sel, t, 0.0)
         _K4(R, sel, S, tobs, err)
 
 
 @jit
-def tail(kind, R, p0, v0, p, v, t, steps, C, I, tipped, offset, S, tobs, err, tau_act, low, high, last_obs, obs,
-         F, B):
-    """:func:`_kernels.post_step`, the task kernel, :func:`_kernels.finish`."""
-    _k.post_step(p0, v0, p, v, t, steps, C, I, tipped, offset, S, F, B)
-    _task(kind, R, S, tobs, err)
-    _k.finish(S, tobs, err, tau_act, C, I, low, high, last_obs, obs, F, B)
+def _tail(kind, R, p0, v0, p, v, C, J, t, steps, tipped, offset, S, tobs, err, tau_act, low, high, last_obs, obs, F,
+          B):
+    _k.post_step(p0, v0, p, v, t, steps, C, J, tipped, offset, S, F, B)
+    _task(kind, R, t, S, tobs, err)
+    _k.finish(S, tobs, err, tau_act, C, J, low, high, last_obs, obs, F, B)
 
 
 @jit
-def step(kind, x, clip, C, I, scale, lam_pinv, delay_buf, tau_act, X, LAM, K, Xout, R, t, steps, tipped, offset, S,
-         tobs, err, low, high, last_obs, obs, F, B):
+def tail(W, J, R, p0, v0, p, v, obs, F, B):
+    """After the backend step: :func:`_kernels.post_step`, the task kernel, :func:`_kernels.finish`
+    on the workspace ``W``, ``J`` (:func:`_kernels.views`)."""
+    C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped = _k.views(W, J)
+    _tail(J[_k.I_KIND], R, p0, v0, p, v, C, J, t, steps, tipped, offset, S, tobs, err, tau_act, low, high, last_obs,
+          obs, F, B)
+
+
+@jit
+def step(x, W, J, X, LAM, K, R, Xout, obs, F, B):
     """The whole step on the analytic backend: :func:`_kernels.command`, the RK4 period from
-    ``X`` into ``Xout`` (:func:`cmd_env.model._fast.rk4_tau_into`), then :func:`tail`. Returns
+    ``X`` into ``Xout`` (:func:`cmd_env.model._fast.rk4_tau_into`), then the tail. Returns
     command's bad-action index (nothing is stepped then) or -1."""
-    bad = _k.command(x, clip, C, I, scale, lam_pinv, delay_buf, tau_act, F, B)
+    C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped = _k.views(W, J)
+    bad = _k.command(x, J[_k.I_CLIP] != 0, C, J, scale, lam_pinv, delay_buf, tau_act, F, B)
     if bad >= 0:
         return bad
-    _fast.rk4_tau_into(X, tau_act, LAM, K, C[_k.C_H], I[_k.I_SUBSTEPS], Xout)
-    tail(kind, R, X[:, :4], X[:, 4:], Xout[:, :4], Xout[:, 4:], t, steps, C, I, tipped, offset, S, tobs, err, tau_act,
-         low, high, last_obs, obs, F, B)
+    _fast.rk4_tau_into(X, tau_act, LAM, K, C[_k.C_H], J[_k.I_SUBSTEPS], Xout)
+    _tail(J[_k.I_KIND], R, X[:, :4], X[:, 4:], Xout[:, :4], Xout[:, 4:], C, J, t, steps, tipped, offset, S, tobs, err,
+          tau_act, low, high, last_obs, obs, F, B)
     return -1
+
+
+@jit
+def reset_observe(W, J, R, idx, P, V, obs):
+    """The first observation of envs ``idx`` after a reset to states ``P``, ``V`` (len(idx), 4):
+    the measured state (with the offsets the caller put in the workspace), the task's
+    reference update and observation kernels on ``idx``, :func:`_kernels.observe`; the
+    observations go to ``obs`` and the workspace's ``last_obs``."""
+    C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped = _k.views(W, J)
+    m = idx.shape[0]
+    Sm = np.empty((4, m, 4))
+    off = np.empty((m, 8))
+    for q in range(m):
+        for i in range(4):
+            Sm[0, q, i] = P[q, i]
+            Sm[1, q, i] = V[q, i]
+        for i in range(8):
+            off[q, i] = offset[idx[q], i]
+    _k.measure(Sm, J, off)
+    tm = np.empty((m, tobs.shape[1]))
+    em = np.empty((m, err.shape[1]))
+    kind = J[_k.I_KIND]
+    if kind == 0:
+        _U0(R, idx, t, 0.0)
+        _K0(R, idx, Sm, tm, em)
+    elif kind == 1:
+        _U1(R, idx, t, 0.0)
+        _K1(R, idx, Sm, tm, em)
+    elif kind == 2:
+        _U2(R, idx, t, 0.0)
+        _K2(R, idx, Sm, tm, em)
+    elif kind == 3:
+        _U3(R, idx, t, 0.0)
+        _K3(R, idx, Sm, tm, em)
+    else:
+        _U4(R, idx, t, 0.0)
+        _K4(R, idx, Sm, tm, em)
+    _k.observe(Sm, tm, J, low, high, obs)
+    for q in range(m):
+        for i in range(obs.shape[1]):
+            last_obs[idx[q], i] = obs[q, i]

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from cmd_env.envs import rng
 from cmd_env.model._fast import jit
 
 # ---- float record F: fixed columns, then the variable-width blocks of float_layout()
@@ -54,6 +55,67 @@ C_TS = 23  # tracking scales (one per tracking error; I_HAS_TS says whether they
 I_DIRECT, I_DELAY, I_MAX_STEPS, I_FORCED, I_MEASURED, I_PRIVILEGED, I_HAS_TS = range(7)
 I_O_DEM, I_O_TAU, I_O_P, I_O_V, I_O_ERR, I_SUBSTEPS = range(7, 13)
 NI = 13
+
+# ---- workspace: the per-core persistent arrays live in one float64 buffer W and one int64
+# buffer J (J[:NI] is I above), so the fused step passes two arrays instead of twenty (each
+# argument of a compiled call costs ~0.1 us of numba's argument handling). Dimensions, the
+# task kind and the clip flag follow I in J, then the block offsets; block_shapes() is the one
+# definition of the blocks' shapes, views() hands them out (to the kernels and to Python).
+I_N, I_NW, I_ND, I_NK, I_NE, I_NM, I_NO, I_NC, I_KIND, I_CLIP = range(NI, NI + 10)
+W_BLOCKS = ("C", "scale", "lam_pinv", "delay_buf", "tau_act", "t", "S", "tobs", "err", "offset", "low", "high",
+            "last_obs")
+J_BLOCKS = ("steps", "tipped")
+I_WO = NI + 10  # J[I_WO + b]: offset of W block b
+I_JO = I_WO + len(W_BLOCKS)  # J[I_JO + b]: offset of J block b
+NJ_HEAD = I_JO + len(J_BLOCKS)
+
+
+@jit
+def block_shapes(J):
+    """Shapes of the W blocks (in ``W_BLOCKS`` order) and of the J blocks, from the dims in J."""
+    n, nw, nd, nk, ne, nm, no, nc = J[I_N], J[I_NW], J[I_ND], J[I_NK], J[I_NE], J[I_NM], J[I_NO], J[I_NC]
+    w = ((nc,), (3,), (nm, nw, 3), (n, nd, nw), (n, nw), (n,), (4, n, 4), (n, nk), (n, ne), (n, 8), (no,), (no,),
+         (n, no))
+    return w, ((n,), (n,))
+
+
+@jit
+def _size(shape):
+    s = 1
+    for d in shape:
+        s *= d
+    return s
+
+
+@jit
+def _block(A, o, shape):
+    return A[o:o + _size(shape)].reshape(shape)
+
+
+@jit
+def views(W, J):
+    """The workspace blocks as arrays sharing W's and J's memory, in ``W_BLOCKS`` then
+    ``J_BLOCKS`` order."""
+    w, j = block_shapes(J)
+    o = I_WO
+    return (_block(W, J[o], w[0]), _block(W, J[o + 1], w[1]), _block(W, J[o + 2], w[2]), _block(W, J[o + 3], w[3]),
+            _block(W, J[o + 4], w[4]), _block(W, J[o + 5], w[5]), _block(W, J[o + 6], w[6]),
+            _block(W, J[o + 7], w[7]), _block(W, J[o + 8], w[8]), _block(W, J[o + 9], w[9]),
+            _block(W, J[o + 10], w[10]), _block(W, J[o + 11], w[11]), _block(W, J[o + 12], w[12]),
+            _block(J, J[I_JO], j[0]), _block(J, J[I_JO + 1], j[1]))
+
+
+def make_workspace(n, nw, nd, nk, ne, nm, no, nc):
+    """``(W, J)`` zeroed, with the dims and block offsets filled in (see :func:`views`)."""
+    J = np.zeros(NJ_HEAD, dtype=np.int64)
+    J[[I_N, I_NW, I_ND, I_NK, I_NE, I_NM, I_NO, I_NC]] = (n, nw, nd, nk, ne, nm, no, nc)
+    w, j = block_shapes(J)
+    sizes = [int(np.prod(s)) for s in w]
+    J[I_WO:I_WO + len(sizes)] = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    jsizes = [int(np.prod(s)) for s in j]
+    J[I_JO:I_JO + len(jsizes)] = NJ_HEAD + np.concatenate([[0], np.cumsum(jsizes)[:-1]])
+    J = np.concatenate([J, np.zeros(sum(jsizes), dtype=np.int64)])
+    return np.zeros(sum(sizes)), J
 
 
 def float_layout(n_w: int, n_err: int) -> dict:
@@ -228,9 +290,10 @@ def post_step(p0, v0, p, v, t, steps, C, I, tipped, offset, S, F, B):
             pen += e
         F[j, F_COST] = cost
         F[j, F_CPEN] = pen
-        fell = (c0 > C[C_FALL] or tipped[j]) and not div
+        tip = tipped[j] != 0
+        fell = (c0 > C[C_FALL] or tip) and not div
         B[j, B_FELL] = fell
-        B[j, B_TIPPED] = tipped[j]
+        B[j, B_TIPPED] = tip
         B[j, B_DIVERGED] = div
         B[j, B_TERMINATED] = fell or div
         B[j, B_TRUNCATED] = max_steps >= 0 and steps[j] >= max_steps
@@ -292,15 +355,16 @@ def observe(S, tobs, I, low, high, obs):
         for i in range(D):
             x = np.float32(row[i])  # clip after the cast: the bounds are float32 numbers
             if x < low[i]:
-                x = low[i]
+                x = np.float32(low[i])
             elif x > high[i]:
-                x = high[i]
+                x = np.float32(high[i])
             obs[j, i] = x if x == x else np.float32(0.0)
 
 
 @jit
 def finish(S, tobs, err, tau_act, C, I, low, high, last_obs, obs, F, B):
-    """The observation (:func:`observe`; diverged envs keep their last one), the reward and its
+    """The observation (:func:`observe`; diverged envs keep their last one, ``last_obs`` is
+    updated), the reward and its
     terms, the reported tracking error and torques. Weights ``C_W..`` = (alive, track, effort,
     constraint, fall). Reward: ``w_alive + w_track exp(-sum (e/s)^2) - w_effort
     mean((tau/tau_max)^2) - w_constraint sum_c clip(|c|/c_bar - 1, 0, 1) - w_fall [terminated]``."""
@@ -340,31 +404,63 @@ def finish(S, tobs, err, tau_act, C, I, low, high, last_obs, obs, F, B):
         F[j, F_TERMS + 3] = t_con
         F[j, F_TERMS + 4] = t_fall
         F[j, F_REWARD] = t_alive + t_track + t_eff + t_con + t_fall
-        if B[j, B_DIVERGED]:
-            for i in range(obs.shape[1]):
-                obs[j, i] = last_obs[j, i]
+        for i in range(obs.shape[1]):
+            if B[j, B_DIVERGED]:
+                obs[j, i] = np.float32(last_obs[j, i])  # (float32 values, stored exactly)
+            last_obs[j, i] = obs[j, i]
 
 
 @jit
-def segment_update(t, ahead, sel, starts, values, ref, nxt):
-    """Piecewise-constant references: ``ref[j] = values[j, seg]`` with ``seg`` the last segment
-    whose start (``starts[j]``, increasing) is ``<= (t[j] + ahead) + 1e-9``; ``nxt[j]`` = the next start
-    (inf after the last). ``sel`` (indices) re-evaluates those envs; empty ``sel``: every env
-    whose next start is reached (times only grow between resets, so that is the same segment)."""
-    K = starts.shape[1]
+def reset_rows(idx, t, steps, tau_act, delay_buf):
+    """Zero the time, step count, actuator state and delay line of envs ``idx``."""
+    for j in idx:
+        t[j] = 0.0
+        steps[j] = 0
+        for i in range(tau_act.shape[1]):
+            tau_act[j, i] = 0.0
+            for d in range(delay_buf.shape[1]):
+                delay_buf[j, d, i] = 0.0
+
+
+@jit
+def initial_state(keys, init_theta_p, init_velocity, P, V):
+    """Initial states from the episode keys (draw 0 of the reset stream, 5 numbers ``u``):
+    ``theta_p = (2 u_0 - 1) init_theta_p``, ``(v_x, v_y, phi_dot, theta_p_dot) =
+    (2 u_{1..4} - 1) init_velocity``, position and heading 0."""
+    for q in range(keys.shape[0]):
+        for i in range(4):
+            P[q, i] = 0.0
+        P[q, 3] = (2 * rng.uniform1(keys[q], rng.STREAM_RESET, 0, 5, 0) - 1) * init_theta_p
+        for i in range(4):
+            V[q, i] = (2 * rng.uniform1(keys[q], rng.STREAM_RESET, 0, 5, 1 + i) - 1) * init_velocity
+
+
+@jit
+def segment_update(R, sel, t, ahead):
+    """Piecewise-constant references on the rows ``R`` = [ref (3), next start (1), starts (K),
+    values (K x 3)]: ``ref[j] = values[j, seg]`` with ``seg`` the last segment whose start
+    (increasing) is ``<= (t[j] + ahead) + 1e-9``; the next start is inf after the last.
+    ``sel`` (indices) re-evaluates those envs; empty ``sel``: every env whose next start is
+    reached (times only grow between resets, so that is the same segment)."""
+    K = (R.shape[1] - 4) // 4
     all_envs = sel.shape[0] == 0
     n = t.shape[0] if all_envs else sel.shape[0]
     for q in range(n):
         j = q if all_envs else sel[q]
         tj = (t[j] + ahead) + 1e-9
-        if all_envs and not nxt[j] <= tj:
+        if all_envs and not R[j, 3] <= tj:
             continue
         seg = -1
         for c in range(K):
-            if starts[j, c] <= tj:
+            if R[j, 4 + c] <= tj:
                 seg += 1
         if seg < 0:
             seg = K - 1  # (python's index -1 of the former numpy code: never hit, starts[0] = 0)
-        for i in range(values.shape[2]):
-            ref[j, i] = values[j, seg, i]
-        nxt[j] = starts[j, seg + 1] if seg + 1 < K else np.inf
+        for i in range(3):
+            R[j, i] = R[j, 4 + K + 3 * seg + i]
+        R[j, 3] = R[j, 4 + seg + 1] if seg + 1 < K else np.inf
+
+
+@jit
+def no_update(R, sel, t, ahead):
+    """The update kernel of a task whose reference does not change."""

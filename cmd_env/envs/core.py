@@ -66,6 +66,7 @@ PRIVILEGED_SPEC = (
 )
 CONSTRAINT_NAMES = ("theta_p", "v_x_dot", "phi_ddot", "tau")
 REWARD_TERMS = ("alive", "tracking", "effort", "constraint", "fall")
+_KERNEL_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))  # native-endian actions the kernels take as they are
 # sensor channel -> index in the 8-vector (theta_p, theta_p_dot, v_x, v_y, phi_dot, x, y, phi)
 _CHANNELS = {"theta_p": [0], "theta_p_dot": [1], "v_x": [2], "v_y": [3], "phi_dot": [4], "pose": [5, 6, 7]}
 
@@ -174,8 +175,19 @@ class CMDCore:
         # result_of() spells the record's columns out: keep it in step with the layout
         assert (_k.F_T, _k.F_CV, _k.F_COST, _k.F_TERMS, _k.F_REWARD) == (0, 1, 5, 6, 11)
         assert (_k.B_VIOL, _k.B_SATURATED, _k.B_DIVERGED, _k.B_TERMINATED, _k.B_TRUNCATED) == (0, 4, 8, 9, 10)
-        # the kernels' constants (layout: cmd_env.envs._kernels C_* and I_*)
-        C = np.zeros(_k.C_TS + self._n_err)
+        # the per-env state and the kernels' constants live in one workspace (W, J) whose blocks
+        # are the arrays below (cmd_env.envs._kernels.views); C_* and I_* name the constants
+        n = self.n
+        n_rows = n if self._randomise else 1  # rows of Lambda^+ (per env with randomisation)
+        self._W, self._J = _k.make_workspace(n, self.n_w, max(self._delay, 1), self._n_task_obs, self._n_err, n_rows,
+                                             self.obs_dim, _k.C_TS + self._n_err)
+        (C, self._scale_w, self.lam_pinv, self.delay_buf, self.tau_act, self.t, self._S, self._tobs, self._err,
+         self._off, low, high, self.last_obs, self.steps, self._tipped) = _k.views(self._W, self._J)
+        self._scale_w[:] = self._scale
+        self.lam_pinv[:] = self.params.Lambda_pinv
+        low[:] = self.obs_low
+        high[:] = self.obs_high
+        I = self._J
         C[[_k.C_DT, _k.C_TAU_MAX, _k.C_SAT_THR, _k.C_LAG, _k.C_FALL]] = (
             cfg.dt, self.tau_max, self._sat_thr, self._lag, cfg.fall_threshold)
         C[_k.C_BOUNDS:_k.C_BOUNDS + 4] = self._bounds
@@ -184,7 +196,6 @@ class CMDCore:
         C[_k.C_W:_k.C_W + 5] = (rw.w_alive, rw.w_track, rw.w_effort, rw.w_constraint, rw.w_fall)
         if rw.track_scale:
             C[_k.C_TS:] = rw.track_scale
-        I = np.zeros(_k.NI, dtype=np.int64)
         I[_k.I_DIRECT] = self._direct
         I[_k.I_DELAY] = self._delay
         I[_k.I_MAX_STEPS] = cfg.max_episode_steps if self.time_limit else -1
@@ -203,32 +214,21 @@ class CMDCore:
 
         self._fused = _fused
         self._kind = _fused.kind_of(task_cls)
+        I[_k.I_KIND] = self._kind
+        I[_k.I_CLIP] = self._mode != "w"
         self._fused_head = isinstance(self.backend, AnalyticBackend)  # (the step fuses the physics too)
         self.use_fused = True  # False: the separate kernels (tests compare the two)
 
-        # ---- per-env state
-        n = self.n
-        self.t = np.zeros(n)
-        self.steps = np.zeros(n, dtype=np.int64)
+        # ---- per-env state (besides the workspace blocks above)
         self.key = np.zeros(n, dtype=np.uint64)
-        self.tau_act = np.zeros((n, self.n_w))
-        self.delay_buf = np.zeros((n, max(self._delay, 1), self.n_w))
         self.bias = np.zeros((n, 8))
         self.next_push = np.full(n, np.inf)
+        self._push_skip = 0
         self.push_count = np.zeros(n, dtype=np.uint64)
-        self.last_obs = np.zeros((n, self.obs_dim), dtype=np.float32)
-        self.lam_pinv = (np.broadcast_to(self.params.Lambda_pinv, (n, self.n_w, 3)).copy() if self._randomise
-                         else np.ascontiguousarray(self.params.Lambda_pinv[None]))
         self._p, self._v = self.backend.get_state()  # the state before the next step
-        # scratch rows written by the kernels each step (never handed out): true p, v, measured p, v
-        self._S = np.zeros((4, n, 4))
-        self._tobs = np.zeros((n, self._n_task_obs))
-        self._err = np.zeros((n, self._n_err))
-        self._off0 = np.zeros((1, 8))
-        self._no_tipped = np.zeros(n, dtype=bool)
         self._F = np.zeros((n, self._nf))
         self._B = np.zeros((n, _k.NB), dtype=bool)
-        self._obs = self.last_obs
+        self._obs = np.zeros((n, self.obs_dim), dtype=np.float32)
 
     # ------------------------------------------------------------------ reset
     def reset(self, idx: np.ndarray, keys: np.ndarray, p0=None, v0=None):
@@ -242,37 +242,42 @@ class CMDCore:
         if self._randomise:
             self.backend.set_params(idx, self._sample_params(keys))
             self.lam_pinv[idx] = np.array([self.backend.params_of(i).Lambda_pinv for i in idx])
-        u = rng.uniform(keys, rng.STREAM_RESET, 0, 5)
-        ps = np.zeros((m, 4))
-        vs = np.zeros((m, 4))
-        ps[:, 3] = (2 * u[:, 0] - 1) * self.cfg.init_theta_p
-        vs[:, :] = (2 * u[:, 1:5] - 1) * self.cfg.init_velocity
+        ps, vs = np.empty((m, 4)), np.empty((m, 4))
+        _k.initial_state(keys, self.cfg.init_theta_p, self.cfg.init_velocity, ps, vs)
         if p0 is not None:
             ps = _state_arg(p0, m, "options['p']")
         if v0 is not None:
             vs = _state_arg(v0, m, "options['v']")
         self.backend.reset_state(idx, ps, vs)
-        self.t[idx] = 0.0
-        self.steps[idx] = 0
-        self.tau_act[idx] = 0.0
-        self.delay_buf[idx] = 0.0
-        self.bias[idx] = rng.normal(keys, rng.STREAM_BIAS, 0, 8) * self._bias_std if self._biased else 0.0
-        self.push_count[idx] = 0
+        _k.reset_rows(idx, self.t, self.steps, self.tau_act, self.delay_buf)
+        if self._biased:
+            self.bias[idx] = rng.normal(keys, rng.STREAM_BIAS, 0, 8) * self._bias_std
         if self._push is not None:
+            self.push_count[idx] = 0
             lo, hi = self._push.interval
             self.next_push[idx] = lo + (hi - lo) * rng.uniform(keys, rng.STREAM_PUSH, 0, 1)[:, 0]
+            self._push_skip = 0  # re-evaluated at the next step
         self.task.reset(idx, keys)
-        self._p, self._v = self.backend.get_state()
-        self.task.update(self.t, idx)
-        S = np.empty((4, m, 4))
-        S[0] = self._p[idx]
-        S[1] = self._v[idx]
-        _k.measure(S, self._I, self._offset(idx, self.steps[idx]) if self._measured else self._off0)
-        tobs = np.empty((m, self._n_task_obs))
-        self.task.observe_error(S, tobs, np.empty((m, self._n_err)), idx)
+        if self._fused_head:
+            P, V = ps, vs  # exactly the stored state (the analytic backend copies it)
+        else:
+            self._p, self._v = self.backend.get_state()
+            P, V = np.ascontiguousarray(self._p[idx]), np.ascontiguousarray(self._v[idx])
+        if self._measured:
+            self._off[idx] = self._offset(idx, self.steps[idx])
         obs = np.empty((m, self.obs_dim), dtype=np.float32)
-        _k.observe(S, tobs, self._I, self.obs_low, self.obs_high, obs)
-        self.last_obs[idx] = obs
+        if self.use_fused and self._kind >= 0:
+            self._fused.reset_observe(self._W, self._J, self.task.R, idx, P, V, obs)
+        else:
+            self.task.update(self.t, idx)
+            S = np.empty((4, m, 4))
+            S[0] = P
+            S[1] = V
+            _k.measure(S, self._I, self._off[idx])
+            tobs = np.empty((m, self._n_task_obs))
+            self.task.observe_error(S, tobs, np.empty((m, self._n_err)), idx)
+            _k.observe(S, tobs, self._I, self.obs_low, self.obs_high, obs)
+            self.last_obs[idx] = obs
         return obs
 
     def _offset(self, sel, counter):
@@ -339,72 +344,86 @@ class CMDCore:
         call on MuJoCo. The batched env equals N single envs bit
         for bit (tests/envs/test_vector.py)."""
         a = np.asarray(action)
-        if a.dtype.kind != "f" or a.shape != (self.n, self.action_dim):
-            a = self.check_action(a)  # the typed error, or a float64 copy of an integer action
+        if a.dtype not in _KERNEL_DTYPES or a.shape != (self.n, self.action_dim):
+            a = self.check_action(a)  # the typed error, or a float64 copy (ints, float16, longdouble, ...)
         n = self.n
         F = np.zeros((n, self._nf))
         B = np.zeros((n, _k.NB), dtype=bool)
-        if self._mode == "w" or self._push is not None:
-            a = self.check_action(a)  # before anything changes (the PFL or a push)
         if self._mode == "w":
+            a = self.check_action(a)  # before anything changes
             ac = np.empty_like(a)
             _k.clip_action(a, ac, B)
             x = self._pfl_inputs(ac)  # from the state before a push, as the torque is commanded
             clip = False
         else:
             x, clip = a, True
-        self.task.update(self.t, ALL, self.dt)
+        fused = self.use_fused and self._kind >= 0  # (the fused kernels update the reference)
+        if not fused:
+            self.task.update(self.t, ALL, self.dt)
         if self._push is not None:
-            self._apply_pushes(F)
+            self._apply_pushes(a, F)
         obs = np.empty((n, self.obs_dim), dtype=np.float32)
-        tipped = self._no_tipped
-        off = self._offset(ALL, self.steps + 1) if self._measured else self._off0
+        if self._measured:
+            self._off[:] = self._offset(ALL, self.steps + 1)
         # compiled code raises no floating-point warnings: divergence is detected, never hidden
-        if self.use_fused and self._fused_head and self._kind >= 0:
+        if fused and self._fused_head:
             be = self.backend
             Xn = np.empty((n, 8))
             lam, K = be.kernel_params()
-            bad = self._fused.step(self._kind, x, clip, self._C, self._I, self._scale, self.lam_pinv, self.delay_buf,
-                                   self.tau_act, be.X, lam, K, Xn, self.task.R, self.t, self.steps, tipped, off,
-                                   self._S, self._tobs, self._err, self.obs_low, self.obs_high, self.last_obs, obs,
-                                   F, B)
+            bad = self._fused.step(x, self._W, self._J, be.X, lam, K, self.task.R, Xn, obs, F, B)
             if bad >= 0:
                 self._non_finite(x, bad)
             be.X = Xn
-            p, v = Xn[:, :4], Xn[:, 4:]
         else:
-            bad = _k.command(x, clip, self._C, self._I, self._scale, self.lam_pinv, self.delay_buf, self.tau_act,
+            bad = _k.command(x, clip, self._C, self._I, self._scale_w, self.lam_pinv, self.delay_buf, self.tau_act,
                              F, B)
             if bad >= 0:
                 self._non_finite(x, bad)
+            p0, v0 = self._state()
             p, v = self.backend.step(self.tau_act)
             if self._has_tipped:
-                tipped = self.backend.tipped()
-            if self.use_fused and self._kind >= 0:
-                self._fused.tail(self._kind, self.task.R, self._p, self._v, p, v, self.t, self.steps, self._C,
-                                 self._I, tipped, off, self._S, self._tobs, self._err, self.tau_act, self.obs_low,
-                                 self.obs_high, self.last_obs, obs, F, B)
+                self._tipped[:] = self.backend.tipped()
+            if fused:
+                self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, obs, F, B)
             else:
-                _k.post_step(self._p, self._v, p, v, self.t, self.steps, self._C, self._I, tipped, off, self._S, F,
-                             B)
+                _k.post_step(p0, v0, p, v, self.t, self.steps, self._C, self._I, self._tipped, self._off, self._S,
+                             F, B)
                 self.task.observe_error(self._S, self._tobs, self._err)
                 _k.finish(self._S, self._tobs, self._err, self.tau_act, self._C, self._I, self.obs_low,
                           self.obs_high, self.last_obs, obs, F, B)
-        self._p, self._v = p, v
-        self.last_obs = obs
+            self._p, self._v = p, v
         self._F, self._B, self._obs = F, B, obs
+
+    def _state(self):
+        """The current ``(p, v)`` (views; the backend never writes into arrays it handed out)."""
+        if self._fused_head:
+            return self.backend.p, self.backend.v
+        return self._p, self._v
 
     def _pfl_inputs(self, ac):
         """Body inputs ``u`` (N, 3) for the clipped w-mode action (the PFL, eqs 51-54)."""
         with np.errstate(all="ignore"):  # an overflowing transform is flagged by command()
-            u = pfl_body_inputs(self._p, self._v, ac * self.w_scale, self.backend.model_params(),
+            p0, v0 = self._state()
+            u = pfl_body_inputs(p0, v0, ac * self.w_scale, self.backend.model_params(),
                                 self.cfg.fall_threshold)
         return np.ascontiguousarray(u, dtype=np.float64)
 
-    def _apply_pushes(self, F):
-        due = np.nonzero(self.t >= self.next_push - 1e-9)[0]
-        if not due.size:
+    def _apply_pushes(self, a, F):
+        """Apply the pushes due at this step (after checking the action ``a``: a push changes
+        the state). ``_push_skip`` counts the coming steps at which no env can be due (the
+        earliest next push is more than that many periods away, with one period of margin for
+        the rounding of ``t``), so most steps skip the exact test."""
+        if self._push_skip > 0:
+            self._push_skip -= 1
             return
+        due = np.nonzero(self.t >= self.next_push - 1e-9)[0]
+        if due.size:
+            self.check_action(a)
+            self._push_now(due, F)
+        gap = float(np.min(self.next_push - 1e-9 - self.t))  # > 0: every due push was applied
+        self._push_skip = max(0, int(gap / self.dt) - 1)
+
+    def _push_now(self, due, F):
         k = self.key[due]
         u = rng.uniform(k, rng.STREAM_PUSH, self.push_count[due] + np.uint64(1), 4)
         dv = (2 * u[:, :3] - 1) * self._push_dv

@@ -115,7 +115,7 @@ class CMDEnv(gym.Env):
             self._episode = 0
         else:
             self._episode += 1
-        key = episode_key(np.array([self._base_key], dtype=np.uint64), np.array([self._episode]))
+        key = np.array([rng.episode_key1(self._base_key, self._episode)], dtype=np.uint64)
         opts = options or {}
         unknown = set(opts) - {"p", "v"}
         if unknown:
@@ -175,5 +175,4 @@ class CMDEnv(gym.Env):
 
 def episode_key(base: np.ndarray, episode: np.ndarray) -> np.ndarray:
     """Key of episode ``episode`` of an env whose seed gave ``base`` (vectorised)."""
-    return rng.derive(np.asarray(base, dtype=np.uint64) ^ rng.mix(np.asarray(episode, dtype=np.uint64) + np.uint64(1)),
-                      rng.STREAM_EPISODE)
+    return rng.episode_keys(base, episode)

@@ -57,7 +57,7 @@ class PositionTask(SegmentedTask):
 
     def reset(self, idx, key):
         o = self.opt
-        _, self.values[idx] = self._draw_segments(idx, key, 4, o.hold_time, (o.radius, o.radius, o.phi_max))
+        self._draw_segments(idx, key, 4, o.hold_time, (o.radius, o.radius, o.phi_max))
 
 
 

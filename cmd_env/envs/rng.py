@@ -14,7 +14,7 @@ generators"; it passes BigCrush as a counter-based generator.
 
 from __future__ import annotations
 
-import contextlib
+import functools
 
 import numpy as np
 
@@ -37,7 +37,21 @@ STREAM_NOISE = 6
 STREAM_EPISODE = 7
 
 
-@jit
+def _u64_jit(f):
+    """:func:`jit`; interpreted (no numba), ``f`` runs under ``np.errstate(over="ignore")``: the
+    wrapping uint64 arithmetic on numpy scalars would warn there."""
+    if _fast.AVAILABLE:
+        return jit(f)
+
+    @functools.wraps(f)
+    def quiet(*args):
+        with np.errstate(over="ignore"):
+            return f(*args)
+
+    return quiet
+
+
+@_u64_jit
 def _mix1(z):
     """The splitmix64 finaliser of one uint64 (wrapping arithmetic)."""
     z = (z ^ (z >> _S30)) * _M1
@@ -45,60 +59,102 @@ def _mix1(z):
     return z ^ (z >> _S31)
 
 
-@jit
+@_u64_jit
 def _derive1(z, salt):
     return _mix1(z + np.uint64(salt) * _GOLDEN + _GOLDEN)
 
 
-@jit
+@_u64_jit
+def uniform1(key, stream, ctr, n, i):
+    """Number ``i`` of draw ``ctr`` (``n`` numbers a draw) of stream ``stream`` for one ``key``
+    (all uint64-compatible): ``mix(derive(key, stream) + (ctr n + i + 1) golden) >> 11``
+    times 2^-53, in [0, 1)."""
+    base = _derive1(np.uint64(key), stream)
+    idx = np.uint64(ctr) * np.uint64(n) + np.uint64(i)
+    z = _mix1(base + (idx + np.uint64(1)) * _GOLDEN)
+    return np.float64(z >> _S11) * _INV53
+
+
+@_u64_jit
 def _mix_all(z, out):
     for j in range(z.shape[0]):
         out[j] = _mix1(z[j])
 
 
-@jit
-def _uniform_all(key, stream, ctr, n, out):
+@_u64_jit
+def _derive_all(z, salts, out):
+    for j in range(z.shape[0]):
+        y = z[j]
+        for s in salts:
+            y = _derive1(y, s)
+        out[j] = y
+
+
+@_u64_jit
+def episode_key1(base, episode):
+    """Key of episode ``episode`` (>= 0) of an env whose seed gave key ``base``."""
+    return _derive1(np.uint64(base) ^ _mix1(np.uint64(episode) + np.uint64(1)), STREAM_EPISODE)
+
+
+@_u64_jit
+def _episode_keys(base, episode, out):
+    for j in range(base.shape[0]):
+        out[j] = episode_key1(base[j], episode[j])
+
+
+@_u64_jit
+def _uniform_all(key, stream, ctr, ctr0, n, out):
     for j in range(key.shape[0]):
-        base = _derive1(key[j], stream)
+        # (both branches uint64: numba would unify a uint64 with an int64 as float64)
+        c = np.uint64(ctr[j]) if ctr.shape[0] > 0 else np.uint64(ctr0)
         for i in range(n):
-            idx = ctr[j] * np.uint64(n) + np.uint64(i)
-            z = _mix1(base + (idx + np.uint64(1)) * _GOLDEN)
-            out[j, i] = np.float64(z >> _S11) * _INV53
+            out[j, i] = uniform1(key[j], stream, c, n, i)
 
 
-def _quiet():
-    # the interpreted fallback does the wrapping uint64 arithmetic on numpy scalars, which warn
-    return contextlib.nullcontext() if _fast.AVAILABLE else np.errstate(over="ignore")
+def _u64(x):
+    return np.ascontiguousarray(x, dtype=np.uint64).reshape(-1)
 
 
 def mix(z: np.ndarray) -> np.ndarray:
     """The splitmix64 finaliser, elementwise on a uint64 array (wrapping arithmetic)."""
     z = np.ascontiguousarray(z, dtype=np.uint64)
     out = np.empty(z.shape, dtype=np.uint64)
-    with _quiet():
-        _mix_all(z.reshape(-1), out.reshape(-1))
+    _mix_all(z.reshape(-1), out.reshape(-1))
     return out
 
 
 def derive(key: np.ndarray, *salts: int) -> np.ndarray:
-    """A new key per environment from ``key`` and integer salts."""
-    z = np.asarray(key, dtype=np.uint64)
-    with np.errstate(over="ignore"):
-        for s in salts:
-            z = mix(z + np.uint64(s) * _GOLDEN + _GOLDEN)
-    return z
+    """A new key per environment from ``key`` and integer salts: ``z = mix(z + (s + 1) golden)``
+    for each salt ``s`` in turn."""
+    z = _u64(key)
+    out = np.empty_like(z)
+    _derive_all(z, np.array(salts, dtype=np.uint64), out)
+    return out.reshape(np.shape(key))
+
+
+def episode_keys(base: np.ndarray, episode: np.ndarray) -> np.ndarray:
+    """Key of episode ``episode`` of envs whose seeds gave ``base`` (vectorised
+    :func:`episode_key1`)."""
+    base = _u64(base)
+    out = np.empty_like(base)
+    _episode_keys(base, _u64(episode), out)
+    return out
 
 
 def uniform(key: np.ndarray, stream: int, counter, n: int) -> np.ndarray:
-    """``(N, n)`` uniforms in [0, 1) for keys ``key`` (N,), draw number ``counter`` (N,) or int:
-    number ``i`` of draw ``c`` is ``mix(derive(key, stream) + (c n + i + 1) golden) >> 11``
-    times 2^-53."""
-    key = np.ascontiguousarray(key, dtype=np.uint64)
-    ctr = np.ascontiguousarray(np.broadcast_to(np.asarray(counter, dtype=np.uint64), key.shape))
+    """``(N, n)`` uniforms in [0, 1) for keys ``key`` (N,), draw number ``counter`` (N,) or int
+    (:func:`uniform1`)."""
+    key = _u64(key)
     out = np.empty((key.shape[0], n))
-    with _quiet():
-        _uniform_all(key, stream, ctr, n, out)
+    if isinstance(counter, (int, np.integer)):
+        _uniform_all(key, stream, _NO_CTR, np.uint64(counter), n, out)
+    else:
+        ctr = _u64(np.broadcast_to(counter, key.shape))
+        _uniform_all(key, stream, ctr, 0, n, out)
     return out
+
+
+_NO_CTR = np.zeros(0, dtype=np.uint64)
 
 
 def normal(key: np.ndarray, stream: int, counter, n: int) -> np.ndarray:

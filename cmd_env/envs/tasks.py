@@ -74,8 +74,13 @@ class Task:
 
     def update(self, t: np.ndarray, sel=ALL, ahead: float = 0.0) -> None:
         """Evaluate the reference data ``R`` of envs ``sel`` (an index array or ``ALL``) at times
-        ``t[sel] + ahead`` (``t`` has shape (N,); a step evaluates the end of the period,
-        ``ahead = dt``, before the kernels advance ``t`` by the same addition)."""
+        ``t[sel] + ahead`` (:attr:`update_kernel`). (The fused step runs the kernel itself right
+        after advancing ``t``; the separate path calls this before, with ``ahead = dt``.)"""
+        type(self).update_kernel(self.R, kernel_index(sel), t, ahead)
+
+    #: the task's compiled reference update ``update_kernel(R, sel, t, ahead)``: evaluate the
+    #: rows ``R`` of envs ``sel`` (kernel index; empty = every env) at times ``t + ahead``
+    update_kernel = _kernels.no_update
 
     #: the task's compiled observation/error kernel ``kernel(R, sel, S, tobs, err)``: for the
     #: envs ``sel`` (kernel index) write the task observation ``tobs`` (len, k) from the measured
@@ -96,25 +101,28 @@ class Task:
     def _uniform(key, n, counter=0):
         return rng.uniform(key, rng.STREAM_REFERENCE, counter, n)
 
-    @staticmethod
-    def _segments(key, K, n):
-        """(len(key), K, n) uniforms; segment j uses draw number j, so the first segments do
-        not depend on K (the horizon)."""
-        key = np.asarray(key, dtype=np.uint64)
-        # one call for all K draws: a number depends only on (key, stream, counter, index), so
-        # this equals stacking uniform(key, STREAM_REFERENCE, j + 1, n) over j bit for bit
-        ctr = np.tile(np.arange(1, K + 1, dtype=np.uint64), len(key))
-        return rng.uniform(np.repeat(key, K), rng.STREAM_REFERENCE, ctr, n).reshape(len(key), K, n)
 
 
 # ----------------------------------------------------------------------------- piecewise-constant
-def segment_update(task, t, sel=ALL, ahead=0.0):
-    """``task.ref[sel] = task.values[sel, seg]`` with ``seg`` the last segment whose start
-    ``task.starts`` (N, K), increasing along K, is ``<= t + 1e-9``
-    (:func:`cmd_env.envs._kernels.segment_update`). A reset (``sel`` an index array) evaluates the
-    segment of ``sel``; a step (``sel = ALL``, times only growing since the reset) re-evaluates
-    only the envs whose next segment start ``task._next`` has been reached. Times ``t + ahead``."""
-    _kernels.segment_update(t, ahead, kernel_index(sel), task.starts, task.values, task.ref, task._next)
+@jit
+def draw_segments(key, idx, n_u, lo, hi, scale, zero_prob, starts, values):
+    """Segment schedules of envs ``idx`` (episode keys ``key``): segment ``c`` uses draw
+    number ``c + 1`` (``n_u`` numbers ``u``) of the reference stream, so the first segments do
+    not depend on the horizon. Duration ``lo + (hi - lo) u_0``; starts are the running sums
+    (the first is 0); value ``i`` is ``(2 u_{1+i} - 1) scale_i``, or 0 for all three if
+    ``u_4 < zero_prob`` (``n_u = 5``)."""
+    K = starts.shape[1]
+    for q in range(key.shape[0]):
+        j = idx[q]
+        acc = 0.0
+        for c in range(K):
+            starts[j, c] = acc
+            d = lo + (hi - lo) * rng.uniform1(key[q], rng.STREAM_REFERENCE, c + 1, n_u, 0)
+            acc = d if c == 0 else acc + d
+            zero = n_u > 4 and rng.uniform1(key[q], rng.STREAM_REFERENCE, c + 1, n_u, 4) < zero_prob
+            for i in range(3):
+                u = rng.uniform1(key[q], rng.STREAM_REFERENCE, c + 1, n_u, 1 + i)
+                values[j, c, i] = 0.0 if zero else (2 * u - 1) * scale[i]
 
 
 @dataclass
@@ -145,24 +153,22 @@ class SegmentedTask(Task):
     """A task whose reference is a piecewise-constant 3-vector: segments of random duration
     (shared by the velocity tasks and Position)."""
 
+    update_kernel = _kernels.segment_update
+
     def _init_segments(self, min_duration: float):
-        self.K = int(math.ceil(self.horizon / min_duration)) + 1
-        self.starts = np.zeros((self.n, self.K))
-        self.values = np.zeros((self.n, self.K, 3))
-        self.ref = self.R = np.zeros((self.n, 3))
-        self._next = np.zeros(self.n)  # start of each env's next segment (see segment_update)
+        K = self.K = int(math.ceil(self.horizon / min_duration)) + 1
+        # the rows of R (cmd_env.envs._kernels.segment_update): [ref, next start, starts, values]
+        self.R = np.zeros((self.n, 4 + 4 * K))
+        self.ref = self.R[:, 0:3]
+        self._next = self.R[:, 3]
+        self.starts = self.R[:, 4:4 + K]
+        self.values = self.R[:, 4 + K:].reshape(self.n, K, 3)
+        assert np.shares_memory(self.values, self.R)
 
-    def _draw_segments(self, idx, key, n_u: int, duration, scale):
-        """Draw the schedule of the envs ``idx``: durations uniform in ``duration``, values
-        uniform in ``[-scale, scale]``; returns the uniforms ``u`` and the values (to adjust)."""
-        u = self._segments(key, self.K, n_u)
-        lo, hi = duration
-        dur = lo + (hi - lo) * u[:, :, 0]
-        self.starts[idx] = np.concatenate([np.zeros((len(idx), 1)), np.cumsum(dur[:, :-1], axis=1)], axis=1)
-        return u, (2 * u[:, :, 1:4] - 1) * np.asarray(scale)
-
-    def update(self, t, sel=ALL, ahead=0.0):
-        segment_update(self, t, sel, ahead)
+    def _draw_segments(self, idx, key, n_u: int, duration, scale, zero_prob: float = -1.0):
+        """Draw the schedule of the envs ``idx`` (:func:`draw_segments`)."""
+        draw_segments(np.asarray(key, dtype=np.uint64), np.asarray(idx, dtype=np.int64), n_u, float(duration[0]),
+                      float(duration[1]), np.asarray(scale, dtype=float), float(zero_prob), self.starts, self.values)
 
     def reference_info(self):
         return {"reference": self.ref.copy()}
@@ -178,6 +184,4 @@ class PiecewiseConstantTask(SegmentedTask):
         self._init_segments(max(options.segment_duration[0], dt))
 
     def reset(self, idx, key):
-        u, vals = self._draw_segments(idx, key, 5, self.opt.segment_duration, self.opt.ref_max)
-        vals[u[:, :, 4] < self.opt.zero_prob] = 0.0
-        self.values[idx] = vals
+        self._draw_segments(idx, key, 5, self.opt.segment_duration, self.opt.ref_max, self.opt.zero_prob)

@@ -10,7 +10,7 @@ import numpy as np
 from cmd_env.envs import trajectories as trj
 from cmd_env.envs.config import _Section, _check_range, _closest, _pair
 from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import ALL, Task, kernel_index, wrap_angle, world_to_body
+from cmd_env.envs.tasks import Task, wrap_angle, world_to_body
 from cmd_env.model._fast import jit
 from cmd_env.errors import ParameterError
 
@@ -94,12 +94,13 @@ class TrajectoryTask(Task):
         self.w = np.ones(self.n)
         self.W = np.zeros(self.n)
         self.sign = np.ones(self.n)
-        # the path as evaluated: the sign mirrors it (x -> sign x for the lateral paths, spin
-        # direction; the gap's W is a turn duration and keeps its sign)
-        self._A = np.zeros(self.n)
-        self._W = np.zeros(self.n)
-        self.R = np.zeros((self.n, 9))  # the kernel's reference data: pos | vel | acc
+        # the kernels' rows R: pos | vel | acc | the path as evaluated: code, A, w, W, ramp (the
+        # sign mirrors the path: x -> sign x for the lateral paths, spin direction; the gap's W
+        # is a turn duration and keeps its sign)
+        self.R = np.zeros((self.n, 14))
         self.pos, self.vel, self.acc = self.R[:, 0:3], self.R[:, 3:6], self.R[:, 6:9]
+        self.R[:, 11] = 1.0
+        self.R[:, 13] = options.ramp
         paths = options.paths
         self._codes = np.array([trj.PATH_CODES[p] for p in paths])
         rg = np.array([options.ranges[p] for p in paths], dtype=float)  # (P, 3, 2)
@@ -116,16 +117,20 @@ class TrajectoryTask(Task):
         self.w[idx] = 2 * math.pi / val[:, 1]
         self.W[idx] = val[:, 2]
         self.sign[idx] = np.where(u[:, 4] < 0.5, -1.0, 1.0)
-        self._A[idx] = self.A[idx] * self.sign[idx]
-        self._W[idx] = np.where(self.code[idx] == trj.PATH_CODES["gap"], self.W[idx], self.sign[idx] * self.W[idx])
-
-    def update(self, t, sel=ALL, ahead=0.0):
-        trj.evaluate_into(self.code, self._A, self.w, self._W, t, ahead, self.opt.ramp, kernel_index(sel),
-                          self.pos, self.vel, self.acc)
+        self.R[idx, 9] = self.code[idx]
+        self.R[idx, 10] = self.A[idx] * self.sign[idx]
+        self.R[idx, 11] = self.w[idx]
+        self.R[idx, 12] = np.where(self.code[idx] == trj.PATH_CODES["gap"], self.W[idx], self.sign[idx] * self.W[idx])
 
     def reference_info(self):
         return {"reference": self.pos.copy(), "reference_velocity": self.vel.copy(),
                 "path": self.code.copy()}
+
+
+@jit
+def update(R, sel, t, ahead):
+    ramp = R[0, 13] if R.shape[0] > 0 else 0.0
+    trj.evaluate_into(R[:, 9], R[:, 10], R[:, 11], R[:, 12], t, ahead, ramp, sel, R[:, 0:3], R[:, 3:6], R[:, 6:9])
 
 
 @jit
@@ -151,6 +156,7 @@ def observe_error(R, sel, S, tobs, err):
 
 
 TrajectoryTask.kernel = observe_error
+TrajectoryTask.update_kernel = update
 
 
 class TrajectoryEnv(CMDEnv):

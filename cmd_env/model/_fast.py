@@ -150,6 +150,28 @@ def rk4_tau_into(X, TAU, LAM, K, h, n, out):
         _rk4_one(out[j], u0, u1, u2, k, h, n)
 
 
+@jit
+def drift_input(TH, V, K, f, G):
+    """``v_dot = f + G u`` at states ``(theta_p, v)``: ``TH`` (N,), ``V`` (N, 4), lumped
+    constants ``K`` (1 or N rows); writes ``f`` (N, 4) = v_dot(u = 0) and column ``c`` of
+    ``G`` (N, 4, 3) = v_dot(u = e_c) - f (exact: v_dot is affine in u)."""
+    per_env = K.shape[0] > 1
+    k = to_fixed_tuple(K[0], N_LUMPED)
+    for j in range(TH.shape[0]):
+        if per_env:
+            k = to_fixed_tuple(K[j], N_LUMPED)
+        a = _vdot(TH[j], V[j, 0], V[j, 1], V[j, 2], V[j, 3], 0.0, 0.0, 0.0, k)
+        for i in range(4):
+            f[j, i] = a[i]
+        for c in range(3):
+            e0 = 1.0 if c == 0 else 0.0
+            e1 = 1.0 if c == 1 else 0.0
+            e2 = 1.0 if c == 2 else 0.0
+            b = _vdot(TH[j], V[j, 0], V[j, 1], V[j, 2], V[j, 3], e0, e1, e2, k)
+            for i in range(4):
+                G[j, i, c] = b[i] - a[i]
+
+
 def rk4_batch_k(X, U, K, h, n):
     """Like :func:`rk4_batch` with one row of lumped constants per state (K: (N, n_k))."""
     return _rk4_serial_k(X, U, K, h, n)

@@ -11,7 +11,9 @@ import math
 
 import numpy as np
 
+from cmd_env.model import _fast
 from cmd_env.model import _generated as gen
+from cmd_env.errors import StateShapeError
 from cmd_env.model.params import CMDParams, CMDParamsBatch
 from cmd_env.model.validation import check_last_dim
 
@@ -111,6 +113,20 @@ def drift_and_input(p, v, params: CMDParams):
     """
     p, v = _pv(p, v)
     shape = np.broadcast_shapes(p.shape[:-1], v.shape[:-1])
+    if _fast.AVAILABLE and p.dtype.kind == v.dtype.kind == "f":
+        # the same generated vdot, compiled (cmd_env.model._fast.drift_input); same formula
+        th = np.ascontiguousarray(np.broadcast_to(p[..., 3], shape), dtype=float).reshape(-1)
+        V = np.ascontiguousarray(np.broadcast_to(v, shape + (4,)), dtype=float).reshape(-1, 4)
+        if isinstance(params, CMDParamsBatch):
+            K = params.lumped_array
+            if K.shape[0] != th.shape[0]:
+                raise StateShapeError(f"a CMDParamsBatch of {K.shape[0]} sets needs {K.shape[0]} states; got {shape}")
+        else:
+            K = np.array([params.lumped], dtype=float)
+        f = np.empty((th.shape[0], 4))
+        Gm = np.empty((th.shape[0], 4, 3))
+        _fast.drift_input(th, V, K, f, Gm)
+        return f.reshape(shape + (4,)), Gm.reshape(shape + (4, 3))
     k = params.lumped
     args = (p[..., 3], v[..., 0], v[..., 1], v[..., 2], v[..., 3])
     f = np.stack(np.broadcast_arrays(*_NP["vdot"](*args, 0.0, 0.0, 0.0, k)), -1)

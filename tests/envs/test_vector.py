@@ -186,15 +186,24 @@ def test_segment_schedule_equals_direct_count():
 
 
 def test_segment_draws_equal_one_draw_per_segment():
-    # Task._segments draws all K segments in one call; the definition is draw number j + 1 of
-    # the reference stream for segment j
+    # the compiled schedule draw against its definition in numpy: segment c uses draw number
+    # c + 1 of the reference stream (u_0 duration, u_1..3 values, u_4 < zero_prob zeroes them)
     from cmd_env.envs import rng
-    from cmd_env.envs.tasks import Task
+    from cmd_env.envs.tasks import draw_segments
 
     keys = np.array([3, 2**63 + 5, 77], dtype=np.uint64)
-    got = Task._segments(keys, 6, 5)
-    want = np.stack([rng.uniform(keys, rng.STREAM_REFERENCE, j + 1, 5) for j in range(6)], axis=1)
-    assert got.shape == (3, 6, 5) and np.array_equal(got, want)
+    K, lo, hi, scale, zp = 6, 0.5, 2.0, np.array([0.5, 0.4, 2.0]), 0.3
+    starts, values = np.full((5, K), -1.0), np.full((5, K, 3), -1.0)
+    idx = np.array([4, 0, 2])
+    draw_segments(keys, idx, 5, lo, hi, scale, zp, starts, values)
+    u = np.stack([rng.uniform(keys, rng.STREAM_REFERENCE, c + 1, 5) for c in range(K)], axis=1)
+    dur = lo + (hi - lo) * u[:, :, 0]
+    want_starts = np.concatenate([np.zeros((3, 1)), np.cumsum(dur[:, :-1], axis=1)], axis=1)
+    want_values = (2 * u[:, :, 1:4] - 1) * scale
+    want_values[u[:, :, 4] < zp] = 0.0
+    assert np.array_equal(starts[idx], want_starts) and np.array_equal(values[idx], want_values)
+    assert (starts[[1, 3]] == -1).all() and (values[[1, 3]] == -1).all()  # other envs untouched
+    assert (want_values == 0).all(axis=2).any()  # the zero_prob branch was exercised
 
 
 def test_batched_matvec_one_env_equals_the_array_path():

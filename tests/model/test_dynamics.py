@@ -155,6 +155,26 @@ def test_drift_and_input_is_affine_form():
     np.testing.assert_allclose(np.linalg.solve(mass_matrix(p, P), np.broadcast_to(P.B_hat, (10, 4, 3))), G, atol=1e-12)
 
 
+
+def test_drift_and_input_per_state_parameters_and_both_paths():
+    # a CMDParamsBatch gives each state its own parameters (rows of the compiled path); the
+    # numpy evaluation of the same generated vdot (complex inputs take it) agrees to rounding
+    from cmd_env.model import CMDParamsBatch
+
+    rng = np.random.default_rng(5)
+    p, v = _random_states(rng, 4)
+    sets = [CMDParams.paper(m_p=m, h=h) for m, h in ((1.0, 0.05), (1.6, 0.07), (2.2, 0.09), (1.3, 0.11))]
+    f, G = drift_and_input(p, v, CMDParamsBatch(sets))
+    for i, prm in enumerate(sets):
+        fi, Gi = drift_and_input(p[i], v[i], prm)
+        assert np.array_equal(f[i], fi) and np.array_equal(G[i], Gi)
+        fc, Gc = drift_and_input(p[i] + 0j, v[i] + 0j, prm)  # the numpy path
+        np.testing.assert_allclose(fc.real, fi, rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(Gc.real, Gi, rtol=1e-13, atol=1e-14)
+    with pytest.raises(StateShapeError):
+        drift_and_input(p[:3], v[:3], CMDParamsBatch(sets))
+
+
 # ----------------------------------------------------------------------------- conventions
 def test_sign_convention_positive_lean_needs_negative_vy_acceleration():
     """theta_p > 0 leans towards -b_y: holding the lean (theta_p_ddot = 0) needs v_y_dot < 0,
