@@ -7,7 +7,7 @@ task's reference update and observation/error kernels and :func:`_kernels.finish
 and on the analytic backend :func:`step` runs :func:`_kernels.command`, the RK4 period and the
 tail in one call. Composition
 only: no arithmetic is written here, so the fused step and the separate calls (which run for
-any other task or backend) give the same bits (``tests/envs/test_vector.py``).
+any other task or backend) give the same bits (``tests/envs/test_kernels.py``).
 """
 
 from __future__ import annotations
@@ -27,9 +27,12 @@ _U0, _U1, _U2, _U3, _U4 = (t.update_kernel for t in TASKS)
 
 
 def kind_of(task_cls) -> int:
-    """The ``kind`` of a built-in task class (its own kernels unchanged), else -1."""
+    """The ``kind`` of a built-in task class or a subclass that changes neither its kernels
+    nor the methods that call them (``update``, ``observe_error``), else -1 (the separate path
+    runs the subclass's own code)."""
     for i, t in enumerate(TASKS):
-        if task_cls.kernel is t.kernel and task_cls.update_kernel is t.update_kernel:
+        if (task_cls.kernel is t.kernel and task_cls.update_kernel is t.update_kernel
+                and task_cls.update is t.update and task_cls.observe_error is t.observe_error):
             return i
     return -1
 

@@ -454,13 +454,19 @@ def segment_update(R, sel, t, ahead):
         for c in range(K):
             if R[j, 4 + c] <= tj:
                 seg += 1
-        if seg < 0:
-            seg = K - 1  # (python's index -1 of the former numpy code: never hit, starts[0] = 0)
+        # (seg = -1, before the first start, never happens -- starts[0] = 0 and t >= 0 -- and
+        # would read the last value with the first start next, as numpy's index -1 did)
+        last = seg if seg >= 0 else K - 1
         for i in range(3):
-            R[j, i] = R[j, 4 + K + 3 * seg + i]
+            R[j, i] = R[j, 4 + K + 3 * last + i]
         R[j, 3] = R[j, 4 + seg + 1] if seg + 1 < K else np.inf
 
 
 @jit
 def no_update(R, sel, t, ahead):
     """The update kernel of a task whose reference does not change."""
+
+
+@jit
+def no_observe(R, sel, S, tobs, err):
+    """The observation/error kernel of a task without task observations or tracking errors."""

@@ -23,8 +23,12 @@ class BalanceTask(Task):
     )
     error_spec = (("e_x", "m"), ("e_y", "m"), ("e_phi", "rad"), ("theta_p", "rad"))
 
+    def __init__(self, n_envs, options, dt, horizon):
+        super().__init__(n_envs, options, dt, horizon)
+        self._reference = np.zeros((self.n, 3))
+
     def reference_info(self):
-        return {"reference": np.zeros((self.n, 3))}
+        return {"reference": self._reference}
 
 
 @jit

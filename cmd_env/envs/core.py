@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 
 import math
 
@@ -40,7 +41,7 @@ from cmd_env.envs.backends import AnalyticBackend, make_backend
 from cmd_env.envs.config import EnvConfig
 from cmd_env.envs.tasks import ALL
 from cmd_env.errors import ParameterError, StateShapeError
-from cmd_env.model import CMDParams
+from cmd_env.model import CMDParams, _fast
 
 V_LIMIT = 50.0  # m/s: divergence threshold and observation bound of v_x, v_y
 W_LIMIT = 200.0  # rad/s: divergence threshold and observation bound of phi_dot, theta_p_dot
@@ -91,6 +92,17 @@ def resolve_params(params) -> CMDParams:
                                      f"did you mean {near[0]!r}?" if near else "")
         return CMDParams.preset(preset, **d)
     raise ParameterError("params", params, "a CMDParams, a preset name or a dict {preset:, field: value}")
+
+
+def _quiet(f):
+    """``f`` under ``np.errstate(all="ignore")`` (divergence is detected, never hidden)."""
+
+    @functools.wraps(f)
+    def quiet(*args, **kwargs):
+        with np.errstate(all="ignore"):
+            return f(*args, **kwargs)
+
+    return quiet
 
 
 class CMDCore:
@@ -218,6 +230,7 @@ class CMDCore:
         I[_k.I_CLIP] = self._mode != "w"
         self._fused_head = isinstance(self.backend, AnalyticBackend)  # (the step fuses the physics too)
         self.use_fused = True  # False: the separate kernels (tests compare the two)
+        self._ashape = (self.n, self.action_dim)
 
         # ---- per-env state (besides the workspace blocks above)
         self.key = np.zeros(n, dtype=np.uint64)
@@ -225,7 +238,6 @@ class CMDCore:
         self.next_push = np.full(n, np.inf)
         self._push_skip = 0
         self.push_count = np.zeros(n, dtype=np.uint64)
-        self._p, self._v = self.backend.get_state()  # the state before the next step
         self._F = np.zeros((n, self._nf))
         self._B = np.zeros((n, _k.NB), dtype=bool)
         self._obs = np.zeros((n, self.obs_dim), dtype=np.float32)
@@ -261,12 +273,12 @@ class CMDCore:
         if self._fused_head:
             P, V = ps, vs  # exactly the stored state (the analytic backend copies it)
         else:
-            self._p, self._v = self.backend.get_state()
-            P, V = np.ascontiguousarray(self._p[idx]), np.ascontiguousarray(self._v[idx])
+            p, v = self.backend.get_state()
+            P, V = np.ascontiguousarray(p[idx]), np.ascontiguousarray(v[idx])
         if self._measured:
             self._off[idx] = self._offset(idx, self.steps[idx])
         obs = np.empty((m, self.obs_dim), dtype=np.float32)
-        if self.use_fused and self._kind >= 0:
+        if self._fused_tail:
             self._fused.reset_observe(self._W, self._J, self.task.R, idx, P, V, obs)
         else:
             self.task.update(self.t, idx)
@@ -344,7 +356,7 @@ class CMDCore:
         call on MuJoCo. The batched env equals N single envs bit
         for bit (tests/envs/test_vector.py)."""
         a = np.asarray(action)
-        if a.dtype not in _KERNEL_DTYPES or a.shape != (self.n, self.action_dim):
+        if a.dtype not in _KERNEL_DTYPES or a.shape != self._ashape:
             a = self.check_action(a)  # the typed error, or a float64 copy (ints, float16, longdouble, ...)
         n = self.n
         F = np.zeros((n, self._nf))
@@ -357,16 +369,14 @@ class CMDCore:
             clip = False
         else:
             x, clip = a, True
-        fused = self.use_fused and self._kind >= 0  # (the fused kernels update the reference)
-        if not fused:
-            self.task.update(self.t, ALL, self.dt)
+        fused = self._fused_tail
         if self._push is not None:
             self._apply_pushes(a, F)
         obs = np.empty((n, self.obs_dim), dtype=np.float32)
         if self._measured:
             self._off[:] = self._offset(ALL, self.steps + 1)
         # compiled code raises no floating-point warnings: divergence is detected, never hidden
-        if fused and self._fused_head:
+        if self._fused_all:
             be = self.backend
             Xn = np.empty((n, 8))
             lam, K = be.kernel_params()
@@ -379,6 +389,8 @@ class CMDCore:
                              F, B)
             if bad >= 0:
                 self._non_finite(x, bad)
+            if not fused:  # (the fused tail updates the reference itself, after advancing t)
+                self.task.update(self.t, ALL, self.dt)
             p0, v0 = self._state()
             p, v = self.backend.step(self.tau_act)
             if self._has_tipped:
@@ -391,14 +403,29 @@ class CMDCore:
                 self.task.observe_error(self._S, self._tobs, self._err)
                 _k.finish(self._S, self._tobs, self._err, self.tau_act, self._C, self._I, self.obs_low,
                           self.obs_high, self.last_obs, obs, F, B)
-            self._p, self._v = p, v
         self._F, self._B, self._obs = F, B, obs
 
+    if not _fast.AVAILABLE:  # interpreted kernels compute on numpy scalars, which warn
+        advance = _quiet(advance)
+        reset = _quiet(reset)
+
+    @property
+    def use_fused(self) -> bool:
+        """Run the fused kernels (default; only for the built-in tasks) or the separate ones."""
+        return self._use_fused
+
+    @use_fused.setter
+    def use_fused(self, on: bool):
+        self._use_fused = bool(on)
+        self._fused_tail = self._use_fused and self._kind >= 0
+        self._fused_all = self._fused_tail and self._fused_head
+
     def _state(self):
-        """The current ``(p, v)`` (views; the backend never writes into arrays it handed out)."""
+        """The current ``(p, v)``: views of the analytic state (never written into: the backend
+        replaces it), or the backend's copies (MuJoCo resets its data after a blow-up)."""
         if self._fused_head:
             return self.backend.p, self.backend.v
-        return self._p, self._v
+        return self.backend.get_state()
 
     def _pfl_inputs(self, ac):
         """Body inputs ``u`` (N, 3) for the clipped w-mode action (the PFL, eqs 51-54)."""
@@ -434,7 +461,6 @@ class CMDCore:
         v0[due, 1] += dv[:, 1]
         v0[due, 3] += dv[:, 2]
         self.backend.set_state(due, p0[due], v0[due])
-        self._p, self._v = self.backend.get_state()
         lo, hi = self._push.interval
         self.next_push[due] += lo + (hi - lo) * u[:, 3]
         self.push_count[due] += np.uint64(1)
@@ -456,7 +482,8 @@ class CMDCore:
                 info[key] = {nm: F[:, a + i] for i, nm in enumerate(names)}
             else:
                 info[key] = {nm: B[:, a + i] for i, nm in enumerate(names)}
-        info.update(self.task.reference_info())
+        for key, val in self.task.reference_info().items():
+            info[key] = val.copy()
         return (self._obs, F[:, _k.F_REWARD].copy(), B[:, _k.B_TERMINATED].copy(), B[:, _k.B_TRUNCATED].copy(),
                 info)
 
@@ -465,7 +492,7 @@ class CMDCore:
         entries are views of that step's record (fresh every step, never written again).
 
         Written out rather than looped over ``_info_spec`` (this is the single env's hot path);
-        ``tests/envs/test_vector.py`` checks it equals row ``i`` of :meth:`result`."""
+        ``tests/envs/test_kernels.py`` checks it equals row ``i`` of :meth:`result`."""
         F = self._F[i]
         f = F.tolist()
         b = self._B[i].tolist()
@@ -489,7 +516,7 @@ class CMDCore:
             "v": F[sl[5]],
         }
         for key, val in self.task.reference_info().items():
-            info[key] = val.item(i) if val.ndim == 1 else val[i]
+            info[key] = val.item(i) if val.ndim == 1 else val[i].copy()
         return self._obs[i].copy(), f[11], b[9], b[10], info
 
 

@@ -117,10 +117,11 @@ def _u64(x):
 
 def mix(z: np.ndarray) -> np.ndarray:
     """The splitmix64 finaliser, elementwise on a uint64 array (wrapping arithmetic)."""
-    z = np.ascontiguousarray(z, dtype=np.uint64)
-    out = np.empty(z.shape, dtype=np.uint64)
-    _mix_all(z.reshape(-1), out.reshape(-1))
-    return out
+    shape = np.shape(z)
+    z = _u64(z)
+    out = np.empty_like(z)
+    _mix_all(z, out)
+    return out.reshape(shape)[()]  # (a numpy scalar for a scalar)
 
 
 def derive(key: np.ndarray, *salts: int) -> np.ndarray:
@@ -129,7 +130,7 @@ def derive(key: np.ndarray, *salts: int) -> np.ndarray:
     z = _u64(key)
     out = np.empty_like(z)
     _derive_all(z, np.array(salts, dtype=np.uint64), out)
-    return out.reshape(np.shape(key))
+    return out.reshape(np.shape(key))[()]
 
 
 def episode_keys(base: np.ndarray, episode: np.ndarray) -> np.ndarray:

@@ -39,7 +39,11 @@ body_to_inertial = jit(body_to_inertial)
 
 def kernel_index(sel) -> np.ndarray:
     """``sel`` (``ALL`` or indices) as the kernels take it (an empty array means every env)."""
-    return NO_INDEX if sel is ALL else np.asarray(sel, dtype=np.int64)
+    if isinstance(sel, slice):
+        if sel != ALL:
+            raise ValueError(f"a task selector is ALL (slice(None)) or an index array; got {sel}")
+        return NO_INDEX
+    return np.asarray(sel, dtype=np.int64)
 
 
 @dataclass
@@ -85,21 +89,19 @@ class Task:
     #: the task's compiled observation/error kernel ``kernel(R, sel, S, tobs, err)``: for the
     #: envs ``sel`` (kernel index) write the task observation ``tobs`` (len, k) from the measured
     #: state ``S[2]``, ``S[3]`` (p, v) and the tracking error ``err`` (len, e), SI units, from the
-    #: true state ``S[0]``, ``S[1]`` (the state rows are those envs'); ``R`` the reference data
-    kernel = None
+    #: true state ``S[0]``, ``S[1]`` (the state rows are those envs'); ``R`` the reference data.
+    #: The base class has none (zero-width ``tobs`` and ``err``). A task written in Python instead
+    #: overrides :meth:`observe_error` and :meth:`update` (then it runs the separate kernels).
+    kernel = _kernels.no_observe
 
     def observe_error(self, S, tobs, err, sel=ALL) -> None:
         """Run :attr:`kernel` on this task's reference data ``R``."""
         type(self).kernel(self.R, kernel_index(sel), S, tobs, err)
 
     def reference_info(self) -> dict:
-        """The current reference (arrays with leading axis N), for ``info``."""
+        """The current reference for ``info``: the task's arrays (leading axis N) themselves, not
+        copies (the core copies what it hands out)."""
         return {}
-
-    # -- helpers -------------------------------------------------------------------------------
-    @staticmethod
-    def _uniform(key, n, counter=0):
-        return rng.uniform(key, rng.STREAM_REFERENCE, counter, n)
 
 
 
@@ -171,7 +173,7 @@ class SegmentedTask(Task):
                       float(duration[1]), np.asarray(scale, dtype=float), float(zero_prob), self.starts, self.values)
 
     def reference_info(self):
-        return {"reference": self.ref.copy()}
+        return {"reference": self.ref}
 
 
 class PiecewiseConstantTask(SegmentedTask):

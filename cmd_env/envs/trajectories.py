@@ -38,6 +38,7 @@ from cmd_env.model._fast import jit
 
 PATHS = ("sideways", "circle", "figure8", "pirouette", "gap")
 PATH_CODES = {name: i for i, name in enumerate(PATHS)}
+PATH_CODES_GAP = PATH_CODES["gap"]  # (a plain int, for the compiled code)
 _SIDEWAYS, _CIRCLE, _FIGURE8, _PIROUETTE, _GAP = range(5)
 
 

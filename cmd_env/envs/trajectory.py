@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cmd_env.envs import rng
 from cmd_env.envs import trajectories as trj
 from cmd_env.envs.config import _Section, _check_range, _closest, _pair
 from cmd_env.envs.env import CMDEnv
@@ -102,29 +103,40 @@ class TrajectoryTask(Task):
         self.R[:, 11] = 1.0
         self.R[:, 13] = options.ramp
         paths = options.paths
-        self._codes = np.array([trj.PATH_CODES[p] for p in paths])
+        self._codes = np.array([trj.PATH_CODES[p] for p in paths], dtype=np.int64)
         rg = np.array([options.ranges[p] for p in paths], dtype=float)  # (P, 3, 2)
         self._lo = rg[:, :, 0]
         self._hi = rg[:, :, 1]
 
     def reset(self, idx, key):
-        u = self._uniform(key, 5)
-        j = np.minimum((u[:, 0] * len(self._codes)).astype(int), len(self._codes) - 1)
-        lo, hi = self._lo[j], self._hi[j]
-        val = lo + (hi - lo) * u[:, 1:4]
-        self.code[idx] = self._codes[j]
-        self.A[idx] = val[:, 0]
-        self.w[idx] = 2 * math.pi / val[:, 1]
-        self.W[idx] = val[:, 2]
-        self.sign[idx] = np.where(u[:, 4] < 0.5, -1.0, 1.0)
-        self.R[idx, 9] = self.code[idx]
-        self.R[idx, 10] = self.A[idx] * self.sign[idx]
-        self.R[idx, 11] = self.w[idx]
-        self.R[idx, 12] = np.where(self.code[idx] == trj.PATH_CODES["gap"], self.W[idx], self.sign[idx] * self.W[idx])
+        _draw_paths(np.asarray(key, dtype=np.uint64), np.asarray(idx, dtype=np.int64), self._codes, self._lo,
+                    self._hi, self.code, self.A, self.w, self.W, self.sign, self.R)
 
     def reference_info(self):
-        return {"reference": self.pos.copy(), "reference_velocity": self.vel.copy(),
-                "path": self.code.copy()}
+        return {"reference": self.pos, "reference_velocity": self.vel, "path": self.code}
+
+
+@jit
+def _draw_paths(key, idx, codes, lo, hi, code, A, w, W, sign, R):
+    """Episode paths of envs ``idx`` from draw 0 of the reference stream (5 numbers ``u``): path
+    ``codes[floor(u_0 P)]``, (A, period, W) uniform in the path's ranges (``u_1..3``), mirrored
+    if ``u_4 < 0.5``; then the kernels' columns of ``R``."""
+    P = codes.shape[0]
+    for q in range(key.shape[0]):
+        j = idx[q]
+        c = min(int(rng.uniform1(key[q], rng.STREAM_REFERENCE, 0, 5, 0) * P), P - 1)
+        val = np.empty(3)
+        for i in range(3):
+            val[i] = lo[c, i] + (hi[c, i] - lo[c, i]) * rng.uniform1(key[q], rng.STREAM_REFERENCE, 0, 5, 1 + i)
+        code[j] = codes[c]
+        A[j] = val[0]
+        w[j] = 2 * math.pi / val[1]
+        W[j] = val[2]
+        sign[j] = -1.0 if rng.uniform1(key[q], rng.STREAM_REFERENCE, 0, 5, 4) < 0.5 else 1.0
+        R[j, 9] = code[j]
+        R[j, 10] = A[j] * sign[j]
+        R[j, 11] = w[j]
+        R[j, 12] = W[j] if code[j] == trj.PATH_CODES_GAP else sign[j] * W[j]
 
 
 @jit

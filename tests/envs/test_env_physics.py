@@ -363,3 +363,15 @@ def test_mujoco_blow_up_is_reported_as_divergence():
     obs0, _ = env.reset(seed=0)
     obs, r, term, trunc, info = env.step(np.ones(4, np.float32))
     assert term and info["diverged"] and np.array_equal(obs, obs0) and np.isfinite(r)
+
+
+def test_mujoco_step_after_a_blow_up_starts_from_the_reset_data():
+    """After the blow-up MuJoCo has reset its data: a further step (as a vector env's autoreset
+    does before resetting) starts from that state, so its constraint values are finite."""
+    env = _make("cmd_env/Balance-MuJoCo-v0", constraints={"tau_limit": 1e6},
+                params={"preset": "paper", "tau_max": 1e6})
+    env.reset(seed=0)
+    _, _, term, _, info = env.step(np.ones(4, np.float32))
+    assert term and info["diverged"]
+    _, r, _, _, info = env.step(np.zeros(4, np.float32))
+    assert np.isfinite(r) and all(np.isfinite(v) for v in info["constraint_values"].values())
