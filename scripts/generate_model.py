@@ -143,15 +143,16 @@ def build_source() -> str:
     out.append("    def cot(a):")
     out.append("        return 1.0 / np.tan(a)")
     out.append("    ones = np.ones_like(alpha)")
+    out.append("    _sum = np.add.reduce  # what np.sum calls, without its Python-level dispatch")
     for name in names_w:
         kind, e = entries[sp.Symbol(name)][:2]
         if kind != "F":
-            out.append(f"    {name} = float(np.sum(ones * ({_pr(e)})))")
+            out.append(f"    {name} = float(_sum(ones * ({_pr(e)})))")
     f_names = [n for n in names_w if entries[sp.Symbol(n)][0] == "F"]
     for i, model in enumerate(("rayleigh", "eq23", "author")):
         out.append(f"    {'if' if i == 0 else 'elif'} params.friction == {model!r}:")
         for name in f_names:
-            out.append(f"        {name} = float(np.sum(ones * ({_pr(entries[sp.Symbol(name)][1][model])})))")
+            out.append(f"        {name} = float(_sum(ones * ({_pr(entries[sp.Symbol(name)][1][model])})))")
     out.append("    else:")
     out.append("        raise ValueError(f'unknown friction model {params.friction!r}')")
     field = {"I_px": "I_p[0]", "I_py": "I_p[1]", "I_pz": "I_p[2]"}

@@ -68,15 +68,23 @@ def _seed_list(seed, n):
 
 
 def _mask_info(info: dict, mask: np.ndarray, out: dict | None = None) -> dict:
-    """Gymnasium vector info: every key ``k`` gets a boolean mask ``_k``."""
+    """Gymnasium vector info: every key ``k`` gets a boolean mask ``_k``. All keys share one
+    read-only mask array (one copy per step instead of one per key; writing into it raises)."""
     out = {} if out is None else out
+    mask = mask.copy()
+    mask.flags.writeable = False
+    _fill_masks(info, mask, out)
+    return out
+
+
+def _fill_masks(info, mask, out):
     for k, v in info.items():
-        if isinstance(v, dict):
-            out[k] = _mask_info(v, mask)
+        if type(v) is dict:
+            out[k] = sub = {}
+            _fill_masks(v, mask, sub)
         else:
             out[k] = v
-        out["_" + k] = mask.copy()
-    return out
+        out["_" + k] = mask
 
 
 _AUTORESET_ALIASES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
