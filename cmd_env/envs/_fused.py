@@ -24,6 +24,7 @@ TASKS = (balance.BalanceTask, body_velocity.BodyVelocityTask, inertial_velocity.
          position.PositionTask, trajectory.TrajectoryTask)
 _K0, _K1, _K2, _K3, _K4 = (t.kernel for t in TASKS)
 _U0, _U1, _U2, _U3, _U4 = (t.update_kernel for t in TASKS)
+_ALL = np.zeros(0, dtype=np.int64)  # the kernels' "every env" selector (a constant of the compiled code)
 
 
 def kind_of(task_cls) -> int:
@@ -37,10 +38,10 @@ def kind_of(task_cls) -> int:
     return -1
 
 
-@jit
+@jit(inline=True)
 def _task(kind, R, t, S, tobs, err):
     """The task's reference update at the (advanced) times ``t``, then its observation/error."""
-    sel = np.zeros(0, dtype=np.int64)
+    sel = _ALL
     if kind == 0:
         _U0(R, sel, t, 0.0)
         _K0(R, sel, S, tobs, err)
@@ -58,7 +59,7 @@ def _task(kind, R, t, S, tobs, err):
         _K4(R, sel, S, tobs, err)
 
 
-@jit
+@jit(inline=True)
 def _tail(kind, R, p0, v0, p, v, C, J, t, steps, tipped, offset, S, tobs, err, tau_act, low, high, last_obs, obs, F,
           B):
     _k.post_step(p0, v0, p, v, t, steps, C, J, tipped, offset, S, F, B)

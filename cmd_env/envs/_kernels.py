@@ -70,7 +70,7 @@ I_JO = I_WO + len(W_BLOCKS)  # J[I_JO + b]: offset of J block b
 NJ_HEAD = I_JO + len(J_BLOCKS)
 
 
-@jit
+@jit(inline=True)
 def block_shapes(J):
     """Shapes of the W blocks (in ``W_BLOCKS`` order) and of the J blocks, from the dims in J."""
     n, nw, nd, nk, ne, nm, no, nc = J[I_N], J[I_NW], J[I_ND], J[I_NK], J[I_NE], J[I_NM], J[I_NO], J[I_NC]
@@ -79,7 +79,7 @@ def block_shapes(J):
     return w, ((n,), (n,))
 
 
-@jit
+@jit(inline=True)
 def _size(shape):
     s = 1
     for d in shape:
@@ -87,12 +87,12 @@ def _size(shape):
     return s
 
 
-@jit
+@jit(inline=True)
 def _block(A, o, shape):
     return A[o:o + _size(shape)].reshape(shape)
 
 
-@jit
+@jit(inline=True)
 def views(W, J):
     """The workspace blocks as arrays sharing W's and J's memory, in ``W_BLOCKS`` then
     ``J_BLOCKS`` order."""
@@ -130,7 +130,7 @@ def float_layout(n_w: int, n_err: int) -> dict:
     return out
 
 
-@jit
+@jit(inline=True)
 def _clip_rows(a, ac, B):
     """``ac = min(max(a, -1), 1)``, ``B[:, B_CLIPPED]``; the flat index of the first non-finite
     entry of ``a`` (nothing is written then) or -1."""
@@ -156,7 +156,7 @@ def clip_action(a, ac, B):
     return _clip_rows(a, ac, B)
 
 
-@jit
+@jit(inline=True)
 def command(x, clip, C, I, scale, lam_pinv, delay_buf, tau_act, F, B):
     """Wheel torques from the action (or, ``clip=False``, from body inputs ``u``: the w mode).
 
@@ -175,7 +175,8 @@ def command(x, clip, C, I, scale, lam_pinv, delay_buf, tau_act, F, B):
     tau_max = C[C_TAU_MAX]
     sat_thr = C[C_SAT_THR]
     lag = C[C_LAG]
-    ac = np.empty((N, m))
+    scratch = np.empty(N * m + nw + m)  # one allocation: clipped actions, torques, body inputs
+    ac = scratch[:N * m].reshape((N, m))
     if clip:
         bad = _clip_rows(x, ac, B)
         if bad >= 0:
@@ -184,8 +185,8 @@ def command(x, clip, C, I, scale, lam_pinv, delay_buf, tau_act, F, B):
         for j in range(N):
             for c in range(m):
                 ac[j, c] = x[j, c]
-    tau = np.empty(nw)
-    u = np.empty(m)
+    tau = scratch[N * m:N * m + nw]
+    u = scratch[N * m + nw:]
     for j in range(N):
         if direct:
             for i in range(nw):
@@ -231,7 +232,7 @@ def command(x, clip, C, I, scale, lam_pinv, delay_buf, tau_act, F, B):
     return -1
 
 
-@jit
+@jit(inline=True)
 def post_step(p0, v0, p, v, t, steps, C, I, tipped, offset, S, F, B):
     """After the backend step: time, divergence, finite stand-in state, constraints, fall, limit.
 
@@ -300,7 +301,7 @@ def post_step(p0, v0, p, v, t, steps, C, I, tipped, offset, S, F, B):
         _measure(S, I[I_MEASURED] != 0, offset, j)
 
 
-@jit
+@jit(inline=True)
 def _measure(S, measured, offset, j):
     """Measured state ``S[2, j]``, ``S[3, j]`` of env ``j`` from the true ``S[0, j]``, ``S[1, j]``;
     the sensor order of ``offset`` is (theta_p, theta_p_dot, v_x, v_y, phi_dot, x, y, phi)."""
@@ -326,7 +327,7 @@ def measure(S, I, offset):
         _measure(S, I[I_MEASURED] != 0, offset, j)
 
 
-@jit
+@jit(inline=True)
 def observe(S, tobs, I, low, high, obs):
     """Observation rows (float32, clipped to ``[low, high]``, NaN -> 0) from the measured state,
     the task part ``tobs`` and, ``I_PRIVILEGED``, the true state."""
@@ -361,7 +362,7 @@ def observe(S, tobs, I, low, high, obs):
             obs[j, i] = x if x == x else np.float32(0.0)
 
 
-@jit
+@jit(inline=True)
 def finish(S, tobs, err, tau_act, C, I, low, high, last_obs, obs, F, B):
     """The observation (:func:`observe`; diverged envs keep their last one, ``last_obs`` is
     updated), the reward and its
@@ -435,7 +436,7 @@ def initial_state(keys, init_theta_p, init_velocity, P, V):
             V[q, i] = (2 * rng.uniform1(keys[q], rng.STREAM_RESET, 0, 5, 1 + i) - 1) * init_velocity
 
 
-@jit
+@jit(inline=True)
 def segment_update(R, sel, t, ahead):
     """Piecewise-constant references on the rows ``R`` = [ref (3), next start (1), starts (K),
     values (K x 3)]: ``ref[j] = values[j, seg]`` with ``seg`` the last segment whose start
@@ -462,11 +463,11 @@ def segment_update(R, sel, t, ahead):
         R[j, 3] = R[j, 4 + seg + 1] if seg + 1 < K else np.inf
 
 
-@jit
+@jit(inline=True)
 def no_update(R, sel, t, ahead):
     """The update kernel of a task whose reference does not change."""
 
 
-@jit
+@jit(inline=True)
 def no_observe(R, sel, S, tobs, err):
     """The observation/error kernel of a task without task observations or tracking errors."""

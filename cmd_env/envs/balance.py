@@ -31,7 +31,7 @@ class BalanceTask(Task):
         return {"reference": self._reference}
 
 
-@jit
+@jit(inline=True)
 def observe_error(R, sel, S, tobs, err):
     ps, pm = S[0], S[2]
     for q in range(ps.shape[0]):

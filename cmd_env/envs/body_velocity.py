@@ -27,7 +27,7 @@ class BodyVelocityTask(PiecewiseConstantTask):
     error_spec = (("e_v_x", "m/s"), ("e_v_y", "m/s"), ("e_phi_dot", "rad/s"))
 
 
-@jit
+@jit(inline=True)
 def observe_error(ref, sel, S, tobs, err):
     for q in range(S.shape[1]):
         j = q if sel.shape[0] == 0 else sel[q]

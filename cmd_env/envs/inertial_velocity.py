@@ -33,13 +33,13 @@ class InertialVelocityTask(PiecewiseConstantTask):
 
 
 
-@jit
+@jit(inline=True)
 def _err_inertial(p, v, ref, q, j):
     xd, yd = body_to_inertial(p[q, 2], v[q, 0], v[q, 1])
     return ref[j, 0] - xd, ref[j, 1] - yd, ref[j, 2] - v[q, 2]
 
 
-@jit
+@jit(inline=True)
 def observe_error(ref, sel, S, tobs, err):
     ps, vs, pm, vm = S[0], S[1], S[2], S[3]
     for q in range(ps.shape[0]):

@@ -61,12 +61,12 @@ class PositionTask(SegmentedTask):
 
 
 
-@jit
+@jit(inline=True)
 def _err(p, ref, q, j):
     return ref[j, 0] - p[q, 0], ref[j, 1] - p[q, 1], wrap_angle(ref[j, 2] - p[q, 2])
 
 
-@jit
+@jit(inline=True)
 def observe_error(ref, sel, S, tobs, err):
     ps, pm = S[0], S[2]
     for q in range(ps.shape[0]):

@@ -139,18 +139,18 @@ def _draw_paths(key, idx, codes, lo, hi, code, A, w, W, sign, R):
         R[j, 12] = W[j] if code[j] == trj.PATH_CODES_GAP else sign[j] * W[j]
 
 
-@jit
+@jit(inline=True)
 def update(R, sel, t, ahead):
     ramp = R[0, 13] if R.shape[0] > 0 else 0.0
     trj.evaluate_into(R[:, 9], R[:, 10], R[:, 11], R[:, 12], t, ahead, ramp, sel, R[:, 0:3], R[:, 3:6], R[:, 6:9])
 
 
-@jit
+@jit(inline=True)
 def _err(p, pos, q, j):
     return pos[j, 0] - p[q, 0], pos[j, 1] - p[q, 1], wrap_angle(pos[j, 2] - p[q, 2])
 
 
-@jit
+@jit(inline=True)
 def observe_error(R, sel, S, tobs, err):
     ps, pm = S[0], S[2]
     pos, vel, acc = R[:, 0:3], R[:, 3:6], R[:, 6:9]

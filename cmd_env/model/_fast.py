@@ -30,6 +30,10 @@ except ImportError:  # numba is a dependency; the fallback keeps the package imp
 
 
 AVAILABLE = numba is not None
+if AVAILABLE:  # before the first kernel is defined (see cmd_env._numba_cache)
+    from cmd_env._numba_cache import purge_if_stale
+
+    purge_if_stale()
 
 # error_model="numpy": no zero-division checks (a division by zero gives inf/nan, which the
 # callers detect). No fastmath: reassociation/FMA contraction made a freshly compiled kernel and
@@ -37,9 +41,16 @@ AVAILABLE = numba is not None
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 
 
-def jit(f):
-    """``numba.njit`` with the project's options, or ``f`` itself without numba."""
-    return numba.njit(**_JIT)(f) if AVAILABLE else f
+def jit(f=None, *, inline=False):
+    """``numba.njit`` with the project's options, or ``f`` itself without numba.
+
+    ``inline=True``: numba inlines the function into its compiled callers (``inline="always"``),
+    so a fused kernel is one function to LLVM (no call overhead, refcounts pruned across it)."""
+    if f is None:
+        return lambda g: jit(g, inline=inline)
+    if not AVAILABLE:
+        return f
+    return numba.njit(**_JIT, inline="always" if inline else "never")(f)
 
 
 N_LUMPED = len(gen.LUMPED_NAMES)
