@@ -61,19 +61,20 @@ def _task(kind, R, t, S, tobs, err):
 
 @jit(inline=True)
 def _tail(kind, R, p0, v0, p, v, C, J, t, steps, tipped, offset, S, tobs, err, tau_act, low, high, last_obs, obs, F,
-          B):
+          B, rcols):
     _k.post_step(p0, v0, p, v, t, steps, C, J, tipped, offset, S, F, B)
     _task(kind, R, t, S, tobs, err)
-    _k.finish(S, tobs, err, tau_act, C, J, low, high, last_obs, obs, F, B)
+    _k.finish(S, tobs, err, tau_act, C, J, low, high, last_obs, obs, F, B, R, rcols)
 
 
 @jit
 def tail(W, J, R, p0, v0, p, v, obs, F, B):
     """After the backend step: :func:`_kernels.post_step`, the task kernel, :func:`_kernels.finish`
     on the workspace ``W``, ``J`` (:func:`_kernels.views`)."""
-    C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped = _k.views(W, J)
+    C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped, rcols = (
+        _k.views(W, J))
     _tail(J[_k.I_KIND], R, p0, v0, p, v, C, J, t, steps, tipped, offset, S, tobs, err, tau_act, low, high, last_obs,
-          obs, F, B)
+          obs, F, B, rcols)
 
 
 @jit
@@ -81,13 +82,14 @@ def step(x, W, J, X, LAM, K, R, Xout, obs, F, B):
     """The whole step on the analytic backend: :func:`_kernels.command`, the RK4 period from
     ``X`` into ``Xout`` (:func:`cmd_env.model._fast.rk4_tau_into`), then the tail. Returns
     command's bad-action index (nothing is stepped then) or -1."""
-    C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped = _k.views(W, J)
+    C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped, rcols = (
+        _k.views(W, J))
     bad = _k.command(x, J[_k.I_CLIP] != 0, C, J, scale, lam_pinv, delay_buf, tau_act, F, B)
     if bad >= 0:
         return bad
     _fast.rk4_tau_into(X, tau_act, LAM, K, C[_k.C_H], J[_k.I_SUBSTEPS], Xout)
     _tail(J[_k.I_KIND], R, X[:, :4], X[:, 4:], Xout[:, :4], Xout[:, 4:], C, J, t, steps, tipped, offset, S, tobs, err,
-          tau_act, low, high, last_obs, obs, F, B)
+          tau_act, low, high, last_obs, obs, F, B, rcols)
     return -1
 
 
@@ -97,7 +99,8 @@ def reset_observe(W, J, R, idx, P, V, obs):
     the measured state (with the offsets the caller put in the workspace), the task's
     reference update and observation kernels on ``idx``, :func:`_kernels.observe`; the
     observations go to ``obs`` and the workspace's ``last_obs``."""
-    C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped = _k.views(W, J)
+    C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped, rcols = (
+        _k.views(W, J))
     m = idx.shape[0]
     Sm = np.empty((4, m, 4))
     off = np.empty((m, 8))

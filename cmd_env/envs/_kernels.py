@@ -61,11 +61,11 @@ NI = 13
 # argument of a compiled call costs ~0.1 us of numba's argument handling). Dimensions, the
 # task kind and the clip flag follow I in J, then the block offsets; block_shapes() is the one
 # definition of the blocks' shapes, views() hands them out (to the kernels and to Python).
-I_N, I_NW, I_ND, I_NK, I_NE, I_NM, I_NO, I_NC, I_KIND, I_CLIP = range(NI, NI + 10)
+I_N, I_NW, I_ND, I_NK, I_NE, I_NM, I_NO, I_NC, I_KIND, I_CLIP, I_NR, I_O_REF = range(NI, NI + 12)
 W_BLOCKS = ("C", "scale", "lam_pinv", "delay_buf", "tau_act", "t", "S", "tobs", "err", "offset", "low", "high",
             "last_obs")
-J_BLOCKS = ("steps", "tipped")
-I_WO = NI + 10  # J[I_WO + b]: offset of W block b
+J_BLOCKS = ("steps", "tipped", "rcols")  # rcols: the columns of R reported in info (I_NR of them)
+I_WO = NI + 12  # J[I_WO + b]: offset of W block b
 I_JO = I_WO + len(W_BLOCKS)  # J[I_JO + b]: offset of J block b
 NJ_HEAD = I_JO + len(J_BLOCKS)
 
@@ -76,7 +76,7 @@ def block_shapes(J):
     n, nw, nd, nk, ne, nm, no, nc = J[I_N], J[I_NW], J[I_ND], J[I_NK], J[I_NE], J[I_NM], J[I_NO], J[I_NC]
     w = ((nc,), (3,), (nm, nw, 3), (n, nd, nw), (n, nw), (n,), (4, n, 4), (n, nk), (n, ne), (n, 8), (no,), (no,),
          (n, no))
-    return w, ((n,), (n,))
+    return w, ((n,), (n,), (J[I_NR],))
 
 
 @jit(inline=True)
@@ -102,13 +102,13 @@ def views(W, J):
             _block(W, J[o + 4], w[4]), _block(W, J[o + 5], w[5]), _block(W, J[o + 6], w[6]),
             _block(W, J[o + 7], w[7]), _block(W, J[o + 8], w[8]), _block(W, J[o + 9], w[9]),
             _block(W, J[o + 10], w[10]), _block(W, J[o + 11], w[11]), _block(W, J[o + 12], w[12]),
-            _block(J, J[I_JO], j[0]), _block(J, J[I_JO + 1], j[1]))
+            _block(J, J[I_JO], j[0]), _block(J, J[I_JO + 1], j[1]), _block(J, J[I_JO + 2], j[2]))
 
 
-def make_workspace(n, nw, nd, nk, ne, nm, no, nc):
+def make_workspace(n, nw, nd, nk, ne, nm, no, nc, nr):
     """``(W, J)`` zeroed, with the dims and block offsets filled in (see :func:`views`)."""
     J = np.zeros(NJ_HEAD, dtype=np.int64)
-    J[[I_N, I_NW, I_ND, I_NK, I_NE, I_NM, I_NO, I_NC]] = (n, nw, nd, nk, ne, nm, no, nc)
+    J[[I_N, I_NW, I_ND, I_NK, I_NE, I_NM, I_NO, I_NC, I_NR]] = (n, nw, nd, nk, ne, nm, no, nc, nr)
     w, j = block_shapes(J)
     sizes = [int(np.prod(s)) for s in w]
     J[I_WO:I_WO + len(sizes)] = np.concatenate([[0], np.cumsum(sizes)[:-1]])
@@ -118,12 +118,13 @@ def make_workspace(n, nw, nd, nk, ne, nm, no, nc):
     return np.zeros(sum(sizes)), J
 
 
-def float_layout(n_w: int, n_err: int) -> dict:
-    """Column slices of the variable-width blocks of ``F`` (and its width under ``"nf"``)."""
+def float_layout(n_w: int, n_err: int, n_ref: int = 0) -> dict:
+    """Column slices of the variable-width blocks of ``F`` (and its width under ``"nf"``);
+    ``"reference"``: the task's ``info_columns`` of ``R``, copied each step."""
     o = N_FIXED
     out = {}
     for name, width in (("tau_demanded", n_w), ("tau", n_w), ("p", 4), ("v", 4), ("push", 3),
-                        ("tracking_error", n_err)):
+                        ("tracking_error", n_err), ("reference", n_ref)):
         out[name] = (o, o + width)
         o += width
     out["nf"] = o
@@ -363,13 +364,18 @@ def observe(S, tobs, I, low, high, obs):
 
 
 @jit(inline=True)
-def finish(S, tobs, err, tau_act, C, I, low, high, last_obs, obs, F, B):
+def finish(S, tobs, err, tau_act, C, I, low, high, last_obs, obs, F, B, R, rcols):
     """The observation (:func:`observe`; diverged envs keep their last one, ``last_obs`` is
     updated), the reward and its
     terms, the reported tracking error and torques. Weights ``C_W..`` = (alive, track, effort,
-    constraint, fall). Reward: ``w_alive + w_track exp(-sum (e/s)^2) - w_effort
+    constraint, fall); ``F``'s reference block gets the columns ``rcols`` of ``R``. Reward:
+    ``w_alive + w_track exp(-sum (e/s)^2) - w_effort
     mean((tau/tau_max)^2) - w_constraint sum_c clip(|c|/c_bar - 1, 0, 1) - w_fall [terminated]``."""
     observe(S, tobs, I, low, high, obs)
+    o_ref = I[I_O_REF]
+    for j in range(err.shape[0]):
+        for q in range(rcols.shape[0]):
+            F[j, o_ref + q] = R[j, rcols[q]]
     N, ne = err.shape
     nw = tau_act.shape[1]
     scaled = I[I_HAS_TS] != 0

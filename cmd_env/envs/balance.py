@@ -23,12 +23,11 @@ class BalanceTask(Task):
     )
     error_spec = (("e_x", "m"), ("e_y", "m"), ("e_phi", "rad"), ("theta_p", "rad"))
 
+    info_columns = (("reference", 0, 3, "f"),)
+
     def __init__(self, n_envs, options, dt, horizon):
         super().__init__(n_envs, options, dt, horizon)
-        self._reference = np.zeros((self.n, 3))
-
-    def reference_info(self):
-        return {"reference": self._reference}
+        self.R = np.zeros((self.n, 3))  # the reference pose (0, 0, 0), reported in info
 
 
 @jit(inline=True)

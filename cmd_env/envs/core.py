@@ -179,7 +179,9 @@ class CMDCore:
         self._v_lim = np.array([V_LIMIT, V_LIMIT, W_LIMIT, W_LIMIT])
         rw = cfg.reward
         self._has_tipped = hasattr(self.backend, "tipped")
-        lay = _k.float_layout(self.n_w, self._n_err)
+        self._ref_spec = task_cls.info_columns
+        rcols = [c for _, a, b, _ in self._ref_spec for c in range(a, b)]
+        lay = _k.float_layout(self.n_w, self._n_err, len(rcols))
         self._nf = lay.pop("nf")
         self._blocks = lay
         self._info_spec = _info_spec(lay)
@@ -192,9 +194,10 @@ class CMDCore:
         n = self.n
         n_rows = n if self._randomise else 1  # rows of Lambda^+ (per env with randomisation)
         self._W, self._J = _k.make_workspace(n, self.n_w, max(self._delay, 1), self._n_task_obs, self._n_err, n_rows,
-                                             self.obs_dim, _k.C_TS + self._n_err)
+                                             self.obs_dim, _k.C_TS + self._n_err, len(rcols))
         (C, self._scale_w, self.lam_pinv, self.delay_buf, self.tau_act, self.t, self._S, self._tobs, self._err,
-         self._off, low, high, self.last_obs, self.steps, self._tipped) = _k.views(self._W, self._J)
+         self._off, low, high, self.last_obs, self.steps, self._tipped, self._rcols) = _k.views(self._W, self._J)
+        self._rcols[:] = rcols
         self._scale_w[:] = self._scale
         self.lam_pinv[:] = self.params.Lambda_pinv
         low[:] = self.obs_low
@@ -215,8 +218,15 @@ class CMDCore:
         I[_k.I_MEASURED] = self._measured
         I[_k.I_PRIVILEGED] = cfg.privileged
         I[_k.I_HAS_TS] = bool(rw.track_scale)
-        I[[_k.I_O_DEM, _k.I_O_TAU, _k.I_O_P, _k.I_O_V, _k.I_O_ERR]] = (
-            lay["tau_demanded"][0], lay["tau"][0], lay["p"][0], lay["v"][0], lay["tracking_error"][0])
+        I[[_k.I_O_DEM, _k.I_O_TAU, _k.I_O_P, _k.I_O_V, _k.I_O_ERR, _k.I_O_REF]] = (
+            lay["tau_demanded"][0], lay["tau"][0], lay["p"][0], lay["v"][0], lay["tracking_error"][0],
+            lay["reference"][0])
+        # the task's info entries: (key, kind, columns of F)
+        o = lay["reference"][0]
+        self._ref_info = []
+        for key, a, b, kind in self._ref_spec:
+            self._ref_info.append((key, kind, slice(o, o + b - a)))
+            o += b - a
         if isinstance(self.backend, AnalyticBackend):
             C[_k.C_H] = self.backend._h
             I[_k.I_SUBSTEPS] = self.backend.substeps
@@ -402,7 +412,7 @@ class CMDCore:
                              F, B)
                 self.task.observe_error(self._S, self._tobs, self._err)
                 _k.finish(self._S, self._tobs, self._err, self.tau_act, self._C, self._I, self.obs_low,
-                          self.obs_high, self.last_obs, obs, F, B)
+                          self.obs_high, self.last_obs, obs, F, B, self.task.R, self._rcols)
         self._F, self._B, self._obs = F, B, obs
 
     if not _fast.AVAILABLE:  # interpreted kernels compute on numpy scalars, which warn
@@ -482,8 +492,8 @@ class CMDCore:
                 info[key] = {nm: F[:, a + i] for i, nm in enumerate(names)}
             else:
                 info[key] = {nm: B[:, a + i] for i, nm in enumerate(names)}
-        for key, val in self.task.reference_info().items():
-            info[key] = val.copy()
+        for key, kind, cols in self._ref_info:
+            info[key] = F[:, cols] if kind == "f" else F[:, cols.start].astype(np.int64)
         return (self._obs, F[:, _k.F_REWARD].copy(), B[:, _k.B_TERMINATED].copy(), B[:, _k.B_TRUNCATED].copy(),
                 info)
 
@@ -515,8 +525,8 @@ class CMDCore:
             "p": F[sl[4]],
             "v": F[sl[5]],
         }
-        for key, val in self.task.reference_info().items():
-            info[key] = val.item(i) if val.ndim == 1 else val[i].copy()
+        for key, kind, cols in self._ref_info:
+            info[key] = F[cols] if kind == "f" else int(f[cols.start])
         return self._obs[i].copy(), f[11], b[9], b[10], info
 
 

@@ -98,10 +98,10 @@ class Task:
         """Run :attr:`kernel` on this task's reference data ``R``."""
         type(self).kernel(self.R, kernel_index(sel), S, tobs, err)
 
-    def reference_info(self) -> dict:
-        """The current reference for ``info``: the task's arrays (leading axis N) themselves, not
-        copies (the core copies what it hands out)."""
-        return {}
+    #: the task's entries of ``info``: ``(key, start, stop, kind)`` -- columns ``start:stop`` of
+    #: ``R`` (copied into the step record by the kernels), ``kind`` "f" (a float array) or "i"
+    #: (one column, an integer code)
+    info_columns: tuple = ()
 
 
 
@@ -172,8 +172,7 @@ class SegmentedTask(Task):
         draw_segments(np.asarray(key, dtype=np.uint64), np.asarray(idx, dtype=np.int64), n_u, float(duration[0]),
                       float(duration[1]), np.asarray(scale, dtype=float), float(zero_prob), self.starts, self.values)
 
-    def reference_info(self):
-        return {"reference": self.ref}
+    info_columns = (("reference", 0, 3, "f"),)
 
 
 class PiecewiseConstantTask(SegmentedTask):

@@ -112,8 +112,7 @@ class TrajectoryTask(Task):
         _draw_paths(np.asarray(key, dtype=np.uint64), np.asarray(idx, dtype=np.int64), self._codes, self._lo,
                     self._hi, self.code, self.A, self.w, self.W, self.sign, self.R)
 
-    def reference_info(self):
-        return {"reference": self.pos, "reference_velocity": self.vel, "path": self.code}
+    info_columns = (("reference", 0, 3, "f"), ("reference_velocity", 3, 6, "f"), ("path", 9, 10, "i"))
 
 
 @jit
