@@ -39,9 +39,9 @@ def kind_of(task_cls) -> int:
 
 
 @jit(inline=True)
-def _task(kind, R, t, S, tobs, err):
-    """The task's reference update at the (advanced) times ``t``, then its observation/error."""
-    sel = _ALL
+def _task(kind, R, sel, t, S, tobs, err):
+    """The task's reference update of envs ``sel`` at the times ``t``, then its
+    observation/error (the state rows of ``S`` are those envs')."""
     if kind == 0:
         _U0(R, sel, t, 0.0)
         _K0(R, sel, S, tobs, err)
@@ -63,7 +63,7 @@ def _task(kind, R, t, S, tobs, err):
 def _tail(kind, R, p0, v0, p, v, C, J, t, steps, tipped, offset, S, tobs, err, tau_act, low, high, last_obs, obs, F,
           B, rcols):
     _k.post_step(p0, v0, p, v, t, steps, C, J, tipped, offset, S, F, B)
-    _task(kind, R, t, S, tobs, err)
+    _task(kind, R, _ALL, t, S, tobs, err)
     _k.finish(S, tobs, err, tau_act, C, J, low, high, last_obs, obs, F, B, R, rcols)
 
 
@@ -113,22 +113,7 @@ def reset_observe(W, J, R, idx, P, V, obs):
     _k.measure(Sm, J, off)
     tm = np.empty((m, tobs.shape[1]))
     em = np.empty((m, err.shape[1]))
-    kind = J[_k.I_KIND]
-    if kind == 0:
-        _U0(R, idx, t, 0.0)
-        _K0(R, idx, Sm, tm, em)
-    elif kind == 1:
-        _U1(R, idx, t, 0.0)
-        _K1(R, idx, Sm, tm, em)
-    elif kind == 2:
-        _U2(R, idx, t, 0.0)
-        _K2(R, idx, Sm, tm, em)
-    elif kind == 3:
-        _U3(R, idx, t, 0.0)
-        _K3(R, idx, Sm, tm, em)
-    else:
-        _U4(R, idx, t, 0.0)
-        _K4(R, idx, Sm, tm, em)
+    _task(J[_k.I_KIND], R, idx, t, Sm, tm, em)
     _k.observe(Sm, tm, J, low, high, obs)
     for q in range(m):
         for i in range(obs.shape[1]):

@@ -9,7 +9,7 @@ import numpy as np
 
 from cmd_env.envs.config import _Section, _check_range, _pair
 from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import SegmentedTask, wrap_angle, world_to_body
+from cmd_env.envs.tasks import SegmentedTask, pose_error, world_to_body
 from cmd_env.model._fast import jit
 
 POS_MAX = 100.0
@@ -62,23 +62,18 @@ class PositionTask(SegmentedTask):
 
 
 @jit(inline=True)
-def _err(p, ref, q, j):
-    return ref[j, 0] - p[q, 0], ref[j, 1] - p[q, 1], wrap_angle(ref[j, 2] - p[q, 2])
-
-
-@jit(inline=True)
 def observe_error(ref, sel, S, tobs, err):
     ps, pm = S[0], S[2]
     for q in range(ps.shape[0]):
         j = q if sel.shape[0] == 0 else sel[q]
-        ex, ey, ephi = _err(pm, ref, q, j)
+        ex, ey, ephi = pose_error(pm, ref, q, j)
         bx, by = world_to_body(pm[q, 2], ex, ey)
         for i in range(3):
             tobs[q, i] = ref[j, i]
         tobs[q, 3] = bx
         tobs[q, 4] = by
         tobs[q, 5] = ephi
-        err[q, 0], err[q, 1], err[q, 2] = _err(ps, ref, q, j)
+        err[q, 0], err[q, 1], err[q, 2] = pose_error(ps, ref, q, j)
 
 
 PositionTask.kernel = observe_error

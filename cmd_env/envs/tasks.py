@@ -37,6 +37,13 @@ world_to_body = jit(inertial_to_body)
 body_to_inertial = jit(body_to_inertial)
 
 
+@jit(inline=True)
+def pose_error(p, ref, q, j):
+    """``(x_r - x, y_r - y, wrap(phi_r - phi))`` of state row ``q`` of ``p`` against reference
+    row ``j`` of ``ref`` (columns x, y, phi): the Position and Trajectory tasks' error."""
+    return ref[j, 0] - p[q, 0], ref[j, 1] - p[q, 1], wrap_angle(ref[j, 2] - p[q, 2])
+
+
 def kernel_index(sel) -> np.ndarray:
     """``sel`` (``ALL`` or indices) as the kernels take it (an empty array means every env)."""
     if isinstance(sel, slice):

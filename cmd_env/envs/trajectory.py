@@ -11,7 +11,7 @@ from cmd_env.envs import rng
 from cmd_env.envs import trajectories as trj
 from cmd_env.envs.config import _Section, _check_range, _closest, _pair
 from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import Task, wrap_angle, world_to_body
+from cmd_env.envs.tasks import Task, pose_error, world_to_body
 from cmd_env.model._fast import jit
 from cmd_env.errors import ParameterError
 
@@ -145,17 +145,12 @@ def update(R, sel, t, ahead):
 
 
 @jit(inline=True)
-def _err(p, pos, q, j):
-    return pos[j, 0] - p[q, 0], pos[j, 1] - p[q, 1], wrap_angle(pos[j, 2] - p[q, 2])
-
-
-@jit(inline=True)
 def observe_error(R, sel, S, tobs, err):
     ps, pm = S[0], S[2]
     pos, vel, acc = R[:, 0:3], R[:, 3:6], R[:, 6:9]
     for q in range(ps.shape[0]):
         j = q if sel.shape[0] == 0 else sel[q]
-        ex, ey, ephi = _err(pm, pos, q, j)
+        ex, ey, ephi = pose_error(pm, pos, q, j)
         phi = pm[q, 2]
         tobs[q, 0], tobs[q, 1] = world_to_body(phi, ex, ey)
         tobs[q, 2] = ephi
@@ -163,7 +158,7 @@ def observe_error(R, sel, S, tobs, err):
         tobs[q, 5] = vel[j, 2]
         tobs[q, 6], tobs[q, 7] = world_to_body(phi, acc[j, 0], acc[j, 1])
         tobs[q, 8] = acc[j, 2]
-        err[q, 0], err[q, 1], err[q, 2] = _err(ps, pos, q, j)
+        err[q, 0], err[q, 1], err[q, 2] = pose_error(ps, pos, q, j)
 
 
 TrajectoryTask.kernel = observe_error

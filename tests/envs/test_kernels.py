@@ -34,16 +34,6 @@ from cmd_env.envs import trajectories as trj
 from cmd_env.envs.registration import TASKS
 from cmd_env.model import _fast
 
-# the robustness options of tests/envs/test_vector.py (test modules are not importable)
-ROBUST = dict(
-    sensor_noise={"theta_p": 0.01, "theta_p_dot": 0.05, "v_x": 0.02, "pose": 0.01},
-    sensor_bias={"phi_dot": 0.05, "v_y": 0.01},
-    param_randomization={"m_p": 0.2, "h": 0.1, "r_w": 0.05, "I_p": 0.1},
-    roller_friction_scale=[0.5, 2.0],
-    action_delay=1,
-    actuator_lag=0.02,
-    push={"enabled": True, "interval": [0.1, 0.3]},
-)
 
 INFO_KEYS = {"t", "tracking_error", "constraint_values", "violations", "cost", "reward_terms", "tau",
              "tau_demanded", "tau_saturated", "action_clipped", "fell", "tipped", "diverged", "push", "p", "v",
@@ -98,13 +88,13 @@ def _core_state(core):
                 v=be.get_state()[1])
 
 
-@pytest.mark.parametrize("robust", [False, True], ids=["plain", "robust"])
+@pytest.mark.parametrize("with_robust", [False, True], ids=["plain", "robust"])
 @pytest.mark.parametrize("action_mode", ["torque", "u", "w"])
 @pytest.mark.parametrize("task", list(TASKS))
-def test_fused_step_equals_separate_kernels(task, action_mode, robust):
+def test_fused_step_equals_separate_kernels(task, action_mode, with_robust, robust):
     kw = dict(max_episode_steps=25, action_mode=action_mode)
-    if robust:
-        kw["robustness"] = ROBUST
+    if with_robust:
+        kw["robustness"] = robust
     envs = [gym.make_vec(f"cmd_env/{task}-v0", num_envs=3, vectorization_mode="vector_entry_point", **kw)
             for _ in range(2)]
     fused, sep = (e.unwrapped.core for e in envs)
@@ -137,10 +127,10 @@ def test_fused_step_equals_separate_kernels(task, action_mode, robust):
         e.close()
 
 
-def test_fused_tail_equals_separate_kernels_on_mujoco():
+def test_fused_tail_equals_separate_kernels_on_mujoco(robust):
     # MuJoCo: command + backend step in Python, then _fused.tail vs post_step/task/finish
     pytest.importorskip("mujoco")
-    kw = dict(robustness=dict(ROBUST, param_randomization={}, roller_friction_scale=None), action_mode="u")
+    kw = dict(robustness=dict(robust, param_randomization={}, roller_friction_scale=None), action_mode="u")
     envs = [gym.make("cmd_env/Position-MuJoCo-v0", **kw) for _ in range(2)]
     fused, sep = (e.unwrapped.core for e in envs)
     sep.use_fused = False
@@ -210,9 +200,9 @@ def _check_value(r, b, i, where):
 @pytest.mark.parametrize("task,action_mode", [("Balance", "torque"), ("BodyVelocity", "w"),
                                               ("InertialVelocity", "u"), ("Position", "torque"),
                                               ("Trajectory", "u")])
-def test_result_of_is_row_i_of_result(task, action_mode):
+def test_result_of_is_row_i_of_result(task, action_mode, robust):
     venv = gym.make_vec(f"cmd_env/{task}-v0", num_envs=3, vectorization_mode="vector_entry_point",
-                        max_episode_steps=15, robustness=ROBUST, action_mode=action_mode)
+                        max_episode_steps=15, robustness=robust, action_mode=action_mode)
     core = venv.unwrapped.core
     n = core.n
     core.reset(np.arange(n), np.array([11, 2**63 + 12, 13], dtype=np.uint64))
@@ -244,9 +234,9 @@ def test_result_of_is_row_i_of_result(task, action_mode):
     venv.close()
 
 
-def test_single_env_info_equals_batched_row():
+def test_single_env_info_equals_batched_row(robust):
     # the single env (CMDEnv.step -> result_of(0)) against env 0 of the batched env (result())
-    kw = dict(max_episode_steps=50, robustness=ROBUST, action_mode="u")
+    kw = dict(max_episode_steps=50, robustness=robust, action_mode="u")
     env = gym.make("cmd_env/Trajectory-v0", **kw)
     venv = gym.make_vec("cmd_env/Trajectory-v0", num_envs=2, vectorization_mode="vector_entry_point", **kw)
     o1, _ = env.reset(seed=21)

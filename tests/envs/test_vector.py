@@ -16,15 +16,6 @@ from gymnasium.vector import AutoresetMode
 import cmd_env.envs  # noqa: F401
 from cmd_env.envs.registration import TASKS
 
-ROBUST = dict(
-    sensor_noise={"theta_p": 0.01, "theta_p_dot": 0.05, "v_x": 0.02, "pose": 0.01},
-    sensor_bias={"phi_dot": 0.05, "v_y": 0.01},
-    param_randomization={"m_p": 0.2, "h": 0.1, "r_w": 0.05, "I_p": 0.1},
-    roller_friction_scale=[0.5, 2.0],
-    action_delay=1,
-    actuator_lag=0.02,
-    push={"enabled": True, "interval": [0.1, 0.3]},
-)
 
 
 def _compare(env_id, mode, n_envs, n_steps, kw, seed=3, action_mode="torque"):
@@ -59,15 +50,15 @@ def _compare(env_id, mode, n_envs, n_steps, kw, seed=3, action_mode="torque"):
 
 @pytest.mark.parametrize("task", list(TASKS))
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-def test_batched_equals_sync_vector_env(task, mode):
-    dones = _compare(f"cmd_env/{task}-v0", mode, 4, 90, dict(max_episode_steps=25, robustness=ROBUST))
+def test_batched_equals_sync_vector_env(task, mode, robust):
+    dones = _compare(f"cmd_env/{task}-v0", mode, 4, 90, dict(max_episode_steps=25, robustness=robust))
     assert dones >= 4  # resets (falls and time limits) were exercised
 
 
 @pytest.mark.parametrize("action_mode", ["u", "w"])
-def test_batched_equals_sync_other_action_modes(action_mode):
+def test_batched_equals_sync_other_action_modes(action_mode, robust):
     dones = _compare("cmd_env/BodyVelocity-v0", AutoresetMode.NEXT_STEP, 4, 80,
-                     dict(max_episode_steps=25, robustness=ROBUST), action_mode=action_mode)
+                     dict(max_episode_steps=25, robustness=robust), action_mode=action_mode)
     assert dones >= 4
 
 
@@ -90,13 +81,13 @@ def test_seed_list_and_partial_reset():
     assert np.array_equal(i1["_t"], mask)
 
 
-def test_sb3_vec_env_equals_dummy_vec_env():
+def test_sb3_vec_env_equals_dummy_vec_env(robust):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from cmd_env.envs.sb3 import make_sb3_vec_env
 
     env_id = "cmd_env/Position-v0"
-    kw = dict(robustness=ROBUST)
+    kw = dict(robustness=robust)
     n = 4
     ref = DummyVecEnv([lambda: gym.make(env_id, max_episode_steps=35, **kw) for _ in range(n)])
     ref.seed(11)
