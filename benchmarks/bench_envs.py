@@ -2,8 +2,8 @@
 
     .venv/bin/python benchmarks/bench_envs.py [--quick] [--out results/bench_envs.md]
 
-Rows (env steps per second, random actions drawn beforehand, auto-reset on episode end; the
-single-env rows time each env and Pendulum-v1 alternately, best of ``--repeats`` rounds each):
+Rows (env steps per second, random actions drawn beforehand, auto-reset on episode end; each
+row's runs alternate with its baseline's within a round, best of ``--repeats`` rounds each):
 
 * single env (``gymnasium.make``, with its default wrappers) vs ``Pendulum-v1``, and the
   model's single-state RK4 alone (the ceiling);
@@ -56,42 +56,32 @@ def _interleaved(runners, repeats):
     return best
 
 
-def _time_single(env, n_steps, repeats, seed=0):
-    return _interleaved([_single_runner(env, n_steps, seed)], repeats)[0]
-
-
-def _time_vector(venv, n_steps, repeats, seed=0):
-    venv.reset(seed=seed)
+def _vector_runner(venv, n_steps, seed=0):
+    """A function timing ``n_steps`` batched random-action steps (Gymnasium or SB3 ``VecEnv``)."""
     rng = np.random.default_rng(seed)
-    space = venv.action_space
-    if isinstance(space, gym.spaces.MultiDiscrete):
-        acts = [rng.integers(0, 2, space.shape) for _ in range(16)]
+    if hasattr(venv, "seed"):  # SB3: seed(s) then reset()
+        venv.seed(seed)
+        venv.reset()
+        shape = (venv.num_envs,) + venv.action_space.shape
+        acts = [rng.uniform(-1, 1, shape).astype(np.float32) for _ in range(16)]
     else:
-        acts = [rng.uniform(-1, 1, space.shape).astype(np.float32) for _ in range(16)]
-    best = np.inf
-    for _ in range(repeats):
+        venv.reset(seed=seed)
+        space = venv.action_space
+        if isinstance(space, gym.spaces.MultiDiscrete):
+            acts = [rng.integers(0, 2, space.shape) for _ in range(16)]
+        else:
+            acts = [rng.uniform(-1, 1, space.shape).astype(np.float32) for _ in range(16)]
+
+    def run():
         t0 = time.perf_counter()
         for k in range(n_steps):
             venv.step(acts[k % 16])
-        best = min(best, time.perf_counter() - t0)
-    return n_steps * venv.num_envs / best
+        return n_steps * venv.num_envs / (time.perf_counter() - t0)
+
+    return run
 
 
-def _time_sb3(venv, n_steps, repeats, seed=0):
-    venv.seed(seed)
-    venv.reset()
-    rng = np.random.default_rng(seed)
-    acts = [rng.uniform(-1, 1, (venv.num_envs,) + venv.action_space.shape).astype(np.float32) for _ in range(16)]
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for k in range(n_steps):
-            venv.step(acts[k % 16])
-        best = min(best, time.perf_counter() - t0)
-    return n_steps * venv.num_envs / best
-
-
-def _time_physics(n, n_steps, repeats):
+def _physics_runner(n, n_steps):
     """The model's batched RK4 alone (2 substeps of the 10 ms period, as the envs step it): the
     ceiling of any env built on it, bookkeeping excluded."""
     from cmd_env.model import CMDParams, rk4_step_u
@@ -104,13 +94,14 @@ def _time_physics(n, n_steps, repeats):
     v = rng.uniform(-0.05, 0.05, shape + (4,))
     u = rng.uniform(-1, 1, shape + (3,))
     rk4_step_u(p, v, u, prm, 0.01, 2)
-    best = np.inf
-    for _ in range(repeats):
+
+    def run():
         t0 = time.perf_counter()
         for _ in range(n_steps):
             rk4_step_u(p, v, u, prm, 0.01, 2)
-        best = min(best, time.perf_counter() - t0)
-    return n_steps * (1 if n is None else n) / best
+        return n_steps * (1 if n is None else n) / (time.perf_counter() - t0)
+
+    return run
 
 
 def main(argv=None):
@@ -145,33 +136,35 @@ def main(argv=None):
            n_single // 4)
     single("cmd_env/BodyVelocity-v0 param. randomisation (single)",
            gym.make("cmd_env/BodyVelocity-v0", robustness={"param_randomization": {"m_p": 0.1}}), n_single // 4)
-    pend = _interleaved([pend_run], args.repeats)[0]
-    row("  physics alone: model rk4_step_u, one state (ceiling)", _time_physics(None, n_single, args.repeats),
-        "Pendulum-v1 (make)", pend)
+    phys, pend = _interleaved([_physics_runner(None, n_single), pend_run], args.repeats)
+    row("  physics alone: model rk4_step_u, one state (ceiling)", phys, "Pendulum-v1 (make)", pend)
 
     # ---------------------------------------------------------------- batched
     from cmd_env.envs.sb3 import make_sb3_vec_env
 
     for n in [int(s) for s in args.sizes.split(",")]:
         steps = max(20, (20000 if not q else 2000) // n * 10) if n <= 1024 else (50 if not q else 10)
-        cart = _time_vector(gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"),
-                            steps, args.repeats)
-        ours = _time_vector(gym.make_vec("cmd_env/BodyVelocity-v0", num_envs=n,
-                                         vectorization_mode="vector_entry_point"), steps, args.repeats)
-        row(f"cmd_env/BodyVelocity-v0 VectorEnv N={n}", ours, f"CartPole-v1 vector_entry_point N={n}", cart)
-        ours_r = _time_vector(gym.make_vec("cmd_env/BodyVelocity-v0", num_envs=n, vectorization_mode="vector_entry_point",
-                                           robustness={"param_randomization": {"m_p": 0.1}}), steps, args.repeats)
-        row(f"  same, param. randomisation N={n}", ours_r, f"CartPole-v1 vector_entry_point N={n}", cart)
-        sb3 = _time_sb3(make_sb3_vec_env("cmd_env/BodyVelocity-v0", n), steps, args.repeats)
-        row(f"cmd_env/BodyVelocity-v0 SB3 VecEnv N={n}", sb3, f"CartPole-v1 vector_entry_point N={n}", cart)
-        row(f"  physics alone: model rk4_step_u N={n} (ceiling)", _time_physics(n, steps, args.repeats),
-            f"CartPole-v1 vector_entry_point N={n}", cart)
+        base = f"CartPole-v1 vector_entry_point N={n}"
+        runners = [
+            _vector_runner(gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"), steps),
+            _vector_runner(gym.make_vec("cmd_env/BodyVelocity-v0", num_envs=n, vectorization_mode="vector_entry_point"),
+                           steps),
+            _vector_runner(gym.make_vec("cmd_env/BodyVelocity-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                                        robustness={"param_randomization": {"m_p": 0.1}}), steps),
+            _vector_runner(make_sb3_vec_env("cmd_env/BodyVelocity-v0", n), steps),
+            _physics_runner(n, steps),
+        ]
+        cart, ours, ours_r, sb3, phys = _interleaved(runners, args.repeats)
+        row(f"cmd_env/BodyVelocity-v0 VectorEnv N={n}", ours, base, cart)
+        row(f"  same, param. randomisation N={n}", ours_r, base, cart)
+        row(f"cmd_env/BodyVelocity-v0 SB3 VecEnv N={n}", sb3, base, cart)
+        row(f"  physics alone: model rk4_step_u N={n} (ceiling)", phys, base, cart)
 
     # ---------------------------------------------------------------- MuJoCo
     try:
-        inv = _time_single(gym.make("InvertedPendulum-v5"), n_mj * 5, args.repeats)
-        row("cmd_env/Balance-MuJoCo-v0 (single, make)",
-            _time_single(gym.make("cmd_env/Balance-MuJoCo-v0"), n_mj, args.repeats), "InvertedPendulum-v5 (make)", inv)
+        ours, inv = _interleaved([_single_runner(gym.make("cmd_env/Balance-MuJoCo-v0"), n_mj),
+                                  _single_runner(gym.make("InvertedPendulum-v5"), n_mj * 5)], args.repeats)
+        row("cmd_env/Balance-MuJoCo-v0 (single, make)", ours, "InvertedPendulum-v5 (make)", inv)
     except Exception as e:  # noqa: BLE001
         print(f"MuJoCo rows skipped: {type(e).__name__}: {e}")
 
