@@ -241,6 +241,7 @@ class CMDCore:
         self._fused_head = isinstance(self.backend, AnalyticBackend)  # (the step fuses the physics too)
         self.use_fused = True  # False: the separate kernels (tests compare the two)
         self._ashape = (self.n, self.action_dim)
+        self._fshape, self._bshape, self._oshape = (self.n, self._nf), (self.n, _k.NB), (self.n, self.obs_dim)
 
         # ---- per-env state (besides the workspace blocks above)
         self.key = np.zeros(n, dtype=np.uint64)
@@ -415,10 +416,6 @@ class CMDCore:
                           self.obs_high, self.last_obs, obs, F, B, self.task.R, self._rcols)
         self._F, self._B, self._obs = F, B, obs
 
-    if not _fast.AVAILABLE:  # interpreted kernels compute on numpy scalars, which warn
-        advance = _quiet(advance)
-        reset = _quiet(reset)
-
     @property
     def use_fused(self) -> bool:
         """Run the fused kernels (default; only for the built-in tasks) or the separate ones."""
@@ -429,6 +426,38 @@ class CMDCore:
         self._use_fused = bool(on)
         self._fused_tail = self._use_fused and self._kind >= 0
         self._fused_all = self._fused_tail and self._fused_head
+        # the single env's shortest path (step_one): nothing but the fused call to sequence
+        self._plain_one = (self._fused_all and self.n == 1 and self._mode != "w" and self._push is None
+                           and not self._measured)
+
+    def step_one(self, action):
+        """:meth:`advance` then :meth:`result_of` (0): the single env's step. Without pushes,
+        sensor noise/bias or the w mode, and with a fused task on the analytic backend, there is
+        nothing to sequence around the one compiled call, so it is made directly (the same call
+        as in :meth:`advance`; ``tests/envs/test_vector.py`` compares single and batched envs)."""
+        if not self._plain_one:
+            self.advance(action)
+            return self.result_of(0)
+        a = np.asarray(action)
+        if a.dtype not in _KERNEL_DTYPES or a.shape != self._ashape:
+            a = self.check_action(a)
+        F = np.zeros(self._fshape)
+        B = np.zeros(self._bshape, dtype=np.bool_)
+        obs = np.empty(self._oshape, dtype=np.float32)
+        Xn = np.empty((1, 8))
+        be = self.backend
+        lam, K = be.kernel_params()
+        bad = self._fused.step(a, self._W, self._J, be.X, lam, K, self.task.R, Xn, obs, F, B)
+        if bad >= 0:
+            self._non_finite(a, bad)
+        be.X = Xn
+        self._F, self._B, self._obs = F, B, obs
+        return self.result_of(0)
+
+    if not _fast.AVAILABLE:  # interpreted kernels compute on numpy scalars, which warn
+        advance = _quiet(advance)
+        reset = _quiet(reset)
+        step_one = _quiet(step_one)
 
     def _state(self):
         """The current ``(p, v)``: views of the analytic state (never written into: the backend

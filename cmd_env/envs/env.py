@@ -135,10 +135,10 @@ class CMDEnv(gym.Env):
 
             self.core.check_action(a[None] if a.ndim == 1 else a)  # typed error for bad values
             raise StateShapeError(f"action must have shape {self.action_space.shape}; got {a.shape}")
-        self.core.advance(a.reshape(1, -1))
+        out = self.core.step_one(a.reshape(1, -1))
         if self.render_mode == "human":
             self.render()
-        return self.core.result_of(0)
+        return out
 
     def render(self):
         if self.render_mode is None:
