@@ -1,12 +1,13 @@
 """Env throughput: cmd_env envs against named Gymnasium baselines run in the same process.
 
-    .venv/bin/python benchmarks/bench_envs.py [--quick] [--out results/bench_envs.md]
+    .venv/bin/python benchmarks/bench_envs.py [--repeats 9] [--quick] [--out results/bench_envs.md]
 
 Rows (env steps per second, random actions drawn beforehand, auto-reset on episode end; each
 row's runs alternate with its baseline's within a round, best of ``--repeats`` rounds each):
 
 * single env (``gymnasium.make``, with its default wrappers) vs ``Pendulum-v1``, and the
-  model's single-state RK4 alone (the ceiling);
+  model's public single-state RK4 alone (a reference: it includes argument checks the env's
+  direct kernel call does not make);
 * batched analytic env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) at
   N = 64, 1024, 4096 vs Gymnasium's numpy ``CartPole-v1`` vector env at the same N (its
   ``vector_entry_point``), plus the SB3 ``VecEnv`` at the same N, and the model's batched RK4
@@ -82,8 +83,8 @@ def _vector_runner(venv, n_steps, seed=0):
 
 
 def _physics_runner(n, n_steps):
-    """The model's batched RK4 alone (2 substeps of the 10 ms period, as the envs step it): the
-    ceiling of any env built on it, bookkeeping excluded."""
+    """The model's public batched RK4 alone (``rk4_step_u``, 2 substeps of the 10 ms period):
+    for a batch, the rate no env built on it can exceed, bookkeeping excluded."""
     from cmd_env.model import CMDParams, rk4_step_u
 
     prm = CMDParams.paper()
@@ -137,7 +138,7 @@ def main(argv=None):
     single("cmd_env/BodyVelocity-v0 param. randomisation (single)",
            gym.make("cmd_env/BodyVelocity-v0", robustness={"param_randomization": {"m_p": 0.1}}), n_single // 4)
     phys, pend = _interleaved([_physics_runner(None, n_single), pend_run], args.repeats)
-    row("  physics alone: model rk4_step_u, one state (ceiling)", phys, "Pendulum-v1 (make)", pend)
+    row("  physics alone: model rk4_step_u, one state (reference)", phys, "Pendulum-v1 (make)", pend)
 
     # ---------------------------------------------------------------- batched
     from cmd_env.envs.sb3 import make_sb3_vec_env

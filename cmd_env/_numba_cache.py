@@ -17,6 +17,7 @@ kernel there, delete that directory.
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
@@ -53,7 +54,7 @@ def purge_if_stale(root: Path = PACKAGE) -> int:
                 pass
     try:
         stamp.parent.mkdir(exist_ok=True)
-        tmp = stamp.with_suffix(f".{id(fp)}.tmp")
+        tmp = stamp.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(fp)
         tmp.replace(stamp)
     except OSError:  # read-only install: numba caches elsewhere (see module docstring)

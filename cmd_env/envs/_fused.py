@@ -16,6 +16,7 @@ import numpy as np
 
 from cmd_env.envs import _kernels as _k
 from cmd_env.envs import balance, body_velocity, inertial_velocity, position, trajectory
+from cmd_env.envs.tasks import NO_INDEX
 from cmd_env.model import _fast
 from cmd_env.model._fast import jit
 
@@ -24,7 +25,7 @@ TASKS = (balance.BalanceTask, body_velocity.BodyVelocityTask, inertial_velocity.
          position.PositionTask, trajectory.TrajectoryTask)
 _K0, _K1, _K2, _K3, _K4 = (t.kernel for t in TASKS)
 _U0, _U1, _U2, _U3, _U4 = (t.update_kernel for t in TASKS)
-_ALL = np.zeros(0, dtype=np.int64)  # the kernels' "every env" selector (a constant of the compiled code)
+_ALL = NO_INDEX  # the kernels' "every env" selector (a constant of the compiled code)
 
 
 def kind_of(task_cls) -> int:
@@ -33,7 +34,8 @@ def kind_of(task_cls) -> int:
     runs the subclass's own code)."""
     for i, t in enumerate(TASKS):
         if (task_cls.kernel is t.kernel and task_cls.update_kernel is t.update_kernel
-                and task_cls.update is t.update and task_cls.observe_error is t.observe_error):
+                and task_cls.update is t.update and task_cls.observe_error is t.observe_error
+                and len(task_cls.obs_spec) == len(t.obs_spec) and len(task_cls.error_spec) == len(t.error_spec)):
             return i
     return -1
 
@@ -43,19 +45,19 @@ def _task(kind, R, sel, t, S, tobs, err):
     """The task's reference update of envs ``sel`` at the times ``t``, then its
     observation/error (the state rows of ``S`` are those envs')."""
     if kind == 0:
-        _U0(R, sel, t, 0.0)
+        _U0(R, sel, t)
         _K0(R, sel, S, tobs, err)
     elif kind == 1:
-        _U1(R, sel, t, 0.0)
+        _U1(R, sel, t)
         _K1(R, sel, S, tobs, err)
     elif kind == 2:
-        _U2(R, sel, t, 0.0)
+        _U2(R, sel, t)
         _K2(R, sel, S, tobs, err)
     elif kind == 3:
-        _U3(R, sel, t, 0.0)
+        _U3(R, sel, t)
         _K3(R, sel, S, tobs, err)
     else:
-        _U4(R, sel, t, 0.0)
+        _U4(R, sel, t)
         _K4(R, sel, S, tobs, err)
 
 
@@ -111,7 +113,7 @@ def reset_observe(W, J, R, idx, P, V, obs):
         for i in range(8):
             off[q, i] = offset[idx[q], i]
     _k.measure(Sm, J, off)
-    tm = np.empty((m, tobs.shape[1]))
+    tm = np.zeros((m, tobs.shape[1]))
     em = np.empty((m, err.shape[1]))
     _task(J[_k.I_KIND], R, idx, t, Sm, tm, em)
     _k.observe(Sm, tm, J, low, high, obs)

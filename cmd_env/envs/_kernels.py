@@ -1,12 +1,13 @@
 """Compiled per-step bookkeeping of :class:`cmd_env.envs.core.CMDCore` (numba, loops over envs).
 
-The step of N environments is four compiled calls around the backend and the task:
-:func:`command` (action -> wheel torques, saturation, delay, lag), the backend's step,
-:func:`post_step` (divergence, constraints, fall, time limit, measured state), the task's
-observation/error kernel, and :func:`finish` (observation, reward). Each loops over the envs
-with scalar arithmetic, so env ``i`` of a batch does exactly what a single env does (the same
-operations in the same order: bit for bit, ``tests/envs/test_vector.py``), and there are no
-numpy temporaries per step (``benchmarks/bench_envs.py``).
+The step of N environments is, in order: :func:`command` (action -> wheel torques,
+saturation, delay, lag), the backend's step, :func:`post_step` (divergence, constraints, fall,
+time limit, measured state), the task's reference update and observation/error kernels, and
+:func:`finish` (observation, reward). For the built-in tasks :mod:`cmd_env.envs._fused` runs
+them as one call; otherwise they are separate calls. Each loops over the envs with scalar
+arithmetic, so env ``i`` of a batch does exactly what a single env does (the same operations in
+the same order: bit for bit, ``tests/envs/test_vector.py``), and there are no numpy temporaries
+per step (``benchmarks/bench_envs.py``).
 
 Results go into one float64 record ``F`` (N, nf) and one bool record ``B`` (N, nb) per step,
 whose columns are the ``info`` entries (:func:`float_layout`, ``B_*``); ``info`` arrays are
@@ -443,10 +444,10 @@ def initial_state(keys, init_theta_p, init_velocity, P, V):
 
 
 @jit(inline=True)
-def segment_update(R, sel, t, ahead):
+def segment_update(R, sel, t):
     """Piecewise-constant references on the rows ``R`` = [ref (3), next start (1), starts (K),
     values (K x 3)]: ``ref[j] = values[j, seg]`` with ``seg`` the last segment whose start
-    (increasing) is ``<= (t[j] + ahead) + 1e-9``; the next start is inf after the last.
+    (increasing) is ``<= t[j] + 1e-9``; the next start is inf after the last.
     ``sel`` (indices) re-evaluates those envs; empty ``sel``: every env whose next start is
     reached (times only grow between resets, so that is the same segment)."""
     K = (R.shape[1] - 4) // 4
@@ -454,7 +455,7 @@ def segment_update(R, sel, t, ahead):
     n = t.shape[0] if all_envs else sel.shape[0]
     for q in range(n):
         j = q if all_envs else sel[q]
-        tj = (t[j] + ahead) + 1e-9
+        tj = t[j] + 1e-9
         if all_envs and not R[j, 3] <= tj:
             continue
         seg = -1
@@ -470,7 +471,7 @@ def segment_update(R, sel, t, ahead):
 
 
 @jit(inline=True)
-def no_update(R, sel, t, ahead):
+def no_update(R, sel, t):
     """The update kernel of a task whose reference does not change."""
 
 

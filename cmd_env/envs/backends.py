@@ -63,30 +63,6 @@ class Backend(Protocol):
     def close(self) -> None: ...
 
 
-def batched_matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``A @ x`` per env with a fixed summation order: ``A`` (m, n) or (N, m, n), ``x`` (N, n).
-
-    (``numpy.matmul`` picks BLAS kernels by shape, so its rounding depends on N; this does
-    not, which keeps the batched env bitwise equal to N single envs.)
-    """
-    if A.ndim == 2 and x.shape[0] == 1:
-        # one env: the same products and left-to-right sums on Python floats (IEEE double, as
-        # numpy's elementwise multiply / add), without ~2 n numpy calls on length-m arrays
-        xs = x[0].tolist()
-        return np.array([[_dot_row(row, xs) for row in A.tolist()]])
-    out = A[..., :, 0] * x[:, None, 0]
-    for j in range(1, x.shape[1]):
-        out = out + A[..., :, j] * x[:, None, j]
-    return out
-
-
-def _dot_row(row, xs):
-    acc = row[0] * xs[0]
-    for j in range(1, len(xs)):
-        acc = acc + row[j] * xs[j]
-    return acc
-
-
 class AnalyticBackend:
     """Batched RK4 on the analytic model (``cmd_env.model``): one compiled call per period."""
 
@@ -106,7 +82,7 @@ class AnalyticBackend:
         self._batch: CMDParamsBatch | None = None
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
         self._K = np.broadcast_to(np.array(params.lumped, dtype=float), (self.n_envs, _fast.N_LUMPED)).copy()
-        self._lam1 = np.ascontiguousarray(params.Lambda[None])
+        self._lam1 = params.Lambda[None].copy()  # (writeable, as the per-env rows: one kernel specialisation)
         self._K1 = np.array([params.lumped], dtype=float)
         self._renderer = None
         self.render_quality = "fast"
@@ -160,12 +136,6 @@ class AnalyticBackend:
 
     def get_state(self):
         return self.X[:, :4].copy(), self.X[:, 4:].copy()
-
-    def body_inputs(self, tau: np.ndarray) -> np.ndarray:
-        """``u = Lambda tau`` per env, (N, 3)."""
-        if self._uniform:
-            return batched_matvec(self.base.Lambda, tau)
-        return batched_matvec(self._lam, tau)
 
     def step(self, tau):
         """One control period (:func:`cmd_env.model._fast.rk4_tau`, ``u = Lambda tau`` inside);
@@ -247,9 +217,6 @@ class MujocoBackend:
     def get_state(self):
         p, v = self.sim.get_state()
         return np.asarray(p, float).reshape(1, 4).copy(), np.asarray(v, float).reshape(1, 4).copy()
-
-    def body_inputs(self, tau):
-        return batched_matvec(self._params.Lambda, tau)
 
     def _bad_count(self):
         import mujoco

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from cmd_env.envs.env import CMDEnv
 from cmd_env.envs.tasks import PiecewiseConstantTask
 from cmd_env.model._fast import jit

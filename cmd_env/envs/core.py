@@ -68,6 +68,13 @@ PRIVILEGED_SPEC = (
 CONSTRAINT_NAMES = ("theta_p", "v_x_dot", "phi_ddot", "tau")
 REWARD_TERMS = ("alive", "tracking", "effort", "constraint", "fall")
 _KERNEL_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))  # native-endian actions the kernels take as they are
+
+
+def _kernel_ready(a) -> bool:
+    """An action the kernels take as it is: float32/float64, C-contiguous, writeable (any other
+    layout would make numba compile another specialisation of the step, ~20 s)."""
+    f = a.flags
+    return a.dtype in _KERNEL_DTYPES and f.c_contiguous and f.writeable
 # sensor channel -> index in the 8-vector (theta_p, theta_p_dot, v_x, v_y, phi_dot, x, y, phi)
 _CHANNELS = {"theta_p": [0], "theta_p_dot": [1], "v_x": [2], "v_y": [3], "phi_dot": [4], "pose": [5, 6, 7]}
 
@@ -92,6 +99,22 @@ def resolve_params(params) -> CMDParams:
                                      f"did you mean {near[0]!r}?" if near else "")
         return CMDParams.preset(preset, **d)
     raise ParameterError("params", params, "a CMDParams, a preset name or a dict {preset:, field: value}")
+
+
+def _check_task_class(task_cls):
+    """A TypeError for a task class the kernels cannot run: the former numpy API (``observe``,
+    ``error``, ``reference_info``), or task observations/errors with nothing that writes them."""
+    from cmd_env.envs.tasks import Task
+
+    for name in ("observe", "error", "reference_info"):
+        if hasattr(task_cls, name):
+            raise TypeError(f"{task_cls.__name__}.{name}: tasks now provide compiled kernels "
+                            "(kernel / update_kernel) or override observe_error / update, and "
+                            "declare info_columns (docs/envs.md, 'Implementation')")
+    if ((task_cls.obs_spec or task_cls.error_spec) and task_cls.kernel is _k.no_observe
+            and task_cls.observe_error is Task.observe_error):
+        raise TypeError(f"{task_cls.__name__} declares task observations/errors but no kernel or "
+                        "observe_error writes them")
 
 
 def _quiet(f):
@@ -130,6 +153,7 @@ class CMDCore:
         if ts and len(ts) != len(task_cls.error_spec):
             raise ParameterError("reward.track_scale", ts, f"{len(task_cls.error_spec)} scales, one per tracking "
                                  f"error {tuple(e[0] for e in task_cls.error_spec)}")
+        _check_task_class(task_cls)
         self.task = task_cls(self.n, opts, cfg.dt, horizon)
         self.action_dim = self.n_w if cfg.action_mode == "torque" else 3
         lam = self.params.Lambda
@@ -188,7 +212,8 @@ class CMDCore:
         self._slices = tuple(slice(*lay[k]) for k in ("tracking_error", "tau", "tau_demanded", "push", "p", "v"))
         # result_of() spells the record's columns out: keep it in step with the layout
         assert (_k.F_T, _k.F_CV, _k.F_COST, _k.F_TERMS, _k.F_REWARD) == (0, 1, 5, 6, 11)
-        assert (_k.B_VIOL, _k.B_SATURATED, _k.B_DIVERGED, _k.B_TERMINATED, _k.B_TRUNCATED) == (0, 4, 8, 9, 10)
+        assert (_k.B_VIOL, _k.B_SATURATED, _k.B_CLIPPED, _k.B_FELL, _k.B_TIPPED, _k.B_DIVERGED, _k.B_TERMINATED,
+                _k.B_TRUNCATED) == (0, 4, 5, 6, 7, 8, 9, 10)
         # the per-env state and the kernels' constants live in one workspace (W, J) whose blocks
         # are the arrays below (cmd_env.envs._kernels.views); C_* and I_* name the constants
         n = self.n
@@ -230,7 +255,7 @@ class CMDCore:
         if isinstance(self.backend, AnalyticBackend):
             C[_k.C_H] = self.backend._h
             I[_k.I_SUBSTEPS] = self.backend.substeps
-        self._C, self._I = C, I
+        self._C = C
         # fused kernels (cmd_env.envs._fused): the built-in tasks, and the analytic backend's step
         from cmd_env.envs import _fused
 
@@ -296,10 +321,10 @@ class CMDCore:
             S = np.empty((4, m, 4))
             S[0] = P
             S[1] = V
-            _k.measure(S, self._I, self._off[idx])
-            tobs = np.empty((m, self._n_task_obs))
+            _k.measure(S, self._J, self._off[idx])
+            tobs = np.zeros((m, self._n_task_obs))
             self.task.observe_error(S, tobs, np.empty((m, self._n_err)), idx)
-            _k.observe(S, tobs, self._I, self.obs_low, self.obs_high, obs)
+            _k.observe(S, tobs, self._J, self.obs_low, self.obs_high, obs)
             self.last_obs[idx] = obs
         return obs
 
@@ -359,16 +384,16 @@ class CMDCore:
     def advance(self, action) -> None:
         """Step all envs (the results are read by :meth:`result` or :meth:`result_of`).
 
-        Sequence (compiled, looping over envs): the task's reference update at the end of the
-        period, :func:`_kernels.command` (action -> torques), the optional push, the backend
-        step, :func:`_kernels.post_step`, the task's observation/error kernel and
+        Sequence (compiled, looping over envs): the optional push (pushes do not depend on the
+        action), :func:`_kernels.command` (action -> torques), the backend step,
+        :func:`_kernels.post_step`, the task's reference update and observation/error kernels,
         :func:`_kernels.finish`. For the built-in tasks these run fused
         (:mod:`cmd_env.envs._fused`): one call on the analytic backend, command + backend + one
         call on MuJoCo. The batched env equals N single envs bit
         for bit (tests/envs/test_vector.py)."""
         a = np.asarray(action)
-        if a.dtype not in _KERNEL_DTYPES or a.shape != self._ashape:
-            a = self.check_action(a)  # the typed error, or a float64 copy (ints, float16, longdouble, ...)
+        if a.shape != self._ashape or not _kernel_ready(a):
+            a = self.check_action(a)  # the typed error, or a float64 copy (ints, float16, views, ...)
         n = self.n
         F = np.zeros((n, self._nf))
         B = np.zeros((n, _k.NB), dtype=bool)
@@ -388,20 +413,12 @@ class CMDCore:
             self._off[:] = self._offset(ALL, self.steps + 1)
         # compiled code raises no floating-point warnings: divergence is detected, never hidden
         if self._fused_all:
-            be = self.backend
-            Xn = np.empty((n, 8))
-            lam, K = be.kernel_params()
-            bad = self._fused.step(x, self._W, self._J, be.X, lam, K, self.task.R, Xn, obs, F, B)
-            if bad >= 0:
-                self._non_finite(x, bad)
-            be.X = Xn
+            self._step_fused(x, F, B, obs)
         else:
-            bad = _k.command(x, clip, self._C, self._I, self._scale_w, self.lam_pinv, self.delay_buf, self.tau_act,
+            bad = _k.command(x, clip, self._C, self._J, self._scale_w, self.lam_pinv, self.delay_buf, self.tau_act,
                              F, B)
             if bad >= 0:
                 self._non_finite(x, bad)
-            if not fused:  # (the fused tail updates the reference itself, after advancing t)
-                self.task.update(self.t, ALL, self.dt)
             p0, v0 = self._state()
             p, v = self.backend.step(self.tau_act)
             if self._has_tipped:
@@ -409,10 +426,11 @@ class CMDCore:
             if fused:
                 self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, obs, F, B)
             else:
-                _k.post_step(p0, v0, p, v, self.t, self.steps, self._C, self._I, self._tipped, self._off, self._S,
+                _k.post_step(p0, v0, p, v, self.t, self.steps, self._C, self._J, self._tipped, self._off, self._S,
                              F, B)
+                self.task.update(self.t)  # at the advanced time, as the fused tail does
                 self.task.observe_error(self._S, self._tobs, self._err)
-                _k.finish(self._S, self._tobs, self._err, self.tau_act, self._C, self._I, self.obs_low,
+                _k.finish(self._S, self._tobs, self._err, self.tau_act, self._C, self._J, self.obs_low,
                           self.obs_high, self.last_obs, obs, F, B, self.task.R, self._rcols)
         self._F, self._B, self._obs = F, B, obs
 
@@ -439,18 +457,12 @@ class CMDCore:
             self.advance(action)
             return self.result_of(0)
         a = np.asarray(action)
-        if a.dtype not in _KERNEL_DTYPES or a.shape != self._ashape:
+        if a.shape != self._ashape or not _kernel_ready(a):
             a = self.check_action(a)
         F = np.zeros(self._fshape)
         B = np.zeros(self._bshape, dtype=np.bool_)
         obs = np.empty(self._oshape, dtype=np.float32)
-        Xn = np.empty((1, 8))
-        be = self.backend
-        lam, K = be.kernel_params()
-        bad = self._fused.step(a, self._W, self._J, be.X, lam, K, self.task.R, Xn, obs, F, B)
-        if bad >= 0:
-            self._non_finite(a, bad)
-        be.X = Xn
+        self._step_fused(a, F, B, obs)
         self._F, self._B, self._obs = F, B, obs
         return self.result_of(0)
 
@@ -465,6 +477,16 @@ class CMDCore:
         if self._fused_head:
             return self.backend.p, self.backend.v
         return self.backend.get_state()
+
+    def _step_fused(self, x, F, B, obs):
+        """The one compiled call of a fused task on the analytic backend (``_fused.step``)."""
+        be = self.backend
+        Xn = np.empty((self.n, 8))
+        lam, K = be.kernel_params()
+        bad = self._fused.step(x, self._W, self._J, be.X, lam, K, self.task.R, Xn, obs, F, B)
+        if bad >= 0:
+            self._non_finite(x, bad)
+        be.X = Xn
 
     def _pfl_inputs(self, ac):
         """Body inputs ``u`` (N, 3) for the clipped w-mode action (the PFL, eqs 51-54)."""
@@ -556,7 +578,7 @@ class CMDCore:
         }
         for key, kind, cols in self._ref_info:
             info[key] = F[cols] if kind == "f" else int(f[cols.start])
-        return self._obs[i].copy(), f[11], b[9], b[10], info
+        return self._obs[i], f[11], b[9], b[10], info  # (obs: fresh every step, like the record)
 
 
 def _info_spec(blocks):

@@ -2,7 +2,7 @@
 
 Every environment ``i`` owns a 64-bit key ``key[i]``; the ``j``-th number of draw number ``c``
 of stream ``s`` is ``splitmix64(key[i], s, c, j)``. Because a number depends only on
-``(key, stream, counter, index)``, N environments draw in one numpy call and the batched env
+``(key, stream, counter, index)``, N environments draw in one compiled call and the batched env
 reproduces N independent single envs bit for bit (the single env is the ``N = 1`` case of the
 same code). The keys themselves come from Gymnasium's seeding (``np_random(seed)``), so
 ``reset(seed=s)`` of a single env and ``reset(seed=s)`` of a vector env (env ``i`` seeded with

@@ -83,14 +83,13 @@ class Task:
     def reset(self, idx: np.ndarray, key: np.ndarray) -> None:
         """Sample new references for envs ``idx`` (``key`` their episode keys)."""
 
-    def update(self, t: np.ndarray, sel=ALL, ahead: float = 0.0) -> None:
+    def update(self, t: np.ndarray, sel=ALL) -> None:
         """Evaluate the reference data ``R`` of envs ``sel`` (an index array or ``ALL``) at times
-        ``t[sel] + ahead`` (:attr:`update_kernel`). (The fused step runs the kernel itself right
-        after advancing ``t``; the separate path calls this before, with ``ahead = dt``.)"""
-        type(self).update_kernel(self.R, kernel_index(sel), t, ahead)
+        ``t[sel]`` (:attr:`update_kernel`; called after each step's time advance and at reset)."""
+        type(self).update_kernel(self.R, kernel_index(sel), t)
 
-    #: the task's compiled reference update ``update_kernel(R, sel, t, ahead)``: evaluate the
-    #: rows ``R`` of envs ``sel`` (kernel index; empty = every env) at times ``t + ahead``
+    #: the task's compiled reference update ``update_kernel(R, sel, t)``: evaluate the rows
+    #: ``R`` of envs ``sel`` (kernel index; empty = every env) at times ``t``
     update_kernel = _kernels.no_update
 
     #: the task's compiled observation/error kernel ``kernel(R, sel, S, tobs, err)``: for the
@@ -169,7 +168,6 @@ class SegmentedTask(Task):
         # the rows of R (cmd_env.envs._kernels.segment_update): [ref, next start, starts, values]
         self.R = np.zeros((self.n, 4 + 4 * K))
         self.ref = self.R[:, 0:3]
-        self._next = self.R[:, 3]
         self.starts = self.R[:, 4:4 + K]
         self.values = self.R[:, 4 + K:].reshape(self.n, K, 3)
         assert np.shares_memory(self.values, self.R)

@@ -105,14 +105,14 @@ def _path(code, A, w, W, s):
 
 
 @jit
-def evaluate_into(code, A, w, W, t, ahead, ramp, sel, pos, vel, acc):
-    """``pos[j], vel[j], acc[j]`` of env ``j`` at time ``t[j] + ahead`` for ``j`` in ``sel`` (all envs if
+def evaluate_into(code, A, w, W, t, ramp, sel, pos, vel, acc):
+    """``pos[j], vel[j], acc[j]`` of env ``j`` at time ``t[j]`` for ``j`` in ``sel`` (all envs if
     ``sel`` is empty): ``r = f(s)``, ``r' = f'(s) s'``, ``r'' = f''(s) s'^2 + f'(s) s''``."""
     all_envs = sel.shape[0] == 0
     n = t.shape[0] if all_envs else sel.shape[0]
     for q in range(n):
         j = q if all_envs else sel[q]
-        s, sd, sdd = _warp(t[j] + ahead, ramp)
+        s, sd, sdd = _warp(t[j], ramp)
         f, d1, d2 = _path(code[j], A[j], w[j], W[j], s)
         for i in range(3):
             pos[j, i] = f[i]
@@ -132,6 +132,6 @@ def evaluate(code, A, w, W, t, ramp: float = 2.0):
     n = t.shape[0]
     pos, vel, acc = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
     evaluate_into(np.ascontiguousarray(code, dtype=np.int64), np.ascontiguousarray(A, dtype=float),
-                  np.ascontiguousarray(w, dtype=float), np.ascontiguousarray(W, dtype=float), t, 0.0, float(ramp),
+                  np.ascontiguousarray(w, dtype=float), np.ascontiguousarray(W, dtype=float), t, float(ramp),
                   np.zeros(0, dtype=np.int64), pos, vel, acc)
     return pos, vel, acc

@@ -90,16 +90,10 @@ class TrajectoryTask(Task):
 
     def __init__(self, n_envs, options, dt, horizon):
         super().__init__(n_envs, options, dt, horizon)
-        self.code = np.zeros(self.n, dtype=np.int64)
-        self.A = np.zeros(self.n)
-        self.w = np.ones(self.n)
-        self.W = np.zeros(self.n)
-        self.sign = np.ones(self.n)
         # the kernels' rows R: pos | vel | acc | the path as evaluated: code, A, w, W, ramp (the
         # sign mirrors the path: x -> sign x for the lateral paths, spin direction; the gap's W
         # is a turn duration and keeps its sign)
         self.R = np.zeros((self.n, 14))
-        self.pos, self.vel, self.acc = self.R[:, 0:3], self.R[:, 3:6], self.R[:, 6:9]
         self.R[:, 11] = 1.0
         self.R[:, 13] = options.ramp
         paths = options.paths
@@ -110,16 +104,16 @@ class TrajectoryTask(Task):
 
     def reset(self, idx, key):
         _draw_paths(np.asarray(key, dtype=np.uint64), np.asarray(idx, dtype=np.int64), self._codes, self._lo,
-                    self._hi, self.code, self.A, self.w, self.W, self.sign, self.R)
+                    self._hi, self.R)
 
     info_columns = (("reference", 0, 3, "f"), ("reference_velocity", 3, 6, "f"), ("path", 9, 10, "i"))
 
 
 @jit
-def _draw_paths(key, idx, codes, lo, hi, code, A, w, W, sign, R):
+def _draw_paths(key, idx, codes, lo, hi, R):
     """Episode paths of envs ``idx`` from draw 0 of the reference stream (5 numbers ``u``): path
     ``codes[floor(u_0 P)]``, (A, period, W) uniform in the path's ranges (``u_1..3``), mirrored
-    if ``u_4 < 0.5``; then the kernels' columns of ``R``."""
+    (sign -1) if ``u_4 < 0.5``; written as the kernels' columns 9-12 of ``R``."""
     P = codes.shape[0]
     for q in range(key.shape[0]):
         j = idx[q]
@@ -127,21 +121,17 @@ def _draw_paths(key, idx, codes, lo, hi, code, A, w, W, sign, R):
         val = np.empty(3)
         for i in range(3):
             val[i] = lo[c, i] + (hi[c, i] - lo[c, i]) * rng.uniform1(key[q], rng.STREAM_REFERENCE, 0, 5, 1 + i)
-        code[j] = codes[c]
-        A[j] = val[0]
-        w[j] = 2 * math.pi / val[1]
-        W[j] = val[2]
-        sign[j] = -1.0 if rng.uniform1(key[q], rng.STREAM_REFERENCE, 0, 5, 4) < 0.5 else 1.0
-        R[j, 9] = code[j]
-        R[j, 10] = A[j] * sign[j]
-        R[j, 11] = w[j]
-        R[j, 12] = W[j] if code[j] == trj.PATH_CODES_GAP else sign[j] * W[j]
+        sign = -1.0 if rng.uniform1(key[q], rng.STREAM_REFERENCE, 0, 5, 4) < 0.5 else 1.0
+        R[j, 9] = codes[c]
+        R[j, 10] = val[0] * sign
+        R[j, 11] = 2 * math.pi / val[1]
+        R[j, 12] = val[2] if codes[c] == trj.PATH_CODES_GAP else sign * val[2]
 
 
 @jit(inline=True)
-def update(R, sel, t, ahead):
+def update(R, sel, t):
     ramp = R[0, 13] if R.shape[0] > 0 else 0.0
-    trj.evaluate_into(R[:, 9], R[:, 10], R[:, 11], R[:, 12], t, ahead, ramp, sel, R[:, 0:3], R[:, 3:6], R[:, 6:9])
+    trj.evaluate_into(R[:, 9], R[:, 10], R[:, 11], R[:, 12], t, ramp, sel, R[:, 0:3], R[:, 3:6], R[:, 6:9])
 
 
 @jit(inline=True)

@@ -1,4 +1,4 @@
-"""Batched analytic environments: all N envs stepped in one numpy call.
+"""Batched analytic environments: all N envs stepped in one compiled call (``cmd_env.envs.core``).
 
 * :class:`CMDVectorEnv` -- a Gymnasium ``VectorEnv`` (``gymnasium.make_vec(id, num_envs=N,
   vectorization_mode="vector_entry_point")``), autoreset mode ``next_step`` (Gymnasium's
@@ -171,7 +171,7 @@ class CMDVectorEnv(VectorEnv):
                 out_info["t"] = np.where(done, 0.0, info["t"])
                 out_info["_t"] = np.ones(n, dtype=bool)
         self._obs = obs
-        return obs.copy(), rew.astype(np.float64), term, trunc, out_info
+        return obs.copy(), rew, term, trunc, out_info  # (rew, term, trunc: fresh copies from result())
 
     def render(self):
         if self.render_mode is None:

@@ -10,7 +10,7 @@
   ``rng.uniform`` / ``rng.derive`` against a numpy re-implementation of their docstrings;
 * the interpreted fallback (``CMD_BENCH_NO_NUMBA=1``, a subprocess) against the compiled kernels,
   a normal rollout and a diverging step (flagged, without floating-point warnings);
-* ``trajectories.evaluate_into`` (``sel``, ``ahead``) against the closed forms of the module
+* ``trajectories.evaluate_into`` (``sel``) against the closed forms of the module
   docstring written out in numpy.
 """
 
@@ -220,7 +220,8 @@ def test_result_of_is_row_i_of_result(task, action_mode, robust):
             o_i, r_i, te_i, tr_i, info_i = core.result_of(i)
             where = f"step {k} env {i}"
             assert type(o_i) is np.ndarray and _same_bits(o_i, obs[i]), where
-            assert not np.shares_memory(o_i, obs), where  # the observation row is a copy
+            # a row of that step's fresh observation array, never of the core's persistent state
+            assert not np.shares_memory(o_i, core._W) and not np.shares_memory(o_i, core.last_obs), where
             assert type(r_i) is float and _same_bits(np.float64(r_i), rew[i]), where
             assert type(te_i) is bool and te_i == term[i], where
             assert type(tr_i) is bool and tr_i == trunc[i], where
@@ -535,17 +536,17 @@ def _path_batch(n_rep=6):
     return codes, A, w, W, t
 
 
-def _evaluate_into(codes, A, w, W, t, ahead, ramp, sel, fill=np.nan):
+def _evaluate_into(codes, A, w, W, t, ramp, sel, fill=np.nan):
     n = len(t)
     pos, vel, acc = (np.full((n, 3), fill) for _ in range(3))
-    trj.evaluate_into(codes, A, w, W, t, ahead, ramp, np.asarray(sel, dtype=np.int64), pos, vel, acc)
+    trj.evaluate_into(codes, A, w, W, t, ramp, np.asarray(sel, dtype=np.int64), pos, vel, acc)
     return pos, vel, acc
 
 
 @pytest.mark.parametrize("ramp", [2.0, 0.0])
 def test_evaluate_into_all_envs_matches_the_closed_forms(ramp):
     codes, A, w, W, t = _path_batch()
-    got = _evaluate_into(codes, A, w, W, t, 0.0, ramp, [])
+    got = _evaluate_into(codes, A, w, W, t, ramp, [])
     want = _paths_np(codes, A, w, W, t, ramp)
     for g, x, name in zip(got, want, ("pos", "vel", "acc")):
         np.testing.assert_allclose(g, x, rtol=1e-12, atol=1e-12, err_msg=name)
@@ -554,29 +555,12 @@ def test_evaluate_into_all_envs_matches_the_closed_forms(ramp):
 def test_evaluate_into_sel_updates_only_those_rows():
     codes, A, w, W, t = _path_batch()
     sel = np.array([17, 3, 29, 0, 11])
-    got = _evaluate_into(codes, A, w, W, t, 0.0, 2.0, sel, fill=-7.0)
+    got = _evaluate_into(codes, A, w, W, t, 2.0, sel, fill=-7.0)
     want = _paths_np(codes, A, w, W, t, 2.0)
     rest = np.setdiff1d(np.arange(len(t)), sel)
     for g, x, name in zip(got, want, ("pos", "vel", "acc")):
         np.testing.assert_allclose(g[sel], x[sel], rtol=1e-12, atol=1e-12, err_msg=name)
         assert (g[rest] == -7.0).all(), name  # the other rows are untouched
-
-
-@pytest.mark.parametrize("ahead", [0.01, 0.35, 2.5])
-def test_evaluate_into_ahead_shifts_the_time(ahead):
-    codes, A, w, W, t = _path_batch()
-    shifted = _evaluate_into(codes, A, w, W, t, ahead, 2.0, [])
-    summed = _evaluate_into(codes, A, w, W, t + ahead, 0.0, 2.0, [])
-    want = _paths_np(codes, A, w, W, t + ahead, 2.0)
-    for g, s, x, name in zip(shifted, summed, want, ("pos", "vel", "acc")):
-        assert _same_bits(g, s), name  # t + ahead is the same addition either way
-        np.testing.assert_allclose(g, x, rtol=1e-12, atol=1e-12, err_msg=name)
-    # and with a selection: the selected rows at t + ahead, the others untouched
-    sel = np.array([4, 21, 8])
-    part = _evaluate_into(codes, A, w, W, t, ahead, 2.0, sel, fill=-3.0)
-    rest = np.setdiff1d(np.arange(len(t)), sel)
-    for g, s in zip(part, summed):
-        assert _same_bits(g[sel], s[sel]) and (g[rest] == -3.0).all()
 
 
 # ============================================================================ custom tasks
@@ -637,3 +621,22 @@ def test_rejected_action_changes_nothing():
 def test_mix_of_a_scalar_is_a_scalar():
     assert isinstance(rng.mix(np.uint64(5)), np.uint64)
     assert rng.mix(np.uint64(5)) == rng.mix(np.array([5], dtype=np.uint64))[0]
+
+
+def test_single_env_returns_fresh_arrays_every_step():
+    """The single env's observation and info arrays are views of that step's records: the next
+    step, or a user writing into them, changes nothing else."""
+    env = gym.make("cmd_env/Trajectory-v0")
+    env.reset(seed=4)
+    a = np.full(4, 0.2, np.float32)
+    obs1, _, _, _, info1 = env.step(a)
+    kept = obs1.copy()
+    obs1[:] = 99.0  # a user normalising in place
+    info1["p"][:] = 99.0
+    obs2, _, _, _, info2 = env.step(a)
+    assert not np.shares_memory(obs2, obs1) and not np.shares_memory(info2["p"], info1["p"])
+    ref = gym.make("cmd_env/Trajectory-v0")
+    ref.reset(seed=4)
+    o1, *_ = ref.step(a)
+    o2, *_, i2 = ref.step(a)
+    assert np.array_equal(o1, kept) and np.array_equal(o2, obs2) and np.array_equal(i2["p"], info2["p"])

@@ -197,17 +197,24 @@ def test_segment_draws_equal_one_draw_per_segment():
     assert (want_values == 0).all(axis=2).any()  # the zero_prob branch was exercised
 
 
-def test_batched_matvec_one_env_equals_the_array_path():
-    # the N = 1 scalar branch of batched_matvec against its array branch (rows of a batch)
-    from cmd_env.envs.backends import batched_matvec
+@pytest.mark.parametrize("n_w", [3, 5])
+def test_batched_equals_sync_other_wheel_counts_privileged(n_w, robust):
+    # 3- and 5-wheel designs (the kernels size every wheel loop from n_w) with the privileged
+    # observation, in the torque and u modes
+    from cmd_env.errors import ParameterError
     from cmd_env.model import CMDParams
 
-    rng_ = np.random.default_rng(4)
-    for A in (CMDParams.paper().Lambda, CMDParams.paper().Lambda_pinv, rng_.normal(size=(3, 4)) * 1e3):
-        X = rng_.normal(size=(64, A.shape[1])) * rng_.choice([1e-6, 1.0, 1e6], size=(64, 1))
-        ref = batched_matvec(A, X)
-        assert ref.shape == (64, A.shape[0])
-        for i in range(64):
-            one = batched_matvec(A, X[i:i + 1])
-            assert one.shape == (1, A.shape[0]) and np.array_equal(one[0], ref[i])
-        assert np.allclose(ref, X @ A.T, rtol=1e-12, atol=1e-9 * np.abs(X).max())
+    rng_ = np.random.default_rng(n_w)
+    while True:  # a valid asymmetric design, as tests/model/test_dynamics.py draws them
+        alpha = rng_.uniform(0.3, 1.2, n_w) * rng_.choice([-1, 1], n_w)
+        try:
+            prm = CMDParams.paper(alpha=tuple(alpha), l=tuple(np.sort(rng_.uniform(-0.2, 0.2, n_w))))
+            break
+        except ParameterError:
+            continue
+    for action_mode in ("torque", "u"):
+        kw = dict(max_episode_steps=25, robustness=robust, params=prm, privileged=True)
+        dones = _compare("cmd_env/Position-v0", AutoresetMode.NEXT_STEP, 3, 60, kw, action_mode=action_mode)
+        assert dones >= 3
+    env = gym.make("cmd_env/Position-v0", params=prm, privileged=True)
+    assert env.action_space.shape == (n_w,) and env.observation_space.shape == (5 + 6 + 9,)
