@@ -445,14 +445,13 @@ class CMDCore:
         self._fused_tail = self._use_fused and self._kind >= 0
         self._fused_all = self._fused_tail and self._fused_head
         # the single env's shortest path (step_one): nothing but the fused call to sequence
-        self._plain_one = (self._fused_all and self.n == 1 and self._mode != "w" and self._push is None
-                           and not self._measured)
+        self._plain_one = self._fused_all and self.n == 1 and self._mode != "w" and not self._measured
 
     def step_one(self, action):
-        """:meth:`advance` then :meth:`result_of` (0): the single env's step. Without pushes,
-        sensor noise/bias or the w mode, and with a fused task on the analytic backend, there is
-        nothing to sequence around the one compiled call, so it is made directly (the same call
-        as in :meth:`advance`; ``tests/envs/test_vector.py`` compares single and batched envs)."""
+        """:meth:`advance` then :meth:`result_of` (0): the single env's step. Without sensor
+        noise/bias or the w mode, and with a fused task on the analytic backend, only the push
+        check precedes the one compiled call, so it is made directly (the same calls as in
+        :meth:`advance`; ``tests/envs/test_vector.py`` compares single and batched envs)."""
         if not self._plain_one:
             self.advance(action)
             return self.result_of(0)
@@ -462,6 +461,8 @@ class CMDCore:
         F = np.zeros(self._fshape)
         B = np.zeros(self._bshape, dtype=np.bool_)
         obs = np.empty(self._oshape, dtype=np.float32)
+        if self._push is not None:
+            self._apply_pushes(a, F)
         self._step_fused(a, F, B, obs)
         self._F, self._B, self._obs = F, B, obs
         return self.result_of(0)
