@@ -133,7 +133,7 @@ def float_layout(n_w: int, n_err: int, n_ref: int = 0) -> dict:
 
 
 @jit(inline=True)
-def _clip_rows(a, ac, B):
+def clip_rows(a, ac, B):
     """``ac = min(max(a, -1), 1)``, ``B[:, B_CLIPPED]``; the flat index of the first non-finite
     entry of ``a`` (nothing is written then) or -1."""
     N, m = a.shape
@@ -150,12 +150,6 @@ def _clip_rows(a, ac, B):
             ac[j, i] = y
         B[j, B_CLIPPED] = c
     return -1
-
-
-@jit
-def clip_action(a, ac, B):
-    """Check and clip the raw action (the ``w`` mode, before its PFL transform)."""
-    return _clip_rows(a, ac, B)
 
 
 @jit(inline=True)
@@ -180,7 +174,7 @@ def command(x, clip, C, I, scale, lam_pinv, delay_buf, tau_act, F, B):
     scratch = np.empty(N * m + nw + m)  # one allocation: clipped actions, torques, body inputs
     ac = scratch[:N * m].reshape((N, m))
     if clip:
-        bad = _clip_rows(x, ac, B)
+        bad = clip_rows(x, ac, B)
         if bad >= 0:
             return bad
     else:

@@ -400,7 +400,7 @@ class CMDCore:
         if self._mode == "w":
             a = self.check_action(a)  # before anything changes
             ac = np.empty_like(a)
-            _k.clip_action(a, ac, B)
+            _k.clip_rows(a, ac, B)  # (the w mode: clipped before its PFL transform)
             x = self._pfl_inputs(ac)  # from the state before a push, as the torque is commanded
             clip = False
         else:

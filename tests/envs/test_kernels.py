@@ -88,6 +88,23 @@ def _core_state(core):
                 v=be.get_state()[1])
 
 
+def _fused_and_separate(envs):
+    """The cores of two identical envs, the second switched to the separate kernels; spies
+    count the fused calls (and forbid them on the separate one)."""
+    fused, sep = (e.unwrapped.core for e in envs)
+    sep.use_fused = False
+    spy_f, spy_s = _Spy(fused._fused, forbid=False), _Spy(sep._fused, forbid=True)
+    fused._fused, sep._fused = spy_f, spy_s
+    return fused, sep, spy_f
+
+
+def _assert_same_info(info1, info2, k):
+    i1, i2 = _flat(info1), _flat(info2)
+    assert i1.keys() == i2.keys()
+    for key in i1:
+        assert _same_bits(i1[key], i2[key]), f"info[{key!r}] at step {k}"
+
+
 @pytest.mark.parametrize("with_robust", [False, True], ids=["plain", "robust"])
 @pytest.mark.parametrize("action_mode", ["torque", "u", "w"])
 @pytest.mark.parametrize("task", list(TASKS))
@@ -97,10 +114,7 @@ def test_fused_step_equals_separate_kernels(task, action_mode, with_robust, robu
         kw["robustness"] = robust
     envs = [gym.make_vec(f"cmd_env/{task}-v0", num_envs=3, vectorization_mode="vector_entry_point", **kw)
             for _ in range(2)]
-    fused, sep = (e.unwrapped.core for e in envs)
-    sep.use_fused = False
-    spy_f, spy_s = _Spy(fused._fused, forbid=False), _Spy(sep._fused, forbid=True)
-    fused._fused, sep._fused = spy_f, spy_s
+    fused, sep, spy_f = _fused_and_separate(envs)
     o1, _ = envs[0].reset(seed=7)
     o2, _ = envs[1].reset(seed=7)
     assert _same_bits(o1, o2)
@@ -113,10 +127,7 @@ def test_fused_step_equals_separate_kernels(task, action_mode, with_robust, robu
         r1, r2 = envs[0].step(a), envs[1].step(a)
         for name, x, y in zip(("obs", "reward", "terminated", "truncated"), r1[:4], r2[:4]):
             assert _same_bits(x, y), f"{name} at step {k}"
-        i1, i2 = _flat(r1[4]), _flat(r2[4])
-        assert i1.keys() == i2.keys()
-        for key in i1:
-            assert _same_bits(i1[key], i2[key]), f"info[{key!r}] at step {k}"
+        _assert_same_info(r1[4], r2[4], k)
         dones += int(np.sum(r1[2] | r1[3]))
     s1, s2 = _core_state(fused), _core_state(sep)
     for key in s1:
@@ -132,10 +143,7 @@ def test_fused_tail_equals_separate_kernels_on_mujoco(robust):
     pytest.importorskip("mujoco")
     kw = dict(robustness=dict(robust, param_randomization={}, roller_friction_scale=None), action_mode="u")
     envs = [gym.make("cmd_env/Position-MuJoCo-v0", **kw) for _ in range(2)]
-    fused, sep = (e.unwrapped.core for e in envs)
-    sep.use_fused = False
-    spy_f, spy_s = _Spy(fused._fused, forbid=False), _Spy(sep._fused, forbid=True)
-    fused._fused, sep._fused = spy_f, spy_s
+    _, _, spy_f = _fused_and_separate(envs)
     o1, _ = envs[0].reset(seed=4)
     o2, _ = envs[1].reset(seed=4)
     assert _same_bits(o1, o2)
@@ -144,10 +152,7 @@ def test_fused_tail_equals_separate_kernels_on_mujoco(robust):
         a = gen.uniform(-1.1, 1.1, 3).astype(np.float32)
         r1, r2 = envs[0].step(a), envs[1].step(a)
         assert _same_bits(r1[0], r2[0]) and r1[1:4] == r2[1:4], k
-        i1, i2 = _flat(r1[4]), _flat(r2[4])
-        assert i1.keys() == i2.keys()
-        for key in i1:
-            assert _same_bits(i1[key], i2[key]), f"info[{key!r}] at step {k}"
+        _assert_same_info(r1[4], r2[4], k)
     assert spy_f.calls == {"step": 0, "tail": 15}
     for e in envs:
         e.close()
