@@ -2,8 +2,15 @@
 
 Defaults live in ``configs/baselines/<controller>.yaml`` (``gains:`` mapping) and are the
 author's published values (see docs/baselines.md for the source and the sign mapping of K_r).
-The dataclass defaults below are the same numbers, so the package works without the YAML; a
-test checks that the YAML files and the dataclasses agree.
+The dataclass defaults below are the same numbers; a test checks that the YAML files and the
+dataclasses agree.
+
+The YAML is required: :func:`load_gains` raises :class:`MissingConfigError` (a
+``FileNotFoundError``) naming the path when it is absent -- e.g. ``CMD_BENCH_CONFIGS`` points at
+a directory without ``baselines/`` -- rather than silently using the code defaults; pass
+``use_yaml=False`` to build from the dataclass defaults on purpose. A YAML that is not a mapping
+with a ``gains:`` mapping of numbers raises :class:`ConfigError` (a ``ValueError``) naming the
+file and the field.
 
 Overrides: ``load_gains("body_velocity", ["K_v=5", "theta_bar_p=0.6"])`` or a dict.
 
@@ -29,7 +36,19 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import ClassVar
 
-from cmd_env.errors import ParameterError
+from cmd_env.errors import CMDError, ParameterError
+
+
+class ConfigError(CMDError, ValueError):
+    """A malformed baseline YAML; the message names the file and the field."""
+
+    def __init__(self, path, field: str, problem: str):
+        self.path, self.field = Path(path), field
+        super().__init__(f"{path}: {field}: {problem}")
+
+
+class MissingConfigError(CMDError, FileNotFoundError):
+    """A baseline YAML that does not exist (the message names the path and the way out)."""
 
 
 def _closest(key, names):
@@ -222,17 +241,62 @@ def load_gains(name: str, overrides=None, use_yaml: bool = True):
     if name not in GAINS:
         raise ParameterError("controller", name, f"one of {sorted(GAINS)}", _closest(name, GAINS))
     cls = GAINS[name]
-    data = {}
-    path = yaml_path(name)
-    if use_yaml and path.is_file():
-        import yaml
-
-        with open(path) as f:
-            doc = yaml.safe_load(f) or {}
-        data = dict(doc.get("gains", {}))
-    data.update(_parse_overrides(overrides))
     names = {f.name for f in fields(cls)}
+    data = read_gains_yaml(name) if use_yaml else {}
+    path = yaml_path(name)
+    for k in data:
+        if k not in names:
+            hint = _closest(k, names)
+            raise ConfigError(path, f"gains.{k}", f"not a gain of {cls.__name__}"
+                              + (f" ({hint})" if hint else ""))
+    try:
+        cls(**data)  # the YAML alone must be valid: an error there names the file
+    except ParameterError as exc:
+        raise ConfigError(path, f"gains.{exc.field}", str(exc)) from None
+    data.update(_parse_overrides(overrides))
     for k in data:
         if k not in names:
             raise ParameterError(f"{name}.{k}", data[k], f"a gain of {cls.__name__}", _closest(k, names))
     return cls(**data)
+
+
+def read_gains_yaml(name: str) -> dict:
+    """The ``gains:`` mapping of ``configs/baselines/<name>.yaml``, checked for shape.
+
+    Raises :class:`MissingConfigError` if the file is absent and :class:`ConfigError` (naming
+    the file and the field) if it is not YAML, not a mapping, has no ``gains:`` mapping, or a
+    gain that is not a number (or ``null`` where allowed).
+    """
+    import yaml
+
+    path = yaml_path(name)
+    if not path.is_file():
+        raise MissingConfigError(
+            f"baseline config {path} not found (the gains of {name!r} come from it; check "
+            "CMD_BENCH_CONFIGS / CMD_BENCH_ROOT, or call load_gains(..., use_yaml=False) for "
+            "the code defaults)"
+        )
+    try:
+        with open(path) as f:
+            doc = yaml.safe_load(f)
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        at = f" at line {where.line + 1}" if where is not None else ""
+        raise ConfigError(path, "(file)", f"not valid YAML{at}: {getattr(exc, 'problem', exc)}") from None
+    if doc is None:
+        doc = {}
+    if not isinstance(doc, dict):
+        raise ConfigError(path, "(top level)",
+                          f"must be a mapping with a 'gains:' mapping, got a {type(doc).__name__}")
+    gains = doc.get("gains", {})
+    if gains is None:
+        gains = {}
+    if not isinstance(gains, dict):
+        raise ConfigError(path, "gains", f"must be a mapping 'name: value', got a "
+                          f"{type(gains).__name__} ({gains!r})")
+    for k, v in gains.items():
+        if not isinstance(k, str):
+            raise ConfigError(path, f"gains.{k!r}", "gain names must be strings")
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            raise ConfigError(path, f"gains.{k}", f"must be a number, got {v!r}")
+    return dict(gains)

@@ -8,6 +8,12 @@ arguments (``argparse.ArgumentParser(prog="cmd-bench NAME")``), so ``cmd-bench N
 is answered by the subcommand itself.
 
 To add a subcommand, add one row to ``COMMANDS`` (see docs/quickstart.md).
+
+User mistakes never show a traceback: :func:`run_command` turns the project's typed errors
+(:class:`cmd_env.errors.CMDError`), ``ValueError`` and ``OSError`` (a bad path, a missing file)
+raised by a subcommand into one line on stderr and exit code 1 (``cmd-bench --traceback
+COMMAND ...`` re-raises them); Ctrl-C exits with 130. Any other exception is a bug and keeps its
+traceback. Long-running commands report progress on stderr with :class:`Progress`.
 """
 
 from __future__ import annotations
@@ -44,6 +50,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
 
 _PROJECT_PACKAGES = ("cmd_env", "baselines", "agents")
 EXIT_USAGE = 2  # argparse's exit code for bad usage; also used for unavailable subcommands
+EXIT_ERROR = 1  # a subcommand failed with a user error (one line on stderr)
+EXIT_INTERRUPTED = 130
 
 
 class CommandUnavailable(Exception):
@@ -139,14 +147,88 @@ def run_command(
 
     try:
         code = func(list(argv))
-    except CMDError as exc:
+    except KeyboardInterrupt:
         if traceback:
             raise
-        print(f"cmd-bench {name}: error: {exc}", file=sys.stderr)
-        return 1
+        print(f"cmd-bench {name}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (CMDError, ValueError, OSError) as exc:
+        if traceback:
+            raise
+        print(f"cmd-bench {name}: error: {error_line(exc)}", file=sys.stderr)
+        return EXIT_ERROR
     if code is None:
         return 0
     return int(code)
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose usage errors are ONE line on stderr (exit code 2):
+    ``cmd-bench NAME: error: MESSAGE (see 'cmd-bench NAME --help')`` -- no usage block. The
+    subcommands build their parsers from this class."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def error_line(exc: BaseException) -> str:
+    """One line for a user error: the message (first line; the type name for a builtin error,
+    or when there is no message), pointing at ``--traceback`` for builtin errors."""
+    from cmd_env.errors import CMDError
+
+    text = str(exc).strip().splitlines()
+    msg = text[0] if text else type(exc).__name__
+    if not isinstance(exc, CMDError):
+        msg = f"{type(exc).__name__}: {msg} (cmd-bench --traceback ... shows where)"
+    return msg
+
+
+class Progress:
+    """Periodic progress lines on stderr for work that can take more than a few seconds.
+
+    ``Progress("render", total=6.0, unit="s")`` prints a start line at once, then at most one
+    line every ``every`` seconds of wall time from :meth:`update` (``done`` in the units of
+    ``total``: share done, elapsed wall time, estimated time left), and a final line from
+    :meth:`close`. Lines, not a redrawn bar, so logs and pipes stay readable.
+    """
+
+    def __init__(self, label: str, total: float, unit: str = "", every: float = 2.0,
+                 stream=None, clock=time.perf_counter):
+        self.label, self.total, self.unit, self.every = label, float(total), unit, every
+        self.stream = sys.stderr if stream is None else stream
+        self.clock = clock
+        self.t0 = self._last = clock()
+        self.done = self._last_done = 0.0
+        self._print(f"{label}: started ({self._amount(self.total)})")
+
+    def _amount(self, x: float) -> str:
+        return f"{x:g} {self.unit}".strip()
+
+    def _print(self, line: str) -> None:
+        print(line, file=self.stream, flush=True)
+
+    def update(self, done: float) -> None:
+        self.done = float(done)
+        now = self.clock()
+        if now - self._last < self.every:
+            return
+        # time left from the rate over the last interval, not from the start: start-up costs
+        # (a numba compile, a GL context) would distort it; none on the first line
+        rate = (self.done - self._last_done) / (now - self._last)
+        first = self._last_done == 0.0
+        self._last, self._last_done = now, self.done
+        el = now - self.t0
+        frac = self.done / self.total if self.total > 0 else 1.0
+        left = (f", ~{(self.total - self.done) / rate:.0f} s left"
+                if 0 < frac < 1 and rate > 0 and not first else "")
+        self._print(f"{self.label}: {round(self.done, 3):g}/{self._amount(self.total)} "
+                    f"({100 * frac:.0f} %), {el:.0f} s elapsed{left}")
+
+    def close(self) -> float:
+        """Print the final line; returns the elapsed wall time [s]."""
+        el = self.clock() - self.t0
+        self._print(f"{self.label}: done in {el:.1f} s")
+        return el
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -170,7 +252,7 @@ def run_benchmarks(argv: Sequence[str]) -> int:
     """
     from cmd_env import repo_root
 
-    parser = argparse.ArgumentParser(prog="cmd-bench bench", description=run_benchmarks.__doc__)
+    parser = ArgumentParser(prog="cmd-bench bench", description=run_benchmarks.__doc__)
     parser.add_argument(
         "names",
         nargs="*",
@@ -211,12 +293,18 @@ def run_benchmarks(argv: Sequence[str]) -> int:
         return 1
 
     rows = []
-    for script in scripts:
+    t_all = time.perf_counter()
+    for i, script in enumerate(scripts, 1):
         path = os.path.join(bench_dir, script)
-        print(f"=== {script}", flush=True)
+        # progress: which script of how many, then its own table, then its wall time
+        print(f"=== [{i}/{len(scripts)}] {script}", flush=True)
         t0 = time.perf_counter()
         proc = subprocess.run([sys.executable, path], cwd=os.fspath(repo_root()))
-        rows.append((script, proc.returncode, time.perf_counter() - t0))
+        wall = time.perf_counter() - t0
+        rows.append((script, proc.returncode, wall))
+        status = "ok" if proc.returncode == 0 else f"rc={proc.returncode}"
+        print(f"--- {script}: {status} in {wall:.1f} s "
+              f"({time.perf_counter() - t_all:.0f} s elapsed in all)", flush=True)
         print(flush=True)
     width = max(len(r[0]) for r in rows)
     print(f"{'script'.ljust(width)}  status  wall [s]")

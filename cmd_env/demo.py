@@ -11,6 +11,10 @@ What it does (all through the model API -- no dynamics are typed here):
    the cost ``x0' P x0`` that the Riccati solution predicts for the linearised model, and write
    the same report to ``results/demo.md`` (atomically: temp file, then ``os.replace``).
 
+The report is deterministic (``cmd_env.reports.formatting``: fixed significant digits, round-off
+of exact zeros printed as 0, no commit id or timing); the commit and the wall time of the run go
+to the untracked ``results/timings/demo.txt``.
+
 Torques are NOT clipped; the report states the peak ``|tau_i|`` against ``tau_max``.
 """
 
@@ -24,7 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_env.provenance import git_commit, write_atomic
+from cmd_env.provenance import write_atomic
+from cmd_env.cli import ArgumentParser
+from cmd_env.reports.formatting import sci, sig, write_side_file
 
 #: LQR weights (Bryson's rule): 1 / (acceptable excursion)^2 per state and input.
 #: state x = [x, y, phi, theta_p, v_x, v_y, phi_dot, theta_p_dot]; input u = [F_x, F_y, T_z].
@@ -65,7 +71,7 @@ def _tilt(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="cmd-bench demo",
         description="LQR balancing rollout of the CMD on the nonlinear model (RK4).",
     )
@@ -150,7 +156,7 @@ def simulate(params, tilt: float = 0.05, duration: float = 5.0, dt: float = 1e-3
 
 
 def _fmt(x: float) -> str:
-    return f"{x:+.3e}"
+    return sci(x, 3)
 
 
 def report(params, sim: dict, tilt: float, duration: float, dt: float) -> str:
@@ -165,7 +171,7 @@ def report(params, sim: dict, tilt: float, duration: float, dt: float) -> str:
     lines.append("")
     lines.append(
         f"Preset `{params.name}`, initial tilt theta_p = {tilt:g} rad, {duration:g} s at "
-        f"{1 / dt:g} Hz (RK4, torque held over each step), commit `{git_commit()}`."
+        f"{1 / dt:g} Hz (RK4, torque held over each step)."
     )
     lines.append("Regenerate with `cmd-bench demo` (or `make demo`).")
     lines.append("")
@@ -197,11 +203,11 @@ def report(params, sim: dict, tilt: float, duration: float, dt: float) -> str:
     unstable = sorted(e.real for e in eig_ol if e.real > 1e-9)
     lines.append(
         "Open-loop eigenvalues with positive real part: "
-        + (", ".join(f"{e:.3f}" for e in unstable) if unstable else "none")
+        + (", ".join(sig(e, 4) for e in unstable) if unstable else "none")
         + " [1/s]."
     )
     lines.append(
-        f"Closed-loop eigenvalues: max real part {max(e.real for e in eig_cl):.3f} [1/s]."
+        f"Closed-loop eigenvalues: max real part {sig(max(e.real for e in eig_cl), 4)} [1/s]."
     )
     lines.append(
         "Q = diag(" + ", ".join(f"{q:g}" for q in Q_DIAG) + "), R = diag("
@@ -235,8 +241,8 @@ def report(params, sim: dict, tilt: float, duration: float, dt: float) -> str:
     rel = (j_real + j_tail - j_pred) / j_pred
     lines.append(
         f"LQR cost check: realised cost on the nonlinear model over [0, {duration:g}] s "
-        f"{j_real:.6g}, plus the linear cost-to-go x_T' P x_T = {j_tail:.3g} left at the end, "
-        f"against x0' P x0 = {j_pred:.6g} predicted by the Riccati solution for the "
+        f"{sig(j_real, 6)}, plus the linear cost-to-go x_T' P x_T = {sig(j_tail, 3)} left at the "
+        f"end, against x0' P x0 = {sig(j_pred, 6)} predicted by the Riccati solution for the "
         f"linearisation: relative difference {rel:+.2%} (nonlinearity and the 1/dt = "
         f"{1 / dt:g} Hz zero-order hold)."
     )
@@ -261,11 +267,15 @@ def main(argv=None) -> int:
     sim = simulate(params, tilt=ns.tilt, duration=ns.duration, dt=ns.dt)
     text = report(params, sim, ns.tilt, ns.duration, ns.dt)
     print(text)
+    wall = time.perf_counter() - t0
     if ns.out != "-":
         out = results_dir() / "demo.md" if ns.out is None else Path(ns.out)
-        write_atomic(out, text)
+        write_atomic(out, text + "\n")
         print(f"wrote {out}")
-    print(f"demo finished in {time.perf_counter() - t0:.1f} s")
+        if ns.out is None:  # the checked-in report: its provenance goes to an untracked file
+            side = write_side_file("demo", [f"wall time: {wall:.2f} s", f"argv: {argv}"])
+            print(f"wrote {side} (commit and timing; untracked)")
+    print(f"demo finished in {wall:.1f} s")
     return 0
 
 

@@ -192,7 +192,7 @@ def test_bench_runs_every_script_and_fails_if_one_fails(tmp_path, capsys):
     (tmp_path / "notes.txt").write_text("not a script")
     assert cli.run_benchmarks(["--dir", str(tmp_path)]) == 1
     out = capsys.readouterr().out
-    assert "=== a_ok.py" in out and "=== b_fail.py" in out
+    assert "=== [1/2] a_ok.py" in out and "=== [2/2] b_fail.py" in out
     assert "_helper.py" not in out
     assert "1 of 2 benchmark scripts succeeded" in out
     assert "rc=3" in out
@@ -222,3 +222,174 @@ def test_test_directories_are_not_packages():
     tests_dir = Path(__file__).resolve().parent
     inits = sorted(str(p.relative_to(tests_dir)) for p in tests_dir.rglob("__init__.py"))
     assert inits == [], f"remove these __init__.py files from tests/: {inits}"
+
+
+# ------------------------------------------------------------------ user errors: one line, no traceback
+
+
+def _errors_module(tmp_path, monkeypatch) -> dict:
+    (tmp_path / "cmdbench_errs.py").write_text(
+        textwrap.dedent(
+            """
+            def value(argv):
+                raise ValueError("reference must have 3 entries\\nsecond line")
+
+            def missing(argv):
+                open("/nonexistent_dir_xyz/file.yaml")
+
+            def interrupt(argv):
+                raise KeyboardInterrupt
+
+            def bug(argv):
+                raise RuntimeError("a bug, not a user error")
+            """
+        )
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return {n: ("cmdbench_errs", n, "") for n in ("value", "missing", "interrupt", "bug")}
+
+
+def test_value_and_os_errors_are_one_line_and_exit_1(tmp_path, monkeypatch, capsys):
+    table = _errors_module(tmp_path, monkeypatch)
+    assert cli.run_command("value", [], table=table) == cli.EXIT_ERROR
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith("cmd-bench value: error: ValueError: reference must have 3 entries")
+    assert "--traceback" in err
+    assert cli.run_command("missing", [], table=table) == cli.EXIT_ERROR
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "FileNotFoundError" in err and "/nonexistent_dir_xyz" in err
+    assert cli.run_command("interrupt", [], table=table) == cli.EXIT_INTERRUPTED
+    assert "interrupted" in capsys.readouterr().err
+    with pytest.raises(ValueError):
+        cli.run_command("value", [], table=table, traceback=True)
+    with pytest.raises(RuntimeError):  # a bug keeps its traceback
+        cli.run_command("bug", [], table=table)
+
+
+def test_argument_errors_are_one_line(capsys):
+    ap = cli.ArgumentParser(prog="cmd-bench x")
+    ap.add_argument("--n", type=int)
+    with pytest.raises(SystemExit) as info:
+        ap.parse_args(["--n", "abc"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "usage:" not in err
+    assert err.startswith("cmd-bench x: error: argument --n: invalid int value: 'abc'")
+
+
+def test_progress_lines():
+    import io
+
+    clock = iter([0.0, 1.0, 3.0, 6.0, 9.0, 9.5])
+    buf = io.StringIO()
+    prog = cli.Progress("work", 10.0, unit="s", every=2.0, stream=buf,
+                        clock=lambda: next(clock))  # t = 0
+    prog.update(1.0)  # t = 1: within `every` of the start line, silent
+    prog.update(3.0)  # t = 3: printed, no estimate on the first line
+    prog.update(6.0)  # t = 6: rate 1 unit/s over the last interval -> 4 s left
+    prog.update(9.0)  # t = 9
+    assert prog.close() == 9.5
+    lines = buf.getvalue().splitlines()
+    assert lines == [
+        "work: started (10 s)",
+        "work: 3/10 s (30 %), 3 s elapsed",
+        "work: 6/10 s (60 %), 6 s elapsed, ~4 s left",
+        "work: 9/10 s (90 %), 9 s elapsed, ~1 s left",
+        "work: done in 9.5 s",
+    ]
+
+
+def test_bench_shows_which_script_of_how_many(tmp_path, capsys):
+    _write(tmp_path / "a.py", "print('a')\n")
+    _write(tmp_path / "b.py", "print('b')\n")
+    assert cli.run_benchmarks(["--dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "=== [1/2] a.py" in out and "=== [2/2] b.py" in out
+    assert "--- b.py: ok in" in out
+
+
+# ------------------------------------------------------------------ baseline
+
+
+def _one_line_exit(capsys, argv, code=2, table=None):
+    """Run ``cmd-bench *argv`` in-process; returns its one stderr line."""
+    try:
+        rc = cli.run_command(argv[0], argv[1:], **({"table": table} if table else {}))
+    except SystemExit as exc:  # argparse
+        rc = exc.code
+    err = capsys.readouterr().err
+    assert rc == code, err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+@pytest.mark.parametrize("t_end", ["-1", "nan", "1e9", "inf", "0"])
+def test_baseline_t_end_out_of_range_is_one_line(t_end, capsys):
+    err = _one_line_exit(capsys, ["baseline", "lqr", "--reference", "0", "0", "0", "--t-end", t_end])
+    assert "--t-end" in err and ("allowed 0 < t_end <= 600 s" in err or "finite" in err)
+
+
+def test_baseline_reference_must_be_finite(capsys):
+    err = _one_line_exit(capsys, ["baseline", "lqr", "--reference", "0", "nan", "0"])
+    assert "--reference" in err and "finite" in err
+
+
+def test_baseline_out_directory_and_suffix(tmp_path, capsys):
+    import numpy as np
+
+    d = tmp_path / "runs_dir"
+    d.mkdir()
+    assert cli.run_command("baseline", ["lqr", "--reference", "0.1", "0", "0", "--t-end", "0.02",
+                                        "--out", str(d)]) == 0
+    out = capsys.readouterr().out
+    assert f"wrote {d / 'lqr.npz'}" in out
+    assert sorted(os.listdir(d)) == ["lqr.npz"]  # inside the directory, not next to it as DIR.npz
+    assert not (tmp_path / "runs_dir.npz").exists()
+    with np.load(d / "lqr.npz") as z:
+        assert z["p"].shape == (21, 4) and z["t"][-1] == pytest.approx(0.02)
+    f = tmp_path / "one.npz"
+    assert cli.run_command("baseline", ["lqr", "--reference", "0", "0", "0", "--t-end", "0.01",
+                                        "--out", str(f)]) == 0
+    assert f.is_file()
+    capsys.readouterr()
+    # a path with another suffix is refused before the run, in one line
+    err = _one_line_exit(capsys, ["baseline", "lqr", "--reference", "0", "0", "0",
+                                  "--out", str(tmp_path / "x.txt")], code=1)
+    assert "allowed a path ending in .npz, or a directory" in err
+    assert not (tmp_path / "x.txt").exists() and not (tmp_path / "x.txt.npz").exists()
+
+
+# ------------------------------------------------------------------ render (checked before MuJoCo starts)
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--seconds", "-1"], "--seconds: '-1': allowed 0.1 <= value <= 120"),
+        (["--seconds", "nan"], "--seconds"),
+        (["--width", "0"], "--width: '0': allowed 16 <= value"),
+        (["--height", "-3"], "--height"),
+        (["--fps", "0"], "--fps: '0': allowed 1 <= value <= 240"),
+        (["--fps", "2.5"], "is not an integer"),
+        (["--tilt", "2"], "--tilt"),
+        (["--out", "video.avi"], "ending in .mp4"),
+    ],
+)
+def test_render_rejects_bad_arguments_in_one_line(args, fragment, capsys, tmp_path):
+    err = _one_line_exit(capsys, ["render", *args])
+    assert fragment in err
+    assert "wrote" not in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_render_prints_progress_and_writes_the_file(tmp_path):
+    out = tmp_path / "v.mp4"
+    proc = run_cli("render", "--seconds", "0.3", "--width", "64", "--height", "48",
+                   "--out", str(out), timeout=300)
+    if proc.returncode == 2 and "GL" in proc.stderr:
+        pytest.skip(f"no offscreen GL here: {proc.stderr.strip()}")
+    assert proc.returncode == 0, proc.stderr
+    assert "render v.mp4: started (0.3 s simulated)" in proc.stderr
+    assert "render v.mp4: done in" in proc.stderr
+    assert out.stat().st_size > 0 and f"wrote {out}" in proc.stdout

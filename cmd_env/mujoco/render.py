@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from cmd_env.errors import CMDError
+from cmd_env.cli import ArgumentParser
 
 
 class RenderUnavailableError(CMDError, RuntimeError):
@@ -120,36 +121,90 @@ def scenario_controller(name: str, params):
                          r=np.eye(3))
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``cmd-bench render``: MP4 of a MuJoCo rollout under results/videos/."""
-    from cmd_env import results_dir
+#: ``cmd-bench render`` bounds: simulated seconds, frame rate, image size (the upper image size is
+#: the model's offscreen framebuffer, ``model.vis.global_.offwidth`` x ``offheight``)
+SECONDS_RANGE = (0.1, 120.0)
+FPS_RANGE = (1, 240)
+SIZE_MIN = 16
 
-    ap = argparse.ArgumentParser(prog="cmd-bench render", description=__doc__.splitlines()[0])
+
+def _number(kind, lo=None, hi=None):
+    """An argparse type: ``kind`` (int or float), finite, within ``[lo, hi]``."""
+
+    def parse(text: str):
+        try:
+            val = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if not (np.isfinite(val) and (lo is None or val >= lo) and (hi is None or val <= hi)):
+            lo_s = "" if lo is None else f"{lo:g} <= "
+            hi_s = "" if hi is None else f" <= {hi:g}"
+            raise argparse.ArgumentTypeError(f"{text!r}: allowed {lo_s}value{hi_s}")
+        return val
+
+    return parse
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``cmd-bench render``: MP4 of a MuJoCo rollout under results/videos/.
+
+    Arguments are checked before MuJoCo starts (one line and exit code 2 for a bad one):
+    ``0.1 <= --seconds <= 120``, ``1 <= --fps <= 240``, ``16 <= --width/--height <=`` the model's
+    offscreen framebuffer (640 x 480 unless the model sets more), ``|--tilt| <= 0.49`` rad. The
+    rollout prints progress lines on stderr (it runs at a few x real time), and ``wrote ...``
+    only after the video file exists and is not empty.
+    """
+    from cmd_env import results_dir
+    from cmd_env.cli import Progress
+
+    ap = ArgumentParser(prog="cmd-bench render", description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="paper", help="parameter preset (paper, prototype)")
     ap.add_argument("--scenario", default="circle", choices=SCENARIOS)
-    ap.add_argument("--rollers", type=int, default=12, help="rollers per wheel")
-    ap.add_argument("--seconds", type=float, default=6.0)
-    ap.add_argument("--tilt", type=float, default=0.05, help="initial theta_p [rad]")
-    ap.add_argument("--fps", type=int, default=30)
-    ap.add_argument("--width", type=int, default=640)
-    ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--rollers", type=_number(int, 3, 64), default=12, help="rollers per wheel (3-64)")
+    ap.add_argument("--seconds", type=_number(float, *SECONDS_RANGE), default=6.0,
+                    help=f"simulated seconds, {SECONDS_RANGE[0]:g}-{SECONDS_RANGE[1]:g}")
+    ap.add_argument("--tilt", type=_number(float, -0.49, 0.49), default=0.05,
+                    help="initial theta_p [rad], |tilt| <= 0.49")
+    ap.add_argument("--fps", type=_number(int, *FPS_RANGE), default=30,
+                    help=f"frames per second, {FPS_RANGE[0]}-{FPS_RANGE[1]}")
+    ap.add_argument("--width", type=_number(int, SIZE_MIN), default=640, help="pixels")
+    ap.add_argument("--height", type=_number(int, SIZE_MIN), default=480, help="pixels")
     ap.add_argument("--out", default=None, help="output MP4 (default results/videos/<...>.mp4)")
     args = ap.parse_args(argv)
+    out = Path(args.out) if args.out else (
+        results_dir() / "videos" / f"mujoco_{args.preset}_{args.scenario}_{args.rollers}r.mp4")
+    if out.suffix.lower() != ".mp4" or out.is_dir():
+        ap.error(f"--out {args.out}: allowed a file path ending in .mp4")
 
     from cmd_env.model.params import CMDParams
     from cmd_env.mujoco.sim import MujocoCMD
 
     params = CMDParams.preset(args.preset)
+    print(f"render: building the MuJoCo model ({args.rollers} rollers per wheel) ...",
+          file=sys.stderr, flush=True)
     sim = MujocoCMD(params, n_rollers=args.rollers)
+    vis = sim.model.vis.global_
+    if args.width > vis.offwidth or args.height > vis.offheight:
+        ap.error(f"--width {args.width} --height {args.height}: allowed at most the model's "
+                 f"offscreen framebuffer {vis.offwidth} x {vis.offheight}")
     sim.set_state(np.array([0, 0, 0, args.tilt]), np.zeros(4))
-    out = Path(args.out) if args.out else (
-        results_dir() / "videos" / f"mujoco_{args.preset}_{args.scenario}_{args.rollers}r.mp4")
+    controller = scenario_controller(args.scenario, params)
+    prog = Progress(f"render {out.name}", args.seconds, unit="s simulated", every=3.0)
+
+    def with_progress(t, p, v):
+        prog.update(t)
+        return controller(t, p, v)
+
     try:
-        render_rollout(sim, scenario_controller(args.scenario, params), args.seconds, out,
+        render_rollout(sim, with_progress, args.seconds, out,
                        fps=args.fps, width=args.width, height=args.height)
     except RenderUnavailableError as exc:
         print(f"cmd-bench render: {exc}", file=sys.stderr)
         return 2
+    prog.close()
+    if not (out.is_file() and out.stat().st_size > 0):
+        print(f"cmd-bench render: error: no video was written to {out}", file=sys.stderr)
+        return 1
     xml = out.with_suffix(".xml")
     xml.write_text(sim.to_xml())
     print(f"wrote {out} and {xml}")

@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from cmd_env.reports.formatting import sig
+
 FIGS = ("fig5", "fig6", "fig7", "fig8", "fig11", "fig12")
 TITLES = {
     "fig5": "Fig 5 (simulation): body velocity, ref (1, 1, 4)",
@@ -103,16 +105,26 @@ def _plot(name, out_dir: Path) -> str:
     return str(path)
 
 
-def make_figures(out_dir) -> dict[str, str]:
-    """Write one PNG per scenario into ``out_dir``; returns ``{name: path}``."""
+def make_figures(out_dir, only=None, progress=None) -> dict[str, str]:
+    """Write one PNG per scenario (those in ``only``, default all) into ``out_dir``; returns
+    ``{name: path}``. ``progress(name)`` is called before each figure."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return {name: _plot(name, out_dir) for name in FIGS}
+    paths = {}
+    for name in FIGS:
+        if only and name not in only:
+            continue
+        if progress is not None:
+            progress(name)
+        paths[name] = _plot(name, out_dir)
+    return paths
 
 
 def _f(x, nd=3):
     if isinstance(x, float) and math.isinf(x):
         return "never"
+    if isinstance(x, float):
+        return sig(x, nd)  # round-off of an exact zero prints as 0 (deterministic report)
     return f"{x:.{nd}g}"
 
 

@@ -9,17 +9,27 @@
   ``v_y = 0``, colour = ``theta_p,ss``.
 * ``fig5``, ``fig7``, ``fig11`` (and the experiments' references ``fig6``, ``fig8``, ``fig12``)
   -- the backstepping controllers, from ``cmd_env.reports.baseline_figures``.
+
+Progress: one line per figure on stderr (all figures take ~1-2 min). The numbers of Figs 3-4 go
+to ``results/figures/figure_numbers.md`` (read by ``cmd-bench check-paper``), deterministic (no
+commit, no timing; round-off level errors print as ``< 1e-12``), and only when both Fig 3 and
+Fig 4 were made: ``--only`` with a subset leaves the checked-in file alone. The commit and the
+wall times go to the untracked ``results/timings/figures.txt``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 from cmd_env.model import CMDParams, rk4_integrate
+from cmd_env.cli import ArgumentParser
+from cmd_env.reports.formatting import small
 
 FIG3_FREQ = 0.25
 NUMBERS_FILE = "figure_numbers.md"  # read by ``cmd-bench check-paper``
@@ -82,7 +92,7 @@ def fig3(out_dir: Path, params: CMDParams) -> tuple[str, list[tuple[str, str, st
     fig.savefig(path, dpi=110)
     plt.close(fig)
     rows = [
-        ("Fig 3: max abs((v_x, phi_dot, theta_p_dot) - integral of w) over 8 s", f"{err:.1e}", "0 (linear)"),
+        ("Fig 3: max abs((v_x, phi_dot, theta_p_dot) - integral of w) over 8 s", small(err), "0 (linear)"),
         ("Fig 3: v_y at t = 8 s (grows without bound)", f"{X[-1, 5]:.3f} m/s", "unbounded"),
         ("Fig 3: max abs(tau) (well defined, singularity avoided)", f"{np.max(np.abs(tau)):.3f} N m", "finite"),
     ]
@@ -119,8 +129,10 @@ OWN = {"fig3": fig3, "fig4": fig4}
 BASELINE_FIGS = ("fig5", "fig6", "fig7", "fig8", "fig11", "fig12")
 
 
-def make_all(out_dir: Path, only=None, params: CMDParams | None = None):
-    """Write the figures; returns ``(paths, rows)`` with the numbers for paper_checks."""
+def make_all(out_dir: Path, only=None, params: CMDParams | None = None, progress=None):
+    """Write the figures; returns ``(paths, rows)`` with the numbers for paper_checks.
+
+    ``progress(name)`` is called before each figure is made."""
     params = params or CMDParams.paper()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -128,39 +140,72 @@ def make_all(out_dir: Path, only=None, params: CMDParams | None = None):
     for name, fn in OWN.items():
         if only and name not in only:
             continue
+        if progress is not None:
+            progress(name)
         p, r = fn(out_dir, params)
         paths[name] = p
         rows += r
     if not only or any(n in BASELINE_FIGS for n in only):
         from cmd_env.reports.baseline_figures import make_figures
 
-        paths.update(make_figures(out_dir))
+        paths.update(make_figures(out_dir, only=only, progress=progress))
     return paths, rows
 
 
+def numbers_text(rows) -> str:
+    """The deterministic ``figure_numbers.md`` (no commit, no timing)."""
+    cell = lambda c: str(c).replace("|", "\\|")  # noqa: E731
+    lines = ["Numbers from `cmd-bench figures` (Figs 3 and 4; regenerate, do not edit):", "",
+             "| quantity | ours | paper |", "|---|---|---|"]
+    lines += [f"| {cell(q)} | {cell(o)} | {cell(p)} |" for q, o, p in rows]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="cmd-bench figures", description=__doc__,
+    ap = ArgumentParser(prog="cmd-bench figures", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--only", nargs="*", choices=list(OWN) + list(BASELINE_FIGS),
+    ap.add_argument("--only", nargs="+", choices=list(OWN) + list(BASELINE_FIGS),
                     help="subset of figures (default all)")
     ap.add_argument("--out", default=None, help="output directory (default results/figures)")
     args = ap.parse_args(argv)
     from cmd_env import results_dir
-
-    from cmd_env.provenance import git_commit, write_atomic
+    from cmd_env.provenance import write_atomic
+    from cmd_env.reports.formatting import write_side_file
 
     out = Path(args.out) if args.out else results_dir() / "figures"
-    paths, rows = make_all(out, args.only)
+    wanted = [n for n in list(OWN) + list(BASELINE_FIGS) if not args.only or n in args.only]
+    t0 = time.perf_counter()
+    walls: list[str] = []
+    state = {"name": None, "t": t0}
+
+    def progress(name):
+        now = time.perf_counter()
+        if state["name"] is not None:
+            walls.append(f"{state['name']}: {now - state['t']:.1f} s")
+        state["name"], state["t"] = name, now
+        i = wanted.index(name) + 1
+        print(f"figures: [{i}/{len(wanted)}] {name} ({now - t0:.0f} s elapsed)",
+              file=sys.stderr, flush=True)
+
+    paths, rows = make_all(out, args.only, progress=progress)
+    now = time.perf_counter()
+    if state["name"] is not None:
+        walls.append(f"{state['name']}: {now - state['t']:.1f} s")
+    print(f"figures: done in {now - t0:.1f} s", file=sys.stderr, flush=True)
     for name, p in paths.items():
         print(f"{name}: {p}")
     for q, ours, paper in rows:
         print(f"  {q}: {ours} (paper: {paper})")
-    if rows:
-        lines = [f"Numbers from `cmd-bench figures` at commit `{git_commit()}` "
-                 f"({', '.join(sorted(paths))}):", "", "| quantity | ours | paper |", "|---|---|---|"]
-        cell = lambda c: str(c).replace("|", "\\|")  # noqa: E731
-        lines += [f"| {cell(q)} | {cell(o)} | {cell(p)} |" for q, o, p in rows]
-        write_atomic(out / NUMBERS_FILE, "\n".join(lines) + "\n")
+    if all(n in paths for n in OWN):
+        write_atomic(out / NUMBERS_FILE, numbers_text(rows))
+        print(f"wrote {out / NUMBERS_FILE}")
+    elif rows:
+        print(f"{out / NUMBERS_FILE} not updated: it needs both {' and '.join(OWN)} "
+              "(run without --only)")
+    if args.out is None:
+        side = write_side_file("figures", walls + [f"wall time: {now - t0:.1f} s",
+                                                   f"figures: {' '.join(paths)}"])
+        print(f"wrote {side} (timings; untracked)")
     return 0
 
 

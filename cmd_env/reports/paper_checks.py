@@ -6,17 +6,30 @@ that differs), the linearisation (eq 32) and what it adds to the paper's sparsit
 controllability and accessibility (Theorems 1-2, eqs 45-50), the singular pitch of P(x)
 (eq 51), the zero-dynamics constants (eq 75), the friction figures against the author's
 trajectories, and -- when the baselines are installed -- the controller reproductions.
+
+The complete report (both presets, with the controller reproductions) goes to the checked-in
+``results/paper_checks.md``; a partial selection (``--preset paper``, ``--no-baselines``) goes to
+the untracked ``results/paper_checks-<selection>.md`` unless ``--out`` says otherwise, so a
+partial run never overwrites the checked-in report. The report is deterministic (fixed
+significant digits, round-off of exact zeros printed as 0, see
+:mod:`cmd_env.reports.formatting`); the Newton timing, the commit and the wall time go to the
+untracked ``results/timings/paper_checks.txt``. Progress (one line per section) goes to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 
 import numpy as np
 
 from cmd_env.model import CMDParams, friction_matrix, linearize
+from cmd_env.cli import ArgumentParser
+from cmd_env.reports.formatting import clean, complex_sig, small
+
+ALL_PRESETS = ("paper", "prototype")
 
 PAPER_EQ78 = dict(a=0.03, b=0.072, c=0.20, d=0.13, e=0.0091, f=0.030, g=9.8, h=0.038, i=0.54)
 REQUIRED_EQ78 = ("a", "c", "d", "f", "g", "h", "i")  # the issue's 7 % acceptance set
@@ -60,6 +73,7 @@ EQ78_NOTES = {
 
 def _fmt(x, nd=4):
     if isinstance(x, (float, np.floating)):
+        x = clean(x)
         if x == 0:
             return "0"
         if abs(x) >= 1e4 or abs(x) < 1e-3:
@@ -117,17 +131,21 @@ def linearisation_section(params: CMDParams) -> list[str]:
         for j in range(3):
             if abs(B[i, j]) > 1e-12 and (i, j) not in paper_B:
                 extra.append(f"B[{names_x[i]}_dot, {names_u[j]}] = {B[i, j]:.4g}")
-    eig = np.sort_complex(r["eigenvalues_upright"])
-    eig_d = np.sort_complex(r["eigenvalues_hanging"])
+    def _sorted(ev):  # clean first, so round-off cannot change the order
+        return sorted((complex(clean(e.real), clean(e.imag, 1e-9)) for e in ev),
+                      key=lambda z: (z.real, z.imag))
+
+    eig = _sorted(r["eigenvalues_upright"])
+    eig_d = _sorted(r["eigenvalues_hanging"])
     lines = ["Lower half of A (rows v_x_dot, v_y_dot, phi_ddot, theta_p_ddot; columns x..theta_p_dot):", ""]
     lines += _table(["row"] + names_x, [[names_x[i] + "_dot"] + list(A[i]) for i in range(4, 8)])
     lines += ["", "Lower half of B (input u):", ""]
     lines += _table(["row"] + names_u, [[names_x[i] + "_dot"] + list(B[i]) for i in range(4, 8)])
     lines += [
         "",
-        "Eigenvalues upright: " + ", ".join(f"{e.real:.4g}" + (f"{e.imag:+.4g}j" if abs(e.imag) > 1e-9 else "") for e in eig),
+        "Eigenvalues upright: " + ", ".join(complex_sig(e) for e in eig),
         "",
-        "Eigenvalues hanging (theta_p = pi): " + ", ".join(f"{e.real:.4g}" + (f"{e.imag:+.4g}j" if abs(e.imag) > 1e-9 else "") for e in eig_d),
+        "Eigenvalues hanging (theta_p = pi): " + ", ".join(complex_sig(e) for e in eig_d),
         "",
         "Entries beyond eq (32)'s pattern (the coupling that sum(l_i cot(alpha_i)) = "
         f"{float(np.sum(params.l_arr / np.tan(params.alpha_arr))):.4g} creates through the "
@@ -192,7 +210,7 @@ def pfl_section(params: CMDParams) -> list[str]:
     err = float(np.max(np.abs(model - formula)))
     lines.append(
         f"- Zero dynamics (75), frictionless: z6_dot = -{num_c:.5g} sin(z4) / ({den0:.5g} + "
-        f"{den1:.5g} cos(z4)); max |model - (75)| over |z4| <= 1.2: {err:.1e} "
+        f"{den1:.5g} cos(z4)); max |model - (75)| over |z4| <= 1.2: {small(err)} "
         "(non-minimum phase: no equilibrium for z4 != 0)."
     )
     return lines
@@ -225,7 +243,8 @@ def friction_section() -> list[str]:
     return lines
 
 
-def newton_timing(params: CMDParams) -> list[str]:
+def newton_timing(params: CMDParams) -> str:
+    """Mean time of one Newton-Raphson solve (a timing: never part of the checked-in report)."""
     from cmd_env.analysis.steady_state import theta_ss
 
     theta_ss(0.0, 0.5, 0.0, 2.0, params)
@@ -233,21 +252,34 @@ def newton_timing(params: CMDParams) -> list[str]:
     for j in range(n):
         theta_ss(0.0, 0.5 + 1e-4 * j, 0.0, 2.0, params)
     us = (time.perf_counter() - t0) / n * 1e6
-    return [f"- Newton-Raphson f_vy,ss^-1 (scalar path, analytic Jacobian): {us:.1f} us per solve "
-            "(mean of 2000; paper: 'microseconds'). See benchmarks/bench_newton.py for p50/p99."]
+    return (f"{params.name}: Newton-Raphson f_vy,ss^-1 (scalar path, analytic Jacobian): {us:.1f} us "
+            "per solve (mean of 2000)")
 
 
-def build_report(presets=("paper", "prototype"), baselines: bool = True) -> tuple[str, dict]:
-    from cmd_env.provenance import git_commit
+NEWTON_LINE = ("- Newton-Raphson f_vy,ss^-1 (scalar path, analytic Jacobian; paper: 'microseconds'): "
+               "timed by `benchmarks/bench_newton.py` (p50/p99) and by this command into the "
+               "untracked `results/timings/paper_checks.txt`.")
 
+
+def _progress(msg: str, t0: float) -> None:
+    print(f"check-paper: {msg} ({time.perf_counter() - t0:.0f} s elapsed)", file=sys.stderr, flush=True)
+
+
+def build_report(presets=ALL_PRESETS, baselines: bool = True,
+                 timings: list | None = None) -> tuple[str, dict]:
+    """``(markdown, summary)``; Newton timings are appended to ``timings`` if given."""
+    t0 = time.perf_counter()
     out = [
         "# Paper checks",
         "",
-        f"Generated by `cmd-bench check-paper` at commit `{git_commit()}`. Do not edit by hand.",
+        "Generated by `cmd-bench check-paper` (presets: " + ", ".join(presets)
+        + ("" if baselines else "; without the controller reproductions")
+        + "). Do not edit by hand.",
         "",
     ]
     summary = {}
     for name in presets:
+        _progress(f"preset {name}: eq (78), linearisation, accessibility, PFL", t0)
         P = CMDParams.preset(name)
         out += [f"## Preset `{name}`", "", "### Eq (78) coefficients", ""]
         lines, status = eq78_section(P)
@@ -259,8 +291,11 @@ def build_report(presets=("paper", "prototype"), baselines: bool = True) -> tupl
         out += accessibility_section(P)
         out += ["", "### Partial feedback linearisation (eqs 51-75)", ""]
         out += pfl_section(P)
-        out += newton_timing(P)
+        out.append(NEWTON_LINE)
+        if timings is not None:
+            timings.append(newton_timing(P))
         out.append("")
+    _progress("friction against the author's trajectories", t0)
     out += ["## Friction against the author's trajectories", ""]
     out += friction_section()
     out.append("")
@@ -273,31 +308,55 @@ def build_report(presets=("paper", "prototype"), baselines: bool = True) -> tupl
     else:
         out += ["## Figure reproductions (Figs 3-4)", "", "Run `cmd-bench figures` first.", ""]
     if baselines:
+        _progress("controller reproductions (simulating Figs 5-12, the slow part)", t0)
         from cmd_env.reports.baseline_figures import paper_check_rows
 
         out += ["## Controller reproductions (paper preset, analytic model)", ""]
         out += _table(["quantity", "ours", "paper"], paper_check_rows())
         out.append("")
+    _progress("report built", t0)
     return "\n".join(out), summary
 
 
+def default_out(presets, baselines: bool):
+    """The checked-in ``results/paper_checks.md`` for the complete report, else the untracked
+    ``results/paper_checks-<presets>[-no-baselines].md``."""
+    from cmd_env import results_dir
+
+    if tuple(presets) == ALL_PRESETS and baselines:
+        return results_dir() / "paper_checks.md"
+    tag = "-".join(presets) + ("" if baselines else "-no-baselines")
+    return results_dir() / f"paper_checks-{tag}.md"
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="cmd-bench check-paper", description=__doc__,
+    ap = ArgumentParser(prog="cmd-bench check-paper", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default=None, help="output file (default results/paper_checks.md)")
-    ap.add_argument("--preset", action="append", choices=["paper", "prototype"],
+    ap.add_argument("--out", default=None,
+                    help="output file (default results/paper_checks.md for the complete report, "
+                         "results/paper_checks-<selection>.md for a partial one)")
+    ap.add_argument("--preset", action="append", choices=list(ALL_PRESETS),
                     help="preset(s) to check (default both)")
     ap.add_argument("--no-baselines", action="store_true",
                     help="skip the controller reproductions (Figs 5-12 numbers)")
     args = ap.parse_args(argv)
-    from cmd_env import results_dir
     from cmd_env.provenance import write_atomic
+    from cmd_env.reports.formatting import write_side_file
 
-    text, summary = build_report(tuple(args.preset or ("paper", "prototype")), not args.no_baselines)
-    out = args.out or (results_dir() / "paper_checks.md")
+    presets = tuple(p for p in ALL_PRESETS if p in (args.preset or ALL_PRESETS))
+    baselines = not args.no_baselines
+    t0 = time.perf_counter()
+    timings: list[str] = []
+    text, summary = build_report(presets, baselines, timings=timings)
+    out = args.out or default_out(presets, baselines)
     write_atomic(out, text + "\n")
     print(text)
     print(f"\nwrote {out}")
+    if args.out is None:
+        side = write_side_file(
+            "paper_checks" if str(out).endswith("paper_checks.md") else f"paper_checks-{'-'.join(presets)}",
+            timings + [f"wall time: {time.perf_counter() - t0:.1f} s"])
+        print(f"wrote {side} (timings; untracked)")
     bad = [k for k in REQUIRED_EQ78 if "paper" in summary and not summary["paper"][k]]
     if bad:
         print(f"eq (78) coefficients outside 7 % for the paper preset: {bad}")
