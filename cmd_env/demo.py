@@ -270,7 +270,7 @@ def main(argv=None) -> int:
     wall = time.perf_counter() - t0
     if ns.out != "-":
         out = results_dir() / "demo.md" if ns.out is None else Path(ns.out)
-        write_atomic(out, text + "\n")
+        write_atomic(out, text)  # ends with a newline
         print(f"wrote {out}")
         if ns.out is None:  # the checked-in report: its provenance goes to an untracked file
             side = write_side_file("demo", [f"wall time: {wall:.2f} s", f"argv: {argv}"])

@@ -128,10 +128,15 @@ def _f(x, nd=3):
     return f"{x:.{nd}g}"
 
 
-def paper_check_rows() -> list[tuple[str, str, str]]:
-    """``(quantity, ours, paper)`` rows for results/paper_checks.md."""
+def paper_check_rows(progress=None) -> list[tuple[str, str, str]]:
+    """``(quantity, ours, paper)`` rows for results/paper_checks.md; ``progress(name)`` is
+    called before each scenario is simulated (``run_scenario`` caches them)."""
     from baselines.scenarios import run_scenario
 
+    if progress is not None:
+        for name in FIGS:
+            progress(name)
+            run_scenario(name)
     rows = []
     _, m, _ = run_scenario("fig5")
     rows += [

@@ -42,19 +42,30 @@ def square_wave(t, freq=FIG3_FREQ):
     return np.where(phase < 0.5, 1.0, -1.0)
 
 
-def fig3_data(params: CMDParams, t_end: float = 8.0, dt: float = 1e-3):
-    """Simulate the PFL closed loop; returns dict of arrays (t, x (n, 8), w (n, 3), tau)."""
+def fig3_data(params: CMDParams, t_end: float = 8.0, dt: float = 1e-3, progress: bool = False):
+    """Simulate the PFL closed loop; returns dict of arrays (t, x (n, 8), w (n, 3), tau).
+
+    ``progress``: periodic lines on stderr (``cmd-bench figures``)."""
     from cmd_env.pfl.core import closed_loop_rhs, w_to_tau
 
     n = int(round(t_end / dt))
     x = np.zeros(8)
     X = [x]
+    bar = None
+    if progress:
+        from cmd_env.cli import Progress
+
+        bar = Progress("figures: fig3 PFL closed loop", t_end, unit="s simulated", every=5.0)
     for k in range(n):
+        if bar is not None and k % 100 == 0:
+            bar.update(k * dt)
         # w is constant over each step (dt divides the half period) and switches exactly
         w = np.full(3, float(square_wave(k * dt)))
         _, xs = rk4_integrate(lambda _t, y: closed_loop_rhs(y, w, params), x, dt, 1, t0=k * dt)
         x = xs[-1]
         X.append(x)
+    if bar is not None:
+        bar.close()
     t = dt * np.arange(n + 1)
     X = np.array(X)
     W = np.repeat(square_wave(t)[:, None], 3, axis=1)
@@ -68,7 +79,7 @@ def fig3(out_dir: Path, params: CMDParams) -> tuple[str, list[tuple[str, str, st
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    d = fig3_data(params)
+    d = fig3_data(params, progress=True)
     t, X, W, tau = d["t"], d["x"], d["w"], d["tau"]
     # the linear subsystems must follow the integrals of w exactly
     integ = np.concatenate([[0.0], np.cumsum(W[:-1, 0]) * (t[1] - t[0])])

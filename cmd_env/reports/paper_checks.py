@@ -279,16 +279,19 @@ def build_report(presets=ALL_PRESETS, baselines: bool = True,
     ]
     summary = {}
     for name in presets:
-        _progress(f"preset {name}: eq (78), linearisation, accessibility, PFL", t0)
+        _progress(f"preset {name}: eq (78) coefficients", t0)
         P = CMDParams.preset(name)
         out += [f"## Preset `{name}`", "", "### Eq (78) coefficients", ""]
         lines, status = eq78_section(P)
         out += lines
         summary[name] = status
+        _progress(f"preset {name}: linearisation and controllability", t0)
         out += ["", "### Linearisation (eq 32) and controllability (Theorem 1)", ""]
         out += linearisation_section(P)
+        _progress(f"preset {name}: accessibility (Lie brackets through sympy)", t0)
         out += ["", "### Accessibility (Theorem 2) and feedback-linearisation indices (eqs 45-50)", ""]
         out += accessibility_section(P)
+        _progress(f"preset {name}: partial feedback linearisation", t0)
         out += ["", "### Partial feedback linearisation (eqs 51-75)", ""]
         out += pfl_section(P)
         out.append(NEWTON_LINE)
@@ -308,11 +311,11 @@ def build_report(presets=ALL_PRESETS, baselines: bool = True,
     else:
         out += ["## Figure reproductions (Figs 3-4)", "", "Run `cmd-bench figures` first.", ""]
     if baselines:
-        _progress("controller reproductions (simulating Figs 5-12, the slow part)", t0)
         from cmd_env.reports.baseline_figures import paper_check_rows
 
+        rows = paper_check_rows(progress=lambda n: _progress(f"controller reproductions: simulating {n}", t0))
         out += ["## Controller reproductions (paper preset, analytic model)", ""]
-        out += _table(["quantity", "ours", "paper"], paper_check_rows())
+        out += _table(["quantity", "ours", "paper"], rows)
         out.append("")
     _progress("report built", t0)
     return "\n".join(out), summary

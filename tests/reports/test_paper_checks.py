@@ -8,7 +8,7 @@ import pytest
 from cmd_env.analysis.steady_state import eq78_coefficients
 from cmd_env.model import CMDParams
 from cmd_env.reports.figures import fig3_data, square_wave
-from cmd_env.reports.paper_checks import PAPER_EQ78, REQUIRED_EQ78, eq78_closed_forms, main
+from cmd_env.reports.paper_checks import PAPER_EQ78, REQUIRED_EQ78, eq78_closed_forms
 
 
 @pytest.mark.parametrize("k", REQUIRED_EQ78)
@@ -76,9 +76,5 @@ def test_p_singularity_is_arccos_minus_i():
         assert singular_pitch(P) == pytest.approx(math.acos(-eq78_closed_forms(P)["i"]), abs=1e-9)
 
 
-def test_check_paper_command_writes_report(tmp_path):
-    out = tmp_path / "paper_checks.md"
-    assert main(["--preset", "paper", "--no-baselines", "--out", str(out)]) == 0
-    text = out.read_text()
-    assert "Kalman rank (torque inputs): **8**" in text
-    assert "r = (3, 3, 0), k* = (2, 2, 2, 0), n_lambda = 6" in text
+# The check-paper command itself (report content, partial selections, determinism):
+# tests/reports/test_determinism.py::test_partial_check_paper_never_overwrites_the_complete_report
