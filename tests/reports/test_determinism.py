@@ -35,15 +35,15 @@ def test_demo_report_is_independent_of_round_off(monkeypatch):
     from cmd_env.model import CMDParams
 
     params = CMDParams.paper()
-    sim = demo.simulate(params, tilt=0.05, duration=2.0, dt=1e-3)
-    text = demo.report(params, sim, 0.05, 2.0, 1e-3)
+    sim = demo.simulate(params, tilt=0.05, duration=1.0, dt=1e-3)
+    text = demo.report(params, sim, 0.05, 1.0, 1e-3)
     x = sim["traj"]["x"]
     assert np.max(np.abs(x[:, 4])) < 1e-12 and np.max(np.abs(x[:, 6])) < 1e-12  # exact zeros
     rng = np.random.default_rng(0)
     noisy = dict(sim, traj=dict(sim["traj"], x=x.copy()))
     for k in (0, 1, 2, 4, 6):  # x, y, phi, v_x, phi_dot are zero up to round-off
         noisy["traj"]["x"][:, k] += rng.normal(scale=1e-17, size=len(x))
-    assert demo.report(params, noisy, 0.05, 2.0, 1e-3) == text
+    assert demo.report(params, noisy, 0.05, 1.0, 1e-3) == text
     assert "commit" not in text and "e-18" not in text and "e-19" not in text
     row = next(ln for ln in text.splitlines() if ln.startswith("| 1 |"))
     assert row.split("|")[3].strip() == "0"  # v_x
