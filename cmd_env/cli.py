@@ -40,6 +40,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "envs": ("cmd_env.envs.cli", "main", "list the Gymnasium env IDs, describe one, or smoke-run/record it"),
     "figures": ("cmd_env.reports.figures", "main", "regenerate the paper-figure reproductions"),
     "render": ("cmd_env.mujoco.render", "main", "render a MuJoCo rollout to a video"),
+    "sweep": ("agents.sweep", "main", "train algorithms x tasks x seeds (process pool or Ray)"),
+    "train": ("agents.train", "main", "train an SB3 agent (rl-zoo YAML configs, checkpoints, --resume)"),
 }
 
 _PROJECT_PACKAGES = ("cmd_env", "baselines", "agents")

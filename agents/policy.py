@@ -1,0 +1,112 @@
+"""Trained agents behind the one ``Policy`` protocol (:mod:`baselines.policy`).
+
+* :class:`SB3Policy` -- an SB3 model plus its ``VecNormalize`` observation statistics:
+  ``predict(obs)`` normalises ``obs`` exactly as during training (statistics frozen) and calls
+  ``model.predict``; the action is the env's action (the SB3 model's action space is the env's).
+* :class:`ResidualPolicy` -- ``clip(base(o) + scale * agent(o), low, high)``, the evaluation
+  twin of :class:`agents.residual.ResidualVecEnv` (same formula, same clip).
+* :func:`load_policy` -- the policy of a ``cmd-bench train`` run directory (final model, or
+  the latest checkpoint), with its normaliser and, for a residual run, its base.
+
+Every entry declares ``dt`` (its control period [s], the env's ``dt`` it was trained at).
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cmd_env.errors import ParameterError
+
+
+class SB3Policy:
+    """A trained SB3 model (and its frozen observation normaliser) as a ``Policy``."""
+
+    def __init__(self, model, vec_normalize=None, dt: float | None = None):
+        self.model = model
+        self.vec_normalize = vec_normalize
+        self.dt = dt
+        space = model.action_space
+        self.action_low = np.asarray(space.low, dtype=np.float64)
+        self.action_high = np.asarray(space.high, dtype=np.float64)
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        if self.vec_normalize is None:
+            return obs
+        return self.vec_normalize.normalize_obs(obs)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True
+                ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float32)
+        action, state = self.model.predict(self.normalize(obs), state=state, episode_start=episode_start,
+                                           deterministic=deterministic)
+        return action, state
+
+    def reset(self) -> None:  # MLP policies keep no state between steps
+        return None
+
+
+class ResidualPolicy:
+    """``a = clip(base(o) + scale * agent(o), low, high)`` -- base and agent are ``Policy`` s."""
+
+    def __init__(self, base, agent, scale: float, low=-1.0, high=1.0):
+        if not (np.isfinite(scale) and scale > 0):
+            raise ParameterError("scale", scale, "a finite number > 0")
+        self.base, self.agent, self.scale = base, agent, float(scale)
+        self.low, self.high = low, high
+        self.dt = getattr(agent, "dt", None) or getattr(base, "dt", None)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        a_base, _ = self.base.predict(observation, episode_start=episode_start, deterministic=True)
+        a_res, state = self.agent.predict(observation, state=state, episode_start=episode_start,
+                                          deterministic=deterministic)
+        a = np.asarray(a_base, dtype=np.float64) + self.scale * np.asarray(a_res, dtype=np.float64)
+        return np.clip(a, self.low, self.high), state
+
+    def reset(self) -> None:
+        self.base.reset()
+        self.agent.reset()
+
+
+def load_vec_normalize(path: str | Path):
+    """The ``VecNormalize`` of ``path`` (SB3's pickle) without an env, frozen (statistics not
+    updated); only ``normalize_obs`` / ``normalize_reward`` are meaningful on it."""
+    with open(path, "rb") as f:
+        vn = pickle.load(f)
+    vn.training = False
+    return vn
+
+
+def load_policy(run_dir: str | Path, which: str = "final", base=None):
+    """The ``Policy`` of a ``cmd-bench train`` run: ``which="final"`` (the finished model) or
+    ``"latest"`` (the newest checkpoint). A residual run needs its base: pass ``base`` (a
+    ``Policy``) or leave it None to build it with ``cmd_env.evaluation.entries.baseline_policy``
+    from the run's env ID and ``residual`` kind."""
+    from agents.checkpoint import latest_checkpoint, read_run_config
+    from agents.hyperparams import algo_class
+
+    run_dir = Path(run_dir)
+    cfg = read_run_config(run_dir)
+    if which == "final":
+        ckpt = run_dir / "final"
+        if not (ckpt / "model.zip").is_file():
+            raise ParameterError("which", which, f"'latest': {run_dir} has no final model yet")
+    elif which == "latest":
+        ckpt = latest_checkpoint(run_dir)
+        if ckpt is None:
+            raise ParameterError("run_dir", str(run_dir), "a run directory with a checkpoint")
+    else:
+        raise ParameterError("which", which, "'final' or 'latest'")
+    model = algo_class(cfg["algo"]).load(ckpt / "model.zip", device="cpu")
+    vn_path = ckpt / "vecnormalize.pkl"
+    agent = SB3Policy(model, load_vec_normalize(vn_path) if vn_path.is_file() else None, dt=cfg.get("dt"))
+    if not cfg.get("residual"):
+        return agent
+    if base is None:
+        from agents.train import make_base_policy
+
+        base = make_base_policy(cfg["residual"], cfg["env_id"], cfg.get("env_kwargs") or {})
+    return ResidualPolicy(base, agent, cfg["residual_scale"])

@@ -1,0 +1,409 @@
+"""``cmd-bench train``: SB3 training on the cmd_env tasks, with checkpoints and ``--resume``.
+
+::
+
+    cmd-bench train --algo ppo --env cmd_env/BodyVelocity-v0 --seed 0 [--timesteps N]
+                    [--n-envs N] [--config configs/agents/ppo.yml] [--run-dir DIR]
+                    [--checkpoint-freq STEPS] [--resume]
+                    [--residual backstepping|lqr [--residual-scale 0.3]]
+                    [--cost-budget D [--lagrangian-lr 0.05] [--lambda-init 0]]
+
+Hyperparameters come from the rl-baselines3-zoo YAML file of the algorithm, keyed by env ID
+(:mod:`agents.hyperparams`); ``--timesteps`` / ``--n-envs`` override ``n_timesteps`` /
+``n_envs``. The env is the batched analytic SB3 ``VecEnv`` where the ID allows (every analytic
+ID; every SB3 algorithm takes a ``VecEnv``), else a ``DummyVecEnv`` of single envs (MuJoCo).
+``--residual`` trains a correction on top of a base controller (:mod:`agents.residual`);
+``--cost-budget`` turns on the Lagrangian penalty (:mod:`agents.lagrangian`). The run directory
+layout, checkpoint contents and resume semantics are in :mod:`agents.checkpoint`.
+
+Seeding: ``stable_baselines3.common.utils.set_random_seed(seed)`` (python, numpy, torch), the
+model's ``seed``, and env ``i`` seeded ``seed + i``; the same seed and budget give the same
+weights (tested). Device: CPU (the MLPs are small; torch threads as set by the caller,
+``OMP_NUM_THREADS``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cmd_env.errors import CMDError, ParameterError
+
+RESIDUAL_KINDS = ("backstepping", "lqr")
+
+
+@dataclass
+class TrainConfig:
+    """Arguments of :func:`train` (the CLI flags, same names)."""
+
+    algo: str
+    env_id: str
+    seed: int = 0
+    timesteps: int | None = None
+    n_envs: int | None = None
+    conf_file: str | None = None
+    run_dir: str | None = None
+    checkpoint_freq: int = 10_000
+    keep_checkpoints: int = 2
+    resume: bool = False
+    progress: bool = True
+    tensorboard: bool = True
+    eval_episodes: int = 5
+    eval_seed: int = 1000
+    residual: str | None = None
+    residual_scale: float = 0.3
+    cost_budget: float | None = None
+    lagrangian_lr: float = 0.05
+    lambda_init: float = 0.0
+    verbose: int = 0
+
+
+def default_run_dir(algo: str, env_id: str, seed: int, residual: str | None = None,
+                    constrained: bool = False) -> Path:
+    from cmd_env import repo_root
+
+    name = re.sub(r"[^A-Za-z0-9._-]+", "-", env_id.split("/")[-1])
+    tag = algo + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
+    return repo_root() / "runs" / tag / name / f"seed{seed}"
+
+
+def make_base_policy(kind: str, env_id: str, env_kwargs: dict):
+    """The base controller ``kind`` for ``env_id`` from the evaluation package's entries."""
+    if kind not in RESIDUAL_KINDS:
+        raise ParameterError("residual", kind, f"one of {RESIDUAL_KINDS}")
+    try:
+        from cmd_env.evaluation.entries import baseline_policy
+    except ImportError:
+        raise ParameterError("residual", kind, "available once cmd_env.evaluation.entries.baseline_policy exists",
+                             "this checkout has no cmd_env.evaluation yet") from None
+    import gymnasium
+
+    import cmd_env.envs  # noqa: F401
+
+    return baseline_policy(gymnasium.make(env_id, **env_kwargs), kind)
+
+
+def _check(cfg: TrainConfig, custom_base: bool = False) -> None:
+    from agents.hyperparams import algo_class
+
+    algo_class(cfg.algo)
+    if not isinstance(cfg.seed, int) or cfg.seed < 0:
+        raise ParameterError("seed", cfg.seed, "an integer >= 0")
+    if cfg.timesteps is not None and cfg.timesteps < 1:
+        raise ParameterError("timesteps", cfg.timesteps, "an integer >= 1")
+    if cfg.n_envs is not None and cfg.n_envs < 1:
+        raise ParameterError("n_envs", cfg.n_envs, "an integer >= 1")
+    if cfg.checkpoint_freq < 1:
+        raise ParameterError("checkpoint_freq", cfg.checkpoint_freq, "an integer >= 1 (env steps)")
+    if cfg.keep_checkpoints < 1:
+        raise ParameterError("keep_checkpoints", cfg.keep_checkpoints, "an integer >= 1")
+    if cfg.eval_episodes < 0:
+        raise ParameterError("eval_episodes", cfg.eval_episodes, "an integer >= 0")
+    if cfg.residual is not None and cfg.residual not in RESIDUAL_KINDS + (("custom",) if custom_base else ()):
+        raise ParameterError("residual", cfg.residual, f"one of {RESIDUAL_KINDS}")
+
+
+def _versions() -> dict:
+    import stable_baselines3
+    import torch
+
+    import cmd_env
+
+    out = {"cmd_env": cmd_env.__version__, "stable_baselines3": stable_baselines3.__version__,
+           "torch": torch.__version__}
+    try:
+        import sb3_contrib
+
+        out["sb3_contrib"] = sb3_contrib.__version__
+    except ImportError:
+        pass
+    return out
+
+
+class _Training:
+    """One training run (built by :func:`train`)."""
+
+    def __init__(self, cfg: TrainConfig, base_policy=None):
+        from agents import checkpoint as ck
+        from agents.hyperparams import ON_POLICY, load_hyperparams, resolve
+        from agents.vec import env_dt
+        from cmd_env.provenance import git_commit
+
+        self.ck = ck
+        run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(
+            cfg.algo, cfg.env_id, cfg.seed, cfg.residual, cfg.cost_budget is not None)
+        self.run_dir = run_dir
+        self.base_policy = base_policy
+        self.resumed_from = None
+        self.final_done = False
+        if cfg.resume:
+            saved = ck.read_run_config(run_dir)  # raises a ParameterError if there is no run here
+            for key in ("algo", "env_id", "seed"):
+                if getattr(cfg, key) is not None and getattr(cfg, key) != saved[key]:
+                    raise ParameterError(key, getattr(cfg, key), f"{saved[key]!r} (the run being resumed)")
+            self.saved = saved
+            target = cfg.timesteps if cfg.timesteps is not None else saved["timesteps"]
+            cfg = dataclasses.replace(cfg, **{k: saved[k] for k in (
+                "n_envs", "residual", "residual_scale", "cost_budget", "lagrangian_lr", "lambda_init",
+                "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
+            cfg.timesteps = target
+            raw = saved["hyperparams"]
+            self.hp = resolve(cfg.algo, raw, n_timesteps=target, n_envs=saved["n_envs"])
+            final = run_dir / "final"
+            if (final / "meta.json").is_file() and ck.checkpoint_timesteps(final) >= target:
+                self.final_done = True
+            self.resumed_from = final if self.final_done else ck.latest_checkpoint(run_dir)
+        else:
+            if (run_dir / "config.yml").exists():
+                raise ParameterError("run_dir", str(run_dir), "a new directory (it holds a run)",
+                                     "pass --resume to continue it or --run-dir for a new one")
+            raw = load_hyperparams(cfg.algo, cfg.env_id, cfg.conf_file)
+            self.hp = resolve(cfg.algo, raw, n_timesteps=cfg.timesteps, n_envs=cfg.n_envs)
+            cfg.timesteps, cfg.n_envs = self.hp.n_timesteps, self.hp.n_envs
+        self.cfg = cfg
+        self.on_policy = cfg.algo in ON_POLICY
+        self.dt = env_dt(cfg.env_id, self.hp.env_kwargs)
+        if cfg.resume:
+            self.run_config = dict(self.saved)
+            self.run_config["timesteps"] = cfg.timesteps
+            done = 0 if self.resumed_from is None else ck.checkpoint_timesteps(self.resumed_from)
+            self.run_config.setdefault("resumes", []).append({"timesteps_done": done, "commit": git_commit()})
+        else:
+            self.run_config = {
+                "algo": cfg.algo, "env_id": cfg.env_id, "seed": cfg.seed, "timesteps": cfg.timesteps,
+                "n_envs": cfg.n_envs, "dt": self.dt, "conf_file": str(cfg.conf_file or "default"),
+                "hyperparams": raw, "env_kwargs": self.hp.env_kwargs, "residual": cfg.residual,
+                "residual_scale": cfg.residual_scale, "cost_budget": cfg.cost_budget,
+                "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init,
+                "checkpoint_freq": cfg.checkpoint_freq, "keep_checkpoints": cfg.keep_checkpoints,
+                "eval_episodes": cfg.eval_episodes, "eval_seed": cfg.eval_seed,
+                "commit": git_commit(), "versions": _versions(), "resumes": [],
+            }
+
+    # ------------------------------------------------------------------------------------------
+    def base(self):
+        if self.base_policy is None:
+            self.base_policy = make_base_policy(self.cfg.residual, self.cfg.env_id, self.hp.env_kwargs)
+        return self.base_policy
+
+    def build_env(self, seed: int):
+        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+        from agents.lagrangian import CostPenaltyVecEnv
+        from agents.residual import ResidualVecEnv
+        from agents.vec import make_base_venv, make_gym_vector_env
+
+        cfg, hp = self.cfg, self.hp
+        if cfg.residual is not None:
+            vec = make_gym_vector_env(cfg.env_id, cfg.n_envs, hp.env_kwargs)
+            venv = ResidualVecEnv(vec, base=self.base(), scale=cfg.residual_scale, env_dt=self.dt)
+            venv.seed(seed)
+        else:
+            venv = make_base_venv(cfg.env_id, cfg.n_envs, seed, hp.env_kwargs)
+        if not venv.env_is_wrapped(Monitor)[0]:
+            venv = VecMonitor(venv)
+        self.penalty = None
+        if cfg.cost_budget is not None:
+            venv = self.penalty = CostPenaltyVecEnv(venv, cfg.lambda_init)
+        self.vec_normalize = None
+        if hp.normalize:
+            src = None if self.resumed_from is None else self.resumed_from / "vecnormalize.pkl"
+            if src is not None and src.is_file():
+                venv = VecNormalize.load(str(src), venv)
+                venv.training = True
+            else:
+                venv = VecNormalize(venv, **hp.normalize_kwargs)
+            self.vec_normalize = venv
+        return venv
+
+    def build_model(self, venv):
+        from stable_baselines3.common.utils import set_random_seed
+
+        from agents.hyperparams import algo_class
+        from agents.residual import zero_init_last_layer
+
+        cfg, hp = self.cfg, self.hp
+        cls = algo_class(cfg.algo)
+        tb = str(self.run_dir / "tb") if cfg.tensorboard else None
+        if self.resumed_from is not None:
+            model = cls.load(self.resumed_from / "model.zip", env=venv, device="cpu", tensorboard_log=tb,
+                             verbose=cfg.verbose)
+            if not self.on_policy and (self.resumed_from / "replay_buffer.pkl").is_file():
+                model.load_replay_buffer(self.resumed_from / "replay_buffer.pkl")
+            state = self.ck.load_state(self.resumed_from)
+            self.ck.restore_rng_state(model, state["rng"])
+            if self.penalty is not None and state.get("lagrangian"):
+                self.penalty.load_state(state["lagrangian"])
+            return model
+        set_random_seed(cfg.seed)
+        kwargs = dict(hp.model_kwargs)
+        noise = hp.make_action_noise(venv.action_space.shape[0])
+        if noise is not None:
+            kwargs["action_noise"] = noise
+        model = cls(env=venv, seed=cfg.seed, device="cpu", tensorboard_log=tb, verbose=cfg.verbose, **kwargs)
+        if cfg.residual is not None:
+            zero_init_last_layer(model)
+        return model
+
+    def save(self, model, dest: Path) -> None:
+        self.ck.save_checkpoint(dest, model, self.vec_normalize, self.penalty, replay_buffer=not self.on_policy)
+
+    def run(self) -> dict:
+        from agents.lagrangian import LagrangianCallback
+
+        cfg, ck = self.cfg, self.ck
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        for stale in (self.run_dir / "checkpoints").glob(".tmp-*") if (self.run_dir / "checkpoints").is_dir() else []:
+            import shutil
+
+            shutil.rmtree(stale, ignore_errors=True)
+        ck.write_run_config(self.run_dir, self.run_config)
+        done = 0 if self.resumed_from is None else ck.checkpoint_timesteps(self.resumed_from)
+        venv = self.build_env(cfg.seed + done)
+        try:
+            model = self.build_model(venv)
+            if not self.final_done:
+                callbacks = [_CheckpointCallback(self, cfg.checkpoint_freq, self.on_policy)]
+                lag = None
+                if self.penalty is not None:
+                    lag = LagrangianCallback(self.penalty, cfg.cost_budget, cfg.lagrangian_lr)
+                    callbacks.append(lag)
+                remaining = max(0, cfg.timesteps - done)
+                if remaining > 0:
+                    model.learn(total_timesteps=remaining, callback=callbacks, progress_bar=cfg.progress,
+                                tb_log_name="run", reset_num_timesteps=self.resumed_from is None)
+                self.save(model, self.run_dir / "final")
+            summary = {"run_dir": str(self.run_dir), "algo": cfg.algo, "env_id": cfg.env_id, "seed": cfg.seed,
+                       "target_timesteps": cfg.timesteps, "timesteps": int(model.num_timesteps),
+                       "resumed_from_timesteps": done if self.resumed_from is not None else None}
+            if self.penalty is not None:
+                summary["lambda"] = self.penalty.lam
+            if cfg.eval_episodes > 0:
+                from agents.evaluate import quick_evaluate
+
+                ev = quick_evaluate(self.policy(model), cfg.env_id, cfg.eval_episodes, cfg.eval_seed,
+                                    self.hp.env_kwargs)
+                ck.write_json(self.run_dir / "eval.json", ev)
+                summary["eval"] = {k: ev[k] for k in ("mean_return", "mean_length", "fall_fraction",
+                                                      "mean_cost_per_step") if k in ev}
+            ck.write_json(self.run_dir / "summary.json", summary)
+            return summary
+        finally:
+            venv.close()
+
+    def policy(self, model):
+        import copy
+
+        from agents.policy import ResidualPolicy, SB3Policy
+
+        vn = None
+        if self.vec_normalize is not None:
+            vn = copy.copy(self.vec_normalize)
+            vn.training = False
+        agent = SB3Policy(model, vn, dt=self.dt)
+        if self.cfg.residual is None:
+            return agent
+        return ResidualPolicy(self.base(), agent, self.cfg.residual_scale)
+
+
+def _callback_base():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    return BaseCallback
+
+
+class _CheckpointCallback(_callback_base()):
+    """Saves a checkpoint every ``freq`` env steps: at rollout start for on-policy algorithms
+    (just after an update, so no collected data is lost), at a step otherwise."""
+
+    def __init__(self, training: _Training, freq: int, on_policy: bool):
+        super().__init__(0)
+        self.training, self.freq, self.on_policy = training, int(freq), on_policy
+        self.last = None
+
+    def _maybe_save(self):
+        if self.last is None:
+            self.last = self.num_timesteps
+        if self.num_timesteps - self.last >= self.freq:
+            t = self.training
+            t.save(self.model, t.run_dir / "checkpoints" / f"{t.ck.CKPT_PREFIX}{self.num_timesteps:012d}")
+            t.ck.prune(t.run_dir, t.cfg.keep_checkpoints)
+            self.last = self.num_timesteps
+
+    def _on_rollout_start(self) -> None:
+        if self.on_policy:
+            self._maybe_save()
+
+    def _on_step(self) -> bool:
+        if not self.on_policy:
+            self._maybe_save()
+        return True
+
+
+def train(cfg: TrainConfig, base_policy=None) -> dict:
+    """Train (or resume) one run; returns its summary (also ``<run_dir>/summary.json``).
+    ``base_policy``: the base of a residual run as a ``Policy`` object (default: the
+    ``--residual`` kind from the evaluation package's entries)."""
+    _check(cfg, custom_base=base_policy is not None)
+    if base_policy is not None and cfg.residual is None:
+        cfg = dataclasses.replace(cfg, residual="custom")
+    return _Training(dataclasses.replace(cfg), base_policy).run()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from agents.hyperparams import ALGOS
+
+    p = argparse.ArgumentParser(prog="cmd-bench train", description="Train an SB3 agent on a cmd_env task "
+                                "(hyperparameters: rl-zoo YAML keyed by env ID, configs/agents/<algo>.yml).")
+    p.add_argument("--algo", required=True, choices=sorted(ALGOS))
+    p.add_argument("--env", required=True, dest="env_id", help="env ID, e.g. cmd_env/BodyVelocity-v0")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: n_timesteps of the YAML)")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: n_envs of the YAML)")
+    p.add_argument("--config", dest="conf_file", default=None, help="rl-zoo YAML file (default configs/agents/<algo>.yml)")
+    p.add_argument("--run-dir", default=None, help="run directory (default runs/<algo>/<Task-vN>/seed<N>)")
+    p.add_argument("--checkpoint-freq", type=int, default=10_000, help="env steps between checkpoints")
+    p.add_argument("--keep-checkpoints", type=int, default=2)
+    p.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its last checkpoint")
+    p.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    p.add_argument("--no-tensorboard", dest="tensorboard", action="store_false")
+    p.add_argument("--eval-episodes", type=int, default=5, help="quick evaluation episodes at the end (0: none)")
+    p.add_argument("--eval-seed", type=int, default=1000)
+    p.add_argument("--residual", choices=RESIDUAL_KINDS, default=None, help="train a residual on this base controller")
+    p.add_argument("--residual-scale", type=float, default=0.3, help="a = clip(a_base + scale * a_agent)")
+    p.add_argument("--cost-budget", type=float, default=None,
+                   help="Lagrangian constraint: episode cost budget (enables the penalty r - lambda c)")
+    p.add_argument("--lagrangian-lr", type=float, default=0.05)
+    p.add_argument("--lambda-init", type=float, default=0.0)
+    p.add_argument("-v", "--verbose", type=int, default=0)
+    return p
+
+
+def main(argv=None) -> int:
+    import gymnasium
+
+    args = build_parser().parse_args(argv)
+    cfg = TrainConfig(**vars(args))
+    try:
+        summary = train(cfg)
+    except (CMDError, gymnasium.error.Error) as exc:
+        print(f"cmd-bench train: error: {exc}", file=sys.stderr)
+        return 2
+    ev = summary.get("eval")
+    msg = f"trained {summary['algo']} on {summary['env_id']} seed {summary['seed']}: {summary['timesteps']} steps"
+    if ev:
+        msg += (f"; eval ({cfg.eval_episodes} episodes): return {ev['mean_return']:.2f}, "
+                f"falls {ev['fall_fraction']:.0%}, cost/step {ev['mean_cost_per_step']:.3f}")
+    print(msg + f"\nrun directory: {summary['run_dir']}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,24 @@
+# SAC hyperparameters in rl-baselines3-zoo's format, keyed by env ID (see ppo.yml for the
+# commands that read this file). Not tuned yet; the zoo's SAC defaults for continuous control,
+# with 4 envs (one gradient step per env step: gradient_steps = -1 does as many as env steps).
+default: &sac
+  n_envs: 4
+  n_timesteps: !!float 5e5
+  policy: 'MlpPolicy'
+  normalize: true
+  learning_rate: !!float 3e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 10000
+  train_freq: 1
+  gradient_steps: -1
+  gamma: 0.99
+  tau: 0.005
+  ent_coef: 'auto'
+  policy_kwargs: "dict(net_arch=[256, 256])"
+
+cmd_env/Balance-v0: *sac
+cmd_env/BodyVelocity-v0: *sac
+cmd_env/InertialVelocity-v0: *sac
+cmd_env/Position-v0: *sac
+cmd_env/Trajectory-v0: *sac
