@@ -155,10 +155,12 @@ class _Training:
             cfg.timesteps = target
             raw = saved["hyperparams"]
             self.hp = resolve(cfg.algo, raw, n_timesteps=target, n_envs=saved["n_envs"])
+            # continue from the newest complete state: the last checkpoint or the final model
+            # (a finished run resumed with a larger --timesteps continues from its final model)
             final = run_dir / "final"
-            if (final / "meta.json").is_file() and ck.checkpoint_timesteps(final) >= target:
-                self.final_done = True
-            self.resumed_from = final if self.final_done else ck.latest_checkpoint(run_dir)
+            cands = [c for c in (ck.latest_checkpoint(run_dir), final) if c is not None and (c / "meta.json").is_file()]
+            self.resumed_from = max(cands, key=ck.checkpoint_timesteps) if cands else None
+            self.final_done = self.resumed_from is not None and ck.checkpoint_timesteps(self.resumed_from) >= target
         else:
             if (run_dir / "config.yml").exists():
                 raise ParameterError("run_dir", str(run_dir), "a new directory (it holds a run)",
