@@ -85,11 +85,13 @@ class GymnasiumVecEnv(VecEnv):
     """SB3 ``VecEnv`` over a Gymnasium ``VectorEnv`` whose autoreset mode is ``same_step``.
 
     ``seed(s)`` then ``reset()`` seeds env ``i`` with ``s + i`` (Gymnasium's ``reset(seed=s)``).
-    Each info dict holds env ``i``'s entries of the vector info; a finished env's dict is its
-    final info plus ``terminal_observation`` and ``TimeLimit.truncated``.
+    Each info dict holds env ``i``'s entries of the vector info named in ``info_keys`` (default
+    ``("cost",)``, what training reads -- building every key for every env each step costs more
+    than the step itself; ``None``: all keys); a finished env's dict is its whole final info plus
+    ``terminal_observation`` and ``TimeLimit.truncated``.
     """
 
-    def __init__(self, vector_env):
+    def __init__(self, vector_env, info_keys: tuple[str, ...] | None = ("cost",)):
         mode = vector_env.metadata.get("autoreset_mode")
         if getattr(mode, "value", mode) != "SameStep" and mode != gymnasium.vector.AutoresetMode.SAME_STEP:
             raise ParameterError("autoreset_mode", mode, "same_step (make the vector env with autoreset_mode='same_step')")
@@ -97,6 +99,7 @@ class GymnasiumVecEnv(VecEnv):
         super().__init__(vector_env.num_envs, vector_env.single_observation_space, vector_env.single_action_space)
         self._actions = None
         self.render_mode = None
+        self.info_keys = info_keys
 
     def reset(self):
         seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
@@ -117,16 +120,18 @@ class GymnasiumVecEnv(VecEnv):
     def step_wait(self):
         obs, rew, term, trunc, info = self.vector_env.step(self._actions)
         done = np.logical_or(term, trunc)
-        infos = []
-        final_info = info.get("final_info", {})
-        for i in range(self.num_envs):
-            if done[i]:
+        if self.info_keys is None:
+            infos = [_row(info, i, {}) for i in range(self.num_envs)]
+        else:
+            cols = [(k, info[k].tolist()) for k in self.info_keys if k in info]
+            infos = [{k: col[i] for k, col in cols} for i in range(self.num_envs)]
+        if done.any():
+            final_info = info.get("final_info", {})
+            for i in np.nonzero(done)[0]:
                 d = _row(final_info, i, {})
                 d["terminal_observation"] = info["final_obs"][i]
                 d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-            else:
-                d = _row(info, i, {})
-            infos.append(d)
+                infos[i] = d
         return obs, np.asarray(rew, dtype=np.float32), done, infos
 
     def close(self):
