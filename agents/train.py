@@ -93,7 +93,7 @@ def _check(cfg: TrainConfig, custom_base: bool = False) -> None:
     from agents.hyperparams import algo_class
 
     algo_class(cfg.algo)
-    if not isinstance(cfg.seed, int) or cfg.seed < 0:
+    if not isinstance(cfg.seed, int) or cfg.seed < (-1 if cfg.resume else 0):
         raise ParameterError("seed", cfg.seed, "an integer >= 0")
     if cfg.timesteps is not None and cfg.timesteps < 1:
         raise ParameterError("timesteps", cfg.timesteps, "an integer >= 1")
@@ -137,15 +137,17 @@ class _Training:
 
         self.ck = ck
         run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(
-            cfg.algo, cfg.env_id, cfg.seed, cfg.residual, cfg.cost_budget is not None)
+            cfg.algo, cfg.env_id, max(cfg.seed, 0), cfg.residual, cfg.cost_budget is not None)
         self.run_dir = run_dir
         self.base_policy = base_policy
         self.resumed_from = None
         self.final_done = False
         if cfg.resume:
             saved = ck.read_run_config(run_dir)  # raises a ParameterError if there is no run here
+            if cfg.seed == -1:
+                cfg = dataclasses.replace(cfg, seed=saved["seed"])
             for key in ("algo", "env_id", "seed"):
-                if getattr(cfg, key) is not None and getattr(cfg, key) != saved[key]:
+                if getattr(cfg, key) != saved[key]:
                     raise ParameterError(key, getattr(cfg, key), f"{saved[key]!r} (the run being resumed)")
             self.saved = saved
             target = cfg.timesteps if cfg.timesteps is not None else saved["timesteps"]
@@ -366,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 "(hyperparameters: rl-zoo YAML keyed by env ID, configs/agents/<algo>.yml).")
     p.add_argument("--algo", required=True, choices=sorted(ALGOS))
     p.add_argument("--env", required=True, dest="env_id", help="env ID, e.g. cmd_env/BodyVelocity-v0")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=None, help="random seed (default 0; with --resume: the run's)")
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: n_timesteps of the YAML)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: n_envs of the YAML)")
     p.add_argument("--config", dest="conf_file", default=None, help="rl-zoo YAML file (default configs/agents/<algo>.yml)")
@@ -392,7 +394,10 @@ def main(argv=None) -> int:
     import gymnasium
 
     args = build_parser().parse_args(argv)
-    cfg = TrainConfig(**vars(args))
+    kwargs = vars(args)
+    if kwargs["seed"] is None:
+        kwargs["seed"] = -1 if kwargs["resume"] else 0  # -1: take the resumed run's seed
+    cfg = TrainConfig(**kwargs)
     try:
         summary = train(cfg)
     except (CMDError, gymnasium.error.Error) as exc:
