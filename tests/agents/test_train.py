@@ -57,21 +57,21 @@ def test_same_seed_same_weights_and_evaluation(tmp_path, tiny_conf, algo):
 def test_off_policy_resume_restores_the_replay_buffer(tmp_path, tiny_conf):
     conf = tiny_conf("sac")
     run = tmp_path / "r"
-    train(_cfg(tmp_path, "r", conf, algo="sac", seed=0, timesteps=300, checkpoint_freq=100, eval_episodes=0))
+    train(_cfg(tmp_path, "r", conf, algo="sac", seed=0, timesteps=200, checkpoint_freq=60, eval_episodes=0))
     from agents.checkpoint import checkpoint_timesteps, checkpoints
 
-    # 2 envs: 2 steps per call; a checkpoint once >= 100 steps since the last: 102, 202 (keep 2)
-    assert [checkpoint_timesteps(c) for c in checkpoints(run)] == [102, 202]
-    assert checkpoint_timesteps(run / "final") == 300
-    s = train(_cfg(tmp_path, "r", None, algo="sac", seed=0, timesteps=400, resume=True, eval_episodes=0))
-    assert s["resumed_from_timesteps"] == 300 and s["timesteps"] == 400  # from final, the newest
+    # 2 envs: 2 steps per call; a checkpoint once >= 60 steps since the last: 62, 122, 182 (keep 2)
+    assert [checkpoint_timesteps(c) for c in checkpoints(run)] == [122, 182]
+    assert checkpoint_timesteps(run / "final") == 200
+    s = train(_cfg(tmp_path, "r", None, algo="sac", seed=0, timesteps=260, resume=True, eval_episodes=0))
+    assert s["resumed_from_timesteps"] == 200 and s["timesteps"] == 260  # from final, the newest
     from agents.hyperparams import algo_class
 
     model = algo_class("sac").load(run / "final" / "model.zip")
     model.load_replay_buffer(run / "final" / "replay_buffer.pkl")
-    # 2 envs: every step adds 2 transitions to the buffer -> 400 steps = 200 rows, continued
-    assert model.replay_buffer.pos == 200 and model.num_timesteps == 400
-    assert yaml.safe_load((run / "config.yml").read_text())["resumes"][0]["timesteps_done"] == 300
+    # 2 envs: each call adds one row of 2 transitions -> 260 steps = 130 rows, continued
+    assert model.replay_buffer.pos == 130 and model.num_timesteps == 260
+    assert yaml.safe_load((run / "config.yml").read_text())["resumes"][0]["timesteps_done"] == 200
 
 
 def test_cli_errors_are_one_line(tmp_path, capsys):
