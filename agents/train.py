@@ -263,6 +263,8 @@ class _Training:
         from agents.lagrangian import LagrangianCallback
 
         cfg, ck = self.cfg, self.ck
+        if cfg.residual is not None:
+            self.base()  # fail before anything is written when the base is unavailable
         self.run_dir.mkdir(parents=True, exist_ok=True)
         for stale in (self.run_dir / "checkpoints").glob(".tmp-*") if (self.run_dir / "checkpoints").is_dir() else []:
             import shutil

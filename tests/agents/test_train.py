@@ -80,6 +80,12 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert err.count("\n") == 1 and "BodyVelocity" in err
     assert main(["--algo", "ppo", "--env", ENV_ID, "--run-dir", str(tmp_path / "y"), "--resume"]) == 2
     assert "run directory" in capsys.readouterr().err
+    import importlib.util
+
+    if importlib.util.find_spec("cmd_env.evaluation") is None:  # until the evaluation package lands
+        assert main(["--algo", "ppo", "--env", ENV_ID, "--run-dir", str(tmp_path / "w"), "--residual", "lqr"]) == 2
+        assert "cmd_env.evaluation" in capsys.readouterr().err
+        assert not (tmp_path / "w").exists()  # nothing written
 
 
 def test_existing_run_needs_resume(tmp_path, tiny_conf, capsys):
