@@ -38,7 +38,9 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "LQR balancing rollout of the paper robot (< 1 min); writes results/demo.md",
     ),
     "envs": ("cmd_env.envs.cli", "main", "list the Gymnasium env IDs, describe one, or smoke-run/record it"),
+    "export": ("agents.export", "main", "export an SB3 policy or a controller to a robot bundle (ONNX/numpy)"),
     "figures": ("cmd_env.reports.figures", "main", "regenerate the paper-figure reproductions"),
+    "hw": ("cmd_env.hardware.cli", "main", "hardware adapter (hw run) and simulated robot (hw sim-robot) over UDP"),
     "render": ("cmd_env.mujoco.render", "main", "render a MuJoCo rollout to a video"),
 }
 

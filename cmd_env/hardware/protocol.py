@@ -147,8 +147,8 @@ def encode_truth(seq, stamp_us, backend: str, p, v, t: float) -> bytes:
     return _pack(PacketType.TRUTH, seq, stamp_us, payload)
 
 
-def _array(buf, off, n):
-    return np.frombuffer(buf, dtype="<f8", count=n, offset=off).astype(float), off + 8 * n
+def _doubles(buf, off, n):
+    return struct.unpack_from(f"<{n}d", buf, off)
 
 
 def decode(data: bytes):
@@ -181,11 +181,8 @@ def decode(data: bytes):
         if not 1 <= n_w <= MAX_WHEELS or len(body) != want:
             raise ProtocolError(f"sensor payload of {len(body)} bytes does not match n_w = {n_w} "
                                 f"(expected {want} bytes, 1 <= n_w <= {MAX_WHEELS})")
-        gyro, off = _array(body, 1, 3)
-        accel, off = _array(body, off, 3)
-        ang, off = _array(body, off, n_w)
-        rate, off = _array(body, off, n_w)
-        return SensorPacket(seq, stamp, gyro, accel, ang, rate)
+        x = np.array(_doubles(body, 1, 6 + 2 * n_w))
+        return SensorPacket(seq, stamp, x[0:3], x[3:6], x[6 : 6 + n_w], x[6 + n_w :])
     if ptype is PacketType.COMMAND:
         if len(body) < _COMMAND_HEAD.size:
             raise ProtocolError("command packet too short")
@@ -197,7 +194,7 @@ def decode(data: bytes):
             mode = Mode(mode)
         except ValueError:
             raise ProtocolError(f"unknown command mode {mode}") from None
-        tau, _ = _array(body, _COMMAND_HEAD.size, n_w)
+        tau = np.array(_doubles(body, _COMMAND_HEAD.size, n_w))
         return CommandPacket(seq, stamp, mode, tau, ack)
     want = _TRUTH_HEAD.size + 8 * 9
     if len(body) != want:
@@ -205,10 +202,8 @@ def decode(data: bytes):
     b = body[0]
     if b >= len(BACKENDS):
         raise ProtocolError(f"unknown backend code {b}")
-    p, off = _array(body, 1, 4)
-    v, off = _array(body, off, 4)
-    t, _ = _array(body, off, 1)
-    return TruthPacket(seq, stamp, BACKENDS[b], p, v, float(t[0]))
+    x = np.array(_doubles(body, 1, 9))
+    return TruthPacket(seq, stamp, BACKENDS[b], x[0:4], x[4:8], float(x[8]))
 
 
 def seq_newer(a: int, b: int) -> bool:
@@ -271,4 +266,5 @@ class SlipDecoder:
 
 
 def finite(*arrays) -> bool:
-    return all(math.isfinite(float(x)) for a in arrays for x in np.asarray(a).reshape(-1))
+    """Whether every entry of the arrays is finite."""
+    return all(bool(np.isfinite(a).all()) for a in arrays)

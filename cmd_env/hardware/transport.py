@@ -8,7 +8,9 @@ packet; decoding is the caller's (:func:`cmd_env.hardware.protocol.decode`).
 
 from __future__ import annotations
 
+import select
 import socket
+import time
 
 from cmd_env.errors import MissingDependencyError, ParameterError
 from cmd_env.hardware.protocol import SlipDecoder, slip_encode
@@ -78,6 +80,11 @@ class UdpTransport:
                 self.remote = addr
         return out
 
+    def wait(self, timeout: float) -> None:
+        """Block until a datagram is readable or ``timeout`` [s] has passed."""
+        if timeout > 0:
+            select.select([self.sock], [], [], timeout)
+
     def close(self) -> None:
         self.sock.close()
 
@@ -107,6 +114,10 @@ class SerialTransport:
         frames = self._dec.feed(self.port.read(n))
         self.received += len(frames)
         return frames
+
+    def wait(self, timeout: float) -> None:
+        if timeout > 0:
+            time.sleep(min(timeout, 0.0005))
 
     def close(self) -> None:
         self.port.close()
