@@ -4,7 +4,8 @@ Tick ``k`` (deadline ``start + k dt``; the loop sleeps until ``spin_s`` before t
 then spins):
 
 1. **read** every packet that has arrived; malformed ones (:class:`~cmd_env.hardware.protocol.
-   ProtocolError`, wrong ``n_w``, non-finite readings) are counted and dropped; of the sensor
+   ProtocolError`, wrong ``n_w``, non-finite or implausible readings, :data:`PLAUSIBLE`) are
+   counted and dropped; of the sensor
    packets only one newer (sequence number) than the last one used is kept (late, reordered
    packets are dropped); the newest truth packet (simulated robots) is kept for the log.
 2. **estimate**: :class:`~cmd_env.hardware.estimator.StateEstimator` folds in the new sensor
@@ -45,6 +46,17 @@ from cmd_env.hardware.protocol import Mode, ProtocolError
 from cmd_env.hardware.safety import SafetyConfig, SafetyLayer
 
 LOG_FORMAT = "cmd-bench-log/1"
+
+
+#: largest plausible readings: a sensor packet beyond them is dropped as corrupt (it would
+#: otherwise overflow the estimate) -- |gyro| [rad/s], |accel| [m/s^2], |encoder rate| [rad/s],
+#: |encoder angle| [rad]
+PLAUSIBLE = dict(gyro=1e3, accel=1e3, enc_rate=1e4, enc_angle=1e9)
+
+
+def plausible(pkt) -> bool:
+    """Whether every reading of a sensor packet is finite and within :data:`PLAUSIBLE`."""
+    return all(bool(np.all(np.abs(getattr(pkt, k)) <= lim)) for k, lim in PLAUSIBLE.items())
 
 
 class ReferenceSchedule:
@@ -131,6 +143,7 @@ class Adapter:
         self.keep_commands = False
         self._zeros = np.zeros(self.n_w)
         self._truth = None
+        self.last_sensor_wall = None
 
     def warm_up(self) -> None:
         """Run the entry once on a copy at rest (compiles numba kernels, loads lazily imported
@@ -160,7 +173,7 @@ class Adapter:
                 self.stats["bad_packets"] += 1
                 continue
             if isinstance(pkt, proto.SensorPacket):
-                if pkt.n_w != self.n_w or not proto.finite(pkt.gyro, pkt.accel, pkt.enc_angle, pkt.enc_rate):
+                if pkt.n_w != self.n_w or not plausible(pkt):
                     self.stats["bad_packets"] += 1
                     continue
                 if last is not None and not proto.seq_newer(pkt.seq, last):
@@ -199,6 +212,7 @@ class Adapter:
             t_tick = time.perf_counter()
         pkt = self._read()
         if pkt is not None:
+            self.last_sensor_wall = t_tick
             est.update(pkt)
             self.stats["sensor_packets"] += 1
             self._missed = 0

@@ -96,11 +96,11 @@ class StateEstimator:
         self.updates += 1
         if not self.valid:
             if self._t0 is None:
-                self._t0 = stamp
+                self._t0 = pkt.stamp_us
             self._warm.append((gyro.copy(), accel.copy()))
             self._last_stamp = stamp
             self._last_angle = pkt.enc_angle.copy()
-            if stamp - self._t0 >= cfg.warmup_s:
+            if pkt.stamp_us - self._t0 >= round(cfg.warmup_s * 1e6):  # integer microseconds
                 g = np.mean([w[0] for w in self._warm], axis=0)
                 a = np.mean([w[1] for w in self._warm], axis=0)
                 self.bias = g if cfg.calibrate_gyro else np.zeros(3)
