@@ -337,3 +337,74 @@ def main(argv=None) -> int:
         out = export_controller(ns.controller, ns.task, ns.out, ns.dt, ns.preset, ns.set, ns.set_velocity)
     print(f"bundle written to {out}")
     return 0
+
+
+# ----------------------------------------------------------------------------- distilled policies
+def distill_controller(env_id: str = "cmd_env/BodyVelocity-v0", dt: float = 0.005, preset: str = "paper",
+                       n_samples: int = 60000, steps: int = 3000, seed: int = 0, net_arch=(64, 64),
+                       ranges: dict | None = None):
+    """A PPO ``MlpPolicy`` whose actor is **behaviour-cloned from the LQR baseline** -- not
+    trained by RL. For exercising the RL export and hardware path with a network that balances.
+
+    Samples states near upright (uniform in ``ranges``: ``theta_p``, ``theta_p_dot``, ``v``,
+    ``phi_dot``, ``ref``) and references, builds the env's observation of each (the runtime's
+    observation builder, i.e. the task's kernel), labels it with the LQR controller's torque
+    ``/ tau_max`` (clipped to [-1, 1]) and fits the actor mean by least squares (Adam,
+    ``steps`` mini-batches of 1024). Returns ``(model, rms_error)`` (rms error of the fit on the
+    samples, in normalised action units).
+    """
+    import torch
+    from stable_baselines3 import PPO
+
+    import gymnasium as gym
+
+    from baselines.config import load_gains
+    from baselines.lqr import LQRController
+    from cmd_env.hardware.runtime import _EnvObservation
+    from cmd_env.model import CMDParams
+
+    r = dict(theta_p=0.15, theta_p_dot=1.5, v_x=0.5, v_y=0.6, phi_dot=1.2, ref=(0.3, 0.4, 0.6))
+    r.update(ranges or {})
+    desc = _env_description(env_id, {"dt": float(dt), "params": preset})
+    if desc["task"] != "BodyVelocity":
+        raise ParameterError("env_id", env_id, "a BodyVelocity env (the LQR baseline tracks body velocities)")
+    build = _EnvObservation(dict(task=desc["task"], observation=desc["observation"]))
+    params = CMDParams.preset(preset)
+    ctrl = LQRController(params, load_gains("lqr", {"dt": float(dt)}))
+    rng = np.random.default_rng(seed)
+    n_ref = 64
+    refs = rng.uniform(-1, 1, (n_ref, 3)) * np.asarray(r["ref"])
+    refs[0] = 0.0
+    X = np.empty((n_samples, desc["obs_dim"]), np.float32)
+    Y = np.empty((n_samples, desc["n_w"]), np.float32)
+    per = -(-n_samples // n_ref)
+    i = 0
+    for ref in refs:
+        ctrl.set_reference(ref)
+        for _ in range(min(per, n_samples - i)):
+            th = rng.uniform(-1, 1) * r["theta_p"] + ctrl.xi_ref[0]
+            v = np.array([ref[0] + rng.uniform(-1, 1) * r["v_x"], ref[1] + rng.uniform(-1, 1) * r["v_y"],
+                          ref[2] + rng.uniform(-1, 1) * r["phi_dot"], rng.uniform(-1, 1) * r["theta_p_dot"]])
+            p = np.array([0.0, 0.0, 0.0, th])
+            X[i] = build(p, v, ref)
+            Y[i] = np.clip(np.asarray(ctrl.control(np.r_[p, v]), float) / params.tau_max, -1, 1)
+            i += 1
+    env = gym.make(env_id, dt=float(dt), params=preset)
+    model = PPO("MlpPolicy", env, policy_kwargs=dict(net_arch=list(net_arch)), seed=seed, device="cpu")
+    env.close()
+    pol = model.policy
+    net = torch.nn.Sequential(pol.mlp_extractor.policy_net, pol.action_net)
+    opt = torch.optim.Adam(net.parameters(), lr=2e-3)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
+    Xt, Yt = torch.as_tensor(X), torch.as_tensor(Y)
+    g = torch.Generator().manual_seed(seed)
+    for _ in range(steps):
+        idx = torch.randint(0, n_samples, (1024,), generator=g)
+        loss = torch.mean((net(Xt[idx]) - Yt[idx]) ** 2)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+    with torch.no_grad():
+        rms = float(torch.sqrt(torch.mean((net(Xt).clamp(-1, 1) - Yt) ** 2)))
+    return model, rms

@@ -23,7 +23,9 @@
 
 Until the first RUN command the robot is held upright at rest (on its stand; the adapter's
 safe start); after that it moves freely. A robot whose ``|theta_p|`` exceeds ``fall_angle``
-has fallen: its state is frozen (lying on the floor) and ``summary["fallen"]`` is set.
+has fallen: its state is frozen (lying on the floor) and ``summary["fallen"]`` is set
+(``fell_while_running``: the adapter was commanding RUN then -- not merely the motors-off fall
+after the adapter has stopped; ``max_abs_theta_p_running`` likewise).
 
 Analytic IMU model (:func:`imu_model`): the IMU sits at the pendulum CoM (as the MuJoCo IMU
 site does); gyro ``= (theta_p_dot, phi_dot sin theta_p, phi_dot cos theta_p)``; the specific
@@ -185,7 +187,7 @@ class SimRobot:
         self.stats = dict(ticks=0, sensor_sent=0, sensor_lost=0, commands_received=0, commands_lost=0,
                           commands_applied=0, bad_packets=0, stale_commands=0, overruns=0, fallen=False,
                           estopped=False, released=False, max_abs_theta_p=0.0, command_timeouts=0,
-                          max_abs_tau=0.0)
+                          max_abs_tau=0.0, fell_at=None, fell_while_running=False, max_abs_theta_p_running=0.0)
 
     def _warm_up(self):
         """One step and one measurement of a copy of the plant: compiles the numba kernels
@@ -271,14 +273,19 @@ class SimRobot:
                     tau = np.clip(np.where(np.isfinite(newest_cmd.tau), newest_cmd.tau, 0.0), -tau_max, tau_max)
                     st["commands_applied"] += 1
                     st["released"] = True
+                running = newest_cmd is not None and newest_cmd.mode == Mode.RUN and not st["estopped"]
                 # 2. physics (held on the stand until the first RUN; frozen once fallen)
                 if st["released"] and not st["fallen"]:
                     self.plant.step(tau, period)
                     p, _ = self.plant.state()
                     st["max_abs_theta_p"] = max(st["max_abs_theta_p"], abs(float(p[3])))
+                    if running:
+                        st["max_abs_theta_p_running"] = max(st["max_abs_theta_p_running"], abs(float(p[3])))
                     st["max_abs_tau"] = max(st["max_abs_tau"], float(np.max(np.abs(tau))))
                     if not abs(p[3]) < cfg.fall_angle:
                         st["fallen"] = True
+                        st["fell_at"] = t_sim + period
+                        st["fell_while_running"] = running
                 t_sim += period
                 # 3. measure and queue
                 gyro, accel, ang, rate = self._measure()

@@ -1,0 +1,184 @@
+"""Export: SB3 policies -> ONNX + numpy runtime equal to SB3's predict; controller bundles equal
+the controllers they were exported from; metadata; typed errors."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+sb3 = pytest.importorskip("stable_baselines3")
+pytest.importorskip("onnxruntime")
+
+from agents.export import ExportError, export_controller, export_sb3  # noqa: E402
+from cmd_env.hardware.runtime import BundleError, load_bundle  # noqa: E402
+
+ENV = "cmd_env/BodyVelocity-v0"
+TOL = 1e-5
+
+
+@pytest.fixture(scope="module")
+def logged_obs():
+    """10^4 observations logged from the batched env under random actions (100 envs x 100 steps)."""
+    from cmd_env.envs import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(ENV, 100, seed=3)
+    rng = np.random.default_rng(0)
+    obs = [venv.reset()]
+    for _ in range(99):
+        o, *_ = venv.step(rng.uniform(-1, 1, (100, venv.action_space.shape[0])).astype(np.float32))
+        obs.append(o)
+    venv.close()
+    X = np.concatenate(obs).astype(np.float32)
+    assert X.shape == (10_000, 11) and np.isfinite(X).all()
+    return X
+
+
+def _env():
+    import gymnasium as gym
+
+    return gym.make(ENV)
+
+
+def _vecnormalize(seed=1):
+    """A VecNormalize with non-trivial statistics (set directly: nothing is trained here)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    vn = VecNormalize(DummyVecEnv([_env]), clip_obs=5.0)
+    rng = np.random.default_rng(seed)
+    vn.obs_rms.mean = rng.normal(0, 0.3, 11)
+    vn.obs_rms.var = rng.uniform(0.01, 2.0, 11)
+    return vn
+
+
+def _check_equal(model, path, X, normalize=None):
+    ref, _ = model.predict(X if normalize is None else normalize(X), deterministic=True)
+    for runtime in ("numpy", "onnx"):
+        b = load_bundle(path, runtime)
+        got, _ = b.predict(X)
+        err = float(np.max(np.abs(got - ref)))
+        assert err <= TOL, f"{runtime} runtime differs from SB3 predict by {err}"
+        one, _ = b.predict(X[17])  # a single observation as well
+        assert np.max(np.abs(one - ref[17])) <= TOL
+
+
+def test_ppo_with_vecnormalize_matches_predict(tmp_path, logged_obs):
+    model = sb3.PPO("MlpPolicy", _env(), policy_kwargs=dict(net_arch=[64, 64]), seed=0, device="cpu")
+    with torch.no_grad():  # untrained weights are ~0 at the output: widen them so the clip is exercised
+        model.policy.action_net.weight.mul_(300.0)
+    vn = _vecnormalize()
+    path = export_sb3(model, ENV, tmp_path / "ppo", vecnormalize=vn)
+    ref, _ = model.predict(vn.normalize_obs(logged_obs), deterministic=True)
+    assert np.mean(np.abs(ref) == 1.0) > 0.05  # some actions hit the clip at +-1
+    _check_equal(model, path, logged_obs, vn.normalize_obs)
+    meta = json.loads((path / "metadata.json").read_text())
+    assert meta["observation"]["normalization"]["clip_obs"] == 5.0
+    assert meta["network"]["activations"] == ["tanh", "tanh", "identity"]
+    assert meta["action"]["squash"] is False
+
+
+@pytest.mark.parametrize("algo", ["SAC", "TD3"])
+def test_squashed_actors_match_predict(tmp_path, logged_obs, algo):
+    model = getattr(sb3, algo)("MlpPolicy", _env(), policy_kwargs=dict(net_arch=[64, 64]), seed=0, device="cpu",
+                               learning_starts=0, buffer_size=10)
+    path = export_sb3(model, ENV, tmp_path / algo)
+    _check_equal(model, path, logged_obs)
+    assert json.loads((path / "metadata.json").read_text())["action"]["squash"] is True
+
+
+def test_metadata_describes_the_env(tmp_path):
+    import gymnasium as gym
+
+    from cmd_env.envs.core import SENSOR_SPEC
+    from cmd_env.envs.body_velocity import BodyVelocityTask
+
+    model = sb3.PPO("MlpPolicy", _env(), seed=0, device="cpu")
+    path = export_sb3(model, ENV, tmp_path / "m")
+    meta = json.loads((path / "metadata.json").read_text())
+    spec = list(SENSOR_SPEC) + list(BodyVelocityTask.obs_spec)
+    assert meta["observation"]["names"] == [s[0] for s in spec]
+    assert meta["observation"]["units"] == [s[1] for s in spec]
+    env = gym.make(ENV)
+    cfg = env.unwrapped.config
+    assert meta["dt"] == cfg.dt and meta["env_id"] == ENV and meta["env_version"] == 0 and meta["task"] == "BodyVelocity"
+    assert meta["constraint_spec"]["theta_p"] == cfg.constraints.theta_bar_p
+    assert meta["constraint_spec"]["tau"] == env.unwrapped.core.tau_max
+    assert meta["action"]["tau_max"] == env.unwrapped.core.params.tau_max
+    assert meta["commit"] and meta["format"] == "cmd-bench-bundle/1"
+    assert {"policy.onnx", "weights.npz", "metadata.json"} <= set(os.listdir(path))
+
+
+def test_runtime_observation_equals_the_env_observation(tmp_path):
+    """The runtime builds the observation the env gives for the same state and reference."""
+    import gymnasium as gym
+
+    model = sb3.PPO("MlpPolicy", _env(), seed=0, device="cpu")
+    b = load_bundle(export_sb3(model, ENV, tmp_path / "m"))
+    env = gym.make(ENV)
+    env.reset(seed=5)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        obs, _, term, trunc, info = env.step(rng.uniform(-0.3, 0.3, 4).astype(np.float32))
+        if term or trunc:
+            break
+        np.testing.assert_allclose(b.observe(info["p"], info["v"], info["reference"]), obs, rtol=1e-6, atol=1e-6)
+
+
+def test_controller_bundle_reproduces_the_controller(tmp_path):
+    from baselines.backstepping import BodyVelocityController
+    from baselines.config import load_gains
+    from cmd_env.model import CMDParams, rk4_step
+
+    b = load_bundle(export_controller("backstepping", "BodyVelocity", tmp_path / "bs", 0.005))
+    par = CMDParams.paper()
+    ref = (0.2, 0.3, 0.5)
+    ctrl = BodyVelocityController(par, load_gains("body_velocity", {"dt": 0.005}), ref)
+    p, v = np.array([0, 0, 0, 0.05]), np.zeros(4)
+    ctrl.reset(np.r_[p, v])
+    b.reset()
+    for _ in range(200):
+        tau_direct = np.asarray(ctrl.control(np.r_[p, v], ref))
+        tau_bundle = b.torque(b.predict(b.observe(p, v, ref))[0])
+        np.testing.assert_array_equal(tau_bundle, tau_direct)
+        p, v = rk4_step(p, v, tau_direct, par, 0.005, 2)
+    assert abs(v[1] - 0.3) < 0.05  # and it tracks
+
+
+def test_lqr_bundle_checks_its_gain(tmp_path):
+    path = export_controller("lqr", "BodyVelocity", tmp_path / "lqr", 0.005)
+    b = load_bundle(path)
+    np.testing.assert_allclose(b.controller.K, json.loads((path / "metadata.json").read_text())["controller"]["K"])
+    meta = json.loads((path / "metadata.json").read_text())
+    meta["controller"]["K"][0][0] += 1.0
+    (path / "metadata.json").write_text(json.dumps(meta))
+    with pytest.raises(BundleError, match="LQR gain"):
+        load_bundle(path)
+
+
+def test_unsupported_exports_raise_typed_errors(tmp_path):
+    import gymnasium as gym
+
+    env_u = gym.make(ENV, action_mode="u")
+    model = sb3.PPO("MlpPolicy", env_u, seed=0, device="cpu")
+    with pytest.raises(ExportError, match="action_mode"):
+        export_sb3(model, ENV, tmp_path / "u", env_kwargs={"action_mode": "u"})
+    model = sb3.PPO("MlpPolicy", _env(), seed=0, device="cpu")
+    with pytest.raises(ExportError, match="observation shape"):
+        export_sb3(model, "cmd_env/Balance-v0", tmp_path / "b")
+    with pytest.raises(BundleError, match="not a bundle"):
+        load_bundle(tmp_path / "nothing")
+
+
+def test_cli_export_controller_and_a_user_error(tmp_path):
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    ok = subprocess.run([sys.executable, "-m", "cmd_env.cli", "export", "controller", "--controller", "lqr",
+                         "--dt", "0.005", "--out", str(tmp_path / "l")], capture_output=True, text=True, env=env)
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads((tmp_path / "l" / "metadata.json").read_text())["kind"] == "lqr"
+    bad = subprocess.run([sys.executable, "-m", "cmd_env.cli", "export", "controller", "--controller", "lqr",
+                          "--task", "Position", "--out", str(tmp_path / "x")], capture_output=True, text=True, env=env)
+    assert bad.returncode == 1 and "task" in bad.stderr and "Traceback" not in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
