@@ -95,3 +95,120 @@ def link(bs_bundle_200):
     yield make
     for ln in links:
         ln.close()
+
+
+class SimRobotProcess:
+    """``cmd-bench hw sim-robot`` in a subprocess on a free loopback port (a real UDP endpoint)."""
+
+    def __init__(self, tmp_path, *flags):
+        import os
+        import subprocess
+        import sys
+
+        self.summary_path = tmp_path / f"sim-{os.getpid()}-{id(self)}.json"
+        cmd = [sys.executable, "-m", "cmd_env.cli", "hw", "sim-robot", "--port", "0", "--quiet",
+               "--silence-exit", "0.5", "--duration", "120", "--summary", str(self.summary_path), *flags]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env=dict(os.environ, OMP_NUM_THREADS="1"))
+        line = self.proc.stdout.readline()
+        if "listening on" not in line:
+            self.proc.kill()
+            raise AssertionError(f"sim-robot did not start: {line!r} {self.proc.stderr.read()}")
+        host, port = line.strip().rsplit(" ", 1)[1].rsplit(":", 1)
+        self.address = (host, int(port))
+
+    def finish(self, timeout=60):
+        import json
+
+        out, err = self.proc.communicate(timeout=timeout)
+        assert self.proc.returncode == 0, err
+        return json.loads(self.summary_path.read_text())
+
+    def kill(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.communicate()
+
+
+@pytest.fixture
+def sim_robot(tmp_path):
+    procs = []
+
+    def start(*flags):
+        p = SimRobotProcess(tmp_path, *flags)
+        procs.append(p)
+        return p
+
+    yield start
+    for p in procs:
+        p.kill()
+
+
+def run_adapter(bundle_path, address, duration, schedule, runtime="numpy", keep_commands=False, hook=None, **cfg):
+    """Run the real-time adapter in this process against ``address``; returns (adapter, summary)."""
+    from cmd_env.hardware.adapter import Adapter, AdapterConfig, ReferenceSchedule
+    from cmd_env.hardware.runtime import load_bundle
+    from cmd_env.hardware.safety import SafetyConfig
+    from cmd_env.hardware.transport import UdpTransport
+
+    b = load_bundle(bundle_path, runtime)
+    safety = cfg.pop("safety", SafetyConfig(tau_max=b.params.tau_max))
+    tr = UdpTransport(("127.0.0.1", 0), remote=address)
+    ad = Adapter(b, tr, AdapterConfig(rate_hz=round(1 / b.dt), duration=duration, safety=safety, **cfg),
+                 ReferenceSchedule(schedule))
+    ad.keep_commands = keep_commands
+    try:
+        summary = ad.run(progress=hook)
+    finally:
+        tr.close()
+    return ad, summary
+
+
+def log_array(adapter):
+    """The adapter's log as (metadata dict, header list, rows array), parsed from its CSV text."""
+    import io
+
+    text = adapter.log_text()
+    meta, body = {}, []
+    for line in text.splitlines():
+        if line.startswith("# "):
+            k, _, v = line[2:].partition(": ")
+            meta[k] = v
+        else:
+            body.append(line)
+    header = body[0].split(",")
+    rows = np.loadtxt(io.StringIO("\n".join(body[1:])), delimiter=",", ndmin=2)
+    return meta, header, rows
+
+
+def segment_mean(rows, t0, t1, cols):
+    m = (rows[:, 0] > t0) & (rows[:, 0] <= t1)
+    assert m.sum() > 0
+    return rows[m][:, cols].mean(axis=0)
+
+
+@pytest.fixture(scope="session")
+def hw():
+    """The helpers of this conftest (test modules cannot import it in importlib mode)."""
+    import types
+
+    return types.SimpleNamespace(run_adapter=run_adapter, log_array=log_array, segment_mean=segment_mean,
+                                 rest_packet=rest_packet)
+
+
+@pytest.fixture(scope="session")
+def bc_bundles(tmp_path_factory):
+    """A 64x64 MLP **behaviour-cloned from the LQR baseline** (not RL-trained; agents.export.
+    distill_controller), exported as a PPO policy at 200 Hz and at 500 Hz."""
+    import torch
+
+    from agents.export import distill_controller, export_sb3
+
+    torch.set_num_threads(1)
+    model, rms = distill_controller(dt=0.005, n_samples=40000, steps=2500)
+    assert rms < 5e-3
+    out = {}
+    for hz, dt in ((200, 0.005), (500, 0.002)):
+        out[hz] = export_sb3(model, "cmd_env/BodyVelocity-v0", tmp_path_factory.mktemp(f"bc{hz}"),
+                             env_kwargs={"dt": dt, "params": "paper"})
+    return out
