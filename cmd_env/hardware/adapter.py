@@ -100,6 +100,8 @@ class AdapterConfig:
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     estop_at: float | None = None
     """trigger the e-stop at this RUN time [s] (tests, demonstrations)"""
+    realtime: int | None = None
+    """run the loop under SCHED_FIFO at this priority (1-99) where permitted (:mod:`cmd_env.hardware.rt`)"""
 
     def __post_init__(self):
         if not 100 <= float(self.rate_hz) <= 1000:
@@ -257,7 +259,16 @@ class Adapter:
         (or the safe start timed out, or an e-stop came before RUN); returns :meth:`summary`."""
         cfg = self.cfg
         dt = self.dt
+        from cmd_env.hardware.rt import realtime
+
         self.warm_up()
+        with realtime(cfg.realtime) as status:
+            self.scheduler = status
+            return self._loop(progress)
+
+    def _loop(self, progress):
+        cfg = self.cfg
+        dt = self.dt
         self.begin()
         start = self._start
         spin = cfg.spin_s
@@ -313,7 +324,7 @@ class Adapter:
                           lateness_ms_max=float(lat.max()), compute_us_p50=float(np.percentile(comp, 50)),
                           compute_us_p99=float(np.percentile(comp, 99)), missed_deadlines=self.missed_deadlines)
         rows = np.asarray(self.rows) if self.rows else np.zeros((0, 12 + self.n_w))
-        out = dict(self.stats, safety=dict(self.safety.stats), latched=self.safety.latched,
+        out = dict(self.stats, scheduler=getattr(self, "scheduler", None), safety=dict(self.safety.stats), latched=self.safety.latched,
                    estopped=self.safety.estopped, timing=timing, rows=len(self.rows),
                    state_source="truth" if self._truth is not None else "estimate", backend=self.backend)
         if len(rows):

@@ -3,8 +3,6 @@ the controllers they were exported from; metadata; typed errors."""
 
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -80,6 +78,7 @@ def test_ppo_with_vecnormalize_matches_predict(tmp_path, logged_obs):
     assert meta["action"]["squash"] is False
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["SAC", "TD3"])
 def test_squashed_actors_match_predict(tmp_path, logged_obs, algo):
     model = getattr(sb3, algo)("MlpPolicy", _env(), policy_kwargs=dict(net_arch=[64, 64]), seed=0, device="cpu",
@@ -147,17 +146,6 @@ def test_controller_bundle_reproduces_the_controller(tmp_path):
     assert abs(v[1] - 0.3) < 0.05  # and it tracks
 
 
-def test_lqr_bundle_checks_its_gain(tmp_path):
-    path = export_controller("lqr", "BodyVelocity", tmp_path / "lqr", 0.005)
-    b = load_bundle(path)
-    np.testing.assert_allclose(b.controller.K, json.loads((path / "metadata.json").read_text())["controller"]["K"])
-    meta = json.loads((path / "metadata.json").read_text())
-    meta["controller"]["K"][0][0] += 1.0
-    (path / "metadata.json").write_text(json.dumps(meta))
-    with pytest.raises(BundleError, match="LQR gain"):
-        load_bundle(path)
-
-
 def test_unsupported_exports_raise_typed_errors(tmp_path):
     import gymnasium as gym
 
@@ -172,13 +160,20 @@ def test_unsupported_exports_raise_typed_errors(tmp_path):
         load_bundle(tmp_path / "nothing")
 
 
-def test_cli_export_controller_and_a_user_error(tmp_path):
-    env = dict(os.environ, OMP_NUM_THREADS="1")
-    ok = subprocess.run([sys.executable, "-m", "cmd_env.cli", "export", "controller", "--controller", "lqr",
-                         "--dt", "0.005", "--out", str(tmp_path / "l")], capture_output=True, text=True, env=env)
-    assert ok.returncode == 0, ok.stderr
-    assert json.loads((tmp_path / "l" / "metadata.json").read_text())["kind"] == "lqr"
-    bad = subprocess.run([sys.executable, "-m", "cmd_env.cli", "export", "controller", "--controller", "lqr",
-                          "--task", "Position", "--out", str(tmp_path / "x")], capture_output=True, text=True, env=env)
-    assert bad.returncode == 1 and "task" in bad.stderr and "Traceback" not in bad.stderr
-    assert len(bad.stderr.strip().splitlines()) == 1
+def test_cli_export_lqr_bundle_checks_its_gain_and_a_user_error(tmp_path, capsys):
+    from cmd_env.cli import main
+
+    path = tmp_path / "l"
+    assert main(["export", "controller", "--controller", "lqr", "--dt", "0.005", "--out", str(path)]) == 0
+    meta = json.loads((path / "metadata.json").read_text())
+    assert meta["kind"] == "lqr"
+    b = load_bundle(path)
+    np.testing.assert_allclose(b.controller.K, meta["controller"]["K"])
+    meta["controller"]["K"][0][0] += 1.0  # an edited gain no longer matches the recomputed one
+    (path / "metadata.json").write_text(json.dumps(meta))
+    with pytest.raises(BundleError, match="LQR gain"):
+        load_bundle(path)
+    capsys.readouterr()
+    assert main(["export", "controller", "--controller", "lqr", "--task", "Position", "--out", str(tmp_path / "x")]) == 1
+    err = capsys.readouterr().err
+    assert "task" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

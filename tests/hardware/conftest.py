@@ -107,7 +107,8 @@ class SimRobotProcess:
 
         self.summary_path = tmp_path / f"sim-{os.getpid()}-{id(self)}.json"
         cmd = [sys.executable, "-m", "cmd_env.cli", "hw", "sim-robot", "--port", "0", "--quiet",
-               "--silence-exit", "0.5", "--duration", "120", "--summary", str(self.summary_path), *flags]
+               "--silence-exit", "0.5", "--duration", "120", "--summary", str(self.summary_path),
+               "--realtime", str(RT_PRIORITY), *flags]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                      env=dict(os.environ, OMP_NUM_THREADS="1"))
         line = self.proc.stdout.readline()
@@ -144,6 +145,11 @@ def sim_robot(tmp_path):
         p.kill()
 
 
+#: SCHED_FIFO priority of the real-time loops in the end-to-end tests (where permitted; otherwise
+#: they run under the normal scheduler -- the summaries' "scheduler" entry says which)
+RT_PRIORITY = 10
+
+
 def run_adapter(bundle_path, address, duration, schedule, runtime="numpy", keep_commands=False, hook=None, **cfg):
     """Run the real-time adapter in this process against ``address``; returns (adapter, summary)."""
     from cmd_env.hardware.adapter import Adapter, AdapterConfig, ReferenceSchedule
@@ -154,6 +160,7 @@ def run_adapter(bundle_path, address, duration, schedule, runtime="numpy", keep_
     b = load_bundle(bundle_path, runtime)
     safety = cfg.pop("safety", SafetyConfig(tau_max=b.params.tau_max))
     tr = UdpTransport(("127.0.0.1", 0), remote=address)
+    cfg.setdefault("realtime", RT_PRIORITY)
     ad = Adapter(b, tr, AdapterConfig(rate_hz=round(1 / b.dt), duration=duration, safety=safety, **cfg),
                  ReferenceSchedule(schedule))
     ad.keep_commands = keep_commands
