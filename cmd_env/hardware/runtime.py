@@ -182,19 +182,31 @@ class MLPBundle(BundlePolicy):
         self._obs = _EnvObservation(meta) if meta.get("task") else None
 
     def forward(self, obs: np.ndarray) -> np.ndarray:
-        x = np.asarray(obs, dtype=np.float64)
+        """The actor's action for ``obs`` (float64; in-place operations: a single observation
+        costs a few numpy calls per layer)."""
+        x = np.array(obs, dtype=np.float64)
         if self.norm is not None:
             m, s, c = self.norm
-            x = np.clip((x - m) / s, -c, c)
+            x -= m
+            x /= s
+            np.minimum(x, c, out=x)
+            np.maximum(x, -c, out=x)
         last = len(self.layers) - 1
         for i, (WT, b, a) in enumerate(self.layers):
-            x = x @ WT + b
-            if i < last or a != "identity":
+            x = np.dot(x, WT)
+            x += b
+            if a == "tanh":
+                np.tanh(x, out=x)
+            elif a != "identity" and (i < last or a != "identity"):
                 x = _act(a, x, self.alpha)
         if self.squash:
-            x = self.low + 0.5 * (np.tanh(x) + 1.0) * (self.high - self.low)
+            np.tanh(x, out=x)
+            x += 1.0
+            x *= 0.5 * (self.high - self.low)
+            x += self.low
         else:
-            x = np.clip(x, self.low, self.high)
+            np.minimum(x, self.high, out=x)
+            np.maximum(x, self.low, out=x)
         return x
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
