@@ -152,7 +152,10 @@ class Adapter:
         modules) so the first real tick is not slow."""
         import copy
 
-        b = copy.deepcopy(self.bundle)
+        try:
+            b = copy.deepcopy(self.bundle)
+        except TypeError:  # an onnxruntime session cannot be copied; that runtime is stateless
+            b = self.bundle
         p, v = np.zeros(4), np.zeros(4)
         try:
             b.reset()

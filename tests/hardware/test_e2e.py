@@ -92,13 +92,42 @@ def test_backstepping_10s_balances_and_tracks(sim_robot, bs_bundle_200, bs_bundl
     check_tracking(hw, rows)
 
 
+def lqr_teacher_segments(hz):
+    """Per-segment mean body velocity over the last second of each segment of SCHEDULE_10S for
+    the LQR baseline itself, in process (exact state, no link, rk4_step at the same rate): what
+    the behaviour-cloned network should reproduce. (The LQR velocity loop is slow -- ~2 s time
+    constant -- so the segment means are not the references.)"""
+    from baselines.config import load_gains
+    from baselines.lqr import LQRController
+    from cmd_env.model import CMDParams, rk4_step
+
+    par = CMDParams.paper()
+    dt = 1.0 / hz
+    c = LQRController(par, load_gains("lqr", {"dt": dt}))
+    p, v = np.zeros(4), np.zeros(4)
+    means = []
+    starts = [t for t, _ in SCHEDULE_10S] + [10.0]
+    for (t0, ref), t1 in zip(SCHEDULE_10S, starts[1:]):
+        c.set_reference(ref)
+        vs = []
+        for k in range(int(round((t1 - t0) / dt))):
+            p, v = rk4_step(p, v, np.asarray(c.control(np.r_[p, v])), par, dt, 2)
+            if t0 + (k + 1) * dt > t1 - 1.0:
+                vs.append(v[:3])
+        means.append((t0, np.mean(vs, axis=0)))
+    return means[1:]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("hz", [200, 500])
 def test_distilled_mlp_10s_balances_and_tracks(sim_robot, bc_bundles, hw, hz):
-    """The behaviour-cloned LQR network (an MLP bundle, numpy runtime at 200 Hz, onnxruntime at 500 Hz)."""
+    """The behaviour-cloned LQR network (an MLP bundle; numpy runtime at 200 Hz, onnxruntime at
+    500 Hz) over UDP follows the velocities its teacher, the LQR baseline, reaches in process."""
     ad, s, sim, rows = _run_10s(sim_robot, bc_bundles[hz], hw, hz, runtime="numpy" if hz == 200 else "onnx")
     assert np.abs(rows[:, 4]).max() < LEAN
-    check_tracking(hw, rows, tol_v=0.06, tol_w=0.12)
+    for t0, want in lqr_teacher_segments(hz):
+        got = hw.segment_mean(rows, t0 + 2.0, t0 + 3.0, COLS_V)
+        assert np.all(np.abs(got - want) < [0.04, 0.04, 0.1]), (t0, got, want)
 
 
 @pytest.mark.slow
