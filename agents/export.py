@@ -1,9 +1,9 @@
 """Export an entry into a bundle the robot-side runtime (:mod:`cmd_env.hardware.runtime`) runs.
 
     cmd-bench export sb3 --model runs/ppo.zip --algo ppo --env-id cmd_env/BodyVelocity-v0 \\
-        [--vecnormalize runs/vecnormalize.pkl] --out bundles/ppo
+        [--vecnormalize runs/vecnormalize.pkl] --out runs/bundles/ppo
     cmd-bench export controller --controller backstepping --task BodyVelocity --dt 0.005 \\
-        [--preset paper] [--set K_v=5] --out bundles/bs
+        [--preset paper] [--set K_v=5] --out runs/bundles/bs
 
 SB3 policies (PPO, A2C, SAC, TD3 with an MLP actor on a flat Box observation): the
 deterministic actor -- VecNormalize observation normalisation (if given), the hidden layers,

@@ -1,7 +1,7 @@
 """``cmd-bench hw``: the simulated robot endpoint and the adapter.
 
     cmd-bench hw sim-robot --backend analytic --port 9870 [--rate 500] [--loss 0.1 --jitter 0.005]
-    cmd-bench hw run --bundle bundles/bs --robot 127.0.0.1:9870 --rate 200 --duration 10 --log run.csv
+    cmd-bench hw run --bundle runs/bundles/bs --robot 127.0.0.1:9870 --rate 200 --duration 10 --log runs/hw/run.csv
 
 Settings come from a YAML file (``--config``, default ``configs/hardware/default.yaml``:
 sections ``adapter``, ``safety``, ``estimator``, ``reference``, ``sim_robot``), then the

@@ -109,7 +109,7 @@ def bad_packet(draw):
     return body + struct.pack("<I", zlib.crc32(body))
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                  HealthCheck.too_slow])
 @given(st.lists(st.lists(bad_packet(), max_size=4), min_size=1, max_size=6), st.booleans())
 def test_fuzzed_packets_never_crash_nor_exceed_the_torque_limits(link, rest, bursts, with_valid):

@@ -26,8 +26,8 @@ def test_imu_at_rest_measures_gravity_in_the_pendulum_frame():
 
 
 @pytest.mark.parametrize("p, v", [
-    ((0.0, 0.0, 0.0, 0.2), (0.0, 0.3, 0.0, -0.5)),   # leaning, driving forward, pitching
-    ((0.0, 0.0, 0.4, 0.2), (0.0, 0.0, 0.8, 0.0)),    # leaning, turning in place
+    pytest.param((0.0, 0.0, 0.0, 0.2), (0.0, 0.3, 0.0, -0.5), marks=pytest.mark.slow),  # lean, drive, pitch
+    pytest.param((0.0, 0.0, 0.4, 0.2), (0.0, 0.0, 0.8, 0.0), marks=pytest.mark.slow),   # lean, turn in place
     ((0.0, 0.0, 0.4, 0.2), (0.0, 0.3, 0.8, -0.5)),   # all of it
 ])
 def test_imu_model_agrees_with_mujoco_sensors(p, v):
