@@ -51,6 +51,7 @@ test: venv
 	$(VPY) -m pytest -m "not slow" -n $(PYTEST_WORKERS) -q
 
 test-slow: venv
+	$(VPY) -m pip install -q -e '.[test,ray]'   # ray: the Ray backend of cmd-bench sweep
 	$(VPY) -m pytest -m slow -n $(PYTEST_WORKERS) -q
 
 bench: venv
