@@ -70,6 +70,7 @@ def pose_to_qpos(built, qpos: np.ndarray, p, geometries=None, z_offset: float = 
     z = _axle_height(built, theta_abs, geometries) + z_offset
     qpos[r : r + 3] = (x, y, z)
     qpos[r + 3 : r + 7] = quat_from_yaw_pitch(phi, theta)
+    qpos[idx.susp_qpos] = 0.0  # suspension (if any) at its preloaded rest deflection
 
 
 def _pitch_from_qpos(qpos, r) -> float:
@@ -102,6 +103,7 @@ def state_to_qpos_qvel(built, qpos: np.ndarray, qvel: np.ndarray, p, v, geometri
     qvel[d + 3 : d + 6] = (thd, phid * math.sin(theta), phid * math.cos(theta))
     body_vel = np.array([vx, vy, phid])
     qvel[idx.wheel_dof] = inverse_kinematics(body_vel, prm) - thd  # eq (8), relative to the body
+    qvel[idx.susp_dof] = 0.0
     from cmd_env.mujoco.builder import roller_geometries
 
     geos = geometries or roller_geometries(built)

@@ -64,6 +64,7 @@ JACOBIANS = {
     "sparse": mujoco.mjtJacobian.mjJAC_SPARSE,
 }
 ROLLING_FRICTION = ("torque", "damping")
+ROLLER_SPIN = ("massless", "physical")
 
 #: CMDParams.friction models the MuJoCo model reproduces (joint damping = Rayleigh dissipation)
 SUPPORTED_FRICTION = ("rayleigh",)
@@ -142,18 +143,31 @@ class MujocoOptions:
             start of the last step; the two differ by O(dt), ~1e-4 relative).
         visual: add visual geoms (hubs, CoM marker; the body box also collides with the
             floor, so a robot that tips over rests on it) and the tracking camera. A ``bool``.
+        suspension_stiffness: spring rate [N/m] of a vertical slide joint (in the pendulum
+            frame) between the body and each wheel, preloaded so that every wheel sits at its
+            nominal place at rest (:func:`suspension_preload`); ``None``: rigid axle. Default
+            2000 N/m (the prototype has suspension, paper footnote 2; a rigid axle on four
+            wheels chatters at speed, docs/mujoco.md "The axle-motion failure").
+        suspension_damping_ratio: damping of the suspension relative to critical for the
+            wheel mass, ``c = 2 zeta sqrt(k m_w)``.
+        roller_spin: ``"massless"`` (default): :class:`MujocoCMD` emulates the analytic
+            model's massless rollers -- before every physics step, a roller out of contact has
+            no hinge damping and spins at eq (7)'s rate, so it meets the floor without a
+            spin-up impulse; the rollers in contact carry the ``k_vr`` hinge damping.
+            ``"physical"``: ``k_vr`` damping on every roller hinge at all times (rollers out of
+            contact stop within ~0.3 ms and must be spun up by friction at each transition).
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
 
-    timestep: float = 0.002
+    timestep: float = 0.001
     integrator: str = "euler"
     cone: str = "elliptic"
     impratio: float = 10.0
     solref_timeconst: float | None = None
     solref_dampratio: float = 1.0
     solimp: tuple[float, ...] = (0.9, 0.95, 0.001, 0.5, 2.0)
-    friction: float = 1.0
+    friction: float = 3.0
     condim: int = 3
     noslip_iterations: int = 0
     solver_iterations: int = 50
@@ -165,6 +179,9 @@ class MujocoOptions:
     rolling_friction: str = "torque"
     accelerometer_sensor: bool = True
     visual: bool = True
+    suspension_stiffness: float | None = 2000.0
+    suspension_damping_ratio: float = 0.7
+    roller_spin: str = "massless"
 
     def __post_init__(self):
         def chk(name, ok, allowed):
@@ -213,6 +230,12 @@ class MujocoOptions:
             f"one of {ROLLING_FRICTION}")
         chk("accelerometer_sensor", _bool(self.accelerometer_sensor), "True or False")
         chk("visual", _bool(self.visual), "True or False")
+        if self.suspension_stiffness is not None:
+            chk("suspension_stiffness", _finite(self.suspension_stiffness) and self.suspension_stiffness > 0,
+                "None (rigid axle) or a spring rate > 0 N/m")
+        chk("roller_spin", _choice(self.roller_spin, ROLLER_SPIN), f"one of {ROLLER_SPIN}")
+        chk("suspension_damping_ratio", _finite(self.suspension_damping_ratio) and self.suspension_damping_ratio >= 0,
+            ">= 0")
         # store plain Python types (numpy scalars are accepted on input)
         for name in ("condim", "noslip_iterations", "solver_iterations"):
             object.__setattr__(self, name, int(getattr(self, name)))
@@ -279,6 +302,8 @@ class ModelIndex:
     floor_geom: int
     imu_site: int
     sensor: dict = field(default_factory=dict)  # name -> (adr, dim)
+    susp_qpos: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # (n_w,) or (0,)
+    susp_dof: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
 
 @dataclass
@@ -398,6 +423,7 @@ def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None 
                         mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM)
 
     damping_w = p.k_vw + (p.k_rw if opt.rolling_friction == "damping" else 0.0)
+    preload = suspension_preload(p)
     hub_inertia = None
     for i in range(p.n_w):
         g = geoms[i]
@@ -423,6 +449,11 @@ def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None 
         wheel.ipos = [0.0, 0.0, 0.0]
         wheel.iquat = [1.0, 0.0, 0.0, 0.0]
         wheel.inertia = list(hub)
+        if opt.suspension_stiffness is not None:
+            k_s = float(opt.suspension_stiffness)
+            wheel.add_joint(name=f"susp{i}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
+                            stiffness=k_s, springref=-float(preload[i]) / k_s,
+                            damping=2.0 * opt.suspension_damping_ratio * math.sqrt(k_s * p.m_w))
         wheel.add_joint(name=f"wheel{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1, 0, 0], damping=damping_w)
         if opt.visual:
             wheel.add_geom(
@@ -495,6 +526,20 @@ def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None 
                       m_roll, tuple(hub_inertia))
 
 
+def suspension_preload(params: CMDParams) -> np.ndarray:
+    """Static spring force of each wheel's suspension at rest [N] (n_w,).
+
+    The pendulum's weight ``m_p g`` (the wheels stand on the floor themselves) shared by equal
+    springs on a line: ``N_i = a + b (l_i - mean l)`` with ``sum N_i = m_p g`` and
+    ``sum N_i l_i = 0`` (the pendulum's CoM is above B, x = 0). Each spring is preloaded with
+    its ``N_i`` so that at rest every wheel sits at its nominal place (deflection 0).
+    """
+    l = params.l_arr
+    W = params.m_p * params.g
+    dl = l - l.mean()
+    return W / params.n_w + W * (0.0 - l.mean()) / np.sum(dl**2) * dl
+
+
 def roller_geometries(built: BuiltModel) -> list[RollerGeometry]:
     """The roller geometry of each wheel (they differ only if the |alpha_i| differ)."""
     p, opt = built.params, built.options
@@ -533,6 +578,10 @@ def _make_index(model, n_w: int, n_rollers: int, psi: np.ndarray) -> ModelIndex:
         [[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"roller{i}_{k}") for k in range(n_rollers)]
          for i in range(n_w)]
     )
+    susp = [jid(f"susp{i}") for i in range(n_w)]
+    has_susp = all(j >= 0 for j in susp)
+    susp_q = np.array([model.jnt_qposadr[j] for j in susp], dtype=int) if has_susp else np.zeros(0, dtype=int)
+    susp_d = np.array([model.jnt_dofadr[j] for j in susp], dtype=int) if has_susp else np.zeros(0, dtype=int)
     sensor = {}
     for s in range(model.nsensor):
         sensor[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, s)] = (
@@ -547,5 +596,5 @@ def _make_index(model, n_w: int, n_rollers: int, psi: np.ndarray) -> ModelIndex:
         actuators=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor{i}") for i in range(n_w)]),
         floor_geom=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor"),
         imu_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "imu"),
-        sensor=sensor,
+        sensor=sensor, susp_qpos=susp_q, susp_dof=susp_d,
     )

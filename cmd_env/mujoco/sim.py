@@ -46,6 +46,19 @@ class MujocoCMD:
         self.sensors = CMDSensors(self.built, self.data)
         self.last_clipped = False
         self._torque_rf = self.options.rolling_friction == "torque" and params.k_rw > 0
+        self._massless = self.options.roller_spin == "massless" and params.k_vr > 0
+        idx = self.index
+        self._roller_dofs = idx.roller_dof.ravel()
+        # geom id -> flat roller index (-1: not a roller)
+        self._geom_roller = np.full(self.model.ngeom, -1, dtype=np.int64)
+        self._geom_roller[idx.roller_geoms.ravel()] = np.arange(idx.roller_geoms.size)
+        # eq (7) rate per unit v_x of every roller (flat, wheel-major): 1 / (b sin alpha_i)
+        b = np.array([g.b for g in self.geometries])
+        self._spin_per_vx = np.repeat(1.0 / (b * np.sin(params.alpha_arr)), idx.n_rollers)
+        self._free = np.ones(idx.roller_geoms.size, dtype=bool)
+        self._damp = np.zeros(idx.roller_geoms.size)
+        self._roller_body = self.model.geom_bodyid[idx.roller_geoms.ravel()]
+        self._inv_b2 = np.repeat(1.0 / b**2, idx.n_rollers)
         self.z_offset = 0.0
         self.z_offset = self._static_penetration()
         self.reset()
@@ -126,9 +139,60 @@ class MujocoCMD:
         self.last_clipped = bool(np.any(np.abs(tau) > tmax))
         self.data.ctrl[self.index.actuators] = tau
         for _ in range(int(n_substeps)):
-            if self._torque_rf:
-                self._apply_rolling_friction()
+            self.pre_step()
             mujoco.mj_step(self.model, self.data)
+
+    def pre_step(self) -> None:
+        """What :meth:`step` does before every ``mj_step`` (also for batched stepping).
+
+        Rolling friction (``rolling_friction="torque"``) and the massless-roller emulation
+        (``roller_spin="massless"``, see :meth:`_massless_rollers`).
+        """
+        if self._torque_rf:
+            self._apply_rolling_friction()
+        if self._massless:
+            self._massless_rollers()
+
+    def _massless_rollers(self) -> None:
+        """Emulate the analytic model's massless rollers (``roller_spin="massless"``).
+
+        A roller not in the current contact list gets no hinge damping and the eq (7) spin
+        rate ``v_x / (b sin alpha_i)`` of its wheel (``v_x`` of B along the axle), so that it
+        meets the floor already spinning with it; rollers in contact keep the ``k_vr``
+        damping (implicit in MuJoCo's Euler step). Without this, a roller leaves contact,
+        stops within ``I / k_vr ~ 0.3 ms`` and must be spun up from rest by friction at every
+        roller transition -- with the implicit damping its effective inertia in a step is
+        ``I + dt k_vr`` (8x ``I`` at 2 ms), and the spin-up slip and impulses are what made
+        the robot slip, yaw and fall when moving along the axle (docs/mujoco.md). The
+        momentum this adds is that of the free rollers, ``I Omega`` (~1e-5 N m s each).
+        """
+        d, free = self.data, self._free
+        free[:] = True
+        damp = self._damp
+        damp[:] = 0.0
+        n = d.ncon
+        if n:
+            con = d.contact
+            g = con.geom[:n]
+            r = self._geom_roller[g].max(axis=1)  # the roller of each contact (floor: -1)
+            ok = r >= 0
+            r = r[ok]
+            free[r] = False
+            # k_vr at the roller's own contact radius: the contact sits rho < b from the roller
+            # axis off the barrel centre, so the roller spins v / rho; damping k_vr (rho/b)^2
+            # gives the analytic force k_vr v / b^2 and power k_vr (v/b)^2 (eq (7)'s roller)
+            body = self._roller_body[r]
+            rel = con.pos[:n][ok] - d.xpos[body]
+            ax = d.xmat[body][:, [0, 3, 6]]  # roller axis (hinge x) in world coordinates
+            perp = rel - np.sum(rel * ax, axis=1)[:, None] * ax
+            rho2 = np.sum(perp * perp, axis=1)
+            damp[r] = self.params.k_vr * rho2 * self._inv_b2[r]
+        d_ = self.index.root_dof
+        axle = d.xmat[self.index.pendulum_body].reshape(3, 3)[:, 0]
+        v_x = float(axle @ d.qvel[d_ : d_ + 3])
+        dofs = self._roller_dofs
+        d.qvel[dofs[free]] = v_x * self._spin_per_vx[free]
+        self.model.dof_damping[dofs] = damp
 
     def applied_torque(self) -> np.ndarray:
         """The wheel torques actually applied in the last physics step [N m], (n_w,).

@@ -39,7 +39,9 @@ def test_presets_build_with_the_parameters_masses(preset, n_rollers):
     b = build(p, n_rollers)
     m, d = b.model, mujoco.MjData(b.model)
     mujoco.mj_forward(m, d)
-    assert m.nv == 6 + p.n_w * (1 + n_rollers)
+    # free joint, per wheel: suspension slide (default), wheel hinge, N roller hinges
+    assert m.nv == 6 + p.n_w * (2 + n_rollers)
+    assert build(p, n_rollers, MujocoOptions(suspension_stiffness=None)).model.nv == 6 + p.n_w * (1 + n_rollers)
     assert m.nu == p.n_w
     np.testing.assert_allclose(m.body_subtreemass[b.index.pendulum_body], p.m_p + p.n_w * p.m_w, rtol=1e-12)
     pend = b.index.pendulum_body
