@@ -146,7 +146,7 @@ class MujocoOptions:
         suspension_stiffness: spring rate [N/m] of a vertical slide joint (in the pendulum
             frame) between the body and each wheel, preloaded so that every wheel sits at its
             nominal place at rest (:func:`suspension_preload`); ``None``: rigid axle. Default
-            2000 N/m (the prototype has suspension, paper footnote 2; a rigid axle on four
+            8000 N/m (the prototype has suspension, paper footnote 2; a rigid axle on four
             wheels chatters at speed, docs/mujoco.md "The axle-motion failure").
         suspension_damping_ratio: damping of the suspension relative to critical for the
             wheel mass, ``c = 2 zeta sqrt(k m_w)``.
@@ -179,7 +179,7 @@ class MujocoOptions:
     rolling_friction: str = "torque"
     accelerometer_sensor: bool = True
     visual: bool = True
-    suspension_stiffness: float | None = 2000.0
+    suspension_stiffness: float | None = 8000.0
     suspension_damping_ratio: float = 0.7
     roller_spin: str = "massless"
 

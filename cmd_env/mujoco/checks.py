@@ -116,19 +116,6 @@ KINEMATIC_CASES = {
 }
 
 
-def kinematics_table(sim_factory, cases=KINEMATIC_CASES, **kw) -> dict[str, KinematicsResult]:
-    out = {}
-    for name, cmd in cases.items():
-        sim = sim_factory()
-        out[name] = run_wheel_rates(sim, cmd, **kw)
-    return out
-
-
-def forward_kinematics_check(sim: MujocoCMD) -> np.ndarray:
-    """Body velocity implied by the measured absolute wheel rates (eq 8 inverted)."""
-    return forward_kinematics(sim.sensors.wheel_rates_absolute(), sim.params)
-
-
 def dominant_frequency(t: np.ndarray, x: np.ndarray) -> tuple[float, float]:
     """(frequency [Hz], amplitude) of the largest non-DC spectral peak of ``x(t)``."""
     x = np.asarray(x, dtype=float) - np.mean(x)

@@ -32,6 +32,7 @@ as a cyclic disturbance torque about ``b_z``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -117,6 +118,23 @@ class RollerGeometry:
 
 
 def design_rollers(
+    r_w: float, r_r: float, n_rollers: int, alpha: float, shape: str = "ellipsoid",
+    semi_axis: float | None = None,
+) -> RollerGeometry:
+    """Choose ``(R_c, A)`` (cached: the design is a pure function of its arguments)."""
+    try:
+        hash((r_w, r_r, n_rollers, alpha, shape, semi_axis))
+    except TypeError:
+        return _design_rollers(r_w, r_r, n_rollers, alpha, shape, semi_axis)
+    return _design_cached(r_w, r_r, n_rollers, alpha, shape, semi_axis)
+
+
+@functools.lru_cache(maxsize=256)
+def _design_cached(r_w, r_r, n_rollers, alpha, shape, semi_axis):
+    return _design_rollers(r_w, r_r, n_rollers, alpha, shape, semi_axis)
+
+
+def _design_rollers(
     r_w: float, r_r: float, n_rollers: int, alpha: float, shape: str = "ellipsoid",
     semi_axis: float | None = None,
 ) -> RollerGeometry:

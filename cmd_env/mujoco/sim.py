@@ -10,6 +10,8 @@ Non-finite torques raise :class:`StateShapeError`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 import mujoco
@@ -23,6 +25,10 @@ from cmd_env.mujoco.builder import BuiltModel, MujocoOptions, build, roller_geom
 from cmd_env.mujoco.sensors import CMDSensors
 
 __all__ = ["MujocoCMD", "set_analytic_pose"]
+
+#: measured static contact penetration per (params, n_rollers, options): deterministic, so each
+#: model is settled once per process (construction cost)
+_PENETRATION: dict = {}
 
 
 class MujocoCMD:
@@ -60,7 +66,11 @@ class MujocoCMD:
         self._roller_body = self.model.geom_bodyid[idx.roller_geoms.ravel()]
         self._inv_b2 = np.repeat(1.0 / b**2, idx.n_rollers)
         self.z_offset = 0.0
-        self.z_offset = self._static_penetration()
+        self._phi = 0.0
+        key = (params, n_rollers, self.options)
+        if key not in _PENETRATION:
+            _PENETRATION[key] = self._static_penetration()
+        self.z_offset = _PENETRATION[key]
         self.reset()
 
     # ------------------------------------------------------------------ properties
@@ -115,15 +125,33 @@ class MujocoCMD:
         return float(z - env)
 
     def set_state(self, p, v) -> None:
-        """Analytic ``(p, v)`` -> qpos/qvel (wheels/rollers consistent with no slip), mj_forward."""
+        """Analytic ``(p, v)`` -> qpos/qvel (wheels/rollers consistent with no slip), mj_forward.
+
+        ``p[2]`` (heading) may be any real number: it is kept as the start of the unwrapped
+        heading that :meth:`get_state` ``(unwrap=True)`` continues.
+        """
+        self._phi = float(np.asarray(p, dtype=float).reshape(-1)[2]) if np.size(p) == 4 else 0.0
         state_to_qpos_qvel(self.built, self.data.qpos, self.data.qvel, p, v, self.geometries,
                            self.z_offset)
         self.data.qacc_warmstart[:] = 0
         mujoco.mj_forward(self.model, self.data)
 
-    def get_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(p (4,), v (4,))`` in analytic coordinates."""
-        return qpos_qvel_to_state(self.built, self.data.qpos, self.data.qvel)
+    def get_state(self, unwrap: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """``(p (4,), v (4,))`` in analytic coordinates.
+
+        ``unwrap=False``: heading ``phi`` in ``(-pi, pi]`` (from the axle direction).
+        ``unwrap=True``: the continuous heading, continued from the value passed to
+        :meth:`set_state` through every :meth:`step` (tracked after each call; exact as long
+        as one call turns the robot by less than pi, i.e. ``|phi_dot| n_substeps dt < pi``).
+        """
+        p, v = qpos_qvel_to_state(self.built, self.data.qpos, self.data.qvel)
+        if unwrap:
+            p[2] = self._phi
+        return p, v
+
+    def _track_heading(self) -> None:
+        p, _ = qpos_qvel_to_state(self.built, self.data.qpos, self.data.qvel)
+        self._phi += math.remainder(float(p[2]) - self._phi, 2.0 * math.pi)
 
     # ------------------------------------------------------------------ stepping
     def step(self, tau, n_substeps: int = 1) -> None:
@@ -141,6 +169,7 @@ class MujocoCMD:
         for _ in range(int(n_substeps)):
             self.pre_step()
             mujoco.mj_step(self.model, self.data)
+        self._track_heading()
 
     def pre_step(self) -> None:
         """What :meth:`step` does before every ``mj_step`` (also for batched stepping).
@@ -224,18 +253,40 @@ class MujocoCMD:
             raise ParameterError("threshold", threshold, "a roll angle 0 < threshold <= pi/2 rad")
         return bool(abs(self.roll()) > threshold)
 
+    def wheel_normal_forces(self) -> np.ndarray:
+        """Normal force of the floor on each wheel [N] (n_w,), summed over its roller contacts.
+
+        From the contacts of the last physics step (``mj_contactForce``; after
+        :meth:`set_state` those of ``mj_forward``). ``0`` for a wheel that has lifted off --
+        the analytic model assumes every wheel on the floor; the envs report the minimum as
+        the lift-off constraint. At rest the forces sum to the whole robot's weight
+        ``(m_p + n_w m_w) g`` (tested).
+        """
+        d, m = self.data, self.model
+        out = np.zeros(self.n_w)
+        n = d.ncon
+        if n:
+            r = self._geom_roller[d.contact.geom[:n]].max(axis=1)
+            f6 = np.zeros(6)
+            nr = self.index.n_rollers
+            for c in np.nonzero(r >= 0)[0]:
+                mujoco.mj_contactForce(m, d, int(c), f6)
+                out[r[c] // nr] += f6[0]
+        return out
+
     def diagnostics(self) -> dict:
         """What the MuJoCo state has beyond the analytic ``(p, v)`` (current ``qpos``/``data``).
 
         ``roll`` [rad] (see :meth:`roll`), ``axle_height`` [m] (ground truth, of B),
         ``heave`` [m] (``axle_height - r_w``; ~ the contact penetration at rest),
-        ``n_contacts``, ``applied_torque`` (n_w,) [N m] and ``clipped`` (last ``step``).
+        ``n_contacts``, ``applied_torque`` (n_w,) [N m], ``clipped`` (last ``step``) and
+        ``wheel_normal_forces`` (n_w,) [N] (:meth:`wheel_normal_forces`).
         """
         r = self.index.root_qpos
         z = float(self.data.qpos[r + 2])
         return {"roll": self.roll(), "axle_height": z, "heave": z - self.params.r_w,
                 "n_contacts": int(self.data.ncon), "applied_torque": self.applied_torque(),
-                "clipped": self.last_clipped}
+                "clipped": self.last_clipped, "wheel_normal_forces": self.wheel_normal_forces()}
 
     def _apply_rolling_friction(self) -> None:
         """Ground torque ``-k_rw theta_i_dot`` about the axle on each wheel (theta_i abs. rate)."""

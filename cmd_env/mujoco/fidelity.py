@@ -1,0 +1,335 @@
+"""Agreement of the MuJoCo roller model with the analytic model across the operating envelope.
+
+``cmd-bench mujoco-study`` (or ``python -m cmd_env.mujoco.fidelity``) writes two deterministic
+tables under ``results/mujoco/``:
+
+* ``envelope.md`` -- steady motion along each body axis up to the envelope
+  (``|v_x|, |v_y| <= 2 m/s``, ``|phi_dot| <= 6 rad/s``): robot held upright, wheels servoed to
+  eq (8)'s rates (:func:`cmd_env.mujoco.checks.run_wheel_rates`'s servo, started at the speed);
+  measured body velocity vs the command, and the motor power that holds it vs the analytic
+  model's dissipation at that velocity (``k_vr sum Omega_i^2 + (k_vw + k_rw) sum theta_dot_i^2``
+  from eq (7)/(8): "steady velocity per torque" in power terms), at the default friction and at
+  ``mu = 1``; 1 s transients of the same LQR on both backends (velocity steps); lean equilibria
+  vs ``f_vy,ss``.
+* ``controllers.md`` -- the paper's controllers on their figure scenarios (Figs 5, 7, 11), LQR
+  balancing, and seeded random body-velocity references inside ``A_ss``, on both backends
+  through :func:`baselines.simulate.simulate` (the same loop): falls and tracking RMS per
+  backend and their ratio (the fidelity gap).
+
+Only ``CMDParams.friction="rayleigh"`` exists in MuJoCo (joint damping); the other friction
+models raise ``ParameterError`` in the builder, so the study covers that one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cmd_env.model import CMDParams
+from cmd_env.model.kinematics import body_to_inertial, inverse_kinematics, roller_rates
+from cmd_env.mujoco.checks import hold_upright
+from cmd_env.mujoco.sim import MujocoCMD
+
+#: steady-motion grid: (label, body-velocity direction, speeds)
+STEADY_GRID = (
+    ("v_x", (1.0, 0.0, 0.0), (0.5, 1.0, 1.5, 2.0, -1.0)),
+    ("v_y", (0.0, 1.0, 0.0), (0.5, 1.0, 2.0)),
+    ("phi_dot", (0.0, 0.0, 1.0), (2.0, 4.0, 6.0)),
+    ("v_x + v_y", (1.0, 1.0, 0.0), (0.7,)),
+    ("v_x + phi_dot", (1.0, 0.0, 4.0), (0.5,)),
+)
+#: tolerances stated in docs/mujoco.md (checked by the tests at a few grid points)
+TOL_POWER = 0.10  # |P_mujoco / P_analytic - 1| (steady velocity per torque)
+TOL_KIN = 0.03  # |v - v_cmd| / |v_cmd| (weighted)
+L_SCALE = 0.105  # m: phi_dot -> speed scale in combined errors (max |l_i| of the paper robot)
+
+
+def analytic_dissipation(body_vel, params: CMDParams) -> float:
+    """Power [W] the analytic model dissipates at steady body velocity ``(v_x, v_y, phi_dot)``.
+
+    ``k_vr sum Omega_i^2 + (k_vw + k_rw) sum theta_dot_i^2`` with eq (7) and (8) at
+    ``theta_p_dot = 0`` (Rayleigh dissipation, ``friction="rayleigh"``).
+    """
+    v = np.asarray(body_vel, dtype=float)
+    om = roller_rates(v, params)
+    th = inverse_kinematics(v, params)
+    return float(params.k_vr * np.sum(om**2) + (params.k_vw + params.k_rw) * np.sum(th**2))
+
+
+@dataclass
+class SteadyResult:
+    command: np.ndarray
+    measured: np.ndarray
+    kin_error: float  # |(meas - cmd) W| / |cmd W|, W = (1, 1, L)
+    power_mujoco: float  # mean motor power holding the motion [W]
+    power_analytic: float
+    contact_fraction: float  # share of (wheel, step) with a floor contact
+    normal_force_min: float  # smallest wheel normal force seen [N]
+
+    @property
+    def power_ratio(self) -> float:
+        return self.power_mujoco / self.power_analytic if self.power_analytic > 0 else float("nan")
+
+
+def steady_motion(params: CMDParams, body_vel, t_end: float = 0.8, t_skip: float = 0.3,
+                  **options) -> SteadyResult:
+    """Hold ``body_vel`` (wheels PI-servoed to eq (8), pendulum held upright); measure it."""
+    sim = MujocoCMD(params, **options)
+    cmd = np.asarray(body_vel, dtype=float)
+    wf = inverse_kinematics(cmd, params)
+    sim.set_state(np.zeros(4), np.r_[cmd, 0.0])
+    kp, ki, dt = 0.05, 50.0, sim.dt
+    integ = np.zeros(params.n_w)
+    vs, pw, cf, nmin = [], [], [], np.inf
+    for k in range(int(round(t_end / dt))):
+        err = wf - sim.sensors.wheel_rates_absolute()
+        integ += err * dt
+        hold_upright(sim)
+        sim.step(np.clip(kp * err + ki * kp * integ, -params.tau_max, params.tau_max))
+        if k * dt >= t_skip:
+            vs.append(sim.get_state()[1][:3])
+            pw.append(float(sim.applied_torque() @ sim.sensors.wheel_rates_absolute()))
+            fn = sim.wheel_normal_forces()
+            cf.append(np.mean(fn > 0))
+            nmin = min(nmin, float(fn.min()))
+    meas = np.mean(vs, axis=0)
+    W = np.array([1.0, 1.0, L_SCALE])
+    return SteadyResult(cmd, meas, float(np.linalg.norm((meas - cmd) * W) / np.linalg.norm(cmd * W)),
+                        float(np.mean(pw)), analytic_dissipation(cmd, params), float(np.mean(cf)), nmin)
+
+
+def lqr_transient(params: CMDParams, reference, t_end: float = 1.0, **options) -> dict:
+    """1 s response of the LQR baseline to a velocity-reference step, on both backends."""
+    from baselines.lqr import LQRController
+    from baselines.simulate import simulate
+
+    out = {}
+    for be in ("analytic", "mujoco"):
+        c = LQRController(params, reference=tuple(reference))
+        out[be] = simulate(c, params, tuple(reference), t_end, backend=be, mujoco=dict(options))
+    a, m = out["analytic"], out["mujoco"]
+    n = min(len(a["t"]), len(m["t"]))
+    dv = np.abs(m["v"][:n] - a["v"][:n])
+    return dict(reference=tuple(reference), fell=m["fell"], dv_max=dv.max(axis=0),
+                dtheta_max=float(np.max(np.abs(m["p"][:n, 3] - a["p"][:n, 3]))),
+                v_end_analytic=a["v"][n - 1], v_end_mujoco=m["v"][n - 1])
+
+
+def envelope_report(params: CMDParams, quick: bool = False, progress=print) -> str:
+    from cmd_env.mujoco.checks import steady_lean
+
+    lines = ["# MuJoCo vs analytic model across the envelope (paper preset, 12 rollers)", "",
+             "Steady motion: pendulum held upright, wheels servoed to eq (8); `kin` = |v - v_cmd| "
+             "(phi_dot scaled by 0.105 m) / |v_cmd|; `P ratio` = motor power holding the motion / "
+             "analytic dissipation at the commanded velocity (1 = same drag); `contact` = share of "
+             "wheel-steps with a floor contact; `N min` = smallest wheel normal force [N].", ""]
+    from cmd_env.mujoco.builder import MujocoOptions
+
+    mu0 = MujocoOptions().friction
+    for mu in (mu0, 1.0):
+        lines += [f"## friction mu = {mu:g}" + (" (default)" if mu == mu0 else ""), "",
+                  "| motion | command | measured (v_x, v_y, phi_dot) | kin | P analytic [W] | P ratio | P MuJoCo - analytic [W] | contact | N min [N] |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for label, d, speeds in STEADY_GRID:
+            for s in (speeds[:2] if quick else speeds):
+                cmd = np.array(d) * s
+                r = steady_motion(params, cmd, friction=mu)
+                lines.append(f"| {label} | {_v(cmd)} | {_v(r.measured)} | {100 * r.kin_error:.1f} % | "
+                             f"{r.power_analytic:.2f} | {r.power_ratio:.2f} | {r.power_mujoco - r.power_analytic:+.2f} | {r.contact_fraction:.2f} | "
+                             f"{r.normal_force_min:.1f} |")
+                progress(f"  steady {label} {s:g} mu={mu:g}: kin {100 * r.kin_error:.1f} %, P ratio {r.power_ratio:.2f}")
+        lines.append("")
+    lines += ["## 1 s transients: the LQR baseline, velocity-reference step from rest", "",
+              "| reference (v_x, v_y, phi_dot) | fell | max abs dv (v_x, v_y, phi_dot, theta_p_dot) | max abs d theta_p [rad] | v at 1 s analytic | v at 1 s MuJoCo |",
+              "|---|---|---|---|---|---|"]
+    for ref in ((0.5, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 3.0), (0.5, 0.5, 1.0)):
+        r = lqr_transient(params, ref)
+        lines.append(f"| {_v(ref)} | {'yes' if r['fell'] else 'no'} | {_v(r['dv_max'])} | {r['dtheta_max']:.3f} | "
+                     f"{_v(r['v_end_analytic'][:3])} | {_v(r['v_end_mujoco'][:3])} |")
+        progress(f"  transient {ref}: dv_max {np.round(r['dv_max'], 3)}")
+    lines += ["", "## Lean equilibria vs f_vy,ss (velocity LQR, steady state)", "",
+              "| case | theta MuJoCo [rad] | theta analytic closed loop | f_vy,ss^-1 at MuJoCo's measured motion | error |",
+              "|---|---|---|---|---|"]
+    cases = (("a_y = +0.5", dict(a_y=0.5)), ("turn (0.3, 1.5)", dict(v_x=0.3, phi_dot=1.5)),
+             ("turn (0.8, 3.0)", dict(v_x=0.8, phi_dot=3.0)))
+    for name, kw in (cases[:1] if quick else cases):
+        r = steady_lean(MujocoCMD(params), name, **kw)
+        lines.append(f"| {name} | {r.theta_mujoco:.4f} | {r.theta_analytic_closed_loop:.4f} | "
+                     f"{r.theta_f_vy_ss:.4f} | {100 * r.rel_error:.1f} % |")
+        progress(f"  lean {name}: {100 * r.rel_error:.1f} %")
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------ controllers on both backends
+def tracking_rms(kind: str, r: dict, reference, window=None) -> float:
+    """Tracking RMS of one run (same definition on both backends).
+
+    body velocity: ``sqrt(mean(|v_x - v_xr|^2 + |v_y - v_yr|^2 + (L (phi_dot - phi_dot_r))^2))``
+    [m/s]; inertial velocity: the same with ``(x_dot, y_dot)``; position:
+    ``sqrt(mean(|(x, y) - (x_r, y_r)|^2 + (L (phi - phi_r))^2))`` [m]; balance: RMS of
+    ``theta_p`` [rad]. ``window = (t0, t1)`` restricts the mean.
+    """
+    t, p, v = r["t"], r["p"], r["v"]
+    w = np.ones(len(t), bool) if window is None else (t >= window[0]) & (t <= window[1])
+    ref = np.asarray(reference, dtype=float)
+    if kind == "body_velocity":
+        e = np.c_[v[:, 0] - ref[0], v[:, 1] - ref[1], L_SCALE * (v[:, 2] - ref[2])]
+    elif kind == "inertial_velocity":
+        xd, yd = body_to_inertial(p[:, 2], v[:, 0], v[:, 1])
+        e = np.c_[xd - ref[0], yd - ref[1], L_SCALE * (v[:, 2] - ref[2])]
+    elif kind == "position":
+        e = np.c_[p[:, 0] - ref[0], p[:, 1] - ref[1], L_SCALE * (p[:, 2] - ref[2])]
+    else:
+        e = p[:, 3:4]
+    return float(np.sqrt(np.mean(np.sum(e[w] ** 2, axis=1))))
+
+
+def run_both(controller_factory, params, reference, t_end, kind, x0=None, window=None, **options):
+    from baselines.simulate import simulate
+
+    rows = {}
+    for be in ("analytic", "mujoco"):
+        c = controller_factory()
+        r = simulate(c, params, tuple(reference), t_end, x0=x0, backend=be, mujoco=dict(options))
+        rows[be] = dict(fell=r["fell"], t_fell=r["t_fell"], rms=tracking_rms(kind, r, reference, window),
+                        roll_max=float(np.max(np.abs(r["roll"]))) if "roll" in r else 0.0,
+                        nmin=float(np.min(r["normal_force_min"])) if "normal_force_min" in r else float("nan"))
+    return rows
+
+
+def scenario_rows(params, names=("fig5", "fig7", "fig11"), t_end=None, progress=print):
+    from baselines import scenarios
+
+    out = []
+    for name in names:
+        _, s = scenarios.build(name, params)
+        T = float(s["t_end"]) if t_end is None else min(t_end, float(s["t_end"]))
+        win = s.get("rms_window") if t_end is None else None
+        rows = run_both(lambda: scenarios.build(name, params)[0], params, s["reference"], T,
+                        s["controller"], window=win)
+        out.append((f"{name} ({s['controller']}, {tuple(s['reference'])}, {T:g} s)", rows))
+        progress(f"  {name}: analytic {rows['analytic']['rms']:.4f}, MuJoCo {rows['mujoco']['rms']:.4f}, fell {rows['mujoco']['fell']}")
+    return out
+
+
+def lqr_balance_row(params, theta0=0.1, t_end=5.0):
+    from baselines.lqr import LQRController
+
+    x0 = np.zeros(8)
+    x0[3] = theta0
+    rows = run_both(lambda: LQRController(params), params, (0.0, 0.0, 0.0), t_end, "balance", x0=x0)
+    return (f"LQR balancing (theta_p0 = {theta0:g} rad, {t_end:g} s)", rows)
+
+
+def random_references(params, n=20, seed=0, bound_frac=0.95):
+    """``n`` seeded body-velocity references inside ``A_ss`` of the body-velocity controller.
+
+    Sampled uniformly in ``|v_x|, |v_y| <= 1`` m/s, ``|phi_dot| <= 3`` rad/s and kept when the
+    steady lean ``f_vy,ss^-1(0)`` exists within ``bound_frac * theta_bar_p`` (the controller's
+    own feasibility test, paper Fig 4).
+    """
+    from baselines.config import load_gains
+    from cmd_env.analysis.steady_state import theta_ss
+    from cmd_env.errors import InfeasibleError
+
+    bar = load_gains("body_velocity").theta_bar_p * bound_frac
+    rng = np.random.default_rng(seed)
+    refs = []
+    while len(refs) < n:
+        r = rng.uniform([-1, -1, -3], [1, 1, 3])
+        try:
+            theta_ss(0.0, *r, params, bound=bar)
+        except (InfeasibleError, ValueError):
+            continue
+        refs.append(tuple(float(round(x, 3)) for x in r))
+    return refs
+
+
+def random_rows(params, n=20, seed=0, t_end=5.0, progress=print):
+    from baselines.backstepping import BodyVelocityController
+    from baselines.config import load_gains
+
+    out = []
+    for k, ref in enumerate(random_references(params, n, seed)):
+        rows = run_both(lambda: BodyVelocityController(params, load_gains("body_velocity"), ref),
+                        params, ref, t_end, "body_velocity")
+        out.append((f"random {k} {ref}", rows))
+        progress(f"  random {k} {ref}: ratio {rows['mujoco']['rms'] / rows['analytic']['rms']:.2f}, fell {rows['mujoco']['fell']}")
+    return out
+
+
+def controllers_report(params, quick=False, n_random=20, progress=print) -> str:
+    rows = scenario_rows(params, t_end=3.0 if quick else None, progress=progress)
+    rows.append(lqr_balance_row(params))
+    rand = random_rows(params, n=4 if quick else n_random, t_end=3.0 if quick else 5.0, progress=progress)
+    lines = ["# The baselines on both backends (paper preset; MuJoCo defaults, 12 rollers)", "",
+             "Same loop (`baselines.simulate.simulate`, controller period 1 ms); RMS as in "
+             "`cmd_env.mujoco.fidelity.tracking_rms` (velocities [m/s], position [m], balance "
+             "theta_p [rad]; phi terms scaled by 0.105 m); `fell` = |roll| > 0.2 rad.", "",
+             "| scenario | fell (MuJoCo) | RMS analytic | RMS MuJoCo | ratio | max abs roll [rad] | min wheel N [N] |",
+             "|---|---|---|---|---|---|---|"]
+    allrows = rows + rand
+    for name, r in allrows:
+        a, m = r["analytic"], r["mujoco"]
+        lines.append(f"| {name} | {'yes at %.2f s' % m['t_fell'] if m['fell'] else 'no'} | {a['rms']:.4f} | "
+                     f"{m['rms']:.4f} | {m['rms'] / a['rms']:.2f} | {m['roll_max']:.4f} | {m['nmin']:.2f} |")
+    falls = sum(r["mujoco"]["fell"] for _, r in allrows)
+    ratios = [r["mujoco"]["rms"] / r["analytic"]["rms"] for _, r in allrows]
+    lines += ["", f"Falls on MuJoCo: {falls} of {len(allrows)} runs; ratio MuJoCo/analytic: "
+              f"median {np.median(ratios):.2f}, max {np.max(ratios):.2f}."]
+    return "\n".join(lines) + "\n"
+
+
+def _v(x) -> str:
+    return "(" + ", ".join(f"{float(a):.3f}" for a in x) + ")"
+
+
+def _write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def main(argv=None) -> int:
+    import mujoco
+
+    from cmd_env import results_dir
+    from cmd_env.mujoco.builder import MujocoOptions
+
+    ap = argparse.ArgumentParser(prog="cmd-bench mujoco-study",
+                                 description="MuJoCo vs analytic model: envelope and controllers")
+    ap.add_argument("--only", choices=["envelope", "controllers"], nargs="*")
+    ap.add_argument("--quick", action="store_true", help="a few grid points and short runs (not the tables)")
+    ap.add_argument("--out", default=None, help="output folder (default results/mujoco)")
+    args = ap.parse_args(argv)
+    out = Path(args.out) if args.out else results_dir() / "mujoco"
+    params = CMDParams.paper()
+    only = set(args.only or ["envelope", "controllers"])
+    header = (f"<!-- generated by `cmd-bench mujoco-study{' --quick' if args.quick else ''}`, MuJoCo "
+              f"{mujoco.__version__}, defaults {MujocoOptions()} -->\n\n")
+    t0 = time.time()
+
+    def progress(msg):
+        print(f"[{time.time() - t0:6.0f} s] {msg}", flush=True)
+
+    if "envelope" in only:
+        progress("envelope ...")
+        _write(out / "envelope.md", header + envelope_report(params, args.quick, progress))
+    if "controllers" in only:
+        progress("controllers ...")
+        _write(out / "controllers.md", header + controllers_report(params, args.quick, progress=progress))
+    progress(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

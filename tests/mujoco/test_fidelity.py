@@ -1,0 +1,171 @@
+"""The axle-motion fix, the envelope study at a few grid points, statics of the normal forces,
+the unwrapped heading, the baselines on MuJoCo, and the batched class.
+
+Known answers: the analytic model's Rayleigh dissipation at the commanded velocity (eq 7, 8),
+eq (8) kinematics, the total weight (statics), the analytic closed loop of the same controller.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from cmd_env.errors import ParameterError, StateShapeError
+from cmd_env.model.params import CMDParams
+from cmd_env.mujoco import MujocoCMD
+from cmd_env.mujoco.batch import MujocoBatch
+from cmd_env.mujoco.builder import suspension_preload
+from cmd_env.mujoco.fidelity import TOL_KIN, TOL_POWER, analytic_dissipation, steady_motion
+
+P = CMDParams.paper()
+
+
+def test_analytic_dissipation_closed_form():
+    # pure v_x: every roller at v_x / (r_r sin 45deg), every wheel at |v_x| cot(45deg) / r_w
+    v = 1.3
+    om = v / (P.r_r * math.sin(math.pi / 4))
+    th = v / P.r_w
+    want = 4 * P.k_vr * om**2 + 4 * (P.k_vw + P.k_rw) * th**2
+    assert analytic_dissipation((v, 0, 0), P) == pytest.approx(want, rel=1e-12)
+
+
+@pytest.mark.parametrize("cmd", [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0)])
+def test_steady_motion_along_the_axle_agrees_with_the_analytic_drag(cmd):
+    """Issue #10's failure: at v_x = 1 m/s the old model slipped (kin 32 %, drag 0.6x); now the
+    motion holds and the power that holds it is the analytic dissipation within 10 %."""
+    r = steady_motion(P, cmd)
+    assert r.kin_error < TOL_KIN, r.measured
+    assert abs(r.power_ratio - 1.0) < TOL_POWER, (r.power_mujoco, r.power_analytic)
+    assert r.contact_fraction > 0.99 and r.normal_force_min > 0.5
+
+
+def test_the_old_model_fails_where_the_new_one_holds():
+    """Regression evidence: rigid axle, rollers with damping when out of contact, 2 ms, mu = 1."""
+    old = dict(roller_spin="physical", suspension_stiffness=None, timestep=0.002, friction=1.0)
+    r = steady_motion(P, (1.0, 0.0, 0.0), **old)
+    assert r.kin_error > 0.1 or abs(r.power_ratio - 1.0) > 0.2
+
+
+def test_wheel_normal_forces_at_rest_sum_to_the_weight():
+    sim = MujocoCMD(P)
+    for _ in range(200):
+        sim.step(np.zeros(4))
+    fn = sim.wheel_normal_forces()
+    W = (P.m_p + P.n_w * P.m_w) * P.g
+    assert fn.sum() == pytest.approx(W, rel=0.01)
+    # equal springs on a line, pendulum CoM above B: the outer wheels carry the same, and the
+    # inner ones the same (symmetric l), all within 5 % of the spring preload + wheel weight
+    np.testing.assert_allclose(fn, suspension_preload(P) + P.m_w * P.g, rtol=0.05)
+    assert abs(sim.roll()) < 1e-3
+    assert suspension_preload(P).sum() == pytest.approx(P.m_p * P.g, rel=1e-12)
+    assert suspension_preload(P) @ P.l_arr == pytest.approx(0.0, abs=1e-12)
+
+
+def test_unwrapped_heading_follows_a_turn_past_pi():
+    sim = MujocoCMD(P)
+    sim.set_state(np.array([0, 0, 3.0, 0]), np.array([0, 0, 6.0, 0]))
+    from cmd_env.mujoco.checks import hold_upright
+    from cmd_env.model.kinematics import inverse_kinematics
+
+    wf = inverse_kinematics(np.array([0, 0, 6.0]), P)
+    integ = np.zeros(4)
+    for _ in range(100):  # 10 ms per call, 1 s: the heading turns ~6 rad
+        for _ in range(10):
+            err = wf - sim.sensors.wheel_rates_absolute()
+            integ += err * sim.dt
+            hold_upright(sim)
+            sim.step(np.clip(0.05 * err + 2.5 * integ, -1, 1))
+    p_wrapped, _ = sim.get_state()
+    p, v = sim.get_state(unwrap=True)
+    assert p[2] > 3.0 + 5.0  # past several multiples of pi
+    assert math.remainder(p[2] - p_wrapped[2], 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+    assert -math.pi < p_wrapped[2] <= math.pi
+
+
+def test_simulate_rejects_a_bad_backend_and_period():
+    from baselines.lqr import LQRController
+    from baselines.simulate import simulate
+
+    c = LQRController(P)
+    with pytest.raises(ParameterError, match="backend"):
+        simulate(c, P, (0, 0, 0), 0.01, backend="bullet")
+    with pytest.raises(ParameterError, match="dt"):
+        simulate(c, P, (0, 0, 0), 0.01, backend="mujoco", mujoco={"timestep": 0.003})
+
+
+def test_lqr_balancing_on_mujoco_matches_the_analytic_closed_loop():
+    """Same controller, same loop, both backends: pitch transients within 0.01 rad over 1 s."""
+    from baselines.lqr import LQRController
+    from baselines.simulate import simulate
+
+    x0 = np.zeros(8)
+    x0[3] = 0.1
+    a = simulate(LQRController(P), P, (0, 0, 0), 1.0, x0=x0)
+    m = simulate(LQRController(P), P, (0, 0, 0), 1.0, x0=x0, backend="mujoco")
+    assert not m["fell"] and m["backend"] == "mujoco"
+    assert np.max(np.abs(m["p"][:, 3] - a["p"][:, 3])) < 0.01
+    assert m["tau"].shape == a["tau"].shape and np.all(np.abs(m["tau"]) <= P.tau_max + 1e-12)
+    assert np.all(m["normal_force_min"] > 0)
+
+
+def test_batch_matches_single_models_and_is_thread_count_independent():
+    p0 = np.array([[0, 0, 0, 0.05], [0.1, 0, 1.0, -0.05]])
+    v0 = np.array([[0.3, 0, 0, 0], [0, 0.3, 0.5, 0]])
+    tau = np.array([[0.05, -0.05, 0.05, -0.05], [0.02, 0.02, -0.02, -0.02]])
+    outs = []
+    for nt in (1, 2):
+        b = MujocoBatch(P, 2, 0.01, options={}, n_threads=nt)
+        b.reset_state(np.arange(2), p0, v0)
+        for _ in range(3):
+            p, v = b.step(tau)
+        outs.append((p, v))
+        assert b.tipped().shape == (2,) and b.wheel_normal_forces().shape == (2, 4)
+        b.close()
+    np.testing.assert_array_equal(outs[0][0], outs[1][0])
+    sim = MujocoCMD(P)
+    sim.set_state(p0[1], v0[1])
+    for _ in range(3):
+        sim.step(tau[1], 10)
+    ps, vs = sim.get_state()
+    np.testing.assert_array_equal(outs[0][0][1], ps)
+    np.testing.assert_array_equal(outs[0][1][1], vs)
+
+
+def test_batch_rejects_bad_input():
+    with pytest.raises(ParameterError, match="n_envs"):
+        MujocoBatch(P, 0, 0.01)
+    with pytest.raises(ParameterError, match="dt"):
+        MujocoBatch(P, 1, 0.0105)
+    b = MujocoBatch(P, 2, 0.01, n_threads=1)
+    with pytest.raises(StateShapeError):
+        b.step(np.zeros((1, 4)))
+    with pytest.raises(StateShapeError):
+        b.step(np.full((2, 4), np.nan))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,t_end", [("fig5", 8.0), ("fig7", 8.0), ("fig11", 8.0)])
+def test_paper_controllers_on_mujoco_do_not_fall(name, t_end):
+    """Each of the paper's controllers on its figure scenario, on MuJoCo: 0 falls, and the
+    tracking RMS within 2x of the analytic closed loop's."""
+    from baselines import scenarios
+    from cmd_env.mujoco.fidelity import run_both
+
+    _, s = scenarios.build(name, P)
+    rows = run_both(lambda: scenarios.build(name, P)[0], P, s["reference"], t_end, s["controller"])
+    assert not rows["mujoco"]["fell"], rows
+    assert rows["mujoco"]["rms"] <= 2.0 * rows["analytic"]["rms"], rows
+
+
+@pytest.mark.slow
+def test_envelope_grid_within_tolerance():
+    """The whole steady grid at the default friction: power within 10 % up to 1.5 m/s."""
+    from cmd_env.mujoco.fidelity import STEADY_GRID
+
+    for label, d, speeds in STEADY_GRID:
+        for s in speeds:
+            cmd = np.array(d) * s
+            r = steady_motion(P, cmd)
+            assert r.kin_error < TOL_KIN, (label, s, r.measured)
+            if r.power_analytic > 1.0 and abs(s) <= 1.5:
+                assert abs(r.power_ratio - 1.0) < TOL_POWER, (label, s, r.power_ratio)
