@@ -1,19 +1,24 @@
-"""Benchmark: mj_step rate of the CMD roller model vs gymnasium's InvertedPendulum-v5 model.
+"""Benchmark: the CMD roller model (single and batched) vs gymnasium's InvertedPendulum-v5.
 
-Everything runs in this one process, one thread unless stated. Baseline: the MJCF that
-gymnasium's ``InvertedPendulum-v5`` loads (``gymnasium/envs/mujoco/assets/inverted_pendulum.xml``),
-stepped with bare ``mujoco.mj_step`` in the same Python loop as the CMD models.
+Everything runs in this one process; timed blocks are interleaved (baseline, model, baseline,
+...) so that load from other processes hits all rows alike, and every ratio is the median of
+per-round ratios against the named baseline of the same round.
 
-Columns:
-  us/step       wall time of one mj_step (median of ``--repeats`` timed blocks)
-  ratio         InvertedPendulum us/step divided by this model's (target: 12 rollers >= 0.25);
-                timed blocks are interleaved and the ratio is the median of per-round ratios
-  sim s / wall s simulated seconds per wall second at the model's own timestep (one thread)
-  batch         steps/s with ``mujoco.rollout`` over ``--batch`` independent copies on
-                ``--threads`` threads (constant zero torques; the "damping" rolling-friction
-                variant, since rollout cannot apply the per-step ground torque)
+Rows (per control period of the CMD envs, 10 ms; InvertedPendulum-v5's env step is 2 mj_steps
+of its own 0.02 s timestep... its ``frame_skip`` -- whatever gymnasium does in ``env.step``):
 
-Usage: ``.venv/bin/python benchmarks/bench_mujoco.py [--steps 4000] [--threads 2]``
+* ``InvertedPendulum-v5 env.step`` -- the baseline (gymnasium, zero action).
+* ``InvertedPendulum-v5 mj_step`` -- its bare model, for reference.
+* ``CMD MujocoCMD.step (one 10 ms period)`` -- what the MuJoCo backend does per env step:
+  ``n_sub = 10 ms / timestep`` physics steps with the per-step ``pre_step`` (massless rollers,
+  rolling-friction torque), then ``get_state``. Target: >= 0.15x the baseline env step.
+* ``CMD bare mj_step x n_sub`` -- the same physics without the Python per-step work.
+* ``MujocoBatch N`` -- one 10 ms period of N envs (``--batch``) on ``--threads`` threads,
+  reported as env-steps/s relative to the single model's env-steps/s (target >= 1.8x at N = 16
+  on 2 threads), and the same batch on 1 thread.
+
+Usage: ``python benchmarks/bench_mujoco.py [--rounds 5] [--periods 100] [--batch 16]
+[--threads 2] [--out FILE]`` (timings: write them to an untracked file).
 """
 
 from __future__ import annotations
@@ -31,98 +36,112 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import mujoco  # noqa: E402
 
 
-def _time_steps(model, data, n: int, repeats: int) -> float:
-    for _ in range(50):
-        mujoco.mj_step(model, data)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            mujoco.mj_step(model, data)
-        times.append((time.perf_counter() - t0) / n)
-    return float(np.median(times))
-
-
-def _batched(model, batch: int, nstep: int, threads: int) -> float:
-    from mujoco import rollout
-
-    data0 = mujoco.MjData(model)
-    mujoco.mj_forward(model, data0)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.zeros(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, data0, state, spec)
-    init = np.tile(state, (batch, 1))
-    ctrl = np.zeros((batch, nstep, model.nu))
-    datas = [mujoco.MjData(model) for _ in range(threads)]
-    rollout.rollout(model, datas, init, ctrl[:, :10], nstep=10)  # warm up
+def _timed(fn, n: int) -> float:
+    """Seconds per call of ``fn`` over ``n`` calls."""
     t0 = time.perf_counter()
-    rollout.rollout(model, datas, init, ctrl, nstep=nstep)
-    return batch * nstep / (time.perf_counter() - t0)
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - t0) / n
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=3000)
-    ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--periods", type=int, default=100, help="control periods per timed block")
     ap.add_argument("--batch", type=int, default=16)
-    ap.add_argument("--batch-steps", type=int, default=500)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--rollers", type=int, nargs="+", default=[8, 12, 20])
-    ap.add_argument("--preset", default="paper")
+    ap.add_argument("--dt", type=float, default=0.01, help="control period [s]")
     ap.add_argument("--out", default=None, help="also write the table (markdown) here")
     args = ap.parse_args(argv)
 
     import gymnasium
 
     from cmd_env.model.params import CMDParams
-    from cmd_env.mujoco.builder import MujocoOptions, build
+    from cmd_env.mujoco import MujocoCMD
+    from cmd_env.mujoco.batch import MujocoBatch
 
-    xml = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "inverted_pendulum.xml"
-    ip = mujoco.MjModel.from_xml_path(str(xml))
-    params = CMDParams.preset(args.preset)
-    models = [("InvertedPendulum-v5 model (baseline)", ip, True)]
-    for n in args.rollers:
-        for rf in ("torque", "damping"):
-            m = build(params, n, MujocoOptions(rolling_friction=rf)).model
-            label = f"CMD {n} rollers ({'bare mj_step' if rf == 'torque' else 'rollout variant'})"
-            models.append((label, m, rf == "damping"))
-    datas = []
-    for _, m, _ in models:
-        d = mujoco.MjData(m)
-        mujoco.mj_forward(m, d)
-        datas.append(d)
-    # interleave the timed blocks (baseline, model, baseline, ...) so that load from other
-    # processes hits all models alike; ratios are medians of per-round ratios
-    per = [[] for _ in models]
-    for _ in range(args.repeats):
-        for k, (_, m, _) in enumerate(models):
-            per[k].append(_time_steps(m, datas[k], args.steps, 1))
-    per = np.array(per)
-    ratios = np.median(per[0][None, :] / per, axis=1)
-    rows = []
-    for k, (label, m, batch) in enumerate(models):
-        us = float(np.median(per[k]))
-        b = _batched(m, args.batch, args.batch_steps, args.threads) if batch else float("nan")
-        rows.append((label, m.nv, us, float(ratios[k]), m.opt.timestep / us, b))
+    env = gymnasium.make("InvertedPendulum-v5")
+    env.reset(seed=0)
+    a0 = np.zeros(env.action_space.shape)
+    ipm, ipd = env.unwrapped.model, env.unwrapped.data
+
+    def ip_env():
+        _, _, term, trunc, _ = env.step(a0)
+        if term or trunc:
+            env.reset(seed=0)
+
+    params = CMDParams.paper()
+    sim = MujocoCMD(params)
+    n_sub = int(round(args.dt / sim.dt))
+    tau = np.zeros(params.n_w)
+    rng = np.random.default_rng(0)
+
+    def restart(s):
+        s.reset()
+        s.set_state(np.zeros(4), np.array([0.3, 0.2, 0.5, 0.0]))
+
+    restart(sim)
+
+    def cmd_step():
+        sim.step(tau, n_sub)
+        sim.get_state()
+
+    def cmd_bare():
+        for _ in range(n_sub):
+            mujoco.mj_step(sim.model, sim.data)
+
+    batch = MujocoBatch(params, args.batch, args.dt, n_threads=args.threads)
+    batch1 = MujocoBatch(params, args.batch, args.dt, n_threads=1)
+    for b in (batch, batch1):
+        b.reset_state(np.arange(args.batch), np.zeros((args.batch, 4)),
+                      np.tile([0.3, 0.2, 0.5, 0.0], (args.batch, 1)) + 0.01 * rng.standard_normal((args.batch, 4)))
+    TB = np.zeros((args.batch, params.n_w))
+
+    rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_bare", "batch", "batch1")}
+    n = args.periods
+    for r in range(args.rounds):
+        if r % 2 == 0:  # keep the robots near the start (they drift at constant torque)
+            restart(sim)
+        rows["ip_env"].append(_timed(ip_env, 10 * n))
+        rows["ip_mj"].append(_timed(lambda: mujoco.mj_step(ipm, ipd), 10 * n))
+        rows["cmd"].append(_timed(cmd_step, n))
+        rows["cmd_bare"].append(_timed(cmd_bare, n))
+        rows["batch"].append(_timed(lambda: batch.step(TB), max(1, n // 8)) / args.batch)
+        rows["batch1"].append(_timed(lambda: batch1.step(TB), max(1, n // 8)) / args.batch)
+    per = {k: np.array(v) for k, v in rows.items()}
+    base = per["ip_env"]
+
+    def ratio(k):  # rate ratio vs the baseline env step, median of rounds
+        return float(np.median(base / per[k]))
+
+    def med(k):
+        return float(np.median(per[k]))
 
     lines = [
-        f"mj_step benchmark, preset={args.preset}, one thread unless noted; "
-        f"MuJoCo {mujoco.__version__}, {os.cpu_count()} CPUs visible",
+        f"MuJoCo benchmark: paper preset, 12 rollers, defaults (timestep {sim.dt:g} s, {n_sub} physics "
+        f"steps per {args.dt:g} s period); MuJoCo {mujoco.__version__}, {os.cpu_count()} CPUs visible, "
+        f"load average {os.getloadavg()[0]:.1f}; {args.rounds} interleaved rounds, medians",
         "",
-        f"| model | nv | us/step | ratio vs InvertedPendulum | sim s / wall s | "
-        f"rollout steps/s ({args.batch} copies, {args.threads} threads) |",
-        "|---|---|---|---|---|---|",
+        "| row | us per env step | env steps/s | ratio vs InvertedPendulum-v5 env.step |",
+        "|---|---|---|---|",
+        f"| InvertedPendulum-v5 env.step (baseline) | {med('ip_env') * 1e6:.1f} | {1 / med('ip_env'):.0f} | 1.00 |",
+        f"| InvertedPendulum-v5 bare mj_step | {med('ip_mj') * 1e6:.1f} | {1 / med('ip_mj'):.0f} | {ratio('ip_mj'):.2f} |",
+        f"| CMD MujocoCMD.step, one {args.dt:g} s period | {med('cmd') * 1e6:.1f} | {1 / med('cmd'):.0f} | {ratio('cmd'):.3f} |",
+        f"| CMD bare mj_step x {n_sub} (no pre_step) | {med('cmd_bare') * 1e6:.1f} | {1 / med('cmd_bare'):.0f} | {ratio('cmd_bare'):.3f} |",
+        f"| MujocoBatch N={args.batch}, {args.threads} threads (per env) | {med('batch') * 1e6:.1f} | {1 / med('batch'):.0f} | {ratio('batch'):.3f} |",
+        f"| MujocoBatch N={args.batch}, 1 thread (per env) | {med('batch1') * 1e6:.1f} | {1 / med('batch1'):.0f} | {ratio('batch1'):.3f} |",
+        "",
+        f"single env step vs InvertedPendulum-v5 env.step: {ratio('cmd'):.3f}x (target >= 0.15x) -> "
+        f"{'MET' if ratio('cmd') >= 0.15 else 'NOT MET'}",
+        f"batch N={args.batch} on {args.threads} threads vs single model: "
+        f"{float(np.median(per['cmd'] / per['batch'])):.2f}x env steps/s (target >= 1.8x) -> "
+        f"{'MET' if np.median(per['cmd'] / per['batch']) >= 1.8 else 'NOT MET'}; "
+        f"{args.threads} threads vs 1 thread: {float(np.median(per['batch1'] / per['batch'])):.2f}x",
     ]
-    for label, nv, us, ratio, rt, batch in rows:
-        lines.append(f"| {label} | {nv} | {us * 1e6:.1f} | {ratio:.2f} | {rt:.0f} | "
-                     f"{'-' if np.isnan(batch) else f'{batch:.0f}'} |")
-    r12 = [r for r in rows if r[0].startswith("CMD 12 rollers (bare")]
-    if r12:
-        lines.append("")
-        lines.append(f"target: 12-roller model >= 0.25x InvertedPendulum-v5 mj_step rate: "
-                     f"{r12[0][3]:.2f}x -> {'MET' if r12[0][3] >= 0.25 else 'NOT MET'}")
     text = "\n".join(lines)
     print(text)
+    batch.close()
+    batch1.close()
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text + "\n")

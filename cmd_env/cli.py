@@ -39,6 +39,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     ),
     "envs": ("cmd_env.envs.cli", "main", "list the Gymnasium env IDs, describe one, or smoke-run/record it"),
     "figures": ("cmd_env.reports.figures", "main", "regenerate the paper-figure reproductions"),
+    "mujoco-study": ("cmd_env.mujoco.fidelity", "main", "MuJoCo vs analytic model: envelope and controller study"),
     "render": ("cmd_env.mujoco.render", "main", "render a MuJoCo rollout to a video"),
 }
 

@@ -228,18 +228,23 @@ def lqr_balance_row(params, theta0=0.1, t_end=5.0):
     return (f"LQR balancing (theta_p0 = {theta0:g} rad, {t_end:g} s)", rows)
 
 
-def random_references(params, n=20, seed=0, bound_frac=0.95):
+#: body-velocity gains of the random-reference set: the Fig 5 caption's constraints
+RANDOM_GAINS = {"theta_bar_p": 0.6, "w_bar_1": 2.0, "w_bar_2": 4.0}
+
+
+def random_references(params, n=20, seed=0, bound_frac=0.95, gains=None):
     """``n`` seeded body-velocity references inside ``A_ss`` of the body-velocity controller.
 
     Sampled uniformly in ``|v_x|, |v_y| <= 1`` m/s, ``|phi_dot| <= 3`` rad/s and kept when the
     steady lean ``f_vy,ss^-1(0)`` exists within ``bound_frac * theta_bar_p`` (the controller's
-    own feasibility test, paper Fig 4).
+    own feasibility test, paper Fig 4). ``gains``: overrides of the body-velocity YAML
+    (default :data:`RANDOM_GAINS`, the Fig 5 caption's bounds).
     """
     from baselines.config import load_gains
     from cmd_env.analysis.steady_state import theta_ss
     from cmd_env.errors import InfeasibleError
 
-    bar = load_gains("body_velocity").theta_bar_p * bound_frac
+    bar = load_gains("body_velocity", RANDOM_GAINS if gains is None else gains).theta_bar_p * bound_frac
     rng = np.random.default_rng(seed)
     refs = []
     while len(refs) < n:
@@ -252,13 +257,14 @@ def random_references(params, n=20, seed=0, bound_frac=0.95):
     return refs
 
 
-def random_rows(params, n=20, seed=0, t_end=5.0, progress=print):
+def random_rows(params, n=20, seed=0, t_end=5.0, gains=None, progress=print):
     from baselines.backstepping import BodyVelocityController
     from baselines.config import load_gains
 
+    g = RANDOM_GAINS if gains is None else gains
     out = []
-    for k, ref in enumerate(random_references(params, n, seed)):
-        rows = run_both(lambda: BodyVelocityController(params, load_gains("body_velocity"), ref),
+    for k, ref in enumerate(random_references(params, n, seed, gains=g)):
+        rows = run_both(lambda: BodyVelocityController(params, load_gains("body_velocity", g), ref),
                         params, ref, t_end, "body_velocity")
         out.append((f"random {k} {ref}", rows))
         progress(f"  random {k} {ref}: ratio {rows['mujoco']['rms'] / rows['analytic']['rms']:.2f}, fell {rows['mujoco']['fell']}")
@@ -269,13 +275,20 @@ def controllers_report(params, quick=False, n_random=20, progress=print) -> str:
     rows = scenario_rows(params, t_end=3.0 if quick else None, progress=progress)
     rows.append(lqr_balance_row(params))
     rand = random_rows(params, n=4 if quick else n_random, t_end=3.0 if quick else 5.0, progress=progress)
+    # the same references with the body-velocity YAML's own (harder) bounds, w_bar_1 = 3, w_bar_2 = 15
+    hard = random_rows(params, n=2 if quick else 5, t_end=3.0 if quick else 5.0, gains={}, progress=progress)
+    hard = [(name.replace("random", "random (YAML gains)"), r) for name, r in hard]
     lines = ["# The baselines on both backends (paper preset; MuJoCo defaults, 12 rollers)", "",
              "Same loop (`baselines.simulate.simulate`, controller period 1 ms); RMS as in "
              "`cmd_env.mujoco.fidelity.tracking_rms` (velocities [m/s], position [m], balance "
-             "theta_p [rad]; phi terms scaled by 0.105 m); `fell` = |roll| > 0.2 rad.", "",
+             "theta_p [rad]; phi terms scaled by 0.105 m); `fell` = |roll| > 0.2 rad. Random references: "
+             "the body-velocity controller with the Fig 5 caption's bounds "
+             f"{RANDOM_GAINS}; the last rows (YAML gains): references drawn from the same seed, "
+             "feasible under the YAML's own bounds (w_bar_1 = 3, w_bar_2 = 15, theta_bar_p = 0.4), "
+             "run with those bounds.", "",
              "| scenario | fell (MuJoCo) | RMS analytic | RMS MuJoCo | ratio | max abs roll [rad] | min wheel N [N] |",
              "|---|---|---|---|---|---|---|"]
-    allrows = rows + rand
+    allrows = rows + rand + hard
     for name, r in allrows:
         a, m = r["analytic"], r["mujoco"]
         lines.append(f"| {name} | {'yes at %.2f s' % m['t_fell'] if m['fell'] else 'no'} | {a['rms']:.4f} | "
