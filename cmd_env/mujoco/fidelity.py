@@ -198,13 +198,15 @@ def run_both(controller_factory, params, reference, t_end, kind, x0=None, window
     for be in ("analytic", "mujoco"):
         c = controller_factory()
         r = simulate(c, params, tuple(reference), t_end, x0=x0, backend=be, mujoco=dict(options))
-        rows[be] = dict(fell=r["fell"], t_fell=r["t_fell"], rms=tracking_rms(kind, r, reference, window),
+        # a run that fell: RMS up to the fall (its window may lie after the fall)
+        rows[be] = dict(fell=r["fell"], t_fell=r["t_fell"],
+                        rms=tracking_rms(kind, r, reference, None if r["fell"] else window),
                         roll_max=float(np.max(np.abs(r["roll"]))) if "roll" in r else 0.0,
                         nmin=float(np.min(r["normal_force_min"])) if "normal_force_min" in r else float("nan"))
     return rows
 
 
-def scenario_rows(params, names=("fig5", "fig7", "fig11"), t_end=None, progress=print):
+def scenario_rows(params, names=("fig5", "fig6", "fig7", "fig8", "fig11"), t_end=None, progress=print):
     from baselines import scenarios
 
     out = []
@@ -281,7 +283,8 @@ def controllers_report(params, quick=False, n_random=20, progress=print) -> str:
     lines = ["# The baselines on both backends (paper preset; MuJoCo defaults, 12 rollers)", "",
              "Same loop (`baselines.simulate.simulate`, controller period 1 ms); RMS as in "
              "`cmd_env.mujoco.fidelity.tracking_rms` (velocities [m/s], position [m], balance "
-             "theta_p [rad]; phi terms scaled by 0.105 m); `fell` = |roll| > 0.2 rad. Random references: "
+             "theta_p [rad]; phi terms scaled by 0.105 m; over the scenario's `rms_window` if it has one, "
+             "and up to the fall for a run that fell); `fell` = |roll| > 0.2 rad. Random references: "
              "the body-velocity controller with the Fig 5 caption's bounds "
              f"{RANDOM_GAINS}; the last rows (YAML gains): references drawn from the same seed, "
              "feasible under the YAML's own bounds (w_bar_1 = 3, w_bar_2 = 15, theta_bar_p = 0.4), "
