@@ -248,7 +248,9 @@ def test_tipped_threshold_is_validated(sim, bad):
 def test_diagnostics_report_heave_at_rest():
     sim = MujocoCMD(CMDParams.paper(), n_rollers=12)
     dg = sim.diagnostics()
-    assert set(dg) == {"roll", "axle_height", "heave", "n_contacts", "applied_torque", "clipped"}
+    assert set(dg) == {"roll", "axle_height", "heave", "n_contacts", "applied_torque", "clipped",
+                       "wheel_normal_forces"}
+    assert dg["wheel_normal_forces"].shape == (4,)
     # at rest the axle sits at the roller envelope plus the measured static penetration
     top = float(sim.geometries[0].wheel_height(0.0))
     assert dg["axle_height"] == pytest.approx(top + sim.z_offset, abs=1e-12)
