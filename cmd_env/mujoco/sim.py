@@ -10,6 +10,8 @@ Non-finite torques raise :class:`StateShapeError`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 import mujoco
@@ -23,6 +25,10 @@ from cmd_env.mujoco.builder import BuiltModel, MujocoOptions, build, roller_geom
 from cmd_env.mujoco.sensors import CMDSensors
 
 __all__ = ["MujocoCMD", "set_analytic_pose"]
+
+#: measured static contact penetration per (params, n_rollers, options): deterministic, so each
+#: model is settled once per process (construction cost)
+_PENETRATION: dict = {}
 
 
 class MujocoCMD:
@@ -46,8 +52,25 @@ class MujocoCMD:
         self.sensors = CMDSensors(self.built, self.data)
         self.last_clipped = False
         self._torque_rf = self.options.rolling_friction == "torque" and params.k_rw > 0
+        self._massless = self.options.roller_spin == "massless" and params.k_vr > 0
+        idx = self.index
+        self._roller_dofs = idx.roller_dof.ravel()
+        # geom id -> flat roller index (-1: not a roller)
+        self._geom_roller = np.full(self.model.ngeom, -1, dtype=np.int64)
+        self._geom_roller[idx.roller_geoms.ravel()] = np.arange(idx.roller_geoms.size)
+        # eq (7) rate per unit v_x of every roller (flat, wheel-major): 1 / (b sin alpha_i)
+        b = np.array([g.b for g in self.geometries])
+        self._spin_per_vx = np.repeat(1.0 / (b * np.sin(params.alpha_arr)), idx.n_rollers)
+        self._free = np.ones(idx.roller_geoms.size, dtype=bool)
+        self._damp = np.zeros(idx.roller_geoms.size)
+        self._roller_body = self.model.geom_bodyid[idx.roller_geoms.ravel()]
+        self._inv_b2 = np.repeat(1.0 / b**2, idx.n_rollers)
         self.z_offset = 0.0
-        self.z_offset = self._static_penetration()
+        self._phi = 0.0
+        key = (params, n_rollers, self.options)
+        if key not in _PENETRATION:
+            _PENETRATION[key] = self._static_penetration()
+        self.z_offset = _PENETRATION[key]
         self.reset()
 
     # ------------------------------------------------------------------ properties
@@ -102,15 +125,33 @@ class MujocoCMD:
         return float(z - env)
 
     def set_state(self, p, v) -> None:
-        """Analytic ``(p, v)`` -> qpos/qvel (wheels/rollers consistent with no slip), mj_forward."""
+        """Analytic ``(p, v)`` -> qpos/qvel (wheels/rollers consistent with no slip), mj_forward.
+
+        ``p[2]`` (heading) may be any real number: it is kept as the start of the unwrapped
+        heading that :meth:`get_state` ``(unwrap=True)`` continues.
+        """
+        self._phi = float(np.asarray(p, dtype=float).reshape(-1)[2]) if np.size(p) == 4 else 0.0
         state_to_qpos_qvel(self.built, self.data.qpos, self.data.qvel, p, v, self.geometries,
                            self.z_offset)
         self.data.qacc_warmstart[:] = 0
         mujoco.mj_forward(self.model, self.data)
 
-    def get_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(p (4,), v (4,))`` in analytic coordinates."""
-        return qpos_qvel_to_state(self.built, self.data.qpos, self.data.qvel)
+    def get_state(self, unwrap: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """``(p (4,), v (4,))`` in analytic coordinates.
+
+        ``unwrap=False``: heading ``phi`` in ``(-pi, pi]`` (from the axle direction).
+        ``unwrap=True``: the continuous heading, continued from the value passed to
+        :meth:`set_state` through every :meth:`step` (tracked after each call; exact as long
+        as one call turns the robot by less than pi, i.e. ``|phi_dot| n_substeps dt < pi``).
+        """
+        p, v = qpos_qvel_to_state(self.built, self.data.qpos, self.data.qvel)
+        if unwrap:
+            p[2] = self._phi
+        return p, v
+
+    def _track_heading(self) -> None:
+        p, _ = qpos_qvel_to_state(self.built, self.data.qpos, self.data.qvel)
+        self._phi += math.remainder(float(p[2]) - self._phi, 2.0 * math.pi)
 
     # ------------------------------------------------------------------ stepping
     def step(self, tau, n_substeps: int = 1) -> None:
@@ -126,9 +167,61 @@ class MujocoCMD:
         self.last_clipped = bool(np.any(np.abs(tau) > tmax))
         self.data.ctrl[self.index.actuators] = tau
         for _ in range(int(n_substeps)):
-            if self._torque_rf:
-                self._apply_rolling_friction()
+            self.pre_step()
             mujoco.mj_step(self.model, self.data)
+        self._track_heading()
+
+    def pre_step(self) -> None:
+        """What :meth:`step` does before every ``mj_step`` (also for batched stepping).
+
+        Rolling friction (``rolling_friction="torque"``) and the massless-roller emulation
+        (``roller_spin="massless"``, see :meth:`_massless_rollers`).
+        """
+        if self._torque_rf:
+            self._apply_rolling_friction()
+        if self._massless:
+            self._massless_rollers()
+
+    def _massless_rollers(self) -> None:
+        """Emulate the analytic model's massless rollers (``roller_spin="massless"``).
+
+        A roller not in the current contact list gets no hinge damping and the eq (7) spin
+        rate ``v_x / (b sin alpha_i)`` of its wheel (``v_x`` of B along the axle), so that it
+        meets the floor already spinning with it; rollers in contact keep the ``k_vr``
+        damping (implicit in MuJoCo's Euler step). Without this, a roller leaves contact,
+        stops within ``I / k_vr ~ 0.3 ms`` and must be spun up from rest by friction at every
+        roller transition -- with the implicit damping its effective inertia in a step is
+        ``I + dt k_vr`` (8x ``I`` at 2 ms), and the spin-up slip and impulses are what made
+        the robot slip, yaw and fall when moving along the axle (docs/mujoco.md). The
+        momentum this adds is that of the free rollers, ``I Omega`` (~1e-5 N m s each).
+        """
+        d, free = self.data, self._free
+        free[:] = True
+        damp = self._damp
+        damp[:] = 0.0
+        n = d.ncon
+        if n:
+            con = d.contact
+            g = con.geom[:n]
+            r = self._geom_roller[g].max(axis=1)  # the roller of each contact (floor: -1)
+            ok = r >= 0
+            r = r[ok]
+            free[r] = False
+            # k_vr at the roller's own contact radius: the contact sits rho < b from the roller
+            # axis off the barrel centre, so the roller spins v / rho; damping k_vr (rho/b)^2
+            # gives the analytic force k_vr v / b^2 and power k_vr (v/b)^2 (eq (7)'s roller)
+            body = self._roller_body[r]
+            rel = con.pos[:n][ok] - d.xpos[body]
+            ax = d.xmat[body][:, [0, 3, 6]]  # roller axis (hinge x) in world coordinates
+            perp = rel - np.sum(rel * ax, axis=1)[:, None] * ax
+            rho2 = np.sum(perp * perp, axis=1)
+            damp[r] = self.params.k_vr * rho2 * self._inv_b2[r]
+        d_ = self.index.root_dof
+        axle = d.xmat[self.index.pendulum_body].reshape(3, 3)[:, 0]
+        v_x = float(axle @ d.qvel[d_ : d_ + 3])
+        dofs = self._roller_dofs
+        d.qvel[dofs[free]] = v_x * self._spin_per_vx[free]
+        self.model.dof_damping[dofs] = damp
 
     def applied_torque(self) -> np.ndarray:
         """The wheel torques actually applied in the last physics step [N m], (n_w,).
@@ -160,18 +253,40 @@ class MujocoCMD:
             raise ParameterError("threshold", threshold, "a roll angle 0 < threshold <= pi/2 rad")
         return bool(abs(self.roll()) > threshold)
 
+    def wheel_normal_forces(self) -> np.ndarray:
+        """Normal force of the floor on each wheel [N] (n_w,), summed over its roller contacts.
+
+        From the contacts of the last physics step (``mj_contactForce``; after
+        :meth:`set_state` those of ``mj_forward``). ``0`` for a wheel that has lifted off --
+        the analytic model assumes every wheel on the floor; the envs report the minimum as
+        the lift-off constraint. At rest the forces sum to the whole robot's weight
+        ``(m_p + n_w m_w) g`` (tested).
+        """
+        d, m = self.data, self.model
+        out = np.zeros(self.n_w)
+        n = d.ncon
+        if n:
+            r = self._geom_roller[d.contact.geom[:n]].max(axis=1)
+            f6 = np.zeros(6)
+            nr = self.index.n_rollers
+            for c in np.nonzero(r >= 0)[0]:
+                mujoco.mj_contactForce(m, d, int(c), f6)
+                out[r[c] // nr] += f6[0]
+        return out
+
     def diagnostics(self) -> dict:
         """What the MuJoCo state has beyond the analytic ``(p, v)`` (current ``qpos``/``data``).
 
         ``roll`` [rad] (see :meth:`roll`), ``axle_height`` [m] (ground truth, of B),
         ``heave`` [m] (``axle_height - r_w``; ~ the contact penetration at rest),
-        ``n_contacts``, ``applied_torque`` (n_w,) [N m] and ``clipped`` (last ``step``).
+        ``n_contacts``, ``applied_torque`` (n_w,) [N m], ``clipped`` (last ``step``) and
+        ``wheel_normal_forces`` (n_w,) [N] (:meth:`wheel_normal_forces`).
         """
         r = self.index.root_qpos
         z = float(self.data.qpos[r + 2])
         return {"roll": self.roll(), "axle_height": z, "heave": z - self.params.r_w,
                 "n_contacts": int(self.data.ncon), "applied_torque": self.applied_torque(),
-                "clipped": self.last_clipped}
+                "clipped": self.last_clipped, "wheel_normal_forces": self.wheel_normal_forces()}
 
     def _apply_rolling_friction(self) -> None:
         """Ground torque ``-k_rw theta_i_dot`` about the axle on each wheel (theta_i abs. rate)."""
