@@ -44,7 +44,14 @@ def results_dir() -> Path:
 
 
 # --------------------------------------------------------------------------------------------
-# Gymnasium registration. ``import cmd_env`` does not import gymnasium. The env IDs are registered
-# by ``import cmd_env.envs`` (``cmd_env.envs.registration.register_envs``), or on demand through
-# gymnasium's module-prefixed form ``gymnasium.make("cmd_env.envs:cmd_env/<Task>-v0")``.
+# Gymnasium registration. ``import cmd_env`` never imports gymnasium itself (it stays cheap), but
+# when gymnasium is already imported -- rl-zoo3's ``--gym-packages cmd_env``, or any script that
+# imports gymnasium first -- it registers the env IDs now (cheap: string entry points, no task
+# module, numba or YAML). Otherwise ``import cmd_env.envs`` registers them, as does gymnasium's
+# module-prefixed form ``gymnasium.make("cmd_env.envs:cmd_env/<Task>-v0")``.
 # --------------------------------------------------------------------------------------------
+if "gymnasium" in __import__("sys").modules:
+    from cmd_env.envs.registration import register_envs as _register_envs
+
+    _register_envs()
+    del _register_envs

@@ -62,27 +62,28 @@ def _task(kind, R, sel, t, S, tobs, err):
 
 
 @jit(inline=True)
-def _tail(kind, R, p0, v0, p, v, C, J, t, steps, tipped, offset, S, tobs, err, tau_act, low, high, last_obs, obs, F,
-          B, rcols):
-    _k.post_step(p0, v0, p, v, t, steps, C, J, tipped, offset, S, F, B)
+def _tail(kind, R, p0, v0, p, v, D, E, C, J, t, steps, tipped, offset, S, tobs, err, tau_act, low, high, last_obs, obs,
+          F, B, rcols):
+    _k.post_step(p0, v0, p, v, D, E, t, steps, C, J, tipped, offset, S, F, B)
     _task(kind, R, _ALL, t, S, tobs, err)
     _k.finish(S, tobs, err, tau_act, C, J, low, high, last_obs, obs, F, B, R, rcols)
 
 
 @jit
-def tail(W, J, R, p0, v0, p, v, obs, F, B):
+def tail(W, J, R, p0, v0, p, v, D, E, obs, F, B):
     """After the backend step: :func:`_kernels.post_step`, the task kernel, :func:`_kernels.finish`
     on the workspace ``W``, ``J`` (:func:`_kernels.views`)."""
     C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped, rcols = (
         _k.views(W, J))
-    _tail(J[_k.I_KIND], R, p0, v0, p, v, C, J, t, steps, tipped, offset, S, tobs, err, tau_act, low, high, last_obs,
-          obs, F, B, rcols)
+    _tail(J[_k.I_KIND], R, p0, v0, p, v, D, E, C, J, t, steps, tipped, offset, S, tobs, err, tau_act, low, high,
+          last_obs, obs, F, B, rcols)
 
 
 @jit
 def step(x, W, J, X, LAM, K, R, Xout, obs, F, B):
     """The whole step on the analytic backend: :func:`_kernels.command`, the RK4 period from
-    ``X`` into ``Xout`` (:func:`cmd_env.model._fast.rk4_tau_into`), then the tail. Returns
+    ``X`` into ``Xout`` (:func:`cmd_env.model._fast.rk4_tau_into`), the state derivative at
+    the end (:func:`cmd_env.model._fast.vdot_tau_into`), then the tail. Returns
     command's bad-action index (nothing is stepped then) or -1."""
     C, scale, lam_pinv, delay_buf, tau_act, t, S, tobs, err, offset, low, high, last_obs, steps, tipped, rcols = (
         _k.views(W, J))
@@ -90,8 +91,10 @@ def step(x, W, J, X, LAM, K, R, Xout, obs, F, B):
     if bad >= 0:
         return bad
     _fast.rk4_tau_into(X, tau_act, LAM, K, C[_k.C_H], J[_k.I_SUBSTEPS], Xout)
-    _tail(J[_k.I_KIND], R, X[:, :4], X[:, 4:], Xout[:, :4], Xout[:, 4:], C, J, t, steps, tipped, offset, S, tobs, err,
-          tau_act, low, high, last_obs, obs, F, B, rcols)
+    D = np.empty((X.shape[0], 4))
+    _fast.vdot_tau_into(Xout, tau_act, LAM, K, D)  # the state derivative at the end of the step
+    _tail(J[_k.I_KIND], R, X[:, :4], X[:, 4:], Xout[:, :4], Xout[:, 4:], D, D, C, J, t, steps, tipped, offset, S, tobs,
+          err, tau_act, low, high, last_obs, obs, F, B, rcols)
     return -1
 
 

@@ -28,34 +28,35 @@ from cmd_env.model._fast import jit
 
 # ---- float record F: fixed columns, then the variable-width blocks of float_layout()
 F_T = 0
-F_CV = 1  # 4 constraint values: |theta_p|, |v_x_dot|, |phi_ddot|, max_i |tau_i| demanded
-F_COST = 5
-F_TERMS = 6  # 5 reward terms: alive, tracking, effort, constraint, fall
-F_REWARD = 11
-F_CPEN = 12  # sum of clipped constraint excesses (before the weight)
-N_FIXED = 13
+F_CV = 1  # 6 constraint values (cmd_env.envs.constraints.NAMES; the last two on MuJoCo only)
+NC = 6
+F_COST = 7
+F_TERMS = 8  # 5 reward terms: alive, tracking, effort, constraint, fall
+F_REWARD = 13
+F_CPEN = 14  # mean of the clipped constraint excesses (before the weight)
+N_FIXED = 15
 
 # ---- bool record B
-B_VIOL = 0  # 4 violations
-B_SATURATED = 4
-B_CLIPPED = 5
-B_FELL = 6
-B_TIPPED = 7
-B_DIVERGED = 8
-B_TERMINATED = 9
-B_TRUNCATED = 10
-B_TAU_BAD = 11  # demanded torque not finite (an overflowing u or w transform): counts as divergence
-NB = 12
+B_VIOL = 0  # 6 violations
+B_SATURATED = 6
+B_CLIPPED = 7
+B_FELL = 8
+B_TIPPED = 9
+B_DIVERGED = 10
+B_TERMINATED = 11
+B_TRUNCATED = 12
+B_TAU_BAD = 13  # demanded torque not finite (an overflowing u or w transform): counts as divergence
+NB = 14
 
 
 # ---- per-core constants: float C and int I (one array each, so a kernel call passes few args)
 C_DT, C_TAU_MAX, C_SAT_THR, C_LAG, C_FALL = 0, 1, 2, 3, 4
-C_BOUNDS, C_VIOL, C_VLIM, C_W = 5, 9, 13, 17  # 4 bounds, 4 violation thresholds, 4 limits, 5 weights
-C_H = 22  # the analytic backend's RK4 step dt / substeps
-C_TS = 23  # tracking scales (one per tracking error; I_HAS_TS says whether they are used)
+C_BOUNDS, C_VIOL, C_VLIM, C_W = 5, 11, 17, 21  # 6 bounds, 6 violation thresholds, 4 limits, 5 weights
+C_H = 26  # the analytic backend's RK4 step dt / substeps
+C_TS = 27  # tracking scales (one per tracking error; I_HAS_TS says whether they are used)
 I_DIRECT, I_DELAY, I_MAX_STEPS, I_FORCED, I_MEASURED, I_PRIVILEGED, I_HAS_TS = range(7)
-I_O_DEM, I_O_TAU, I_O_P, I_O_V, I_O_ERR, I_SUBSTEPS = range(7, 13)
-NI = 13
+I_O_DEM, I_O_TAU, I_O_P, I_O_V, I_O_ERR, I_SUBSTEPS, I_NCON = range(7, 14)
+NI = 14
 
 # ---- workspace: the per-core persistent arrays live in one float64 buffer W and one int64
 # buffer J (J[:NI] is I above), so the fused step passes two arrays instead of twenty (each
@@ -229,25 +230,32 @@ def command(x, clip, C, I, scale, lam_pinv, delay_buf, tau_act, F, B):
 
 
 @jit(inline=True)
-def post_step(p0, v0, p, v, t, steps, C, I, tipped, offset, S, F, B):
+def post_step(p0, v0, p, v, D, E, t, steps, C, I, tipped, offset, S, F, B):
     """After the backend step: time, divergence, finite stand-in state, constraints, fall, limit.
 
-    ``t``, ``steps`` advance in place. Diverged envs (non-finite or beyond ``C_VLIM``, or a
+    ``steps`` advance in place and ``t = steps dt`` (no accumulated round-off: the same times
+    on any grid). ``D`` (N, 4) is the backend's state derivative ``v_dot`` at the end of the
+    step, ``E`` (N, 2) the MuJoCo-only constraint values (|roll|, smallest wheel normal
+    force), read when ``I_NCON`` = 6. Diverged envs (non-finite or beyond ``C_VLIM``, or a
     non-finite demanded torque) take their pre-step state as stand-in (non-finite entries 0).
     ``S[0]``, ``S[1]`` get the (stand-in) true ``p``, ``v``; ``S[2]``, ``S[3]`` the measured ones
     (``+ offset``, the (N, 8) bias + noise in sensor order, when ``I_MEASURED``).
-    ``I_MAX_STEPS < 0``: no time limit."""
+    ``I_MAX_STEPS < 0``: no time limit. Constraint ``c`` is violated when its value is not
+    ``<= C_VIOL[c]`` (NaN included), the last (lift-off) when it is not ``> C_BOUNDS[5]``; the
+    penalty is the mean over the ``I_NCON`` active constraints of ``clip(|c|/c_bar - 1, 0, 1)``
+    (lift-off: 1 when violated)."""
     N = p.shape[0]
     dt = C[C_DT]
     forced = I[I_FORCED] != 0
     max_steps = I[I_MAX_STEPS]
+    ncon = I[I_NCON]
     o_p = I[I_O_P]
     o_v = I[I_O_V]
     ps = S[0]
     vs = S[1]
     for j in range(N):
-        t[j] += dt
         steps[j] += 1
+        t[j] = steps[j] * dt
         ok = not B[j, B_TAU_BAD]
         for i in range(4):
             ok = ok and abs(v[j, i]) <= C[C_VLIM + i] and math.isfinite(p[j, i])
@@ -265,28 +273,34 @@ def post_step(p0, v0, p, v, t, steps, C, I, tipped, offset, S, F, B):
         F[j, F_T] = t[j]
         c0 = abs(ps[j, 3])
         if forced:
-            c1 = (vs[j, 0] - v0[j, 0]) / dt - 0.5 * (v0[j, 1] * v0[j, 2] + vs[j, 1] * vs[j, 2])
+            c1 = D[j, 0] - vs[j, 1] * vs[j, 2]
         else:
-            c1 = (vs[j, 0] - v0[j, 0]) / dt
-        c2 = (vs[j, 2] - v0[j, 2]) / dt
+            c1 = D[j, 0]
         F[j, F_CV] = c0
         F[j, F_CV + 1] = abs(c1)
-        F[j, F_CV + 2] = abs(c2)
+        F[j, F_CV + 2] = abs(D[j, 2])
+        if ncon > 4:
+            F[j, F_CV + 4] = E[j, 0]
+            F[j, F_CV + 5] = E[j, 1]
         cost = 0.0
         pen = 0.0
-        for c in range(4):
+        for c in range(ncon):
             x = F[j, F_CV + c]
-            vio = x > C[C_VIOL + c]
+            if c == 5:
+                vio = not x > C[C_BOUNDS + 5]
+                e = 1.0 if vio else 0.0
+            else:
+                vio = not x <= C[C_VIOL + c]
+                e = x / C[C_BOUNDS + c] - 1.0
+                if e != e or e > 1.0:  # NaN counts as the largest excess
+                    e = 1.0
+                elif e < 0.0:
+                    e = 0.0
             B[j, B_VIOL + c] = vio
             cost += 1.0 if vio else 0.0
-            e = x / C[C_BOUNDS + c] - 1.0
-            if e != e or e > 1.0:  # NaN counts as the largest excess
-                e = 1.0
-            elif e < 0.0:
-                e = 0.0
             pen += e
         F[j, F_COST] = cost
-        F[j, F_CPEN] = pen
+        F[j, F_CPEN] = pen / ncon
         tip = tipped[j] != 0
         fell = (c0 > C[C_FALL] or tip) and not div
         B[j, B_FELL] = fell

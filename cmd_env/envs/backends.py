@@ -57,6 +57,14 @@ class Backend(Protocol):
     def step(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Advance every env by one control period with torques ``tau`` (n_envs, n_w)."""
 
+    def state_derivative(self) -> np.ndarray:
+        """``v_dot`` (n_envs, 4) at the end of the last step, under its torques (body frame:
+        v_x_dot, v_y_dot, phi_ddot, theta_p_ddot): the accelerations the constraints bound."""
+
+    def extra_constraints(self) -> np.ndarray | None:
+        """Backend-only constraint values (n_envs, 2) ``(|roll| [rad], smallest wheel normal
+        force [N])`` at the end of the last step, or None (the analytic model has neither)."""
+
     def render_pose(self, index: int, width: int, height: int) -> np.ndarray:
         """An RGB frame (height, width, 3) uint8 of env ``index``."""
 
@@ -83,6 +91,7 @@ class AnalyticBackend:
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
         self._K = np.broadcast_to(np.array(params.lumped, dtype=float), (self.n_envs, _fast.N_LUMPED)).copy()
         self._lam1 = params.Lambda[None].copy()  # (writeable, as the per-env rows: one kernel specialisation)
+        self._tau = np.zeros((self.n_envs, self.n_w))
         self._K1 = np.array([params.lumped], dtype=float)
         self._renderer = None
         self.render_quality = "fast"
@@ -141,8 +150,25 @@ class AnalyticBackend:
         """One control period (:func:`cmd_env.model._fast.rk4_tau`, ``u = Lambda tau`` inside);
         returns views ``(p, v)`` of a new state array (never written into later)."""
         lam, K = self.kernel_params()
+        self._tau = np.array(tau, dtype=float)
         self.X = X = _fast.rk4_tau(self.X, tau, lam, K, self._h, self.substeps)
         return X[:, :4], X[:, 4:]
+
+    def state_derivative(self):
+        """The model's ``v_dot`` at the current state under the last step's torques
+        (:func:`cmd_env.model._fast.vdot_tau_into`, as the fused step computes it)."""
+        lam, K = self.kernel_params()
+        D = np.empty((self.n_envs, 4))
+        _fast.vdot_tau_into(self.X, self._tau, lam, K, D)
+        return D
+
+    def extra_constraints(self):
+        return None
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d["_renderer"] = None  # (a GL context; made again on the next render)
+        return d
 
     # -------------------------------------------------------------- rendering
     def render_pose(self, index, width, height):
@@ -191,6 +217,8 @@ class MujocoBackend:
                 "(or pass mujoco={'timestep': ...})"
             )
         self._lam = params.Lambda[None].copy()
+        self._bad = False
+        self._wheel_of = {int(g): i for i, row in enumerate(self.sim.index.roller_geoms) for g in row}
 
     def set_params(self, idx, params):
         if params[0] != self._params:
@@ -226,15 +254,92 @@ class MujocoBackend:
                                                     mujoco.mjtWarning.mjWARN_BADQPOS))
 
     def step(self, tau):
+        import mujoco
+
         before = self._bad_count()
         self.sim.step(np.asarray(tau, float).reshape(self.n_w), self.n_sub)
+        # accelerations and contact forces at the end of the period (mj_step leaves those of
+        # the start of its last physics step): mj_forward at the final state and torques. It
+        # integrates nothing and leaves qacc_warmstart alone, so the trajectory is unchanged.
+        if self.sim._torque_rf:
+            self.sim._apply_rolling_friction()
+        mujoco.mj_forward(self.sim.model, self.sim.data)
         p, v = self.get_state()
-        if self._bad_count() > before:
+        self._bad = self._bad_count() > before
+        if self._bad:
             # MuJoCo reset its data after a numerical blow-up: report it as divergence (NaN
             # state -> the core flags info["diverged"] and keeps the last finite observation)
             p[:] = np.nan
             v[:] = np.nan
         return p, v
+
+    def state_derivative(self):
+        """``v_dot`` from MuJoCo's ``qacc`` of the free joint at the end of the step, in the
+        body frame: with ``(x_ddot, y_ddot)`` the world linear acceleration of B, ``alpha`` the
+        angular acceleration (local frame; world ``R alpha``), ``c, s = cos, sin phi``:
+        ``v_x_dot = c x_ddot + s y_ddot + phi_dot v_y``, ``v_y_dot = -s x_ddot + c y_ddot -
+        phi_dot v_x``, ``phi_ddot = (R alpha)_z``, ``theta_p_ddot = alpha_x`` (about the axle).
+        Exact for zero roll, like :func:`cmd_env.mujoco.bridge.qpos_qvel_to_state`."""
+        d = self.sim.data
+        idx = self.sim.index
+        r = idx.root_dof
+        R = d.xmat[idx.pendulum_body].reshape(3, 3)
+        p, v = self.get_state()
+        phi = p[0, 2]
+        c, s = np.cos(phi), np.sin(phi)
+        xdd, ydd = float(d.qacc[r]), float(d.qacc[r + 1])
+        alpha = np.asarray(d.qacc[r + 3:r + 6], dtype=float)
+        wd = R @ alpha
+        vx, vy, phid = v[0, 0], v[0, 1], v[0, 2]
+        out = np.array([[c * xdd + s * ydd + phid * vy, -s * xdd + c * ydd - phid * vx, wd[2], alpha[0]]])
+        if self._bad:
+            out[:] = np.nan
+        return out
+
+    def extra_constraints(self):
+        """``(|roll|, smallest wheel normal force)`` (1, 2) at the end of the step: the roll of
+        ``MujocoCMD.roll()``, and per wheel the sum of the normal forces of its rollers'
+        contacts (``mujoco.mj_contactForce``, first component: along the contact normal)."""
+        import mujoco
+
+        m, d = self.sim.model, self.sim.data
+        force = np.zeros(self.n_w)
+        f6 = np.zeros(6)
+        for i in range(d.ncon):
+            con = d.contact[i]
+            w = self._wheel_of.get(int(con.geom1), self._wheel_of.get(int(con.geom2), -1))
+            if w >= 0:
+                mujoco.mj_contactForce(m, d, i, f6)
+                force[w] += f6[0]
+        return np.array([[abs(self.sim.roll()), float(force.min())]])
+
+    # -------------------------------------------------------------- pickling
+    def __getstate__(self):
+        """Parameters, options and the MuJoCo state (``MjSpec`` and the GL context do not
+        pickle: the simulator is built again on unpickling and its data restored)."""
+        d = self.__dict__.copy()
+        data = self.sim.data
+        d["_data"] = {k: np.array(getattr(data, k)) for k in _DATA_FIELDS}
+        for k in ("sim", "_cls", "_renderer", "_wheel_of"):
+            d.pop(k, None)
+        return d
+
+    def __setstate__(self, d):
+        import mujoco
+
+        from cmd_env.mujoco.sim import MujocoCMD
+
+        data = d.pop("_data")
+        self.__dict__.update(d)
+        self._cls = MujocoCMD
+        self._renderer = None
+        self._build(self._params)
+        for k, val in data.items():
+            if k == "time":
+                self.sim.data.time = float(val)
+            else:
+                getattr(self.sim.data, k)[...] = val
+        mujoco.mj_forward(self.sim.model, self.sim.data)
 
     def tipped(self):
         """(1,) bool: the robot rolled over about b_y (|roll| > 0.2 rad, ``MujocoCMD.tipped``)."""
@@ -258,6 +363,11 @@ class MujocoBackend:
         self.close_renderer()
         if hasattr(self.sim, "close"):
             self.sim.close()
+
+
+# the MjData fields that make up the simulation state (mj_forward recomputes the rest)
+_DATA_FIELDS = ("time", "qpos", "qvel", "act", "ctrl", "qacc_warmstart", "xfrc_applied", "qfrc_applied",
+                "mocap_pos", "mocap_quat")
 
 
 def make_backend(name: str, params: CMDParams, n_envs: int, dt: float, substeps: int, options=None):

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from cmd_env.envs import constraints as _lim
 from cmd_env.errors import ParameterError
 
 BACKENDS = ("analytic", "mujoco")
@@ -57,6 +58,13 @@ def _check_range(name, val, lo=None, hi=None, lo_open=False, integer=False):
         br = "(" if lo_open or lo is None else "["
         raise ParameterError(name, val, f"finite, in {br}{lo_s}, {hi_s}]")
     return int(fval) if integer else fval
+
+
+def _bool(name, val):
+    """A real bool (``bool("no")`` is True: strings and numbers are refused)."""
+    if not isinstance(val, (bool, np.bool_)):
+        raise ParameterError(name, val, "True or False (a YAML/JSON bool)")
+    return bool(val)
 
 
 def _pair(name, val, lo=None, hi=None):
@@ -118,18 +126,25 @@ class _Section:
 
 @dataclass
 class ConstraintConfig(_Section):
-    """The paper's bounds, reported every step (section V; Fig. 5 values)."""
+    """The paper's bounds, reported every step (section V; Fig. 5 values). The defaults are
+    those of :mod:`cmd_env.envs.constraints`; the env exposes the active ones as
+    ``env.unwrapped.constraint_spec`` (:class:`~cmd_env.envs.constraints.ConstraintSpec`)."""
 
-    theta_bar_p: float = 0.6
+    theta_bar_p: float = _lim.THETA_P
     """Lean-angle bound |theta_p| <= theta_bar_p [rad] (Fig. 5: 0.6)."""
-    w_bar_1: float = 2.0
+    w_bar_1: float = _lim.V_X_DOT
     """Body acceleration bound |v_x_dot| <= w_bar_1 [m/s^2] (Fig. 5: 2)."""
-    w_bar_2: float = 4.0
+    w_bar_2: float = _lim.PHI_DDOT
     """Yaw acceleration bound |phi_ddot| <= w_bar_2 [rad/s^2] (Fig. 5: 4)."""
     accel_mode: str = "total"
-    """"total": constrain v_x_dot (eq 81); "forced": constrain v_x_dot - v_y phi_dot (eq 94)."""
+    """"total": constrain v_x_dot (eq 81); "forced": constrain v_x_dot - v_y phi_dot (eq 94),
+    the inertial acceleration of B along b_x (without the rotating-frame term)."""
     tau_limit: float | None = None
     """Wheel torque limit [N m]; None -> params.tau_max."""
+    roll_max: float = _lim.ROLL
+    """MuJoCo only: roll bound |roll| <= roll_max [rad]."""
+    normal_force_min: float = _lim.NORMAL_FORCE_MIN
+    """MuJoCo only: lift-off when a wheel's normal force is <= normal_force_min [N]."""
 
     def validate(self, prefix):
         p = prefix + "."
@@ -140,14 +155,28 @@ class ConstraintConfig(_Section):
             raise ParameterError(p + "accel_mode", self.accel_mode, f"one of {ACCEL_MODES}")
         if self.tau_limit is not None:
             self.tau_limit = _check_range(p + "tau_limit", self.tau_limit, 0.0, None, lo_open=True)
+        self.roll_max = _check_range(p + "roll_max", self.roll_max, 0.0, math.pi / 2, lo_open=True)
+        self.normal_force_min = _check_range(p + "normal_force_min", self.normal_force_min, 0.0, None)
 
 
 @dataclass
 class RewardConfig(_Section):
-    """Reward r = w_alive + w_track exp(-sum_j (e_j/s_j)^2) - w_effort mean((tau/tau_max)^2)
-    - w_constraint sum_c min(1, max(0, |c|/c_bar - 1)) - w_fall [on a fall or divergence]."""
+    """Reward of one step (every term is reported in ``info["reward_terms"]``)::
 
-    w_alive: float = 0.0
+        r = w_alive                                    alive
+          + w_track exp(-sum_j (e_j / s_j)^2)          tracking, in [0, w_track]
+          - w_effort mean_i (tau_i / tau_max)^2        effort, in [-w_effort, 0]
+          - w_constraint mean_c min(1, excess_c)       constraint, in [-w_constraint, 0]
+          - w_fall [terminated: fall or divergence]    fall
+
+    ``excess_c = max(0, |c| / c_bar - 1)`` for each active constraint (4 on the analytic
+    backend, 6 on MuJoCo; ``lift_off`` counts 1 when violated), averaged so the term's range
+    does not depend on the backend. With ``w_alive >= w_effort + w_constraint`` (the defaults:
+    1 >= 0.05 + 0.5) every step before termination earns ``r >= 0``, so a fall -- which ends
+    the episode and costs ``w_fall`` -- is never better than staying up
+    (tests/envs/test_rewards.py)."""
+
+    w_alive: float = 1.0
     w_track: float = 1.0
     w_effort: float = 0.05
     w_constraint: float = 0.5
@@ -181,7 +210,7 @@ class PushConfig(_Section):
 
     def validate(self, prefix):
         p = prefix + "."
-        self.enabled = bool(self.enabled)
+        self.enabled = _bool(p + "enabled", self.enabled)
         self.interval = _pair(p + "interval", self.interval, 0.0)
         if self.interval[0] <= 0:
             raise ParameterError(p + "interval", self.interval, "low > 0")
@@ -203,7 +232,8 @@ class RobustnessConfig(_Section):
     sensor_bias: dict = field(default_factory=dict)
     """{channel: std}: a constant bias per episode, Gaussian with this std (same channels)."""
     action_delay: int = 0
-    """Actuator delay in control periods (the torque applied is the one commanded k steps ago)."""
+    """Actuator delay in control periods (the torque applied is the one commanded k steps ago);
+    shorter than the episode."""
     actuator_lag: float = 0.0
     """First-order actuator lag time constant [s] (0 = none); exact discretisation per period."""
     push: Any = None
@@ -256,9 +286,10 @@ class EnvConfig(_Section):
     """Control period [s] (100 Hz)."""
     substeps: int = 2
     """Physics substeps per control period (analytic RK4 step dt/substeps = 5 ms)."""
-    max_episode_steps: int = 1000
-    """Episode length in control periods: the time limit of the batched envs (single envs: the
-    registered TimeLimit) and the horizon for which references are generated."""
+    episode_seconds: float = 10.0
+    """Episode length [s] (task yaml): every env truncates after
+    ``max_episode_steps = round(episode_seconds / dt)`` control periods, and references are
+    generated for this horizon, so one seed gives the same scenario at any ``dt``."""
     fall_threshold: float = 1.2
     """Termination when |theta_p| > fall_threshold [rad] (<= 1.8 rad: the PFL input transform
     is singular where cos(theta_p) = -i, ~2.1 rad for the paper's parameters)."""
@@ -294,7 +325,9 @@ class EnvConfig(_Section):
                                  _closest(str(self.action_mode), ACTION_MODES))
         self.dt = _check_range(p + "dt", self.dt, 0.0, 0.1, lo_open=True)
         self.substeps = _check_range(p + "substeps", self.substeps, 1, 1000, integer=True)
-        self.max_episode_steps = _check_range(p + "max_episode_steps", self.max_episode_steps, 1, 10**9, integer=True)
+        self.episode_seconds = _check_range(p + "episode_seconds", self.episode_seconds, 0.0, 1e6, lo_open=True)
+        if self.max_episode_steps < 1:
+            raise ParameterError(p + "episode_seconds", self.episode_seconds, f">= dt = {self.dt} s (one period)")
         self.fall_threshold = _check_range(p + "fall_threshold", self.fall_threshold, 0.0, 1.8, lo_open=True)
         if not isinstance(self.privileged, (bool, np.bool_)):
             raise ParameterError(p + "privileged", self.privileged, "True or False")
@@ -319,9 +352,21 @@ class EnvConfig(_Section):
         self.render_height = _check_range(p + "render_height", self.render_height, 16, 4096, integer=True)
         if self.render_quality not in ("fast", "full"):
             raise ParameterError(p + "render_quality", self.render_quality, "'fast' or 'full'")
+        if self.robustness.action_delay >= self.max_episode_steps:
+            raise ParameterError(p + "robustness.action_delay", self.robustness.action_delay,
+                                 f"< the episode's {self.max_episode_steps} control periods "
+                                 f"(episode_seconds / dt), else no action ever acts")
         if self.constraints.theta_bar_p >= self.fall_threshold:
             raise ParameterError(p + "constraints.theta_bar_p", self.constraints.theta_bar_p,
                                  f"< fall_threshold = {self.fall_threshold}")
+
+
+def _max_steps(self) -> int:
+    """``round(episode_seconds / dt)``: the episode length in control periods."""
+    return int(round(self.episode_seconds / self.dt))
+
+
+EnvConfig.max_episode_steps = property(_max_steps)
 
 
 def _as_dict(x):
@@ -358,8 +403,12 @@ def load_task_defaults(task_name: str) -> dict:
             f"task defaults {path} not found: cmd_env envs read their reward weights and reference "
             "ranges from configs/envs/ (set CMD_BENCH_CONFIGS to the configs directory)"
         )
-    with open(path) as f:
-        data = yaml.safe_load(f) or {}
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+    except yaml.YAMLError as e:
+        raise ParameterError(str(path), "<unparsable YAML>", "a valid YAML mapping of EnvConfig fields",
+                             str(e).replace("\n", " ")) from None
     if not isinstance(data, dict):
         raise ParameterError(str(path), data, "a YAML mapping")
     return data
@@ -369,6 +418,11 @@ def make_config(task_name: str, kwargs: dict) -> EnvConfig:
     """Task YAML defaults, overridden by ``kwargs`` (nested dicts merged), validated."""
     names = {f.name for f in fields(EnvConfig)}
     for k in kwargs:
+        if k == "max_episode_steps":
+            raise ParameterError(k, kwargs[k], "no such env option: the episode length is episode_seconds [s] "
+                                 "(max_episode_steps = round(episode_seconds / dt))",
+                                 "gymnasium.make(id, max_episode_steps=n) and the batched envs' "
+                                 "max_episode_steps= only cut an episode shorter")
         if k not in names:
             raise ParameterError(k, kwargs[k], "a known keyword argument", _closest(k, names))
     data = _deep_merge(load_task_defaults(task_name), {k: _as_dict(v) if k != "params" else v

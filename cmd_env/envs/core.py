@@ -19,9 +19,11 @@ Step, in order (all per env, vectorised):
 4. actuator delay (k periods) and first-order lag;
 5. a push, if one is due: an instantaneous change of ``(v_x, v_y, theta_p_dot)``;
 6. backend step (zero-order hold over the control period);
-7. constraints, divergence (non-finite or |v_x|,|v_y| > 50 m/s, |phi_dot|,|theta_p_dot| > 200
+7. constraints (:mod:`cmd_env.envs.constraints`; accelerations from the backend's state
+   derivative at the end of the step), divergence (non-finite or |v_x|,|v_y| > 50 m/s, |phi_dot|,|theta_p_dot| > 200
    rad/s: terminated with ``info["diverged"]``, the observation is the last finite one), fall
-   (|theta_p| > fall_threshold: terminated), truncation (step count);
+   (|theta_p| > fall_threshold: terminated), truncation (``max_episode_steps = round(
+   episode_seconds / dt)`` periods, or fewer with ``max_steps``);
 8. observation from the measured state (bias + white noise), reward.
 """
 
@@ -32,12 +34,15 @@ import difflib
 import functools
 
 import math
+import sys
 
 import numpy as np
 
 from cmd_env.envs import _kernels as _k
+from cmd_env.envs import constraints as _con
 from cmd_env.envs import rng
 from cmd_env.envs.backends import AnalyticBackend, make_backend
+from cmd_env.envs.constraints import ConstraintSpec
 from cmd_env.envs.config import EnvConfig
 from cmd_env.envs.tasks import ALL
 from cmd_env.errors import ParameterError, StateShapeError
@@ -65,7 +70,7 @@ PRIVILEGED_SPEC = (
     ("phi_dot_true", "rad/s", -W_LIMIT, W_LIMIT),
     ("theta_p_dot_true", "rad/s", -W_LIMIT, W_LIMIT),
 )
-CONSTRAINT_NAMES = ("theta_p", "v_x_dot", "phi_ddot", "tau")
+CONSTRAINT_NAMES = _con.NAMES
 REWARD_TERMS = ("alive", "tracking", "effort", "constraint", "fall")
 _KERNEL_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))  # native-endian actions the kernels take as they are
 
@@ -75,6 +80,44 @@ def _kernel_ready(a) -> bool:
     layout would make numba compile another specialisation of the step, ~20 s)."""
     f = a.flags
     return a.dtype in _KERNEL_DTYPES and f.c_contiguous and f.writeable
+
+
+class _CompileNotice:
+    """A line on stderr when a compiled call of this process takes more than ``after`` s
+    (numba compiling the env kernels on first use: ~50 s after an install or an edit), and
+    one when it is done. Used around the first reset and the first step of each core class
+    path; costs one bool test afterwards."""
+
+    seen: set = set()
+
+    def __init__(self, what: str, after: float = 2.0):
+        self.what, self.after = what, after
+
+    def __enter__(self):
+        import threading
+        import time
+
+        self.t0 = time.perf_counter()
+        self.shown = False
+
+        def show():
+            self.shown = True
+            print(f"cmd_env: compiling the environment kernels ({self.what}; first use after an install or an "
+                  "edit, up to ~1 min; cached afterwards) ...", file=sys.stderr, flush=True)
+
+        self.timer = threading.Timer(self.after, show)
+        self.timer.daemon = True
+        self.timer.start()
+        return self
+
+    def __exit__(self, *exc):
+        import time
+
+        self.timer.cancel()
+        _CompileNotice.seen.add(self.what)
+        if self.shown:
+            print(f"cmd_env: compiled in {time.perf_counter() - self.t0:.0f} s", file=sys.stderr, flush=True)
+        return False
 # sensor channel -> index in the 8-vector (theta_p, theta_p_dot, v_x, v_y, phi_dot, x, y, phi)
 _CHANNELS = {"theta_p": [0], "theta_p_dot": [1], "v_x": [2], "v_y": [3], "phi_dot": [4], "pose": [5, 6, 7]}
 
@@ -131,10 +174,12 @@ def _quiet(f):
 class CMDCore:
     """``N`` environments of one task on one backend, stepped together."""
 
-    def __init__(self, task_cls, cfg: EnvConfig, n_envs: int = 1, time_limit: bool = True):
+    def __init__(self, task_cls, cfg: EnvConfig, n_envs: int = 1, max_steps: int | None = None):
+        """``max_steps``: truncate after ``min(max_steps, cfg.max_episode_steps)`` periods
+        (the batched envs' analogue of Gymnasium's ``TimeLimit``; None: the episode length)."""
         self.cfg = cfg
-        self.time_limit = bool(time_limit)
         self.n = int(n_envs)
+        self.max_steps = cfg.max_episode_steps if max_steps is None else min(int(max_steps), cfg.max_episode_steps)
         self.params = resolve_params(cfg.params)
         lim = cfg.constraints.tau_limit
         if lim is not None and lim > self.params.tau_max:
@@ -147,7 +192,7 @@ class CMDCore:
         self.backend = make_backend(cfg.backend, self.params, self.n, cfg.dt, cfg.substeps, cfg.mujoco)
         self.backend.render_quality = cfg.render_quality
         self.n_w = self.params.n_w
-        horizon = cfg.max_episode_steps * cfg.dt
+        horizon = cfg.episode_seconds
         opts = task_cls.Options.from_dict(cfg.task, "task")
         ts = cfg.reward.track_scale
         if ts and len(ts) != len(task_cls.error_spec):
@@ -198,7 +243,15 @@ class CMDCore:
         self._scale = self.u_scale if self._mode == "u" else np.ones(3)
         self._forced = cc.accel_mode == "forced"
         self._sat_thr = self.tau_max * (1 + 1e-9)
-        self._bounds = np.array([cc.theta_bar_p, cc.w_bar_1, cc.w_bar_2, self.tau_max])
+        mj = cfg.backend == "mujoco"
+        self.constraint_spec = ConstraintSpec(
+            theta_p=cc.theta_bar_p, v_x_dot=cc.w_bar_1, phi_ddot=cc.w_bar_2, tau=self.tau_max,
+            roll=cc.roll_max if mj else None, normal_force_min=cc.normal_force_min if mj else None,
+            accel_mode=cc.accel_mode)
+        self._ncon = len(self.constraint_spec.names)
+        self._extra = mj  # the backend reports roll and wheel normal forces
+        self._bounds = np.array([cc.theta_bar_p, cc.w_bar_1, cc.w_bar_2, self.tau_max, cc.roll_max,
+                                 cc.normal_force_min])
         self._viol_thr = self._bounds * (1 + 1e-9)
         self._v_lim = np.array([V_LIMIT, V_LIMIT, W_LIMIT, W_LIMIT])
         rw = cfg.reward
@@ -211,17 +264,16 @@ class CMDCore:
         self._info_spec = _info_spec(lay)
         self._slices = tuple(slice(*lay[k]) for k in ("tracking_error", "tau", "tau_demanded", "push", "p", "v"))
         # result_of() spells the record's columns out: keep it in step with the layout
-        assert (_k.F_T, _k.F_CV, _k.F_COST, _k.F_TERMS, _k.F_REWARD) == (0, 1, 5, 6, 11)
+        assert (_k.F_T, _k.F_CV, _k.F_COST, _k.F_TERMS, _k.F_REWARD) == (0, 1, 7, 8, 13)
         assert (_k.B_VIOL, _k.B_SATURATED, _k.B_CLIPPED, _k.B_FELL, _k.B_TIPPED, _k.B_DIVERGED, _k.B_TERMINATED,
-                _k.B_TRUNCATED) == (0, 4, 5, 6, 7, 8, 9, 10)
+                _k.B_TRUNCATED) == (0, 6, 7, 8, 9, 10, 11, 12)
         # the per-env state and the kernels' constants live in one workspace (W, J) whose blocks
         # are the arrays below (cmd_env.envs._kernels.views); C_* and I_* name the constants
         n = self.n
         n_rows = n if self._randomise else 1  # rows of Lambda^+ (per env with randomisation)
         self._W, self._J = _k.make_workspace(n, self.n_w, max(self._delay, 1), self._n_task_obs, self._n_err, n_rows,
                                              self.obs_dim, _k.C_TS + self._n_err, len(rcols))
-        (C, self._scale_w, self.lam_pinv, self.delay_buf, self.tau_act, self.t, self._S, self._tobs, self._err,
-         self._off, low, high, self.last_obs, self.steps, self._tipped, self._rcols) = _k.views(self._W, self._J)
+        C, low, high = self._bind_views()
         self._rcols[:] = rcols
         self._scale_w[:] = self._scale
         self.lam_pinv[:] = self.params.Lambda_pinv
@@ -230,15 +282,16 @@ class CMDCore:
         I = self._J
         C[[_k.C_DT, _k.C_TAU_MAX, _k.C_SAT_THR, _k.C_LAG, _k.C_FALL]] = (
             cfg.dt, self.tau_max, self._sat_thr, self._lag, cfg.fall_threshold)
-        C[_k.C_BOUNDS:_k.C_BOUNDS + 4] = self._bounds
-        C[_k.C_VIOL:_k.C_VIOL + 4] = self._viol_thr
+        C[_k.C_BOUNDS:_k.C_BOUNDS + _k.NC] = self._bounds
+        C[_k.C_VIOL:_k.C_VIOL + _k.NC] = self._viol_thr
         C[_k.C_VLIM:_k.C_VLIM + 4] = self._v_lim
         C[_k.C_W:_k.C_W + 5] = (rw.w_alive, rw.w_track, rw.w_effort, rw.w_constraint, rw.w_fall)
         if rw.track_scale:
             C[_k.C_TS:] = rw.track_scale
         I[_k.I_DIRECT] = self._direct
         I[_k.I_DELAY] = self._delay
-        I[_k.I_MAX_STEPS] = cfg.max_episode_steps if self.time_limit else -1
+        I[_k.I_MAX_STEPS] = self.max_steps
+        I[_k.I_NCON] = self._ncon
         I[_k.I_FORCED] = self._forced
         I[_k.I_MEASURED] = self._measured
         I[_k.I_PRIVILEGED] = cfg.privileged
@@ -293,9 +346,9 @@ class CMDCore:
         ps, vs = np.empty((m, 4)), np.empty((m, 4))
         _k.initial_state(keys, self.cfg.init_theta_p, self.cfg.init_velocity, ps, vs)
         if p0 is not None:
-            ps = _state_arg(p0, m, "options['p']")
+            ps = _state_arg(p0, m, "options['p']", _p_ranges(self.cfg.fall_threshold))
         if v0 is not None:
-            vs = _state_arg(v0, m, "options['v']")
+            vs = _state_arg(v0, m, "options['v']", _V_RANGES)
         self.backend.reset_state(idx, ps, vs)
         _k.reset_rows(idx, self.t, self.steps, self.tau_act, self.delay_buf)
         if self._biased:
@@ -315,7 +368,11 @@ class CMDCore:
             self._off[idx] = self._offset(idx, self.steps[idx])
         obs = np.empty((m, self.obs_dim), dtype=np.float32)
         if self._fused_tail:
-            self._fused.reset_observe(self._W, self._J, self.task.R, idx, P, V, obs)
+            if "reset" not in _CompileNotice.seen:
+                with _CompileNotice("reset"):
+                    self._fused.reset_observe(self._W, self._J, self.task.R, idx, P, V, obs)
+            else:
+                self._fused.reset_observe(self._W, self._J, self.task.R, idx, P, V, obs)
         else:
             self.task.update(self.t, idx)
             S = np.empty((4, m, 4))
@@ -357,17 +414,23 @@ class CMDCore:
         return out
 
     # ------------------------------------------------------------------ step
-    def check_action(self, action) -> np.ndarray:
-        """The action as a float64 (N, m) array, or a StateShapeError naming ``action``."""
+    def check_action(self, action, shown_shape=None) -> np.ndarray:
+        """The action as a float64 (N, m) array (a copy unless it is a writeable C-contiguous
+        float64 array already), or a StateShapeError naming ``action``; ``shown_shape``: the
+        shape to report (the single env's (m,))."""
         a = np.asarray(action)
         if a.dtype.kind not in "fiu":
             raise StateShapeError(f"action must be a real array; got dtype {a.dtype}")
         if a.shape != (self.n, self.action_dim):
             raise StateShapeError(
                 f"action must have shape {(self.n, self.action_dim) if self.n > 1 else (self.action_dim,)}"
-                f" ({self.cfg.action_mode} mode); got shape {np.shape(action)}"
+                f" ({self.cfg.action_mode} mode, {self.action_dim} per env); got shape "
+                f"{np.shape(action) if shown_shape is None else shown_shape}"
             )
-        a = np.ascontiguousarray(a, dtype=np.float64)
+        if a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
+            pass
+        else:  # a copy: a read-only or strided array would make numba compile another step
+            a = np.array(a, dtype=np.float64, order="C", copy=True)
         if not np.isfinite(a).all():
             self._non_finite(a, int(np.argmin(np.isfinite(a).ravel())))
         return a
@@ -413,7 +476,11 @@ class CMDCore:
             self._off[:] = self._offset(ALL, self.steps + 1)
         # compiled code raises no floating-point warnings: divergence is detected, never hidden
         if self._fused_all:
-            self._step_fused(x, F, B, obs)
+            if "step" not in _CompileNotice.seen:
+                with _CompileNotice("step"):
+                    self._step_fused(x, F, B, obs)
+            else:
+                self._step_fused(x, F, B, obs)
         else:
             bad = _k.command(x, clip, self._C, self._J, self._scale_w, self.lam_pinv, self.delay_buf, self.tau_act,
                              F, B)
@@ -421,13 +488,15 @@ class CMDCore:
                 self._non_finite(x, bad)
             p0, v0 = self._state()
             p, v = self.backend.step(self.tau_act)
+            D = self.backend.state_derivative()
+            E = self.backend.extra_constraints() if self._extra else D
             if self._has_tipped:
                 self._tipped[:] = self.backend.tipped()
             if fused:
-                self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, obs, F, B)
+                self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, D, E, obs, F, B)
             else:
-                _k.post_step(p0, v0, p, v, self.t, self.steps, self._C, self._J, self._tipped, self._off, self._S,
-                             F, B)
+                _k.post_step(p0, v0, p, v, D, E, self.t, self.steps, self._C, self._J, self._tipped, self._off,
+                             self._S, F, B)
                 self.task.update(self.t)  # at the advanced time, as the fused tail does
                 self.task.observe_error(self._S, self._tobs, self._err)
                 _k.finish(self._S, self._tobs, self._err, self.tau_act, self._C, self._J, self.obs_low,
@@ -463,7 +532,11 @@ class CMDCore:
         obs = np.empty(self._oshape, dtype=np.float32)
         if self._push is not None:
             self._apply_pushes(a, F)
-        self._step_fused(a, F, B, obs)
+        if "step" not in _CompileNotice.seen:
+            with _CompileNotice("step"):
+                self._step_fused(a, F, B, obs)
+        else:
+            self._step_fused(a, F, B, obs)
         self._F, self._B, self._obs = F, B, obs
         return self.result_of(0)
 
@@ -544,6 +617,10 @@ class CMDCore:
                 info[key] = {nm: F[:, a + i] for i, nm in enumerate(names)}
             else:
                 info[key] = {nm: B[:, a + i] for i, nm in enumerate(names)}
+        if self._ncon < _k.NC:  # (the analytic backend: no roll, no lift-off)
+            for key in ("constraint_values", "violations"):
+                for nm in CONSTRAINT_NAMES[self._ncon:]:
+                    del info[key][nm]
         for key, kind, cols in self._ref_info:
             info[key] = F[:, cols] if kind == "f" else F[:, cols.start].astype(np.int64)
         return (self._obs, F[:, _k.F_REWARD].copy(), B[:, _k.B_TERMINATED].copy(), B[:, _k.B_TRUNCATED].copy(),
@@ -559,27 +636,56 @@ class CMDCore:
         f = F.tolist()
         b = self._B[i].tolist()
         sl = self._slices
+        cv = {"theta_p": f[1], "v_x_dot": f[2], "phi_ddot": f[3], "tau": f[4]}
+        vi = {"theta_p": b[0], "v_x_dot": b[1], "phi_ddot": b[2], "tau": b[3]}
+        if self._extra:
+            cv["roll"], cv["lift_off"], vi["roll"], vi["lift_off"] = f[5], f[6], b[4], b[5]
         info = {
             "t": f[0],
             "tracking_error": F[sl[0]],
-            "constraint_values": {"theta_p": f[1], "v_x_dot": f[2], "phi_ddot": f[3], "tau": f[4]},
-            "violations": {"theta_p": b[0], "v_x_dot": b[1], "phi_ddot": b[2], "tau": b[3]},
-            "cost": f[5],
-            "reward_terms": {"alive": f[6], "tracking": f[7], "effort": f[8], "constraint": f[9], "fall": f[10]},
+            "constraint_values": cv,
+            "violations": vi,
+            "cost": f[7],
+            "reward_terms": {"alive": f[8], "tracking": f[9], "effort": f[10], "constraint": f[11], "fall": f[12]},
             "tau": F[sl[1]],
             "tau_demanded": F[sl[2]],
-            "tau_saturated": b[4],
-            "action_clipped": b[5],
-            "fell": b[6],
-            "tipped": b[7],
-            "diverged": b[8],
+            "tau_saturated": b[6],
+            "action_clipped": b[7],
+            "fell": b[8],
+            "tipped": b[9],
+            "diverged": b[10],
             "push": F[sl[3]],
             "p": F[sl[4]],
             "v": F[sl[5]],
         }
         for key, kind, cols in self._ref_info:
             info[key] = F[cols] if kind == "f" else int(f[cols.start])
-        return self._obs[i], f[11], b[9], b[10], info  # (obs: fresh every step, like the record)
+        return self._obs[i], f[13], b[11], b[12], info  # (obs: fresh every step, like the record)
+
+    # ------------------------------------------------------------------ pickling
+    def _bind_views(self):
+        """The workspace blocks as attributes (views of ``_W``, ``_J``); returns (C, low, high)."""
+        (C, self._scale_w, self.lam_pinv, self.delay_buf, self.tau_act, self.t, self._S, self._tobs, self._err,
+         self._off, low, high, self.last_obs, self.steps, self._tipped, self._rcols) = _k.views(self._W, self._J)
+        self._C = C
+        return C, low, high
+
+    _VIEWS = ("_C", "_scale_w", "lam_pinv", "delay_buf", "tau_act", "t", "_S", "_tobs", "_err", "_off", "last_obs",
+              "steps", "_tipped", "_rcols")
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d.pop("_fused", None)  # (a module; re-imported on unpickling)
+        for k in self._VIEWS:  # (views of the workspace: bound again to the unpickled one)
+            d.pop(k, None)
+        return d
+
+    def __setstate__(self, d):
+        from cmd_env.envs import _fused
+
+        self.__dict__.update(d)
+        self._fused = _fused
+        self._bind_views()
 
 
 def _info_spec(blocks):
@@ -604,14 +710,37 @@ def _info_spec(blocks):
     )
 
 
-def _state_arg(x, m, name):
-    a = np.asarray(x, dtype=float)
+_V_RANGES = (("v_x", V_LIMIT), ("v_y", V_LIMIT), ("phi_dot", W_LIMIT), ("theta_p_dot", W_LIMIT))
+
+
+def _p_ranges(fall_threshold):
+    return (("x", POS_LIMIT), ("y", POS_LIMIT), ("phi", None), ("theta_p", fall_threshold))
+
+
+def _state_arg(x, m, name, ranges):
+    """A start state (4,) or (m, 4) as a float (m, 4) copy; a StateShapeError for a wrong
+    shape or type, a ParameterError naming the entry and its range for a value out of range
+    (``|x|, |y| <= 100`` m, phi finite, ``|theta_p| < fall_threshold``, ``|v_x|, |v_y| <= 50``
+    m/s, ``|phi_dot|, |theta_p_dot| <= 200`` rad/s: the observation bounds)."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise StateShapeError(f"{name} must be 4 real numbers (x, y, phi, theta_p) or (v_x, v_y, phi_dot, "
+                              f"theta_p_dot), shape (4,) or ({m}, 4); got {x!r}") from None
     if a.shape == (4,):
         a = np.broadcast_to(a, (m, 4))
     if a.shape != (m, 4):
         raise StateShapeError(f"{name} must have shape (4,) or ({m}, 4); got {np.shape(x)}")
     if not np.all(np.isfinite(a)):
         raise StateShapeError(f"{name} contains NaN or inf")
+    for i, (nm, lim) in enumerate(ranges):
+        if lim is None:
+            continue
+        bad = np.abs(a[:, i]) >= lim if nm == "theta_p" else np.abs(a[:, i]) > lim
+        if bad.any():
+            allowed = (f"|{nm}| < fall_threshold = {lim} rad" if nm == "theta_p"
+                       else f"|{nm}| <= {lim:g} (the observation bound)")
+            raise ParameterError(f"{name}[{i}] ({nm})", float(a[bad, i][0]), allowed)
     return a.copy()
 
 

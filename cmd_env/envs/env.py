@@ -65,12 +65,13 @@ _COMMON_DOC = """
     forces ``u = a * u_scale``; ``"w"`` m = 3 PFL inputs ``w = a * w_scale``. Demanded torques
     beyond ``tau_max`` are clipped per wheel (``info["tau_saturated"]``).
 
-    Termination: ``|theta_p| > fall_threshold`` (1.2 rad) or numerical divergence
-    (``info["diverged"]``). Truncation: Gymnasium's ``TimeLimit`` wrapper added by
-    ``gymnasium.make`` (the registered ``max_episode_steps``, overridable with
-    ``gymnasium.make(id, max_episode_steps=n)``); the class itself has no time limit, like
-    Gymnasium's own envs. The batched envs apply the same rule internally. ``info`` also carries the
-    constraint values and violations, ``cost``, the tracking error (SI) and the reward terms.
+    Termination: ``|theta_p| > fall_threshold`` (1.2 rad), on MuJoCo a roll over
+    (``info["tipped"]``), or numerical divergence (``info["diverged"]``). Truncation: after
+    ``episode_seconds`` (task yaml), i.e. ``max_episode_steps = round(episode_seconds / dt)``
+    steps at any control period (the env itself truncates; ``gymnasium.make(id,
+    max_episode_steps=n)`` adds a ``TimeLimit`` that can only cut it shorter). ``info`` also
+    carries ``t`` [s], the constraint values and violations (``env.unwrapped.constraint_spec``
+    has the bounds), ``cost``, the tracking error (SI) and the reward terms.
 """
 
 
@@ -97,7 +98,7 @@ class CMDEnv(gym.Env):
             raise ParameterError("render_mode", render_mode, f"None or one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
         self.config = make_config(self.task_cls.config_name, kwargs)
-        self.core = CMDCore(self.task_cls, self.config, n_envs=1, time_limit=False)
+        self.core = CMDCore(self.task_cls, self.config, n_envs=1)
         self.observation_space = spaces.Box(self.core.obs_low, self.core.obs_high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.core.action_dim,), dtype=np.float32)
         self._shape = self.action_space.shape
@@ -117,6 +118,10 @@ class CMDEnv(gym.Env):
             self._episode += 1
         key = np.array([rng.episode_key1(self._base_key, self._episode)], dtype=np.uint64)
         opts = options or {}
+        if not isinstance(opts, dict):
+            from cmd_env.errors import ParameterError
+
+            raise ParameterError("options", opts, "None or a dict with keys 'p' and/or 'v'")
         unknown = set(opts) - {"p", "v"}
         if unknown:
             from cmd_env.errors import ParameterError
@@ -128,13 +133,25 @@ class CMDEnv(gym.Env):
             self.render()
         return obs[0].copy(), {"t": 0.0}
 
+    @property
+    def constraint_spec(self):
+        """The env's :class:`~cmd_env.envs.constraints.ConstraintSpec` (the active bounds)."""
+        return self.core.constraint_spec
+
+    @property
+    def max_episode_steps(self) -> int:
+        """``round(episode_seconds / dt)``: the env truncates after this many steps."""
+        return self.core.max_steps
+
     def step(self, action):
         a = np.asarray(action)
         if a.shape != self._shape:
             from cmd_env.errors import StateShapeError
 
-            self.core.check_action(a[None] if a.ndim == 1 else a)  # typed error for bad values
-            raise StateShapeError(f"action must have shape {self.action_space.shape}; got {a.shape}")
+            if a.dtype.kind not in "fiu":
+                raise StateShapeError(f"action must be a real array; got dtype {a.dtype}")
+            raise StateShapeError(f"action must have shape {self.action_space.shape} ({self.config.action_mode} "
+                                  f"mode); got shape {a.shape}")
         out = self.core.step_one(a.reshape(1, -1))
         if self.render_mode == "human":
             self.render()

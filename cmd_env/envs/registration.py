@@ -10,39 +10,46 @@ IDs (all ``-v0``):
 ``<Task>`` is one of Balance, BodyVelocity, InertialVelocity, Position, Trajectory. A wrong ID
 raises Gymnasium's ``NameNotFound`` / ``VersionNotFound`` with the closest ID ("Did you mean").
 
-``max_episode_steps`` of each ID is the task YAML's (configs/envs/<task>.yaml); single envs
-get Gymnasium's ``TimeLimit``, the batched envs receive it as a keyword argument.
+The IDs are registered without ``max_episode_steps``: every env truncates itself after
+``episode_seconds`` (task YAML), i.e. ``round(episode_seconds / dt)`` steps at whatever ``dt``
+is passed. ``gymnasium.make(id, max_episode_steps=n)`` still adds a ``TimeLimit`` (and
+``make_vec`` passes ``max_episode_steps=n`` to the batched env), which can only cut an episode
+shorter.
 
-``register_envs()`` is idempotent; it runs on ``import cmd_env.envs`` and through the
-``gymnasium.envs`` entry point ``cmd_env = "cmd_env.envs.registration:register_envs"``.
+``register_envs()`` is idempotent and cheap (it imports neither the task modules nor numba,
+and reads no YAML); it runs on ``import cmd_env.envs``, on ``import cmd_env`` when gymnasium is
+already imported (rl-zoo3's ``--gym-packages cmd_env``), and through the ``gymnasium.envs``
+entry point ``cmd_env = "cmd_env.envs.registration:register_envs"``.
 """
 
 from __future__ import annotations
 
-from cmd_env.envs.balance import BalanceTask
-from cmd_env.envs.body_velocity import BodyVelocityTask
-from cmd_env.envs.inertial_velocity import InertialVelocityTask
-from cmd_env.envs.position import PositionTask
-from cmd_env.envs.trajectory import TrajectoryTask
-
 NAMESPACE = "cmd_env"
 VERSION = 0
-TASKS = {t.name: t for t in (BalanceTask, BodyVelocityTask, InertialVelocityTask, PositionTask, TrajectoryTask)}
+#: the built-in tasks: name -> module (each module defines ``<name>Task`` and ``<name>Env``)
 _MODULES = {
-    "Balance": "balance",
-    "BodyVelocity": "body_velocity",
-    "InertialVelocity": "inertial_velocity",
-    "Position": "position",
-    "Trajectory": "trajectory",
+    "Balance": "cmd_env.envs.balance",
+    "BodyVelocity": "cmd_env.envs.body_velocity",
+    "InertialVelocity": "cmd_env.envs.inertial_velocity",
+    "Position": "cmd_env.envs.position",
+    "Trajectory": "cmd_env.envs.trajectory",
 }
 BACKEND_ALIASES = {"Analytic": "analytic", "MuJoCo": "mujoco"}
 
 
+def __getattr__(name):
+    if name == "TASKS":  # (imported on first use: the task modules import numba)
+        import importlib
+
+        return {n: getattr(importlib.import_module(m), f"{n}Task") for n, m in _MODULES.items()}
+    raise AttributeError(name)
+
+
 def env_ids(backend: str | None = "all") -> list[str]:
-    """Registered IDs: ``backend="all"`` (15), ``None`` (the 5 kwarg-selected IDs), or
+    """Registered IDs: ``backend="all"`` (3 per task), ``None`` (the kwarg-selected IDs), or
     ``"analytic"`` / ``"mujoco"`` (IDs that run that backend by default)."""
     out = []
-    for name in TASKS:
+    for name in _MODULES:
         if backend in ("all", None, "analytic"):
             out.append(f"{NAMESPACE}/{name}-v{VERSION}")
         for alias, be in BACKEND_ALIASES.items():
@@ -55,12 +62,9 @@ def register_envs() -> list[str]:
     """Register every cmd_env ID with Gymnasium (idempotent); returns the IDs."""
     from gymnasium.envs.registration import register, registry
 
-    from cmd_env.envs.config import load_task_defaults
-
     ids = []
     for name, mod in _MODULES.items():
-        steps = int(load_task_defaults(TASKS[name].config_name).get("max_episode_steps", 1000))
-        entry = f"cmd_env.envs.{mod}:{name}Env"
+        entry = f"{mod}:{name}Env"
         vec = f"cmd_env.envs.vector:{name}VectorEnv"
         variants = [(f"{NAMESPACE}/{name}-v{VERSION}", {}, vec)]
         for alias, be in BACKEND_ALIASES.items():
@@ -70,5 +74,5 @@ def register_envs() -> list[str]:
             if env_id in registry:
                 continue
             register(id=env_id, entry_point=entry, vector_entry_point=vep, kwargs=kwargs,
-                     max_episode_steps=steps, nondeterministic=False, disable_env_checker=False)
+                     max_episode_steps=None, nondeterministic=False, disable_env_checker=False)
     return ids

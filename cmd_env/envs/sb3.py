@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from cmd_env.envs.config import make_config
 from cmd_env.envs.core import CMDCore
 from cmd_env.envs.env import RENDER_MODES
-from cmd_env.envs.vector import _Seeder, resolve_task
+from cmd_env.envs.vector import ResetNeeded, _Seeder, check_batched_action, resolve_task
 from cmd_env.errors import ParameterError
 
 
@@ -28,7 +28,8 @@ class CMDSB3VecEnv(VecEnv):
     ("BodyVelocity") or a registered ID ("cmd_env/BodyVelocity-v0"); see :func:`make_sb3_vec_env`.
     """
 
-    def __init__(self, task, num_envs: int = 1, render_mode: str | None = None, **kwargs):
+    def __init__(self, task, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
+                 **kwargs):
         task_cls, spec_kwargs = resolve_task(task)
         spec_kwargs.update(kwargs)
         self.task_cls = task_cls
@@ -38,10 +39,16 @@ class CMDSB3VecEnv(VecEnv):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ParameterError("render_mode", render_mode, f"None or one of {RENDER_MODES}")
         self._render_mode = render_mode
-        n = int(num_envs)
-        if n < 1:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ParameterError("num_envs", num_envs, "an integer >= 1")
-        self.core = CMDCore(task_cls, self.config, n)
+        n = int(num_envs)
+        if max_episode_steps is not None:
+            from cmd_env.envs.config import _check_range
+
+            max_episode_steps = _check_range("max_episode_steps", max_episode_steps, 1, 10**9, integer=True)
+        self.core = CMDCore(task_cls, self.config, n, max_steps=max_episode_steps)
+        self.constraint_spec = self.core.constraint_spec
+        self._needs_reset = True
         obs_space = spaces.Box(self.core.obs_low, self.core.obs_high, dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, shape=(self.core.action_dim,), dtype=np.float32)
         self._seeder = _Seeder(n)
@@ -80,16 +87,19 @@ class CMDSB3VecEnv(VecEnv):
         idx = np.arange(self.num_envs)
         keys = self._seeder.keys_for_reset(idx, list(self._seeds))
         obs = self.core.reset(idx, keys)
+        self._needs_reset = False
         self.reset_infos = [{"t": 0.0} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
         return obs
 
     def step_async(self, actions):
-        self._actions = actions
+        if self._needs_reset:
+            raise ResetNeeded("step() before reset(): call reset() first")
+        self._actions = check_batched_action(actions, self.num_envs, self.core.action_dim, self.config.action_mode)
 
     def step_wait(self):
-        obs, rew, term, trunc, info = self.core.step(np.asarray(self._actions).reshape(self.num_envs, -1))
+        obs, rew, term, trunc, info = self.core.step(self._actions)
         done = term | trunc
         tl = (trunc & ~term).tolist()
         infos = [{"TimeLimit.truncated": t, "cost": c} for t, c in zip(tl, info["cost"].tolist())]

@@ -167,10 +167,24 @@ class SegmentedTask(Task):
         K = self.K = int(math.ceil(self.horizon / min_duration)) + 1
         # the rows of R (cmd_env.envs._kernels.segment_update): [ref, next start, starts, values]
         self.R = np.zeros((self.n, 4 + 4 * K))
+        self._bind_views()
+
+    def _bind_views(self):
+        K = self.K
         self.ref = self.R[:, 0:3]
         self.starts = self.R[:, 4:4 + K]
         self.values = self.R[:, 4 + K:].reshape(self.n, K, 3)
         assert np.shares_memory(self.values, self.R)
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        for k in ("ref", "starts", "values"):  # (views of R: bound again to the unpickled R)
+            d.pop(k, None)
+        return d
+
+    def __setstate__(self, d):
+        self.__dict__.update(d)
+        self._bind_views()
 
     def _draw_segments(self, idx, key, n_u: int, duration, scale, zero_prob: float = -1.0):
         """Draw the schedule of the envs ``idx`` (:func:`draw_segments`)."""
@@ -187,6 +201,11 @@ class PiecewiseConstantTask(SegmentedTask):
 
     def __init__(self, n_envs, options, dt, horizon):
         super().__init__(n_envs, options, dt, horizon)
+        for i, m in enumerate(options.ref_max):  # the references are observations 5-7: not clipped
+            name, unit, _, hi = self.obs_spec[i]
+            if m > hi:
+                raise ParameterError(f"task.ref_max[{i}]", m, f"<= {hi:g} {unit}, the bound of the observation "
+                                     f"{name!r} (a larger reference would be clipped in the observation)")
         self._init_segments(max(options.segment_duration[0], dt))
 
     def reset(self, idx, key):

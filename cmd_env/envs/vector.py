@@ -27,7 +27,34 @@ from cmd_env.envs import rng
 from cmd_env.envs.config import make_config
 from cmd_env.envs.core import CMDCore
 from cmd_env.envs.env import RENDER_MODES, episode_key
-from cmd_env.errors import ParameterError
+from cmd_env.errors import CMDError, ParameterError, StateShapeError
+
+
+class ResetNeeded(CMDError, RuntimeError):
+    """A batched env stepped before its first ``reset`` (as Gymnasium's ``ResetNeeded``)."""
+
+
+def check_batched_action(actions, n, m, mode):
+    """``actions`` as given if it has shape ``(n, m)`` and a real dtype, else a StateShapeError
+    naming ``action`` (a transposed ``(m, n)`` or flat array is refused, never reshaped)."""
+    a = np.asarray(actions)
+    if a.shape != (n, m) or a.dtype.kind not in "fiu":
+        what = f"dtype {a.dtype}" if a.dtype.kind not in "fiu" else f"shape {a.shape}"
+        raise StateShapeError(f"action must be a real array of shape ({n}, {m}) (num_envs, {mode} action "
+                              f"dimension); got {what}")
+    return a
+
+
+def reset_state_options(options, allowed):
+    """The ``p``/``v`` start states of a reset's ``options`` (a ParameterError for other keys)."""
+    if options is None:
+        return None, None
+    if not isinstance(options, dict):
+        raise ParameterError("options", options, f"None or a dict with keys among {allowed}")
+    for k in options:
+        if k not in allowed:
+            raise ParameterError(f"options.{k}", options[k], f"reset options among {allowed}")
+    return options.get("p"), options.get("v")
 
 
 class _Seeder:
@@ -97,7 +124,7 @@ class CMDVectorEnv(VectorEnv):
     metadata = {"render_modes": RENDER_MODES, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 render_mode: str | None = None, **kwargs):
+                 render_mode: str | None = None, max_episode_steps: int | None = None, **kwargs):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ParameterError("num_envs", num_envs, "an integer >= 1")
         mode = _AUTORESET_ALIASES.get(autoreset_mode, autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
@@ -113,7 +140,13 @@ class CMDVectorEnv(VectorEnv):
         if self.config.backend != "analytic":
             raise ParameterError("backend", self.config.backend, "'analytic' for the batched env")
         self.num_envs = int(num_envs)
-        self.core = CMDCore(self.task_cls, self.config, self.num_envs)
+        if max_episode_steps is not None:
+            from cmd_env.envs.config import _check_range
+
+            max_episode_steps = _check_range("max_episode_steps", max_episode_steps, 1, 10**9, integer=True)
+        self.core = CMDCore(self.task_cls, self.config, self.num_envs, max_steps=max_episode_steps)
+        self.constraint_spec = self.core.constraint_spec
+        self._needs_reset = True
         self.autoreset_mode = mode
         self.metadata = dict(self.metadata, autoreset_mode=mode, render_fps=int(round(1 / self.config.dt)))
         self.render_mode = render_mode
@@ -129,19 +162,26 @@ class CMDVectorEnv(VectorEnv):
         super().reset(seed=seed if isinstance(seed, (int, type(None))) else None)
         seeds = _seed_list(seed, self.num_envs)
         mask = np.ones(self.num_envs, dtype=bool)
+        p0, v0 = reset_state_options(options, ("reset_mask", "p", "v"))
         if options is not None and "reset_mask" in options:
             mask = np.asarray(options["reset_mask"])
             if mask.shape != (self.num_envs,) or mask.dtype != np.bool_ or not mask.any():
                 raise ParameterError("options['reset_mask']", mask, f"a bool array of shape ({self.num_envs},) with a True")
         idx = np.nonzero(mask)[0]
+        if self._needs_reset and idx.size < self.num_envs:
+            raise ResetNeeded("the first reset of a vector env resets every env (no options['reset_mask'])")
         keys = self._seeder.keys_for_reset(idx, [seeds[i] for i in idx])
-        self._obs[idx] = self.core.reset(idx, keys)
+        self._obs[idx] = self.core.reset(idx, keys, p0, v0)
+        self._needs_reset = False
         self._autoreset[idx] = False
         info = {"t": np.zeros(self.num_envs), "_t": mask.copy()}
         return self._obs.copy(), info
 
     def step(self, actions):
-        obs, rew, term, trunc, info = self.core.step(np.asarray(actions).reshape(self.num_envs, -1))
+        if self._needs_reset:
+            raise ResetNeeded("step() before reset(): call reset() first")
+        a = check_batched_action(actions, self.num_envs, self.core.action_dim, self.config.action_mode)
+        obs, rew, term, trunc, info = self.core.step(a)
         n = self.num_envs
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             idx = np.nonzero(self._autoreset)[0]
@@ -198,8 +238,6 @@ def resolve_task(task):
         register_envs()
         spec = gymnasium.spec(task)  # raises with a "Did you mean" suggestion
         kwargs = dict(spec.kwargs)
-        if spec.max_episode_steps is not None:
-            kwargs["max_episode_steps"] = spec.max_episode_steps
         name = spec.name.split("-")[0]
         return TASKS[name], kwargs
     raise ParameterError("task", task, f"a task class, one of {sorted(TASKS)} or a cmd_env/... env ID")

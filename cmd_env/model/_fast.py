@@ -137,11 +137,24 @@ def rk4_tau(X, TAU, LAM, K, h, n):
     return out
 
 
+@jit(inline=True)
+def _u_of(LAM, TAU, r, j):
+    """``u = Lambda tau`` of state ``j`` (parameter row ``r``), summed left to right."""
+    nw = TAU.shape[1]
+    u0 = LAM[r, 0, 0] * TAU[j, 0]
+    u1 = LAM[r, 1, 0] * TAU[j, 0]
+    u2 = LAM[r, 2, 0] * TAU[j, 0]
+    for i in range(1, nw):
+        u0 = u0 + LAM[r, 0, i] * TAU[j, i]
+        u1 = u1 + LAM[r, 1, i] * TAU[j, i]
+        u2 = u2 + LAM[r, 2, i] * TAU[j, i]
+    return u0, u1, u2
+
+
 @jit
 def rk4_tau_into(X, TAU, LAM, K, h, n, out):
     """:func:`rk4_tau` writing the advanced states into ``out`` (N, 8)."""
     N = X.shape[0]
-    nw = TAU.shape[1]
     per_env = LAM.shape[0] > 1
     for j in range(N):
         for i in range(8):
@@ -151,14 +164,24 @@ def rk4_tau_into(X, TAU, LAM, K, h, n, out):
         r = j if per_env else 0
         if per_env:
             k = to_fixed_tuple(K[r], N_LUMPED)
-        u0 = LAM[r, 0, 0] * TAU[j, 0]
-        u1 = LAM[r, 1, 0] * TAU[j, 0]
-        u2 = LAM[r, 2, 0] * TAU[j, 0]
-        for i in range(1, nw):
-            u0 = u0 + LAM[r, 0, i] * TAU[j, i]
-            u1 = u1 + LAM[r, 1, i] * TAU[j, i]
-            u2 = u2 + LAM[r, 2, i] * TAU[j, i]
+        u0, u1, u2 = _u_of(LAM, TAU, r, j)
         _rk4_one(out[j], u0, u1, u2, k, h, n)
+
+
+@jit
+def vdot_tau_into(X, TAU, LAM, K, out):
+    """The state derivative ``v_dot`` (N, 4) of states ``X`` (N, 8) under wheel torques
+    ``TAU`` (``u = Lambda tau`` as in :func:`rk4_tau`): the generated model's ``vdot``."""
+    per_env = LAM.shape[0] > 1
+    k = to_fixed_tuple(K[0], N_LUMPED)
+    for j in range(X.shape[0]):
+        r = j if per_env else 0
+        if per_env:
+            k = to_fixed_tuple(K[r], N_LUMPED)
+        u0, u1, u2 = _u_of(LAM, TAU, r, j)
+        a = _vdot(X[j, 3], X[j, 4], X[j, 5], X[j, 6], X[j, 7], u0, u1, u2, k)
+        for i in range(4):
+            out[j, i] = a[i]
 
 
 @jit

@@ -1,10 +1,10 @@
 # Balance task defaults (cmd_env/Balance-v0). Keys are EnvConfig fields (cmd_env/envs/config.py);
 # keyword arguments of gymnasium.make override them (nested sections are merged).
-max_episode_steps: 1000          # 10 s at dt = 0.01 s
+episode_seconds: 10.0            # s (max_episode_steps = round(episode_seconds / dt))
 reward:
   # r = w_alive + w_track exp(-sum (e_j/s_j)^2) - w_effort mean((tau/tau_max)^2)
-  #     - w_constraint sum_c min(1, excess_c) - w_fall [fall or divergence]
-  w_alive: 0.0
+  #     - w_constraint mean_c min(1, excess_c) - w_fall [fall or divergence]
+  w_alive: 1.0                   # >= w_effort + w_constraint: staying up always earns >= 0
   w_track: 1.0
   w_effort: 0.05
   w_constraint: 0.5

@@ -1,7 +1,7 @@
 # BodyVelocity task defaults (cmd_env/BodyVelocity-v0): section V-A of the paper.
-max_episode_steps: 1000          # 10 s
+episode_seconds: 10.0            # s (max_episode_steps = round(episode_seconds / dt))
 reward:
-  w_alive: 0.0
+  w_alive: 1.0                   # >= w_effort + w_constraint: staying up always earns >= 0
   w_track: 1.0
   w_effort: 0.05
   w_constraint: 0.5

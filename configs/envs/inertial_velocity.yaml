@@ -1,9 +1,9 @@
 # InertialVelocity task defaults (cmd_env/InertialVelocity-v0): section V-B of the paper.
-max_episode_steps: 1000          # 10 s
+episode_seconds: 10.0            # s (max_episode_steps = round(episode_seconds / dt))
 constraints:
   accel_mode: forced             # constrain v_x_dot - v_y phi_dot (eq 94)
 reward:
-  w_alive: 0.0
+  w_alive: 1.0                   # >= w_effort + w_constraint: staying up always earns >= 0
   w_track: 1.0
   w_effort: 0.05
   w_constraint: 0.5

@@ -1,9 +1,9 @@
 # Position task defaults (cmd_env/Position-v0): section V-C of the paper.
-max_episode_steps: 1500          # 15 s
+episode_seconds: 15.0            # s
 constraints:
   accel_mode: forced
 reward:
-  w_alive: 0.0
+  w_alive: 1.0                   # >= w_effort + w_constraint: staying up always earns >= 0
   w_track: 1.0
   w_effort: 0.05
   w_constraint: 0.5

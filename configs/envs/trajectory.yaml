@@ -1,9 +1,9 @@
 # Trajectory task defaults (cmd_env/Trajectory-v0): paths of cmd_env/envs/trajectories.py.
-max_episode_steps: 2000          # 20 s
+episode_seconds: 20.0            # s
 constraints:
   accel_mode: forced
 reward:
-  w_alive: 0.0
+  w_alive: 1.0                   # >= w_effort + w_constraint: staying up always earns >= 0
   w_track: 1.0
   w_effort: 0.05
   w_constraint: 0.5

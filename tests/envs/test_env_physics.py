@@ -97,20 +97,23 @@ def test_sign_convention_through_the_env():
 def test_constraint_values_and_violations():
     env = _make(constraints={"theta_bar_p": 0.2, "w_bar_1": 0.5, "w_bar_2": 1.0})
     env.reset(seed=0, options={"p": [0, 0, 0, 0.15], "v": [0, 0, 0, 0]})
-    prev_v = np.zeros(4)
+    from cmd_env.model import rhs
+
+    params = env.unwrapped.core.params
     seen = set()
     for _ in range(60):
         _, _, term, _, info = env.step(np.array([1.0, 1.0, -1.0, -1.0], np.float32))
         cv, vi = info["constraint_values"], info["violations"]
         assert cv["theta_p"] == pytest.approx(abs(info["p"][3]))
-        assert cv["v_x_dot"] == pytest.approx(abs(info["v"][0] - prev_v[0]) / 0.01)
-        assert cv["phi_ddot"] == pytest.approx(abs(info["v"][2] - prev_v[2]) / 0.01)
+        # the model's state derivative at the end of the step, under the applied torque
+        _, vd = rhs(info["p"], info["v"], info["tau"], params)
+        assert cv["v_x_dot"] == pytest.approx(abs(vd[0]))
+        assert cv["phi_ddot"] == pytest.approx(abs(vd[2]))
         assert vi["theta_p"] == (cv["theta_p"] > 0.2)
         assert vi["v_x_dot"] == (cv["v_x_dot"] > 0.5)
         assert vi["phi_ddot"] == (cv["phi_ddot"] > 1.0)
         assert info["cost"] == sum(vi.values())
         seen |= {k for k, x in vi.items() if x}
-        prev_v = info["v"]
         if term:
             break
     assert {"theta_p", "v_x_dot", "phi_ddot"} <= seen
@@ -119,10 +122,13 @@ def test_constraint_values_and_violations():
 def test_forced_acceleration_mode():
     env = _make(constraints={"accel_mode": "forced"})
     env.reset(seed=0, options={"p": [0, 0, 0, 0], "v": [0.3, 0.4, 2.0, 0]})
+    from cmd_env.model import rhs
+
     _, _, _, _, info = env.step(np.zeros(4, np.float32))
     v1 = info["v"]
-    v0 = np.array([0.3, 0.4, 2.0, 0])
-    forced = (v1[0] - v0[0]) / 0.01 - 0.5 * (v0[1] * v0[2] + v1[1] * v1[2])
+    _, vd = rhs(info["p"], v1, info["tau"], env.unwrapped.core.params)
+    forced = vd[0] - v1[1] * v1[2]  # eq 94: v_x_dot - v_y phi_dot
+    assert abs(forced - vd[0]) > 0.1  # (the two modes differ here)
     assert info["constraint_values"]["v_x_dot"] == pytest.approx(abs(forced))
 
 
@@ -155,8 +161,10 @@ def test_time_limit_truncates():
     env.reset(seed=0)
     flags = [env.step(np.zeros(4, np.float32))[3] for _ in range(5)]
     assert flags == [False] * 4 + [True]
-    assert gym.spec("cmd_env/Balance-v0").max_episode_steps == 1000
-    assert gym.spec("cmd_env/Trajectory-v0").max_episode_steps == 2000
+    # the envs truncate themselves after episode_seconds (task yaml): 10 s and 20 s
+    assert gym.spec("cmd_env/Balance-v0").max_episode_steps is None
+    assert gym.make("cmd_env/Balance-v0").unwrapped.max_episode_steps == 1000
+    assert gym.make("cmd_env/Trajectory-v0").unwrapped.max_episode_steps == 2000
 
 
 def test_actuator_delay():
@@ -264,7 +272,7 @@ def test_reward_terms_sum_and_formulas():
         assert t["effort"] == pytest.approx(-0.2 * np.mean(info["tau"] ** 2))
         cv = info["constraint_values"]
         bounds = {"theta_p": 0.6, "v_x_dot": 2.0, "phi_ddot": 4.0, "tau": 1.0}
-        pen = sum(min(1.0, max(0.0, cv[k] / b - 1)) for k, b in bounds.items())
+        pen = sum(min(1.0, max(0.0, cv[k] / b - 1)) for k, b in bounds.items()) / 4  # the mean
         assert t["constraint"] == pytest.approx(-0.3 * pen)
         assert t["alive"] == 0.1
         np.testing.assert_allclose(err, info["reference"] - info["v"][:3])
@@ -312,7 +320,7 @@ def test_default_substeps_error_against_a_fine_reference():
     finals = {}
     for sub in (1, 2, 64):
         venv = gym.make_vec("cmd_env/Balance-v0", num_envs=n, vectorization_mode="vector_entry_point",
-                            substeps=sub, fall_threshold=1.8, max_episode_steps=1000,
+                            substeps=sub, fall_threshold=1.8,
                             robustness={"push": {"enabled": False}})
         venv.reset(seed=0)
         core = venv.unwrapped.core

@@ -17,8 +17,10 @@ MUJOCO = env_ids("mujoco")
 ALL = env_ids("all")
 
 
-def test_fifteen_ids_registered_after_import():
-    assert len(ALL) == 15
+def test_three_ids_per_task_registered_after_import():
+    from cmd_env.envs.registration import TASKS
+
+    assert ALL == [f"cmd_env/{t}{alias}-v0" for t in TASKS for alias in ("", "-Analytic", "-MuJoCo")]
     for eid in ALL:
         assert eid in gym.registry
     # the kwarg-selected ID and its explicit aliases differ only in the backend kwarg
