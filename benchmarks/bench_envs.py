@@ -1,6 +1,9 @@
 """Env throughput: cmd_env envs against named Gymnasium baselines run in the same process.
 
-    .venv/bin/python benchmarks/bench_envs.py [--repeats 9] [--quick] [--out results/bench_envs.md]
+    .venv/bin/python benchmarks/bench_envs.py [--repeats 9] [--quick] [--out results/bench_envs.local.md]
+
+Timings are not checked in (they change from run to run): ``--out`` writes the table to an
+untracked file (``results/*.local.md`` is git-ignored), atomically.
 
 Rows (env steps per second, random actions drawn beforehand, auto-reset on episode end; each
 row's runs alternate with its baseline's within a round, best of ``--repeats`` rounds each):
@@ -182,8 +185,12 @@ def main(argv=None):
     print()
     print(table)
     if args.out:
-        with open(args.out, "w") as f:
+        import os
+
+        tmp = f"{args.out}.{os.getpid()}.tmp"
+        with open(tmp, "w") as f:
             f.write(table + "\n")
+        os.replace(tmp, args.out)
     return 0
 
 

@@ -30,11 +30,16 @@ ensure_headless_gl()
 
 @runtime_checkable
 class Backend(Protocol):
-    """What a task needs from a physics backend."""
+    """What the core (:class:`cmd_env.envs.core.CMDCore`) calls on a physics backend -- all of
+    it. A backend with ``fused_step = True`` also exposes its state as one array ``X``
+    (n_envs, 8) = ``[p, v]`` that the core replaces, and the RK4 constants (``h``,
+    ``substeps``, :meth:`kernel_params`): the fused step then runs its physics inside the one
+    compiled call (:mod:`cmd_env.envs._fused`)."""
 
     n_envs: int
     n_w: int
     supports_batch: bool
+    fused_step: bool
 
     def set_params(self, idx: np.ndarray, params: list[CMDParams]) -> None:
         """Give envs ``idx`` new parameters (called at reset)."""
@@ -48,8 +53,8 @@ class Backend(Protocol):
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The current ``(p, v)``, shape (n_envs, 4) each (copies)."""
 
-    def lambda_matrix(self) -> np.ndarray:
-        """``Lambda`` per env, (n_envs, 3, n_w): ``u = Lambda tau``."""
+    def params_of(self, i: int) -> CMDParams:
+        """The parameters of env ``i`` (after randomisation)."""
 
     def model_params(self):
         """Parameters as the analytic model takes them for all envs (for the PFL w-mode)."""
@@ -60,6 +65,9 @@ class Backend(Protocol):
     def state_derivative(self) -> np.ndarray:
         """``v_dot`` (n_envs, 4) at the end of the last step, under its torques (body frame:
         v_x_dot, v_y_dot, phi_ddot, theta_p_ddot): the accelerations the constraints bound."""
+
+    def tipped(self) -> np.ndarray:
+        """(n_envs,) bool: rolled over (MuJoCo; the analytic model has no roll: all False)."""
 
     def extra_constraints(self) -> np.ndarray | None:
         """Backend-only constraint values (n_envs, 2) ``(|roll| [rad], smallest wheel normal
@@ -75,6 +83,7 @@ class AnalyticBackend:
     """Batched RK4 on the analytic model (``cmd_env.model``): one compiled call per period."""
 
     supports_batch = True
+    fused_step = True
 
     def __init__(self, params: CMDParams, n_envs: int, dt: float, substeps: int):
         self.base = params
@@ -82,7 +91,7 @@ class AnalyticBackend:
         self.n_w = params.n_w
         self.dt = float(dt)
         self.substeps = int(substeps)
-        self._h = self.dt / self.substeps
+        self.h = self.dt / self.substeps  # the RK4 step
         self.X = np.zeros((self.n_envs, 8))  # [p, v] per env; replaced (never written) by step
         self._params = [params] * self.n_envs
         self._uniform = True  # all envs share self.base
@@ -115,11 +124,11 @@ class AnalyticBackend:
             self._batch = CMDParamsBatch(self._params)
         return self._batch
 
-    def lambda_matrix(self):
-        return self._lam
-
     def params_of(self, i: int) -> CMDParams:
         return self._params[i]
+
+    def tipped(self):
+        return np.zeros(self.n_envs, dtype=bool)
 
     def kernel_params(self):
         """``(LAM, K)`` as :func:`cmd_env.model._fast.rk4_tau` takes them (one row if uniform)."""
@@ -151,7 +160,7 @@ class AnalyticBackend:
         returns views ``(p, v)`` of a new state array (never written into later)."""
         lam, K = self.kernel_params()
         self._tau = np.array(tau, dtype=float)
-        self.X = X = _fast.rk4_tau(self.X, tau, lam, K, self._h, self.substeps)
+        self.X = X = _fast.rk4_tau(self.X, tau, lam, K, self.h, self.substeps)
         return X[:, :4], X[:, 4:]
 
     def state_derivative(self):
@@ -188,6 +197,7 @@ class MujocoBackend:
     """One robot simulated by MuJoCo (rollers in contact), ``cmd_env.mujoco.sim.MujocoCMD``."""
 
     supports_batch = False
+    fused_step = False
 
     def __init__(self, params: CMDParams, n_envs: int, dt: float, substeps: int, options: dict):
         if n_envs != 1:
@@ -216,7 +226,6 @@ class MujocoBackend:
                 "dt", self.dt, f"a multiple of the MuJoCo timestep {self.sim.dt} s "
                 "(or pass mujoco={'timestep': ...})"
             )
-        self._lam = params.Lambda[None].copy()
         self._bad = False
         self._wheel_of = {int(g): i for i, row in enumerate(self.sim.index.roller_geoms) for g in row}
 
@@ -231,9 +240,6 @@ class MujocoBackend:
 
     def params_of(self, i):
         return self._params
-
-    def lambda_matrix(self):
-        return self._lam
 
     def reset_state(self, idx, p, v):
         self.sim.reset()

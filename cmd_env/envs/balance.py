@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import Task, wrap_angle, world_to_body
+from cmd_env.envs.tasks import POS_LIMIT, Task, register_task, world_to_body, wrap_angle
 from cmd_env.model._fast import jit
 
-POS_MAX = 100.0
+POS_MAX = POS_LIMIT
 
 
 class BalanceTask(Task):
-    """Hold ``(x, y, phi) = (0, 0, 0)`` upright; pushes are on by default (configs/envs/balance.yaml)."""
+    """Hold ``(x, y, phi) = (0, 0, 0)`` upright; pushes are on by default (configs/envs/balance.yaml).
+
+    Stay upright and hold the start pose ``(0, 0, 0)``, under random pushes (on by
+    default). Tracking error: position error (inertial frame), heading error and ``theta_p``.
+    """
 
     name = "Balance"
     config_name = "balance"
@@ -46,10 +49,4 @@ def observe_error(R, sel, S, tobs, err):
 
 BalanceTask.kernel = observe_error
 
-
-class BalanceEnv(CMDEnv):
-    """Stay upright and hold the start pose ``(0, 0, 0)``, under random pushes (on by
-    default). Tracking error: position error (inertial frame), heading error and ``theta_p``.
-    """
-
-    task_cls = BalanceTask
+register_task(BalanceTask)  # defines BalanceEnv, BalanceVectorEnv; registers cmd_env/Balance-v0

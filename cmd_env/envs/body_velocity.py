@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
-from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import PiecewiseConstantTask
+from cmd_env.envs.tasks import PiecewiseConstantTask, V_LIMIT, W_LIMIT, register_task
 from cmd_env.model._fast import jit
 
-VMAX, WMAX = 50.0, 200.0
+VMAX, WMAX = V_LIMIT, W_LIMIT
 
 
 class BodyVelocityTask(PiecewiseConstantTask):
-    """Section V-A: drive ``(v_x, v_y, phi_dot) -> (v_xr, v_yr, phi_dot_r)``."""
+    """Section V-A: drive ``(v_x, v_y, phi_dot) -> (v_xr, v_yr, phi_dot_r)``.
+
+    Track piecewise-constant body-frame velocities ``(v_xr, v_yr, phi_dot_r)`` (paper section
+    V-A). Tracking error ``(v_xr - v_x, v_yr - v_y, phi_dot_r - phi_dot)``.
+    """
 
     name = "BodyVelocity"
     config_name = "body_velocity"
@@ -37,10 +40,4 @@ def observe_error(ref, sel, S, tobs, err):
 
 BodyVelocityTask.kernel = observe_error
 
-
-class BodyVelocityEnv(CMDEnv):
-    """Track piecewise-constant body-frame velocities ``(v_xr, v_yr, phi_dot_r)`` (paper section
-    V-A). Tracking error ``(v_xr - v_x, v_yr - v_y, phi_dot_r - phi_dot)``.
-    """
-
-    task_cls = BodyVelocityTask
+register_task(BodyVelocityTask)  # defines BodyVelocityEnv, BodyVelocityVectorEnv; registers cmd_env/BodyVelocity-v0

@@ -393,11 +393,19 @@ def task_yaml_path(task_name: str) -> Path:
     return configs_dir() / "envs" / f"{task_name}.yaml"
 
 
-def load_task_defaults(task_name: str) -> dict:
-    """The task's YAML defaults (``configs/envs/<task>.yaml``)."""
+def load_task_defaults(task) -> dict:
+    """A task's defaults: its class's ``defaults`` overridden by its YAML
+    (``configs/envs/<config_name>.yaml``, optional for a task whose class has defaults).
+    ``task``: a Task class or a config name (then the YAML is required)."""
     import yaml
 
-    path = task_yaml_path(task_name)
+    base = {}
+    if isinstance(task, type):
+        base, task = dict(task.defaults), task.config_name
+        path = task_yaml_path(task)
+        if not path.is_file():
+            return base
+    path = task_yaml_path(task)
     if not path.is_file():
         raise FileNotFoundError(
             f"task defaults {path} not found: cmd_env envs read their reward weights and reference "
@@ -411,11 +419,12 @@ def load_task_defaults(task_name: str) -> dict:
                              str(e).replace("\n", " ")) from None
     if not isinstance(data, dict):
         raise ParameterError(str(path), data, "a YAML mapping")
-    return data
+    return _deep_merge(base, data)
 
 
-def make_config(task_name: str, kwargs: dict) -> EnvConfig:
-    """Task YAML defaults, overridden by ``kwargs`` (nested dicts merged), validated."""
+def make_config(task_name, kwargs: dict) -> EnvConfig:
+    """Task defaults (:func:`load_task_defaults`; ``task_name`` a Task class or a config
+    name), overridden by ``kwargs`` (nested dicts merged), validated."""
     names = {f.name for f in fields(EnvConfig)}
     for k in kwargs:
         if k == "max_episode_steps":

@@ -41,16 +41,13 @@ import numpy as np
 from cmd_env.envs import _kernels as _k
 from cmd_env.envs import constraints as _con
 from cmd_env.envs import rng
-from cmd_env.envs.backends import AnalyticBackend, make_backend
+from cmd_env.envs.backends import make_backend
 from cmd_env.envs.constraints import ConstraintSpec
 from cmd_env.envs.config import EnvConfig
-from cmd_env.envs.tasks import ALL
+from cmd_env.envs.tasks import ALL, POS_LIMIT, V_LIMIT, W_LIMIT, check_task_class
 from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model import CMDParams, _fast
 
-V_LIMIT = 50.0  # m/s: divergence threshold and observation bound of v_x, v_y
-W_LIMIT = 200.0  # rad/s: divergence threshold and observation bound of phi_dot, theta_p_dot
-POS_LIMIT = 100.0  # m: observation bound of the privileged position
 
 SENSOR_SPEC = (
     ("theta_p", "rad", -math.pi, math.pi),
@@ -144,22 +141,6 @@ def resolve_params(params) -> CMDParams:
     raise ParameterError("params", params, "a CMDParams, a preset name or a dict {preset:, field: value}")
 
 
-def _check_task_class(task_cls):
-    """A TypeError for a task class the kernels cannot run: the former numpy API (``observe``,
-    ``error``, ``reference_info``), or task observations/errors with nothing that writes them."""
-    from cmd_env.envs.tasks import Task
-
-    for name in ("observe", "error", "reference_info"):
-        if hasattr(task_cls, name):
-            raise TypeError(f"{task_cls.__name__}.{name}: tasks now provide compiled kernels "
-                            "(kernel / update_kernel) or override observe_error / update, and "
-                            "declare info_columns (docs/envs.md, 'Implementation')")
-    if ((task_cls.obs_spec or task_cls.error_spec) and task_cls.kernel is _k.no_observe
-            and task_cls.observe_error is Task.observe_error):
-        raise TypeError(f"{task_cls.__name__} declares task observations/errors but no kernel or "
-                        "observe_error writes them")
-
-
 def _quiet(f):
     """``f`` under ``np.errstate(all="ignore")`` (divergence is detected, never hidden)."""
 
@@ -198,7 +179,7 @@ class CMDCore:
         if ts and len(ts) != len(task_cls.error_spec):
             raise ParameterError("reward.track_scale", ts, f"{len(task_cls.error_spec)} scales, one per tracking "
                                  f"error {tuple(e[0] for e in task_cls.error_spec)}")
-        _check_task_class(task_cls)
+        check_task_class(task_cls)
         self.task = task_cls(self.n, opts, cfg.dt, horizon)
         self.action_dim = self.n_w if cfg.action_mode == "torque" else 3
         lam = self.params.Lambda
@@ -255,7 +236,6 @@ class CMDCore:
         self._viol_thr = self._bounds * (1 + 1e-9)
         self._v_lim = np.array([V_LIMIT, V_LIMIT, W_LIMIT, W_LIMIT])
         rw = cfg.reward
-        self._has_tipped = hasattr(self.backend, "tipped")
         self._ref_spec = task_cls.info_columns
         rcols = [c for _, a, b, _ in self._ref_spec for c in range(a, b)]
         lay = _k.float_layout(self.n_w, self._n_err, len(rcols))
@@ -305,18 +285,18 @@ class CMDCore:
         for key, a, b, kind in self._ref_spec:
             self._ref_info.append((key, kind, slice(o, o + b - a)))
             o += b - a
-        if isinstance(self.backend, AnalyticBackend):
-            C[_k.C_H] = self.backend._h
+        if self.backend.fused_step:
+            C[_k.C_H] = self.backend.h
             I[_k.I_SUBSTEPS] = self.backend.substeps
         self._C = C
-        # fused kernels (cmd_env.envs._fused): the built-in tasks, and the analytic backend's step
+        # the fused step generated from the task's kernels (cmd_env.envs._fused), or None
         from cmd_env.envs import _fused
 
-        self._fused = _fused
-        self._kind = _fused.kind_of(task_cls)
-        I[_k.I_KIND] = self._kind
+        self._fused = _fused.module_for(task_cls)
+        self._notice_step = f"step of {task_cls.name}"  # (the compile notice, once per task and process)
+        self._notice_reset = f"reset of {task_cls.name}"
         I[_k.I_CLIP] = self._mode != "w"
-        self._fused_head = isinstance(self.backend, AnalyticBackend)  # (the step fuses the physics too)
+        self._fused_head = self.backend.fused_step  # (the step fuses the physics too)
         self.use_fused = True  # False: the separate kernels (tests compare the two)
         self._ashape = (self.n, self.action_dim)
         self._fshape, self._bshape, self._oshape = (self.n, self._nf), (self.n, _k.NB), (self.n, self.obs_dim)
@@ -368,8 +348,8 @@ class CMDCore:
             self._off[idx] = self._offset(idx, self.steps[idx])
         obs = np.empty((m, self.obs_dim), dtype=np.float32)
         if self._fused_tail:
-            if "reset" not in _CompileNotice.seen:
-                with _CompileNotice("reset"):
+            if self._notice_reset not in _CompileNotice.seen:
+                with _CompileNotice(self._notice_reset):
                     self._fused.reset_observe(self._W, self._J, self.task.R, idx, P, V, obs)
             else:
                 self._fused.reset_observe(self._W, self._J, self.task.R, idx, P, V, obs)
@@ -450,8 +430,8 @@ class CMDCore:
         Sequence (compiled, looping over envs): the optional push (pushes do not depend on the
         action), :func:`_kernels.command` (action -> torques), the backend step,
         :func:`_kernels.post_step`, the task's reference update and observation/error kernels,
-        :func:`_kernels.finish`. For the built-in tasks these run fused
-        (:mod:`cmd_env.envs._fused`): one call on the analytic backend, command + backend + one
+        :func:`_kernels.finish`. For a task with compiled kernels (every built-in one) these run
+        fused (the module :mod:`cmd_env.envs._fused` generates for the task): one call on the analytic backend, command + backend + one
         call on MuJoCo. The batched env equals N single envs bit
         for bit (tests/envs/test_vector.py)."""
         a = np.asarray(action)
@@ -476,8 +456,8 @@ class CMDCore:
             self._off[:] = self._offset(ALL, self.steps + 1)
         # compiled code raises no floating-point warnings: divergence is detected, never hidden
         if self._fused_all:
-            if "step" not in _CompileNotice.seen:
-                with _CompileNotice("step"):
+            if self._notice_step not in _CompileNotice.seen:
+                with _CompileNotice(self._notice_step):
                     self._step_fused(x, F, B, obs)
             else:
                 self._step_fused(x, F, B, obs)
@@ -490,8 +470,7 @@ class CMDCore:
             p, v = self.backend.step(self.tau_act)
             D = self.backend.state_derivative()
             E = self.backend.extra_constraints() if self._extra else D
-            if self._has_tipped:
-                self._tipped[:] = self.backend.tipped()
+            self._tipped[:] = self.backend.tipped()
             if fused:
                 self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, D, E, obs, F, B)
             else:
@@ -504,14 +483,19 @@ class CMDCore:
         self._F, self._B, self._obs = F, B, obs
 
     @property
+    def fused_module(self):
+        """The task's generated fused-step module (:mod:`cmd_env.envs._fused`), or None."""
+        return self._fused
+
+    @property
     def use_fused(self) -> bool:
-        """Run the fused kernels (default; only for the built-in tasks) or the separate ones."""
+        """Run the fused step (default, for a task with compiled kernels) or the separate kernels."""
         return self._use_fused
 
     @use_fused.setter
     def use_fused(self, on: bool):
         self._use_fused = bool(on)
-        self._fused_tail = self._use_fused and self._kind >= 0
+        self._fused_tail = self._use_fused and self._fused is not None
         self._fused_all = self._fused_tail and self._fused_head
         # the single env's shortest path (step_one): nothing but the fused call to sequence
         self._plain_one = self._fused_all and self.n == 1 and self._mode != "w" and not self._measured
@@ -532,8 +516,8 @@ class CMDCore:
         obs = np.empty(self._oshape, dtype=np.float32)
         if self._push is not None:
             self._apply_pushes(a, F)
-        if "step" not in _CompileNotice.seen:
-            with _CompileNotice("step"):
+        if self._notice_step not in _CompileNotice.seen:
+            with _CompileNotice(self._notice_step):
                 self._step_fused(a, F, B, obs)
         else:
             self._step_fused(a, F, B, obs)
@@ -684,7 +668,7 @@ class CMDCore:
         from cmd_env.envs import _fused
 
         self.__dict__.update(d)
-        self._fused = _fused
+        self._fused = _fused.module_for(type(self.task))
         self._bind_views()
 
 

@@ -7,12 +7,13 @@ docs/envs.md contains them verbatim, so the README tables cannot drift from the 
 from __future__ import annotations
 
 from cmd_env.envs.env import observation_table
-from cmd_env.envs.registration import TASKS
+from cmd_env.envs.registration import builtin_tasks
 
 
 def observation_tables_markdown() -> str:
+    """The tables of the package's tasks (from the task registry)."""
     parts = []
-    for name, task in TASKS.items():
+    for name, task in builtin_tasks().items():
         parts.append(f"#### `cmd_env/{name}-v0` observation ({len(task.obs_spec) + 5} entries; "
                      f"+9 with `privileged=True`)\n")
         parts.append(observation_table(task, privileged=False, fmt="md"))

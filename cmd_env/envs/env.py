@@ -97,7 +97,7 @@ class CMDEnv(gym.Env):
 
             raise ParameterError("render_mode", render_mode, f"None or one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
-        self.config = make_config(self.task_cls.config_name, kwargs)
+        self.config = make_config(self.task_cls, kwargs)
         self.core = CMDCore(self.task_cls, self.config, n_envs=1)
         self.observation_space = spaces.Box(self.core.obs_low, self.core.obs_high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.core.action_dim,), dtype=np.float32)
@@ -188,6 +188,15 @@ class CMDEnv(gym.Env):
 
             plt.close(self._viewer[0])
             self._viewer = None
+
+
+def env_class(task_cls):
+    """The single-env class ``<name>Env`` of a task (defined in the task's module by
+    :func:`cmd_env.envs.tasks.register_task`)."""
+    name = f"{task_cls.name}Env"
+    doc = (task_cls.__doc__ or task_cls.name).strip() + "\n"
+    return type(name, (CMDEnv,), {"task_cls": task_cls, "__doc__": doc, "__module__": task_cls.__module__,
+                                  "__qualname__": name})
 
 
 def episode_key(base: np.ndarray, episode: np.ndarray) -> np.ndarray:

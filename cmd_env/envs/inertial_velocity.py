@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import PiecewiseConstantTask, body_to_inertial, world_to_body
+from cmd_env.envs.tasks import PiecewiseConstantTask, V_LIMIT, W_LIMIT, body_to_inertial, register_task, world_to_body
 from cmd_env.model._fast import jit
 
-VMAX, WMAX = 50.0, 200.0
+VMAX, WMAX = V_LIMIT, W_LIMIT
 
 
 class InertialVelocityTask(PiecewiseConstantTask):
     """Section V-B: drive ``(x_dot, y_dot, phi_dot) -> (x_dot_r, y_dot_r, phi_dot_r)``.
 
     With ``phi_dot_r != 0`` exact tracking is infeasible (Remark 4): a small limit cycle remains.
+
+    Track piecewise-constant inertial velocities ``(x_dot_r, y_dot_r, phi_dot_r)`` (paper section
+    V-B; with ``phi_dot_r != 0`` exact tracking is impossible, Remark 4). Tracking error in E.
     """
 
     name = "InertialVelocity"
@@ -59,10 +61,4 @@ def observe_error(ref, sel, S, tobs, err):
 
 InertialVelocityTask.kernel = observe_error
 
-
-class InertialVelocityEnv(CMDEnv):
-    """Track piecewise-constant inertial velocities ``(x_dot_r, y_dot_r, phi_dot_r)`` (paper section
-    V-B; with ``phi_dot_r != 0`` exact tracking is impossible, Remark 4). Tracking error in E.
-    """
-
-    task_cls = InertialVelocityTask
+register_task(InertialVelocityTask)  # defines InertialVelocityEnv, InertialVelocityVectorEnv; registers cmd_env/InertialVelocity-v0

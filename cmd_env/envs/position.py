@@ -8,11 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from cmd_env.envs.config import _Section, _check_range, _pair
-from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import SegmentedTask, world_to_body
+from cmd_env.envs.tasks import POS_LIMIT, SegmentedTask, register_task, world_to_body
 from cmd_env.model._fast import jit
 
-POS_MAX = 100.0
+POS_MAX = POS_LIMIT
 PHI_REF_MAX = 100.0  # rad: the bound of the phi_ref observation (about 16 turns)
 
 
@@ -42,7 +41,11 @@ class PositionTask(SegmentedTask):
 
     The heading is absolute, not modulo 2 pi: a target of 6 pi means three turns. The heading
     error ``e_phi = phi_r - phi`` is observed and scored unwrapped (so any target can be
-    expressed and reached); observation bounds: ``phi_ref`` +-100 rad, ``e_phi`` +-200 rad."""
+    expressed and reached); observation bounds: ``phi_ref`` +-100 rad, ``e_phi`` +-200 rad.
+
+    Reach waypoints ``(x_r, y_r, phi_r)`` held for a few seconds each (paper section V-C).
+    Tracking error ``(x_r - x, y_r - y, phi_r - phi)`` (absolute heading: turns count).
+    """
 
     name = "Position"
     config_name = "position"
@@ -90,10 +93,4 @@ def observe_error(ref, sel, S, tobs, err):
 
 PositionTask.kernel = observe_error
 
-
-class PositionEnv(CMDEnv):
-    """Reach waypoints ``(x_r, y_r, phi_r)`` held for a few seconds each (paper section V-C).
-    Tracking error ``(x_r - x, y_r - y, phi_r - phi)`` (absolute heading: turns count).
-    """
-
-    task_cls = PositionTask
+register_task(PositionTask)  # defines PositionEnv, PositionVectorEnv; registers cmd_env/Position-v0

@@ -16,6 +16,10 @@ is passed. ``gymnasium.make(id, max_episode_steps=n)`` still adds a ``TimeLimit`
 ``make_vec`` passes ``max_episode_steps=n`` to the batched env), which can only cut an episode
 shorter.
 
+The built-in tasks are listed once, in ``_MODULES`` (name -> module: what registration needs
+without importing them); a task module outside the package registers its IDs itself when
+imported (``@register_task``, :mod:`cmd_env.envs.tasks`).
+
 ``register_envs()`` is idempotent and cheap (it imports neither the task modules nor numba,
 and reads no YAML); it runs on ``import cmd_env.envs``, on ``import cmd_env`` when gymnasium is
 already imported (rl-zoo3's ``--gym-packages cmd_env``), and through the ``gymnasium.envs``
@@ -37,11 +41,26 @@ _MODULES = {
 BACKEND_ALIASES = {"Analytic": "analytic", "MuJoCo": "mujoco"}
 
 
-def __getattr__(name):
-    if name == "TASKS":  # (imported on first use: the task modules import numba)
-        import importlib
+_EXTRA: dict = {}  # tasks registered from outside the package: name -> module
 
-        return {n: getattr(importlib.import_module(m), f"{n}Task") for n, m in _MODULES.items()}
+
+def builtin_tasks() -> dict:
+    """The package's tasks, name -> class (their modules imported on first use: numba)."""
+    import importlib
+
+    for m in _MODULES.values():
+        importlib.import_module(m)
+    from cmd_env.envs.tasks import TASKS
+
+    return {n: TASKS[n] for n in _MODULES}
+
+
+def __getattr__(name):
+    if name == "TASKS":  # every registered task (the built-in ones imported on first use)
+        builtin_tasks()
+        from cmd_env.envs.tasks import TASKS
+
+        return TASKS
     raise AttributeError(name)
 
 
@@ -49,7 +68,7 @@ def env_ids(backend: str | None = "all") -> list[str]:
     """Registered IDs: ``backend="all"`` (3 per task), ``None`` (the kwarg-selected IDs), or
     ``"analytic"`` / ``"mujoco"`` (IDs that run that backend by default)."""
     out = []
-    for name in _MODULES:
+    for name in list(_MODULES) + list(_EXTRA):
         if backend in ("all", None, "analytic"):
             out.append(f"{NAMESPACE}/{name}-v{VERSION}")
         for alias, be in BACKEND_ALIASES.items():
@@ -63,9 +82,9 @@ def register_envs() -> list[str]:
     from gymnasium.envs.registration import register, registry
 
     ids = []
-    for name, mod in _MODULES.items():
+    for name, mod in list(_MODULES.items()) + list(_EXTRA.items()):
         entry = f"{mod}:{name}Env"
-        vec = f"cmd_env.envs.vector:{name}VectorEnv"
+        vec = f"{mod}:{name}VectorEnv"
         variants = [(f"{NAMESPACE}/{name}-v{VERSION}", {}, vec)]
         for alias, be in BACKEND_ALIASES.items():
             variants.append((f"{NAMESPACE}/{name}-{alias}-v{VERSION}", {"backend": be}, vec if be == "analytic" else None))
@@ -76,3 +95,10 @@ def register_envs() -> list[str]:
             register(id=env_id, entry_point=entry, vector_entry_point=vep, kwargs=kwargs,
                      max_episode_steps=None, nondeterministic=False, disable_env_checker=False)
     return ids
+
+
+def register_task_ids(name: str, module: str) -> list[str]:
+    """Register the IDs of a task defined outside the built-in list (by ``register_task``)."""
+    if name not in _MODULES:
+        _EXTRA[name] = module
+    return [i for i in register_envs() if i.split("/")[1].rsplit("-", 1)[0].split("-")[0] == name]

@@ -33,7 +33,7 @@ class CMDSB3VecEnv(VecEnv):
         task_cls, spec_kwargs = resolve_task(task)
         spec_kwargs.update(kwargs)
         self.task_cls = task_cls
-        self.config = make_config(task_cls.config_name, spec_kwargs)
+        self.config = make_config(task_cls, spec_kwargs)
         if self.config.backend != "analytic":
             raise ParameterError("backend", self.config.backend, "'analytic' for the batched env")
         if render_mode is not None and render_mode not in RENDER_MODES:

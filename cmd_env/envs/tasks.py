@@ -1,4 +1,17 @@
-"""The common base of the tasks: reference generation, task observation, tracking error.
+"""The common base of the tasks, and the task registry (one file per task).
+
+A task is one module (plus, optionally, ``configs/envs/<config_name>.yaml``) that declares a
+:class:`Task` subclass decorated with :func:`register_task`: its observation and tracking-error
+spec, its reference data ``R`` and schedule (``reset``: draw at reset; ``update_kernel``: the
+compiled per-step update), its compiled observation/error kernel (``kernel``), its ``info``
+columns and its defaults (``defaults``: any :class:`~cmd_env.envs.config.EnvConfig` fields --
+episode length, reward weights and scales, task options; the YAML, if present, overrides
+them). The reward and termination are the common ones of :mod:`cmd_env.envs._kernels`,
+configured per task by those defaults (``reward``, ``fall_threshold``, ``constraints``).
+Registration defines ``<name>Env`` and ``<name>VectorEnv`` in the task's module, registers
+``cmd_env/<name>-v0`` (and ``-Analytic-v0``, ``-MuJoCo-v0``) with Gymnasium, and the fused
+compiled step is generated from the kernels (:mod:`cmd_env.envs._fused`). Nothing else has to
+be edited (tests/envs/test_task_registry.py writes a task outside the package).
 
 A task is vectorised over ``N`` environments (arrays with a leading axis ``N``); the single env
 is ``N = 1``. The task sees only the state ``(p, v)`` (true, for rewards and scoring) and the
@@ -12,6 +25,8 @@ reference update and :meth:`Task.observe_error` -- runs in small compiled kernel
 from __future__ import annotations
 
 import math
+import re
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +38,12 @@ from cmd_env.model._fast import jit
 from cmd_env.model.kinematics import body_to_inertial, inertial_to_body
 
 ALL = slice(None)  # "every env" selector for Task.update / Task.observe_error
+
+# the limits of the state, one definition: observation bounds of the sensors and references,
+# and the divergence thresholds of the core
+V_LIMIT = 50.0  # m/s: v_x, v_y
+W_LIMIT = 200.0  # rad/s: phi_dot, theta_p_dot
+POS_LIMIT = 100.0  # m: positions
 NO_INDEX = np.zeros(0, dtype=np.int64)  # the kernels' "every env" selector
 
 
@@ -61,11 +82,66 @@ class NoOptions(_Section):
         pass
 
 
+#: the task registry: name -> Task subclass (filled by :func:`register_task`)
+TASKS: dict = {}
+
+
+def _snake(name: str) -> str:
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
+
+
+def register_task(cls=None, *, gym_ids: bool = True):
+    """Class decorator: add a :class:`Task` subclass to :data:`TASKS`, define ``<name>Env``
+    and ``<name>VectorEnv`` in its module (importable, so envs pickle) and, with
+    ``gym_ids``, register its Gymnasium IDs. Returns the class."""
+    if cls is None:
+        return lambda c: register_task(c, gym_ids=gym_ids)
+    if not (isinstance(cls, type) and issubclass(cls, Task)) or cls is Task:
+        raise TypeError(f"register_task decorates a Task subclass; got {cls!r}")
+    if not isinstance(cls.name, str) or not re.fullmatch(r"[A-Z][A-Za-z0-9]*", cls.name):
+        raise ParameterError(f"{cls.__qualname__}.name", cls.name, "a CamelCase identifier (the env ID's name)")
+    if "config_name" not in cls.__dict__:
+        cls.config_name = _snake(cls.name)
+    check_task_class(cls)
+    old = TASKS.get(cls.name)
+    if old is not None and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
+        raise ParameterError(f"{cls.__qualname__}.name", cls.name, f"a name not taken (by {old.__module__})")
+    TASKS[cls.name] = cls
+    from cmd_env.envs.env import env_class
+    from cmd_env.envs.vector import vector_class
+
+    mod = sys.modules[cls.__module__]
+    for make in (env_class, vector_class):
+        c = make(cls)
+        setattr(mod, c.__name__, c)
+    if gym_ids:
+        from cmd_env.envs.registration import register_task_ids
+
+        register_task_ids(cls.name, cls.__module__)
+    return cls
+
+
+def check_task_class(task_cls):
+    """A TypeError for a task class the core cannot run: task observations or errors that
+    nothing writes, or an ``obs_spec`` / ``error_spec`` / ``info_columns`` of the wrong form."""
+    for attr, width in (("obs_spec", 4), ("error_spec", 2), ("info_columns", 4)):
+        spec = getattr(task_cls, attr)
+        if not isinstance(spec, tuple) or any(not isinstance(s, tuple) or len(s) != width for s in spec):
+            raise TypeError(f"{task_cls.__name__}.{attr} must be a tuple of {width}-tuples")
+    if ((task_cls.obs_spec or task_cls.error_spec) and task_cls.kernel is _kernels.no_observe
+            and task_cls.observe_error is Task.observe_error):
+        raise TypeError(f"{task_cls.__name__} declares task observations/errors but no kernel or "
+                        "observe_error writes them")
+
+
 class Task:
-    """Base class. Subclasses set the class attributes and implement the four methods."""
+    """Base class. Subclasses set the class attributes and the kernels (or override the
+    Python methods :meth:`observe_error` / :meth:`update`, which then run unfused)."""
 
     name = "Task"
     config_name = "task"
+    #: defaults of the task's env options (EnvConfig fields; the task YAML overrides them)
+    defaults: dict = {}
     Options = NoOptions
     #: (name, SI unit, low, high) of the task's part of the observation
     obs_spec: tuple = ()

@@ -10,12 +10,11 @@ import numpy as np
 from cmd_env.envs import rng
 from cmd_env.envs import trajectories as trj
 from cmd_env.envs.config import _Section, _check_range, _closest, _pair
-from cmd_env.envs.env import CMDEnv
-from cmd_env.envs.tasks import Task, pose_error, world_to_body
+from cmd_env.envs.tasks import POS_LIMIT, Task, V_LIMIT, W_LIMIT, pose_error, register_task, world_to_body
 from cmd_env.model._fast import jit
 from cmd_env.errors import ParameterError
 
-POS_MAX, VMAX, WMAX = 100.0, 50.0, 200.0
+POS_MAX, VMAX, WMAX = POS_LIMIT, V_LIMIT, W_LIMIT
 
 
 def _default_ranges():
@@ -70,7 +69,11 @@ class TrajectoryOptions(_Section):
 
 
 class TrajectoryTask(Task):
-    """Follow ``(x_r(t), y_r(t), phi_r(t))`` from :mod:`cmd_env.envs.trajectories`."""
+    """Follow ``(x_r(t), y_r(t), phi_r(t))`` from :mod:`cmd_env.envs.trajectories`.
+
+    Follow a time-parametrised path (sideways, circle, figure-8, pirouette, gap passing; see
+    :mod:`cmd_env.envs.trajectories`). Tracking error ``(x_r - x, y_r - y, wrap(phi_r - phi))``.
+    """
 
     name = "Trajectory"
     config_name = "trajectory"
@@ -154,10 +157,4 @@ def observe_error(R, sel, S, tobs, err):
 TrajectoryTask.kernel = observe_error
 TrajectoryTask.update_kernel = update
 
-
-class TrajectoryEnv(CMDEnv):
-    """Follow a time-parametrised path (sideways, circle, figure-8, pirouette, gap passing; see
-    :mod:`cmd_env.envs.trajectories`). Tracking error ``(x_r - x, y_r - y, wrap(phi_r - phi))``.
-    """
-
-    task_cls = TrajectoryTask
+register_task(TrajectoryTask)  # defines TrajectoryEnv, TrajectoryVectorEnv; registers cmd_env/Trajectory-v0

@@ -136,7 +136,7 @@ class CMDVectorEnv(VectorEnv):
             raise ParameterError("autoreset_mode", autoreset_mode, "'next_step' or 'same_step'")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ParameterError("render_mode", render_mode, f"None or one of {RENDER_MODES}")
-        self.config = make_config(self.task_cls.config_name, kwargs)
+        self.config = make_config(self.task_cls, kwargs)
         if self.config.backend != "analytic":
             raise ParameterError("backend", self.config.backend, "'analytic' for the batched env")
         self.num_envs = int(num_envs)
@@ -226,6 +226,7 @@ def resolve_task(task):
     """``(task_cls, kwargs)`` from a task class, a task name or a registered env ID."""
     from cmd_env.envs.registration import TASKS
 
+    TASKS = dict(TASKS)  # (the built-in tasks imported, and any registered since)
     if isinstance(task, type):
         return task, {}
     if isinstance(task, str):
@@ -243,22 +244,11 @@ def resolve_task(task):
     raise ParameterError("task", task, f"a task class, one of {sorted(TASKS)} or a cmd_env/... env ID")
 
 
-def _vector_class(task_cls):
+def vector_class(task_cls):
+    """The batched class ``<name>VectorEnv`` of a task (defined in the task's module by
+    :func:`cmd_env.envs.tasks.register_task`)."""
+    name = f"{task_cls.name}VectorEnv"
     doc = (f"Batched ``{task_cls.name}`` (analytic backend): a Gymnasium ``VectorEnv``; the "
            f"observation and action spaces are those of the single env, batched.")
-    return type(f"{task_cls.name}VectorEnv", (CMDVectorEnv,), {"task_cls": task_cls, "__doc__": doc,
-                                                               "__module__": __name__})
-
-
-def _define():
-    from cmd_env.envs.balance import BalanceTask
-    from cmd_env.envs.body_velocity import BodyVelocityTask
-    from cmd_env.envs.inertial_velocity import InertialVelocityTask
-    from cmd_env.envs.position import PositionTask
-    from cmd_env.envs.trajectory import TrajectoryTask
-
-    return [_vector_class(t) for t in (BalanceTask, BodyVelocityTask, InertialVelocityTask, PositionTask,
-                                       TrajectoryTask)]
-
-
-BalanceVectorEnv, BodyVelocityVectorEnv, InertialVelocityVectorEnv, PositionVectorEnv, TrajectoryVectorEnv = _define()
+    return type(name, (CMDVectorEnv,), {"task_cls": task_cls, "__doc__": doc, "__module__": task_cls.__module__,
+                                        "__qualname__": name})

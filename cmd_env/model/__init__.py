@@ -1,8 +1,9 @@
 """The analytic CMD model: parameters, kinematics, dynamics (eq 26/28), integration.
 
-Pure numerics (numpy only). The equations of motion are derived once, symbolically, in
-``derivation.py`` (sympy, not imported here) and generated into ``_generated.py`` by
-``scripts/generate_model.py``.
+Numerics on numpy, with numba-compiled kernels (``_fast``: batched RK4 and the state
+derivative, used by the envs; an interpreted fallback without numba). The equations of motion
+are derived once, symbolically, in ``derivation.py`` (sympy, not imported here) and generated
+into ``_generated.py`` by ``scripts/generate_model.py``; everything evaluates that code.
 """
 
 from cmd_env.model.dynamics import (

@@ -10,12 +10,12 @@ is there (its numpy path is faster than interpreted loops over states); the envi
 
 from __future__ import annotations
 
-import math
 import os
 
 import numpy as np
 
 from cmd_env.model import _generated as gen
+from cmd_env.model.kinematics import body_to_inertial
 
 try:  # pragma: no branch
     if os.environ.get("CMD_BENCH_NO_NUMBA", "") not in ("", "0"):
@@ -55,14 +55,14 @@ def jit(f=None, *, inline=False):
 
 N_LUMPED = len(gen.LUMPED_NAMES)
 _vdot = jit(gen.vdot)
+_body_to_inertial = jit(body_to_inertial)  # the model's kinematics (one definition), compiled
 
 
 @jit
 def _deriv(p2, p3, v0, v1, v2, v3, u0, u1, u2, k):
-    c = math.cos(p2)
-    s = math.sin(p2)
+    xd, yd = _body_to_inertial(p2, v0, v1)
     a0, a1, a2, a3 = _vdot(p3, v0, v1, v2, v3, u0, u1, u2, k)
-    return c * v0 - s * v1, s * v0 + c * v1, v2, v3, a0, a1, a2, a3
+    return xd, yd, v2, v3, a0, a1, a2, a3
 
 
 @jit

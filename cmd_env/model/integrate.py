@@ -1,4 +1,8 @@
-"""Fixed-step RK4 integration of the reduced model, batched, with substeps (zero-order hold)."""
+"""Fixed-step RK4 integration of the reduced model, batched, with substeps (zero-order hold).
+
+The model's RK4 is written once, in :mod:`cmd_env.model._fast` (compiled with numba; the same
+code runs interpreted without it); :func:`rk4_integrate` is the generic RK4 of an arbitrary
+``x_dot = f(t, x)`` (closed loops whose input changes inside the step)."""
 
 from __future__ import annotations
 
@@ -8,12 +12,8 @@ import numpy as np
 
 from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model import _fast
-from cmd_env.model import _generated as gen
-from cmd_env.model.dynamics import kinematics_rhs, scalar_rhs_u
 from cmd_env.model.params import CMDParams, CMDParamsBatch
 from cmd_env.model.validation import check_last_dim
-
-_VDOT = gen.NUMPY["vdot"]
 
 
 def _check_step(dt, substeps):
@@ -23,39 +23,12 @@ def _check_step(dt, substeps):
         raise ParameterError("substeps", substeps, "an integer >= 1")
 
 
-def _f_batched(p, v, u, k):
-    vd = _VDOT(p[..., 3], v[..., 0], v[..., 1], v[..., 2], v[..., 3], u[..., 0], u[..., 1], u[..., 2], k)
-    return kinematics_rhs(p, v), np.stack(np.broadcast_arrays(*vd), -1)
-
-
-def _rk4_scalar(p, v, u, k, h, n):
-    p = [float(a) for a in p]
-    v = [float(a) for a in v]
-    u = [float(a) for a in u]
-    h2, h6 = h / 2.0, h / 6.0
-    for _ in range(n):
-        k1p, k1v = scalar_rhs_u(p, v, u, k)
-        k2p, k2v = scalar_rhs_u(
-            [p[i] + h2 * k1p[i] for i in range(4)], [v[i] + h2 * k1v[i] for i in range(4)], u, k
-        )
-        k3p, k3v = scalar_rhs_u(
-            [p[i] + h2 * k2p[i] for i in range(4)], [v[i] + h2 * k2v[i] for i in range(4)], u, k
-        )
-        k4p, k4v = scalar_rhs_u(
-            [p[i] + h * k3p[i] for i in range(4)], [v[i] + h * k3v[i] for i in range(4)], u, k
-        )
-        p = [p[i] + h6 * (k1p[i] + 2 * k2p[i] + 2 * k3p[i] + k4p[i]) for i in range(4)]
-        v = [v[i] + h6 * (k1v[i] + 2 * k2v[i] + 2 * k3v[i] + k4v[i]) for i in range(4)]
-    return np.array(p), np.array(v)
-
-
 def rk4_step_u(p, v, u, params: CMDParams, dt: float, substeps: int = 1):
     """Advance (p, v) by ``dt`` with body inputs ``u`` (..., 3) held constant.
 
-    ``substeps`` RK4 steps of ``dt / substeps`` each. Uses the numba-compiled kernel
-    (``cmd_env.model._fast``) when available; otherwise single states (shape (4,)) take a
-    pure-Python path and batches use numpy on the whole batch at once. All three evaluate the
-    same generated code and agree to rounding (tested).
+    ``substeps`` RK4 steps of ``dt / substeps`` each, by the one RK4 of
+    :mod:`cmd_env.model._fast` (compiled; interpreted without numba). Tested against
+    :func:`rk4_integrate` of the numpy :func:`state_derivative`.
     """
     _check_step(dt, substeps)
     p = check_last_dim(p, 4, "p")
@@ -65,20 +38,17 @@ def rk4_step_u(p, v, u, params: CMDParams, dt: float, substeps: int = 1):
     h = dt / substeps
     if isinstance(params, CMDParamsBatch):
         return _rk4_param_batch(p, v, u, params, h, substeps)
-    if _fast.AVAILABLE and p.dtype.kind == v.dtype.kind == u.dtype.kind == "f":
-        if p.ndim == 1 and v.ndim == 1 and u.ndim == 1:
-            x = _fast.rk4_single(np.concatenate((p, v)), u, k, float(h), int(substeps))
-            return x[:4], x[4:]
-        shape = np.broadcast_shapes(p.shape[:-1], v.shape[:-1], u.shape[:-1])
-        X = np.empty(shape + (8,))
-        X[..., :4] = p
-        X[..., 4:] = v
-        U = np.ascontiguousarray(np.broadcast_to(u, shape + (3,))).reshape(-1, 3)
-        out = _fast.rk4_batch(X.reshape(-1, 8), U, k, float(h), int(substeps)).reshape(X.shape)
-        return out[..., :4], out[..., 4:]
+    p, v, u = (np.asarray(a, dtype=float) for a in (p, v, u))
     if p.ndim == 1 and v.ndim == 1 and u.ndim == 1:
-        return _rk4_scalar(p, v, u, k, h, substeps)
-    return _rk4_numpy(p, v, u, k, h, substeps)
+        x = _fast.rk4_single(np.concatenate((p, v)), np.ascontiguousarray(u), k, float(h), int(substeps))
+        return x[:4], x[4:]
+    shape = np.broadcast_shapes(p.shape[:-1], v.shape[:-1], u.shape[:-1])
+    X = np.empty(shape + (8,))
+    X[..., :4] = p
+    X[..., 4:] = v
+    U = np.ascontiguousarray(np.broadcast_to(u, shape + (3,))).reshape(-1, 3)
+    out = _fast.rk4_batch(X.reshape(-1, 8), U, k, float(h), int(substeps)).reshape(X.shape)
+    return out[..., :4], out[..., 4:]
 
 
 def _rk4_param_batch(p, v, u, batch, h, substeps):
@@ -86,25 +56,12 @@ def _rk4_param_batch(p, v, u, batch, h, substeps):
     shape = np.broadcast_shapes(p.shape[:-1], v.shape[:-1], u.shape[:-1])
     if shape != (n,):
         raise StateShapeError(f"a CMDParamsBatch of {n} sets needs states of shape ({n}, 4); got {shape}")
-    if _fast.AVAILABLE and p.dtype.kind == v.dtype.kind == u.dtype.kind == "f":
-        X = np.empty((n, 8))
-        X[:, :4] = p
-        X[:, 4:] = v
-        U = np.ascontiguousarray(np.broadcast_to(u, (n, 3)))
-        out = _fast.rk4_batch_k(X, U, batch.lumped_array, float(h), int(substeps))
-        return out[:, :4], out[:, 4:]
-    return _rk4_numpy(p, v, u, batch.lumped, h, substeps)
-
-
-def _rk4_numpy(p, v, u, k, h, substeps):
-    for _ in range(substeps):
-        k1p, k1v = _f_batched(p, v, u, k)
-        k2p, k2v = _f_batched(p + (h / 2) * k1p, v + (h / 2) * k1v, u, k)
-        k3p, k3v = _f_batched(p + (h / 2) * k2p, v + (h / 2) * k2v, u, k)
-        k4p, k4v = _f_batched(p + h * k3p, v + h * k3v, u, k)
-        p = p + (h / 6) * (k1p + 2 * k2p + 2 * k3p + k4p)
-        v = v + (h / 6) * (k1v + 2 * k2v + 2 * k3v + k4v)
-    return p, v
+    X = np.empty((n, 8))
+    X[:, :4] = p
+    X[:, 4:] = v
+    U = np.ascontiguousarray(np.broadcast_to(np.asarray(u, dtype=float), (n, 3)))
+    out = _fast.rk4_batch_k(X, U, batch.lumped_array, float(h), int(substeps))
+    return out[:, :4], out[:, 4:]
 
 
 def rk4_step(p, v, tau, params: CMDParams, dt: float, substeps: int = 1):

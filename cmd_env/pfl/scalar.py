@@ -148,16 +148,6 @@ class ScalarPFL:
         z = self.f_vy(complex(theta, h), vx, vy, dphi, 0.0)
         return z.real, z.imag / h
 
-    def grad_ss(self, theta, vx, vy, dphi, h=1e-30):
-        """Gradient of ``f_ss`` w.r.t. ``(theta, v_x, v_y, phi_dot)`` (complex step)."""
-        f = self.f_vy
-        return (
-            f(complex(theta, h), vx, vy, dphi, 0.0).imag / h,
-            f(theta, complex(vx, h), vy, dphi, 0.0).imag / h,
-            f(theta, vx, complex(vy, h), dphi, 0.0).imag / h,
-            f(theta, vx, vy, complex(dphi, h), 0.0).imag / h,
-        )
-
 
 _CACHE: dict = {}
 

@@ -156,19 +156,18 @@ def test_single_env_reports_the_shape_passed():
 
 
 def test_read_only_action_is_copied_not_recompiled():
-    from cmd_env.envs import _fused
-
     env = gym.make("cmd_env/BodyVelocity-v0").unwrapped
+    step = env.core.fused_module.step  # the task's generated fused step
     env.reset(seed=0)
     env.step(np.zeros(4, np.float64))
     env.step(np.zeros(4, np.float32))
-    n_sig = len(_fused.step.signatures)
+    n_sig = len(step.signatures)
     a = np.full(4, 0.3)
     a.flags.writeable = False
     env2 = copy.deepcopy(env)
     r1 = env.step(a)
     r2 = env2.step(a.copy())
-    assert len(_fused.step.signatures) == n_sig  # no new specialisation compiled
+    assert len(step.signatures) == n_sig  # no new specialisation compiled
     np.testing.assert_array_equal(r1[0], r2[0])
 
 

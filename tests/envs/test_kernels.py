@@ -412,7 +412,7 @@ _CHILD_MAIN = textwrap.dedent('''
     from cmd_env.envs import _fused, _kernels, balance, body_velocity, inertial_velocity, position, trajectory
     from cmd_env.envs import trajectories
     kernels = [_kernels.command, _kernels.post_step, _kernels.observe, _kernels.finish, _kernels.segment_update,
-               _fused.step, _fused.tail, _fast.rk4_tau, trajectories.evaluate_into]
+               _fast.rk4_tau, trajectories.evaluate_into]
     kernels += [m.observe_error for m in (balance, body_velocity, inertial_velocity, position, trajectory)]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -582,7 +582,7 @@ def test_subclass_overriding_observe_error_runs_its_own_code():
             tobs[:, 3] = 7.0  # e_x_body
             err[:, 0] = 0.0
 
-    assert _fused.kind_of(PositionTask) == 3 and _fused.kind_of(Shifted) == -1
+    assert _fused.module_for(PositionTask) is not None and _fused.module_for(Shifted) is None
     core = CMDCore(Shifted, make_config("position", {}), n_envs=2)
     obs0 = core.reset(np.arange(2), np.array([5, 6], dtype=np.uint64))
     obs, _, _, _, info = core.step(np.zeros((2, 4)))

@@ -20,8 +20,9 @@ ALL = env_ids("all")
 def test_three_ids_per_task_registered_after_import():
     from cmd_env.envs.registration import TASKS
 
-    assert ALL == [f"cmd_env/{t}{alias}-v0" for t in TASKS for alias in ("", "-Analytic", "-MuJoCo")]
-    for eid in ALL:
+    ids = env_ids("all")  # the built-in tasks and any registered since (tests/data/tasks)
+    assert ids == [f"cmd_env/{t}{alias}-v0" for t in TASKS for alias in ("", "-Analytic", "-MuJoCo")]
+    for eid in ids:
         assert eid in gym.registry
     # the kwarg-selected ID and its explicit aliases differ only in the backend kwarg
     spec = gym.spec("cmd_env/BodyVelocity-v0")

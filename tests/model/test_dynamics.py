@@ -362,12 +362,20 @@ def test_wrong_shapes_raise_typed_errors():
         rhs(np.zeros((2, 3)), np.zeros((2, 4)), np.zeros((2, 4)), P)
 
 
-def test_compiled_numpy_and_python_paths_agree():
-    """The numba kernel, the numpy path and the pure-Python path run the same generated code."""
-    from cmd_env.model import _fast, integrate
+def _generic_rk4(p, v, u, params, h, n):
+    """A second implementation: the generic RK4 (``rk4_integrate``) of the numpy
+    ``state_derivative`` (the generated code evaluated by numpy)."""
+    from cmd_env.model import rk4_integrate, state_derivative
 
-    if not _fast.AVAILABLE:
-        pytest.skip("numba not installed: only the numpy/Python paths exist")
+    _, X = rk4_integrate(lambda t, x: state_derivative(x, u, params), np.hstack([p, v]), h, n)
+    return X[-1]
+
+
+def test_compiled_rk4_equals_the_generic_rk4_of_the_numpy_model():
+    """The model's one RK4 (``_fast``, single and batched) against ``rk4_integrate`` of the
+    numpy ``state_derivative``."""
+    from cmd_env.model import _fast
+
     P = CMDParams.prototype()
     rng = np.random.default_rng(5)
     p, v = _random_states(rng, 16)
@@ -375,17 +383,16 @@ def test_compiled_numpy_and_python_paths_agree():
     k, h = P.lumped, 1e-3
     X = np.hstack([p, v])
     fast = _fast.rk4_batch(X, u, k, h, 3)
-    pn, vn = integrate._rk4_numpy(p, v, u, k, h, 3)
-    np.testing.assert_allclose(fast, np.hstack([pn, vn]), rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(fast, _generic_rk4(p, v, u, P, h, 3), rtol=1e-12, atol=1e-13)
     for i in range(3):
-        ps, vs = integrate._rk4_scalar(p[i], v[i], u[i], k, h, 3)
+        ps, vs = rk4_step_u(p[i], v[i], u[i], P, 3 * h, substeps=3)
         np.testing.assert_allclose(fast[i], np.concatenate([ps, vs]), rtol=1e-12, atol=1e-13)
 
 
 def test_param_batch_equals_per_state_calls():
     """One parameter set per state (domain randomisation): compiled and numpy batch paths
     equal per-state calls with each set."""
-    from cmd_env.model import CMDParamsBatch, _fast, integrate
+    from cmd_env.model import CMDParamsBatch
 
     rng = np.random.default_rng(6)
     sets = [CMDParams.paper(m_p=2.64 * (1 + 0.2 * rng.uniform(-1, 1)), k_vr=1e-4 * rng.uniform(0.5, 2)) for _ in range(6)]
@@ -398,10 +405,10 @@ def test_param_batch_equals_per_state_calls():
         ps, vs = rk4_step(p[i], v[i], tau[i], P, 2e-3, substeps=2)
         np.testing.assert_allclose(np.concatenate([pb[i], vb[i]]), np.concatenate([ps, vs]), rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(vdb[i], rhs(p[i], v[i], tau[i], P)[1], rtol=1e-12, atol=1e-14)
-    if _fast.AVAILABLE:
-        u = np.einsum("nij,nj->ni", batch.Lambda, tau)
-        pn, vn = integrate._rk4_numpy(p, v, u, batch.lumped, 1e-3, 2)
-        np.testing.assert_allclose(np.hstack([pn, vn]), np.hstack([pb, vb]), rtol=1e-12, atol=1e-14)
+    u = np.einsum("nij,nj->ni", batch.Lambda, tau)
+    for i, P in enumerate(sets):
+        np.testing.assert_allclose(_generic_rk4(p[i], v[i], u[i], P, 1e-3, 2), np.hstack([pb[i], vb[i]]), rtol=1e-12,
+                                   atol=1e-14)
     with pytest.raises(StateShapeError, match="CMDParamsBatch of 6"):
         rk4_step(p[:3], v[:3], tau[:3], batch, 1e-3)
     with pytest.raises(ParameterError, match="n_w"):
