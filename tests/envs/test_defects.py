@@ -184,7 +184,10 @@ def test_import_cmd_env_registers_when_gymnasium_is_imported():
 
 
 def test_rl_zoo3_finds_the_ids():
-    pytest.importorskip("rl_zoo3")
+    import importlib.util
+
+    if importlib.util.find_spec("rl_zoo3") is None:  # (not imported here: its import has global side effects)
+        pytest.skip("rl_zoo3 not installed")
     code = ("import gymnasium; from rl_zoo3.utils import get_wrapper_class; import importlib;"
             "importlib.import_module('cmd_env'); from rl_zoo3.utils import ALGOS;"
             "assert 'cmd_env/Balance-v0' in gymnasium.registry")

@@ -23,11 +23,17 @@ DATA = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
 
 @pytest.fixture(scope="module")
 def spin():
+    from cmd_env.envs import registration
+
     sys.path.insert(0, DATA)
     try:
         yield importlib.import_module("spin_task")
-    finally:
+    finally:  # unregister, so later tests see the built-in tasks only
         sys.path.remove(DATA)
+        for eid in [i for i in gym.registry if i.startswith("cmd_env/SpinTest")]:
+            del gym.registry[eid]
+        TASKS.pop("SpinTest", None)
+        registration._EXTRA.pop("SpinTest", None)
 
 
 def test_one_file_task_registers(spin):
