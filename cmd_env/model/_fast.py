@@ -10,12 +10,12 @@ is there (its numpy path is faster than interpreted loops over states); the envi
 
 from __future__ import annotations
 
-import math
 import os
 
 import numpy as np
 
 from cmd_env.model import _generated as gen
+from cmd_env.model.kinematics import body_to_inertial
 
 try:  # pragma: no branch
     if os.environ.get("CMD_BENCH_NO_NUMBA", "") not in ("", "0"):
@@ -55,14 +55,14 @@ def jit(f=None, *, inline=False):
 
 N_LUMPED = len(gen.LUMPED_NAMES)
 _vdot = jit(gen.vdot)
+_body_to_inertial = jit(body_to_inertial)  # the model's kinematics (one definition), compiled
 
 
 @jit
 def _deriv(p2, p3, v0, v1, v2, v3, u0, u1, u2, k):
-    c = math.cos(p2)
-    s = math.sin(p2)
+    xd, yd = _body_to_inertial(p2, v0, v1)
     a0, a1, a2, a3 = _vdot(p3, v0, v1, v2, v3, u0, u1, u2, k)
-    return c * v0 - s * v1, s * v0 + c * v1, v2, v3, a0, a1, a2, a3
+    return xd, yd, v2, v3, a0, a1, a2, a3
 
 
 @jit
@@ -137,11 +137,24 @@ def rk4_tau(X, TAU, LAM, K, h, n):
     return out
 
 
+@jit(inline=True)
+def _u_of(LAM, TAU, r, j):
+    """``u = Lambda tau`` of state ``j`` (parameter row ``r``), summed left to right."""
+    nw = TAU.shape[1]
+    u0 = LAM[r, 0, 0] * TAU[j, 0]
+    u1 = LAM[r, 1, 0] * TAU[j, 0]
+    u2 = LAM[r, 2, 0] * TAU[j, 0]
+    for i in range(1, nw):
+        u0 = u0 + LAM[r, 0, i] * TAU[j, i]
+        u1 = u1 + LAM[r, 1, i] * TAU[j, i]
+        u2 = u2 + LAM[r, 2, i] * TAU[j, i]
+    return u0, u1, u2
+
+
 @jit
 def rk4_tau_into(X, TAU, LAM, K, h, n, out):
     """:func:`rk4_tau` writing the advanced states into ``out`` (N, 8)."""
     N = X.shape[0]
-    nw = TAU.shape[1]
     per_env = LAM.shape[0] > 1
     for j in range(N):
         for i in range(8):
@@ -151,14 +164,24 @@ def rk4_tau_into(X, TAU, LAM, K, h, n, out):
         r = j if per_env else 0
         if per_env:
             k = to_fixed_tuple(K[r], N_LUMPED)
-        u0 = LAM[r, 0, 0] * TAU[j, 0]
-        u1 = LAM[r, 1, 0] * TAU[j, 0]
-        u2 = LAM[r, 2, 0] * TAU[j, 0]
-        for i in range(1, nw):
-            u0 = u0 + LAM[r, 0, i] * TAU[j, i]
-            u1 = u1 + LAM[r, 1, i] * TAU[j, i]
-            u2 = u2 + LAM[r, 2, i] * TAU[j, i]
+        u0, u1, u2 = _u_of(LAM, TAU, r, j)
         _rk4_one(out[j], u0, u1, u2, k, h, n)
+
+
+@jit
+def vdot_tau_into(X, TAU, LAM, K, out):
+    """The state derivative ``v_dot`` (N, 4) of states ``X`` (N, 8) under wheel torques
+    ``TAU`` (``u = Lambda tau`` as in :func:`rk4_tau`): the generated model's ``vdot``."""
+    per_env = LAM.shape[0] > 1
+    k = to_fixed_tuple(K[0], N_LUMPED)
+    for j in range(X.shape[0]):
+        r = j if per_env else 0
+        if per_env:
+            k = to_fixed_tuple(K[r], N_LUMPED)
+        u0, u1, u2 = _u_of(LAM, TAU, r, j)
+        a = _vdot(X[j, 3], X[j, 4], X[j, 5], X[j, 6], X[j, 7], u0, u1, u2, k)
+        for i in range(4):
+            out[j, i] = a[i]
 
 
 @jit
