@@ -9,14 +9,18 @@ SB3's ``evaluate_policy`` and rl-zoo3 tooling accept baselines unchanged::
 Model-based controllers additionally expose ``control(state, reference, t) -> tau`` (see
 :mod:`baselines.backstepping`, :mod:`baselines.lqr`); :class:`ControllerPolicy` adapts them:
 
-* observation layout (default ``obs_layout="state"``): ``obs[..., 0:8] = [x, y, phi, theta_p,
-  v_x, v_y, phi_dot, theta_p_dot]`` and, if present, ``obs[..., 8:11]`` the controller's
-  reference; a callable ``obs_layout(obs_row) -> (state8, reference or None)`` maps any other
-  observation (e.g. an env's, with its privileged state). Without a reference in the
-  observation, the ``reference`` given here, else the controller's own, is used.
-* action: ``"torque"`` returns ``tau`` [N m]; ``"normalized"`` returns ``tau / tau_max`` (the
-  env's ``action_mode="torque"`` scaling). Nothing is clipped here: a normalised action
-  outside [-1, 1] means the controller asked for more than ``tau_max``.
+* observation layout (required; there is no default, so an env observation is never misread
+  as a state): ``obs_layout="state"`` reads a raw state array ``obs[..., 0:8] = [x, y, phi,
+  theta_p, v_x, v_y, phi_dot, theta_p_dot]`` and, if present, ``obs[..., 8:11]`` the
+  controller's reference -- no env produces that layout; a callable ``obs_layout(obs_row) ->
+  (state8, reference or None)`` maps any other observation. For a cmd_env environment use
+  :func:`cmd_env.evaluation.baseline_policy`, which decodes the env's own observation by name.
+  Without a reference in the observation, the ``reference`` given here, else the controller's
+  own, is used.
+* action: ``"torque"`` returns ``tau`` [N m]; ``"normalized"`` returns ``tau / tau_scale``
+  (``tau_scale`` default ``params.tau_max``: the env's ``action_mode="torque"`` scaling; pass
+  the env's torque limit). Nothing is clipped here: a normalised action outside [-1, 1] means
+  the controller asked for more than the limit.
 * batched observations ``(n_envs, obs_dim)`` get one controller copy per env (the controllers
   keep internal states); ``episode_start[i]`` resets copy ``i``. The hidden ``state`` argument
   of SB3 is unused (the internal states live in the controller copies) and returned as None.
@@ -47,17 +51,22 @@ class Policy(Protocol):
 class ControllerPolicy:
     """A model-based controller (``control(state, reference, t) -> tau``) as a :class:`Policy`."""
 
-    def __init__(self, controller, reference=None, obs_layout: str | Callable = "state",
-                 action: str = "torque"):
+    def __init__(self, controller, reference=None, obs_layout: str | Callable | None = None,
+                 action: str = "torque", tau_scale: float | None = None):
         if action not in ("torque", "normalized"):
             raise ParameterError("action", action, "'torque' or 'normalized'")
+        if obs_layout is None:
+            raise ParameterError("obs_layout", None, "'state' (a raw [p, v] array) or a callable obs -> (state8, "
+                                 "reference)", "for a cmd_env env use cmd_env.evaluation.baseline_policy(env, kind)")
         if not (obs_layout == "state" or callable(obs_layout)):
             raise ParameterError("obs_layout", obs_layout, "'state' or a callable obs -> (state8, reference)")
         self.controller = controller
         self.reference = None if reference is None else tuple(float(a) for a in reference)
         self.obs_layout = obs_layout
         self.action = action
-        self.tau_max = float(controller.params.tau_max)
+        self.tau_max = float(controller.params.tau_max if tau_scale is None else tau_scale)
+        if not (self.tau_max > 0 and np.isfinite(self.tau_max)):
+            raise ParameterError("tau_scale", tau_scale, "(0, inf) N m")
         self._prototype = copy.deepcopy(controller)
         self._copies: list = [controller]
         self._t: list[float] = [0.0]

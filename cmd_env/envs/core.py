@@ -279,10 +279,11 @@ class CMDCore:
         self._obs = np.zeros((n, self.obs_dim), dtype=np.float32)
 
     # ------------------------------------------------------------------ reset
-    def reset(self, idx: np.ndarray, keys: np.ndarray, p0=None, v0=None):
+    def reset(self, idx: np.ndarray, keys: np.ndarray, p0=None, v0=None, reference=None):
         """Reset envs ``idx`` with episode keys ``keys`` (uint64, one per env); returns their obs.
 
-        ``p0``, ``v0`` (len(idx), 4) override the sampled initial state (scenario starts)."""
+        ``p0``, ``v0`` (len(idx), 4) override the sampled initial state (scenario starts);
+        ``reference`` an explicit reference schedule for all of ``idx`` (``Task.set_schedule``)."""
         idx = np.asarray(idx, dtype=np.int64)
         keys = np.asarray(keys, dtype=np.uint64)
         m = len(idx)
@@ -306,6 +307,12 @@ class CMDCore:
             self.next_push[idx] = lo + (hi - lo) * rng.uniform(keys, rng.STREAM_PUSH, 0, 1)[:, 0]
             self._push_skip = 0  # re-evaluated at the next step
         self.task.reset(idx, keys)
+        if reference is not None:
+            if not hasattr(self.task, "set_schedule"):
+                raise ParameterError("options.reference", "given", f"no explicit reference for the {self.task.name} "
+                                     "task (BodyVelocity, InertialVelocity and Position take one)")
+            for j in idx:
+                self.task.set_schedule(int(j), reference)
         if self._fused_head:
             P, V = ps, vs  # exactly the stored state (the analytic backend copies it)
         else:

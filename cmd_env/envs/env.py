@@ -108,7 +108,9 @@ class CMDEnv(gym.Env):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Reset; ``options={"p": p0, "v": v0}`` sets the initial state (else sampled)."""
+        """Reset; ``options={"p": p0, "v": v0}`` sets the initial state (else sampled),
+        ``options={"reference": [[t_start, r_0, r_1, r_2], ...]}`` an explicit piecewise-constant
+        reference schedule (velocity and position tasks; else drawn from the seed)."""
         super().reset(seed=seed)
         if seed is not None or self._base_key is None:
             self._base_key = rng.key_from_generator(self.np_random)
@@ -117,13 +119,13 @@ class CMDEnv(gym.Env):
             self._episode += 1
         key = np.array([rng.episode_key1(self._base_key, self._episode)], dtype=np.uint64)
         opts = options or {}
-        unknown = set(opts) - {"p", "v"}
+        unknown = set(opts) - {"p", "v", "reference"}
         if unknown:
             from cmd_env.errors import ParameterError
 
             raise ParameterError(f"options.{sorted(unknown)[0]}", opts[sorted(unknown)[0]],
-                                 "reset options 'p' and/or 'v' (initial state, shape (4,))")
-        obs = self.core.reset(np.array([0]), key, opts.get("p"), opts.get("v"))
+                                 "reset options 'p', 'v' (initial state, shape (4,)) and 'reference'")
+        obs = self.core.reset(np.array([0]), key, opts.get("p"), opts.get("v"), opts.get("reference"))
         if self.render_mode == "human":
             self.render()
         return obs[0].copy(), {"t": 0.0}

@@ -172,12 +172,57 @@ class SegmentedTask(Task):
         self.values = self.R[:, 4 + K:].reshape(self.n, K, 3)
         assert np.shares_memory(self.values, self.R)
 
+    def _grow(self, K: int) -> None:
+        """Room for ``K`` segments per env (an explicit schedule longer than the drawn ones);
+        the other envs' schedules are kept (their unused starts are +inf)."""
+        old_R, old_K = self.R, self.K
+        self.K = K
+        self.R = np.zeros((self.n, 4 + 4 * K))
+        self.R[:, 0:4] = old_R[:, 0:4]
+        self.R[:, 4:4 + K] = np.inf
+        self.R[:, 4:4 + old_K] = old_R[:, 4:4 + old_K]
+        self.ref = self.R[:, 0:3]
+        self.starts = self.R[:, 4:4 + K]
+        self.values = self.R[:, 4 + K:].reshape(self.n, K, 3)
+        self.values[:, :old_K] = old_R[:, 4 + old_K:].reshape(self.n, old_K, 3)
+
     def _draw_segments(self, idx, key, n_u: int, duration, scale, zero_prob: float = -1.0):
         """Draw the schedule of the envs ``idx`` (:func:`draw_segments`)."""
         draw_segments(np.asarray(key, dtype=np.uint64), np.asarray(idx, dtype=np.int64), n_u, float(duration[0]),
                       float(duration[1]), np.asarray(scale, dtype=float), float(zero_prob), self.starts, self.values)
 
     info_columns = (("reference", 0, 3, "f"),)
+
+    def set_schedule(self, j: int, rows) -> None:
+        """Replace env ``j``'s drawn schedule by an explicit one (reset option ``reference``):
+        ``rows`` = ``[[t_start, r_0, r_1, r_2], ...]``, the first start 0, starts increasing [s];
+        each value is held from its start until the next start (the last until the end). Values
+        must lie within the task observation's bounds of the reference entries."""
+        from cmd_env.errors import ParameterError
+
+        try:
+            a = np.array(rows, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError("options.reference", rows, "rows [t_start, r_0, r_1, r_2] of numbers") from None
+        if a.ndim == 1 and a.shape == (4,):
+            a = a[None]
+        if a.ndim != 2 or a.shape[1] != 4 or len(a) == 0:
+            raise ParameterError("options.reference", rows, "a non-empty list of rows [t_start, r_0, r_1, r_2]")
+        if not np.isfinite(a).all():
+            raise ParameterError("options.reference", rows, "finite numbers")
+        if a[0, 0] != 0.0 or np.any(np.diff(a[:, 0]) <= 0):
+            raise ParameterError("options.reference[:, 0]", a[:, 0].tolist(), "starts 0 then strictly increasing [s]")
+        if len(a) > self.K:
+            self._grow(len(a))
+        for i, (name, unit, lo, hi) in enumerate(self.obs_spec[:3]):
+            bad = (a[:, 1 + i] < lo) | (a[:, 1 + i] > hi)
+            if bad.any():
+                raise ParameterError(f"options.reference[:, {1 + i}] ({name})", float(a[bad, 1 + i][0]),
+                                     f"[{lo:g}, {hi:g}] {unit} (the observation bounds)")
+        self.starts[j, :] = np.inf
+        self.starts[j, :len(a)] = a[:, 0]
+        self.values[j, :, :] = 0.0
+        self.values[j, :len(a)] = a[:, 1:]
 
 
 class PiecewiseConstantTask(SegmentedTask):

@@ -101,7 +101,7 @@ def test_policy_gives_same_torques_as_direct_calls(idx):
 
     ctrl = _controllers()[idx]
     direct = copy.deepcopy(ctrl)
-    pol = ControllerPolicy(ctrl)
+    pol = ControllerPolicy(ctrl, obs_layout="state")
     assert isinstance(pol, Policy)
     p, v = np.zeros(4), np.zeros(4)
     direct.reset(np.zeros(8))
@@ -113,7 +113,7 @@ def test_policy_gives_same_torques_as_direct_calls(idx):
         np.testing.assert_array_equal(a_pol, a_dir)
         p, v = rk4_step(p, v, a_dir, PAR, direct.dt)
     # normalised actions are tau / tau_max
-    pol2 = ControllerPolicy(copy.deepcopy(_controllers()[idx]), action="normalized")
+    pol2 = ControllerPolicy(copy.deepcopy(_controllers()[idx]), obs_layout="state", action="normalized")
     a = pol2.predict(np.zeros(8))[0]
     d = copy.deepcopy(_controllers()[idx])
     d.reset(np.zeros(8))
@@ -152,7 +152,7 @@ def test_sb3_evaluate_policy_accepts_baselines():
     venv = make_vec_env(_StateEnv, n_envs=2, seed=0)
     gains = BodyVelocityGains(theta_bar_p=0.6, w_bar_1=2, w_bar_2=4)
     ref = (0.0, 0.5, 0.0)
-    pol = ControllerPolicy(BodyVelocityController(PAR, gains, ref))
+    pol = ControllerPolicy(BodyVelocityController(PAR, gains, ref), obs_layout="state")
     rewards, lengths = evaluate_policy(pol, venv, n_eval_episodes=2, return_episode_rewards=True)
     assert len(rewards) == 2 and all(n == 1500 for n in lengths)
     assert len(pol._copies) == 2
@@ -164,7 +164,7 @@ def test_sb3_evaluate_policy_accepts_baselines():
 
 def test_policy_batched_episode_start_resets():
     ctrl = BodyVelocityController(PAR, None, (0.0, 0.3, 0.0))
-    pol = ControllerPolicy(ctrl)
+    pol = ControllerPolicy(ctrl, obs_layout="state")
     obs = np.zeros((3, 8))
     a1, _ = pol.predict(obs, episode_start=np.ones(3, bool))
     a2, _ = pol.predict(obs, episode_start=np.zeros(3, bool))
@@ -173,11 +173,11 @@ def test_policy_batched_episode_start_resets():
     np.testing.assert_array_equal(a1, a3)
     assert not np.array_equal(a1, a2)  # internal states advanced
     # reference from the observation
-    pol_r = ControllerPolicy(BodyVelocityController(PAR, None))
+    pol_r = ControllerPolicy(BodyVelocityController(PAR, None), obs_layout="state")
     act, _ = pol_r.predict(np.r_[np.zeros(8), 0.0, 0.3, 0.0])
     np.testing.assert_array_equal(act, a1[0])
     with pytest.raises(ParameterError):
-        ControllerPolicy(BodyVelocityController(PAR, None)).predict(np.zeros(8))
+        ControllerPolicy(BodyVelocityController(PAR, None), obs_layout="state").predict(np.zeros(8))
 
 
 def test_yaml_defaults_equal_dataclasses_and_overrides():

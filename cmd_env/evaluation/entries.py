@@ -1,0 +1,208 @@
+"""Leaderboard entries: anything behind the ``Policy`` protocol, with its declared control period.
+
+:func:`baseline_policy` builds the paper's backstepping controllers and the LQR as entries that
+read **the env's own observation** -- the sensor channels (pitch, pitch rate, wheel-odometry
+body velocities, yaw rate) and the task's reference and error entries, never the privileged
+state -- and return **the env's action** (``action_mode="torque"``: ``a = tau / tau_max`` with
+the env's torque limit). They configure themselves from the env: its control period (the
+controllers integrate their internal states at ``env.dt``; periods the inner loop cannot run at
+are refused by the gains' validation) and its constraint spec (the controllers' barrier bounds
+``theta_bar_p``, ``w_bar_1`` / ``v_bar_xf``, ``w_bar_2`` are the env's bounds on
+``|theta_p|``, ``|v_x_dot|`` (forced acceleration where the env's accel mode is "forced") and
+``|phi_ddot|``; torques are ``Lambda^+ u`` as in the paper, saturated by the env at its limit). The observation is decoded by the names of the env's observation table, so a
+layout the decoder does not know is a :class:`~cmd_env.errors.StateShapeError`, never a
+silent misread.
+
+What each task's baseline reconstructs from the observation (pose quantities are the env's
+dead-reckoned ones):
+
+=================  ====================================================================
+task               state handed to the controller
+=================  ====================================================================
+BodyVelocity       (theta_p, v_x, v_y, phi_dot, theta_p_dot); reference v_x/v_y/phi_dot_ref
+InertialVelocity   + phi = atan2(sin_phi, cos_phi); reference x/y/phi_dot_ref
+Position           + phi = phi_ref - e_phi, (x, y) = ref - R(phi) e_body; reference x/y/phi_ref
+Balance            + phi = -e_phi, (x, y) = -R(phi) e_body; reference: the start pose
+=================  ====================================================================
+
+Kinds: ``"backstepping"`` (BodyVelocity: :class:`~baselines.backstepping.BodyVelocityController`;
+InertialVelocity: the inertial-velocity controller; Position and Balance: the position
+controller holding the reference pose) and ``"lqr"`` (BodyVelocity and Balance with a zero
+velocity reference; InertialVelocity with the inertial reference rotated into the body frame).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from baselines.policy import ControllerPolicy
+from cmd_env.errors import ParameterError, StateShapeError
+
+KINDS = ("backstepping", "lqr")
+SUPPORTED = {
+    "backstepping": ("Balance", "BodyVelocity", "InertialVelocity", "Position"),
+    "lqr": ("Balance", "BodyVelocity", "InertialVelocity"),
+}
+SENSORS = ("theta_p", "theta_p_dot", "v_x", "v_y", "phi_dot")
+
+
+def task_name(env) -> str:
+    return env.unwrapped.core.task.name
+
+
+def observation_names(env) -> tuple:
+    return tuple(s[0] for s in env.unwrapped.core.obs_spec)
+
+
+def constraint_bounds(env) -> dict:
+    """The env's constraint bounds by name (its constraint spec)."""
+    u = env.unwrapped
+    spec = getattr(u, "constraint_spec", None)
+    if spec is not None:
+        return dict(spec.bounds())
+    core = u.core  # (before the constraint spec existed: the same four bounds)
+    return dict(zip(("theta_p", "v_x_dot", "phi_ddot", "tau"), (float(b) for b in core._bounds)))
+
+
+def env_dt(env) -> float:
+    return float(env.unwrapped.config.dt)
+
+
+class ObservationDecoder:
+    """``obs -> (state8, reference)`` for one task's observation layout, by name."""
+
+    def __init__(self, task: str, names: tuple):
+        self.task = task
+        self.names = tuple(names)
+        self.n = len(self.names)
+        need = list(SENSORS) + {
+            "BodyVelocity": ["v_x_ref", "v_y_ref", "phi_dot_ref"],
+            "InertialVelocity": ["x_dot_ref", "y_dot_ref", "phi_dot_ref", "sin_phi", "cos_phi"],
+            "Position": ["x_ref", "y_ref", "phi_ref", "e_x_body", "e_y_body", "e_phi"],
+            "Balance": ["e_x_body", "e_y_body", "e_phi"],
+        }.get(task, [])
+        if task not in ("BodyVelocity", "InertialVelocity", "Position", "Balance"):
+            raise ParameterError("task", task, "Balance, BodyVelocity, InertialVelocity or Position "
+                                 "(the paper's controllers have no law for this task)")
+        missing = [k for k in need if k not in self.names]
+        if missing:
+            raise StateShapeError(f"{task} observation lacks {missing}: the decoder needs the env's own layout "
+                                  f"(got entries {list(self.names)})")
+        self.ix = {k: self.names.index(k) for k in need}
+
+    def __call__(self, obs):
+        o = np.asarray(obs, dtype=float)
+        if o.shape != (self.n,):
+            raise StateShapeError(f"observation must have shape ({self.n},) ({self.task} layout {list(self.names)}); "
+                                  f"got {o.shape}")
+        g = lambda k: float(o[self.ix[k]])  # noqa: E731
+        th, dth, vx, vy, dphi = (g(k) for k in SENSORS)
+        x = y = phi = 0.0
+        if self.task == "BodyVelocity":
+            ref = (g("v_x_ref"), g("v_y_ref"), g("phi_dot_ref"))
+        elif self.task == "InertialVelocity":
+            phi = math.atan2(g("sin_phi"), g("cos_phi"))
+            ref = (g("x_dot_ref"), g("y_dot_ref"), g("phi_dot_ref"))
+        else:
+            if self.task == "Position":
+                ref = (g("x_ref"), g("y_ref"), g("phi_ref"))
+            else:
+                ref = (0.0, 0.0, 0.0)
+            phi = ref[2] - g("e_phi")
+            ex, ey = g("e_x_body"), g("e_y_body")
+            c, s = math.cos(phi), math.sin(phi)
+            x = ref[0] - (c * ex - s * ey)
+            y = ref[1] - (s * ex + c * ey)
+        return np.array([x, y, phi, th, vx, vy, dphi, dth]), ref
+
+
+class _RotatedReference:
+    """LQR on InertialVelocity: the inertial reference rotated into the body frame."""
+
+    def __init__(self, decoder):
+        self.decoder = decoder
+
+    def __call__(self, obs):
+        state, (xd, yd, w) = self.decoder(obs)
+        from cmd_env.model.kinematics import inertial_to_body
+
+        bx, by = inertial_to_body(state[2], xd, yd)
+        return state, (float(bx), float(by), w)
+
+
+class _ZeroVelocity:
+    def __init__(self, decoder):
+        self.decoder = decoder
+
+    def __call__(self, obs):
+        state, _ = self.decoder(obs)
+        return state, (0.0, 0.0, 0.0)
+
+
+def baseline_policy(env, kind: str, params=None, gains=None, **overrides) -> ControllerPolicy:
+    """A baseline entry for ``env`` (module doc): reads ``env``'s observation, returns its action.
+
+    ``params``: the controller's model (default: the env's nominal parameters -- pass the
+    nominal ones explicitly to evaluate under model mismatch); ``gains`` / ``overrides``: gain
+    overrides (``K_v=5``) on top of the YAML defaults and the env's constraint spec."""
+    from baselines.backstepping import BodyVelocityController, InertialVelocityController, PositionController
+    from baselines.config import load_gains
+    from baselines.lqr import LQRController
+
+    if kind not in KINDS:
+        raise ParameterError("kind", kind, f"one of {KINDS}")
+    task = task_name(env)
+    if task not in SUPPORTED[kind]:
+        raise ParameterError("kind", kind, f"a baseline for {task}: "
+                             f"{[k for k in KINDS if task in SUPPORTED[k]] or 'none'}")
+    u = env.unwrapped
+    if u.config.action_mode != "torque":
+        raise ParameterError("action_mode", u.config.action_mode, "'torque' (the baselines output wheel torques)")
+    P = params if params is not None else u.core.params
+    dt = env_dt(env)
+    b = constraint_bounds(env)
+    tau_lim = float(b["tau"])
+    decoder = ObservationDecoder(task, observation_names(env))
+    ov = dict(gains or {})
+    ov.update(overrides)
+    common = {"dt": dt}  # (torques: Lambda^+ u; the env saturates at its limit and reports it)
+    if kind == "lqr":
+        g = load_gains("lqr", {**common, **ov})
+        ctrl = LQRController(P, g)
+        layout = {"BodyVelocity": decoder, "InertialVelocity": _RotatedReference(decoder)}.get(task, _ZeroVelocity(decoder))
+    elif task == "BodyVelocity":
+        g = load_gains("body_velocity", {**common, "theta_bar_p": b["theta_p"], "w_bar_1": b["v_x_dot"],
+                                         "w_bar_2": b["phi_ddot"], **ov})
+        ctrl = BodyVelocityController(P, g)
+        layout = decoder
+    else:
+        vel = load_gains("inertial_velocity", {**common, "theta_bar_p": b["theta_p"], "v_bar_xf": b["v_x_dot"],
+                                               "w_bar_2": b["phi_ddot"],
+                                               **{k: v for k, v in ov.items() if not k.startswith("pos.")}})
+        if task == "InertialVelocity":
+            ctrl = InertialVelocityController(P, vel)
+        else:
+            pos = load_gains("position", {k[4:]: v for k, v in ov.items() if k.startswith("pos.")})
+            ctrl = PositionController(P, pos, vel)
+        layout = decoder
+    pol = ControllerPolicy(ctrl, obs_layout=layout, action="normalized", tau_scale=tau_lim)
+    pol.name = kind
+    pol.task = task
+    pol.config = {"kind": kind, "task": task, "dt": dt, "gains": ctrl_gains(ctrl)}
+    return pol
+
+
+def ctrl_gains(ctrl) -> dict:
+    g = {}
+    for attr in ("gains", "inner"):
+        obj = getattr(ctrl, attr, None)
+        if obj is None:
+            continue
+        if attr == "inner":
+            obj = obj.gains
+            g["velocity"] = obj.as_dict()
+        else:
+            g.update(obj.as_dict())
+    return g

@@ -1,0 +1,346 @@
+"""The runner: one code path that scores every entry on a suite's frozen scenarios.
+
+``evaluate(entry, suite, task, backend)`` runs each scenario of the task in a fresh env built
+at **the entry's control period** (``dt``), through the Gymnasium API only (``reset(seed,
+options)`` with the scenario's initial state and reference schedule, ``predict`` -> ``step``),
+samples ``info`` on the suite's common grid and scores the record with
+:mod:`cmd_env.evaluation.metrics`. The same code runs on the analytic and the MuJoCo backend
+(the IDs ``cmd_env/<Task>-v0`` and ``cmd_env/<Task>-MuJoCo-v0``).
+
+Output (``results/runs/<run_id>/``, written atomically, deterministic: same inputs -> the same
+bytes): ``result.json`` (provenance, every scenario's metrics), ``result.csv`` (one row per
+scenario) and the untracked ``timings.json`` (compute time per step). Finished scenarios are kept
+in ``.resume/`` while a run is under way, so an interrupted run leaves no partial result file
+and ``resume=True`` skips the finished scenarios; the folder is removed when the run completes.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import io
+import json
+import math
+import os
+import shutil
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cmd_env.errors import ParameterError
+from cmd_env.evaluation import metrics as M
+from cmd_env.evaluation.suites import VELOCITY_TASKS, Scenario, Suite
+
+FORMAT = "cmd-bench-result/1"
+MUJOCO_TIMESTEP = 0.002  # the MuJoCo model's default step [s]; entries faster than that step at their period
+
+
+@dataclass(frozen=True)
+class Entry:
+    """What is evaluated: a name, a kind, a control period and how to build its policy.
+
+    ``builder`` is ``"module:function"``, called as ``function(env, **args) -> Policy`` (so
+    entries cross process boundaries as data). Built-in: the baselines (:func:`baseline`)."""
+
+    name: str
+    kind: str
+    dt: float
+    builder: str
+    args: dict = field(default_factory=dict, hash=False, compare=False)
+
+    def build(self, env):
+        mod, fn = self.builder.split(":")
+        return getattr(importlib.import_module(mod), fn)(env, **self.args)
+
+    def describe(self) -> dict:
+        return {"name": self.name, "kind": self.kind, "dt": self.dt, "config": _jsonable(self.args)}
+
+
+def baseline(kind: str, dt: float = 0.001, **gains) -> Entry:
+    """A backstepping or LQR baseline entry at control period ``dt`` (default: the YAML's 1 ms)."""
+    from cmd_env.evaluation.entries import KINDS
+
+    if kind not in KINDS:
+        raise ParameterError("entry", kind, f"one of {KINDS}")
+    return Entry(name=kind, kind="baseline", dt=float(dt), builder="cmd_env.evaluation.entries:baseline_policy",
+                 args={"kind": kind, **gains})
+
+
+def env_id(task: str, backend: str) -> str:
+    if backend == "analytic":
+        return f"cmd_env/{task}-v0"
+    if backend == "mujoco":
+        return f"cmd_env/{task}-MuJoCo-v0"
+    raise ParameterError("backend", backend, "'analytic' or 'mujoco'")
+
+
+def make_env(task: str, backend: str, dt: float, duration: float, overrides: dict | None = None):
+    """The scenario's env at the entry's period (``gymnasium.make`` of the registered ID)."""
+    import gymnasium as gym
+
+    import cmd_env.envs  # noqa: F401  (registers the IDs)
+
+    n = int(round(duration / dt))
+    if abs(n * dt - duration) > 1e-9 * max(1.0, duration):
+        raise ParameterError("duration", duration, f"a multiple of the entry's period {dt} s")
+    kw = dict(overrides or {})
+    kw["dt"] = dt
+    if backend == "mujoco" and dt < MUJOCO_TIMESTEP:
+        kw["mujoco"] = {**kw.get("mujoco", {}), "timestep": dt}
+    return gym.make(env_id(task, backend), max_episode_steps=n, **kw)
+
+
+def _stride(grid_dt: float, dt: float) -> int:
+    k = int(round(grid_dt / dt))
+    if k < 1 or abs(k * dt - grid_dt) > 1e-9 * grid_dt:
+        raise ParameterError("grid_dt", grid_dt, f"a multiple of the entry's control period {dt} s")
+    return k
+
+
+def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: float, backend: str):
+    """Run and score one scenario; returns ``(record dict, timing dict)``."""
+    env = make_env(scenario.task, backend, entry.dt, scenario.duration, scenario.env)
+    try:
+        policy = entry.build(env)
+        stride = _stride(grid_dt, entry.dt)
+        n_grid = int(round(scenario.duration / grid_dt))
+        obs, _ = env.reset(seed=scenario.seed, options=scenario.reset_options())
+        policy.reset()
+        ts, errs, refs, cvs, taus = [], [], [], [], []
+        bounds = None
+        ret = 0.0
+        fell = diverged = False
+        fall_time = None
+        compute = []
+        first = True
+        k = 0
+        while True:
+            c0 = time.perf_counter()
+            action, _ = policy.predict(obs, episode_start=np.array([first]), deterministic=True)
+            compute.append(time.perf_counter() - c0)
+            first = False
+            obs, r, term, trunc, info = env.step(np.asarray(action, dtype=np.float32))
+            ret += float(r)
+            k += 1
+            if bounds is None:
+                bounds = _bounds(env, info)
+            if k % stride == 0:
+                ts.append(info["t"])
+                errs.append(np.array(info["tracking_error"], dtype=float))
+                refs.append(np.array(info["reference"], dtype=float))
+                cvs.append([info["constraint_values"][c] for c in bounds])
+                taus.append(np.array(info["tau"], dtype=float))
+            if term:
+                fell = bool(info.get("fell", False)) or bool(info.get("diverged", False))
+                diverged = bool(info.get("diverged", False))
+                fall_time = float(info["t"])
+                break
+            if trunc:
+                break
+    finally:
+        env.close()
+    names = list(bounds)
+    b = np.array([bounds[c] for c in names])
+    err = np.array(errs).reshape(len(errs), -1)
+    tau = np.array(taus).reshape(len(taus), -1)
+    cv = np.array(cvs, dtype=float).reshape(len(cvs), len(names))
+    ratios = {c: cv[:, i] / b[i] for i, c in enumerate(names)}
+    t_full = grid_dt * np.arange(1, n_grid + 1)
+    ref_full = scenario.reference_at(t_full) if scenario.reference is not None else None
+    if fell and len(ts) < n_grid:
+        if ref_full is None:
+            ref_full = np.concatenate([np.array(refs).reshape(-1, 3),
+                                       np.repeat(np.array(refs[-1:] or [[0, 0, 0]]), n_grid - len(refs), axis=0)])
+        err, ratios, tau = M.fill_after_fall(n_grid, err, ref_full, ratios, tau, scenario.task in VELOCITY_TASKS)
+        ref = ref_full
+    else:
+        ref = np.array(refs).reshape(-1, 3)
+        t_full = np.array(ts)
+    if scenario.window is not None:
+        a, z = scenario.window
+        w = (t_full >= a - 1e-9) & (t_full <= z + 1e-9)
+    else:
+        w = np.ones(len(t_full), bool)
+    rec = M.Record(t=t_full[w], error=err[w], reference=ref[w], ratios={c: v[w] for c, v in ratios.items()},
+                   tau=tau[w], grid_dt=grid_dt, fell=fell, diverged=diverged, fall_time=fall_time,
+                   episode_return=ret)
+    if scenario.task in VELOCITY_TASKS:
+        rec.extra["planar_rms_pct"] = M.planar_rms_pct(rec.error, rec.reference)
+    m = M.score(rec, tracking_scale)
+    out = {"id": scenario.id, "seed": scenario.seed, "metrics": _jsonable(m)}
+    if scenario.sweep is not None:
+        out["sweep"] = _jsonable(scenario.sweep)
+    c = np.array(compute) * 1e6
+    timing = {"id": scenario.id, "steps": len(c), "predict_us_median": float(np.median(c)),
+              "predict_us_p99": float(np.percentile(c, 99))}
+    return out, timing
+
+
+def _bounds(env, info) -> dict:
+    from cmd_env.evaluation.entries import constraint_bounds
+
+    b = constraint_bounds(env)
+    return {c: float(b[c]) for c in info["constraint_values"] if c in b}
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    return x
+
+
+def run_id(entry: Entry, suite: Suite, task: str, backend: str) -> str:
+    safe = lambda s: "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in s)  # noqa: E731
+    return f"{safe(entry.name)}--{safe(suite.name)}--{task}--{backend}"
+
+
+def _job(args):
+    entry, scen, scale, grid, backend = args
+    return run_scenario(entry, scen, scale, grid, backend)
+
+
+def evaluate(entry: Entry, suite: Suite, task: str, backend: str = "analytic", out_dir=None, workers: int = 1,
+             resume: bool = False, progress: bool = True, scenario_ids=None) -> dict:
+    """Score ``entry`` on ``suite``'s scenarios of ``task`` on ``backend``; returns the result
+    dict and (if ``out_dir``) writes ``out_dir/<run_id>/result.json``, ``.csv``, ``timings.json``."""
+    from cmd_env.provenance import git_commit, write_atomic
+
+    ts = suite.task(task)
+    scen = list(ts.scenarios)
+    if scenario_ids is not None:
+        scen = [s for s in scen if s.id in set(scenario_ids)]
+        if not scen:
+            raise ParameterError("scenarios", list(scenario_ids), f"ids of {task} in {suite.name}")
+    rdir = Path(out_dir) / run_id(entry, suite, task, backend) if out_dir is not None else None
+    done = {}
+    cache = rdir / ".resume" if rdir is not None else None
+    if cache is not None:
+        if cache.exists() and not resume:
+            shutil.rmtree(cache)
+        if resume and cache.exists():
+            for f in cache.glob("*.json"):
+                d = json.loads(f.read_text())
+                if d.get("key") == _cache_key(entry, suite, backend):
+                    done[d["record"]["id"]] = (d["record"], d["timing"])
+        cache.mkdir(parents=True, exist_ok=True)
+    todo = [s for s in scen if s.id not in done]
+    bar = _progress(len(scen), f"{entry.name} {task} {backend}", progress, initial=len(scen) - len(todo))
+    jobs = [(entry, s, ts.tracking_scale, suite.grid_dt, backend) for s in todo]
+
+    def keep(rec, tim):
+        done[rec["id"]] = (rec, tim)
+        if cache is not None:
+            write_atomic(cache / f"{_fname(rec['id'])}.json",
+                         json.dumps({"key": _cache_key(entry, suite, backend), "record": rec, "timing": tim}))
+        bar.update(1)
+
+    try:
+        if workers > 1 and len(jobs) > 1:
+            import multiprocessing as mp
+
+            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+                for rec, tim in ex.map(_job, jobs):
+                    keep(rec, tim)
+        else:
+            for j in jobs:
+                keep(*_job(j))
+    finally:
+        bar.close()
+    records = [done[s.id][0] for s in scen]
+    for rec in records:
+        rec["run"] = 0
+    result = {
+        "format": FORMAT,
+        "entry": entry.describe(),
+        "task": task,
+        "env_id": env_id(task, backend),
+        "backend": backend,
+        "suite": suite.provenance(),
+        "grid_dt": suite.grid_dt,
+        "provenance": {"commit": git_commit(), "version": _version()},
+        "scenarios": sorted(records, key=lambda r: (r["run"], r["id"])),
+    }
+    if rdir is not None:
+        rdir.mkdir(parents=True, exist_ok=True)
+        write_atomic(rdir / "result.json", dumps(result))
+        write_atomic(rdir / "result.csv", to_csv(result))
+        write_atomic(rdir / "timings.json", json.dumps([done[s.id][1] for s in scen], indent=1, sort_keys=True))
+        shutil.rmtree(cache, ignore_errors=True)
+    return result
+
+
+def _cache_key(entry, suite, backend):
+    return [entry.describe(), suite.hash, backend]
+
+
+def _fname(sid: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_.=" else "_" for ch in sid)
+
+
+def _version():
+    from cmd_env import __version__
+
+    return __version__
+
+
+def dumps(result: dict) -> str:
+    return json.dumps(_jsonable(result), sort_keys=True, indent=1) + "\n"
+
+
+def flat_metrics(m: dict) -> dict:
+    out = {}
+    for k in sorted(m):
+        v = m[k]
+        if isinstance(v, list):
+            for i, x in enumerate(v):
+                out[f"{k}_{i}"] = x
+        elif isinstance(v, dict):
+            for kk in sorted(v):
+                out[f"{k}_{kk}"] = v[kk]
+        else:
+            out[k] = v
+    return out
+
+
+def to_csv(result: dict) -> str:
+    rows = [{"run": r["run"], "id": r["id"], "seed": r["seed"], **flat_metrics(r["metrics"])} for r in result["scenarios"]]
+    cols = []
+    for r in rows:
+        for c in r:
+            if c not in cols:
+                cols.append(c)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({c: ("" if r.get(c) is None else repr(r[c]) if isinstance(r.get(c), float) else r.get(c)) for c in cols})
+    return buf.getvalue()
+
+
+class _NoBar:
+    def update(self, n=1):
+        pass
+
+    def close(self):
+        pass
+
+
+def _progress(total, desc, on, initial=0):
+    if not on:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, initial=initial, unit="scenario", leave=False,
+                disable=bool(os.environ.get("CMD_BENCH_QUIET")))
