@@ -38,7 +38,9 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "LQR balancing rollout of the paper robot (< 1 min); writes results/demo.md",
     ),
     "envs": ("cmd_env.envs.cli", "main", "list the Gymnasium env IDs, describe one, or smoke-run/record it"),
+    "eval": ("cmd_env.evaluation.cli", "main", "score an entry (baseline, agent, bundle) or a log on a scenario suite"),
     "figures": ("cmd_env.reports.figures", "main", "regenerate the paper-figure reproductions"),
+    "leaderboard": ("cmd_env.evaluation.leaderboard", "main", "regenerate results/leaderboard.md from the result files"),
     "render": ("cmd_env.mujoco.render", "main", "render a MuJoCo rollout to a video"),
 }
 

@@ -66,6 +66,22 @@ def constraint_bounds(env) -> dict:
     return dict(zip(("theta_p", "v_x_dot", "phi_ddot", "tau"), (float(b) for b in core._bounds)))
 
 
+def nominal_params(env_params):
+    """The controller's model of an env's plant: the named preset (``"paper"`` unless the env's
+    ``params`` names another); field overrides in a ``{"preset": ..., field: value}`` dict are
+    the *plant's* deviation from it (model mismatch, robustness suite), unknown to the
+    controller. A ``CMDParams`` instance is used as it is."""
+    from cmd_env.model import CMDParams
+
+    if isinstance(env_params, CMDParams):
+        return env_params
+    if isinstance(env_params, str):
+        return CMDParams.preset(env_params)
+    if isinstance(env_params, dict):
+        return CMDParams.preset(env_params.get("preset", "paper"))
+    return CMDParams.paper()
+
+
 def env_dt(env) -> float:
     return float(env.unwrapped.config.dt)
 
@@ -144,8 +160,8 @@ class _ZeroVelocity:
 def baseline_policy(env, kind: str, params=None, gains=None, **overrides) -> ControllerPolicy:
     """A baseline entry for ``env`` (module doc): reads ``env``'s observation, returns its action.
 
-    ``params``: the controller's model (default: the env's nominal parameters -- pass the
-    nominal ones explicitly to evaluate under model mismatch); ``gains`` / ``overrides``: gain
+    ``params``: the controller's model (default :func:`nominal_params` of the env: its preset,
+    so a plant with overridden fields is a model mismatch); ``gains`` / ``overrides``: gain
     overrides (``K_v=5``) on top of the YAML defaults and the env's constraint spec."""
     from baselines.backstepping import BodyVelocityController, InertialVelocityController, PositionController
     from baselines.config import load_gains
@@ -160,7 +176,7 @@ def baseline_policy(env, kind: str, params=None, gains=None, **overrides) -> Con
     u = env.unwrapped
     if u.config.action_mode != "torque":
         raise ParameterError("action_mode", u.config.action_mode, "'torque' (the baselines output wheel torques)")
-    P = params if params is not None else u.core.params
+    P = params if params is not None else nominal_params(u.config.params)
     dt = env_dt(env)
     b = constraint_bounds(env)
     tau_lim = float(b["tau"])

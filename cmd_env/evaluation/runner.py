@@ -106,7 +106,6 @@ def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: floa
     try:
         policy = entry.build(env)
         stride = _stride(grid_dt, entry.dt)
-        n_grid = int(round(scenario.duration / grid_dt))
         obs, _ = env.reset(seed=scenario.seed, options=scenario.reset_options())
         policy.reset()
         ts, errs, refs, cvs, taus = [], [], [], [], []
@@ -122,7 +121,7 @@ def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: floa
             action, _ = policy.predict(obs, episode_start=np.array([first]), deterministic=True)
             compute.append(time.perf_counter() - c0)
             first = False
-            obs, r, term, trunc, info = env.step(np.asarray(action, dtype=np.float32))
+            obs, r, term, trunc, info = env.step(np.asarray(action))
             ret += float(r)
             k += 1
             if bounds is None:
@@ -142,23 +141,37 @@ def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: floa
                 break
     finally:
         env.close()
+    rec_out = score_samples(scenario, np.array(ts), errs, refs, cvs, bounds, taus, grid_dt, tracking_scale, fell,
+                            diverged, fall_time, ret)
+    c = np.array(compute) * 1e6
+    timing = {"id": scenario.id, "steps": len(c), "predict_us_median": float(np.median(c)),
+              "predict_us_p99": float(np.percentile(c, 99))}
+    return rec_out, timing
+
+
+def score_samples(scenario: Scenario, ts, errs, refs, cvs, bounds: dict, taus, grid_dt, tracking_scale, fell=False,
+                  diverged=False, fall_time=None, ret=0.0) -> dict:
+    """Score grid samples (lists of per-sample arrays) of one scenario: the record of a run or
+    of a log; an episode that ended early is filled to the scenario's duration (metrics doc)."""
+    n_grid = int(round(scenario.duration / grid_dt))
     names = list(bounds)
     b = np.array([bounds[c] for c in names])
-    err = np.array(errs).reshape(len(errs), -1)
-    tau = np.array(taus).reshape(len(taus), -1)
+    err = np.array(errs, dtype=float).reshape(len(errs), -1)
+    tau = np.array(taus, dtype=float).reshape(len(taus), -1)
     cv = np.array(cvs, dtype=float).reshape(len(cvs), len(names))
     ratios = {c: cv[:, i] / b[i] for i, c in enumerate(names)}
     t_full = grid_dt * np.arange(1, n_grid + 1)
     ref_full = scenario.reference_at(t_full) if scenario.reference is not None else None
     if fell and len(ts) < n_grid:
         if ref_full is None:
-            ref_full = np.concatenate([np.array(refs).reshape(-1, 3),
-                                       np.repeat(np.array(refs[-1:] or [[0, 0, 0]]), n_grid - len(refs), axis=0)])
+            last = np.array(refs[-1:] or [[0.0, 0.0, 0.0]], dtype=float)
+            ref_full = np.concatenate([np.array(refs, dtype=float).reshape(-1, 3),
+                                       np.repeat(last, n_grid - len(refs), axis=0)])
         err, ratios, tau = M.fill_after_fall(n_grid, err, ref_full, ratios, tau, scenario.task in VELOCITY_TASKS)
         ref = ref_full
     else:
-        ref = np.array(refs).reshape(-1, 3)
-        t_full = np.array(ts)
+        ref = np.array(refs, dtype=float).reshape(-1, 3)
+        t_full = np.asarray(ts, dtype=float)
     if scenario.window is not None:
         a, z = scenario.window
         w = (t_full >= a - 1e-9) & (t_full <= z + 1e-9)
@@ -173,10 +186,7 @@ def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: floa
     out = {"id": scenario.id, "seed": scenario.seed, "metrics": _jsonable(m)}
     if scenario.sweep is not None:
         out["sweep"] = _jsonable(scenario.sweep)
-    c = np.array(compute) * 1e6
-    timing = {"id": scenario.id, "steps": len(c), "predict_us_median": float(np.median(c)),
-              "predict_us_p99": float(np.percentile(c, 99))}
-    return out, timing
+    return out
 
 
 def _bounds(env, info) -> dict:

@@ -29,7 +29,9 @@ A suite file (``configs/suites/<name>.yaml``)::
         sweeps:                   # robustness curves: one scenario per (value, base scenario)
           - name: m_p_scale
             values: [0.8, 1.0, 1.2]
-            env: {params: {m_p: "{2.64 * value}"}}     # "{...}" is evaluated with `value`
+            env: {params: {m_p: "{paper.m_p * value}"}}   # "{...}": evaluated with `value`,
+                                                          # `paper`, `prototype` (CMDParams), `math`;
+                                                          # "{int(...)}" gives an integer
             base: [fig5]
 
 Users add scenarios without code. The file's SHA-256 (of its bytes) is recorded in every result.
@@ -166,7 +168,12 @@ def _substitute(obj, value):
     if isinstance(obj, list):
         return [_substitute(v, value) for v in obj]
     if isinstance(obj, str) and obj.startswith("{") and obj.endswith("}"):
-        return float(eval(obj[1:-1], {"__builtins__": {}, "math": math}, {"value": value}))  # noqa: S307
+        from cmd_env.model import CMDParams
+
+        ns = {"value": value, "paper": CMDParams.paper(), "prototype": CMDParams.prototype(), "int": int,
+              "abs": abs, "min": min, "max": max}
+        x = float(eval(obj[1:-1], {"__builtins__": {}, "math": math}, ns))  # noqa: S307 (suite files are trusted input)
+        return int(x) if x.is_integer() and "int" in obj[1:4] else x
     return obj
 
 
