@@ -210,3 +210,16 @@ def test_no_results_is_one_line_and_a_non_zero_exit(tmp_path, capsys, make):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "cmd-bench eval" in err and "error" in err
     assert not out.exists()
+
+
+def test_runs_as_a_cmd_bench_subcommand(tmp_path, capsys):
+    """Through the CLI's dispatcher, with the COMMANDS row the lead adds."""
+    from cmd_env import cli
+
+    row = {"leaderboard": ("cmd_env.evaluation.leaderboard", "main", "regenerate the leaderboard")}
+    assert cli.run_command("leaderboard", ["--results", str(tmp_path)], table=row) == 1
+    assert "no result files" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        cli.run_command("leaderboard", ["--help"], table=row)
+    assert exc.value.code == 0
+    assert "--no-plots" in capsys.readouterr().out
