@@ -53,6 +53,7 @@ import math
 import os
 import re
 import sys
+import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -168,7 +169,12 @@ def _trajectory_groups(run_dir: Path) -> tuple[str, ...]:
     from cmd_env.evaluation.plots import trajectory_groups
 
     npz = run_dir / TRAJECTORY_FILE
-    return trajectory_groups(npz) if npz.is_file() else ()
+    if not npz.is_file():
+        return ()
+    try:
+        return trajectory_groups(npz)
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise ResultFileError(npz, "(file)", f"not a readable .npz of arrays: {exc}") from None
 
 
 def load_result(path) -> RunResult:
@@ -648,7 +654,7 @@ def write_leaderboard(
     if plots:
         from cmd_env.evaluation import plots as plotting
 
-        written = plotting.write_figures(tables, figs, reps=reps, seed=seed)
+        written = plotting.write_figures(tables, figs, reps=reps, seed=seed, progress=progress)
     return Written(out, csv_path, tuple(written), tuple(tables))
 
 

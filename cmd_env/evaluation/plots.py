@@ -148,13 +148,16 @@ def trajectory(npz_path, group: str, path: Path, title: str) -> Path:
     return _save(fig, path)
 
 
-def write_figures(tables: Sequence, figures, *, reps: int, seed: int) -> list[Path]:
-    """Every figure of every table (see :class:`cmd_env.evaluation.leaderboard.Figures`)."""
+def write_figures(tables: Sequence, figures, *, reps: int, seed: int, progress=None) -> list[Path]:
+    """Every figure of every table (see :class:`cmd_env.evaluation.leaderboard.Figures`);
+    ``progress(done, total, label)`` once per table."""
     from cmd_env.evaluation.leaderboard import TRAJECTORY_FILE, robustness_curves
 
     d = Path(figures.directory)
     out: list[Path] = []
-    for t in tables:
+    for i, t in enumerate(tables):
+        if progress is not None:
+            progress(i + 1, len(tables), f"figures {t.key}")
         out.append(bars(t, d / figures.bars(t)))
         out.append(profile(t, d / figures.profile(t), reps=reps, seed=seed))
         if t.has_sweeps:

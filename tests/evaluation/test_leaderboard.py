@@ -223,3 +223,12 @@ def test_runs_as_a_cmd_bench_subcommand(tmp_path, capsys):
         cli.run_command("leaderboard", ["--help"], table=row)
     assert exc.value.code == 0
     assert "--no-plots" in capsys.readouterr().out
+
+
+def test_unreadable_trajectories_file_is_named(tmp_path):
+    root = _copy(tmp_path, BS)
+    npz = root / BS / "trajectories.npz"
+    npz.write_bytes(b"not a zip file")
+    with pytest.raises(lb.ResultFileError, match="not a readable .npz") as exc:
+        lb.load_results(root)
+    assert exc.value.path == npz
