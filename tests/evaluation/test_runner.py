@@ -114,6 +114,7 @@ def test_evaluate_policy_matches_the_harness_returns(tmp_path):
     """SB3's evaluate_policy with a baseline factory's entry, on the same seeds and scenario
     options, gives the harness's episode returns."""
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     s = _suite(tmp_path, BV)
@@ -122,10 +123,12 @@ def test_evaluate_policy_matches_the_harness_returns(tmp_path):
         def make():
             e = gym.make("cmd_env/BodyVelocity-v0", dt=0.01, max_episode_steps=int(round(scen.duration / 0.01)))
             return _FixedReset(e, scen.seed, scen.reset_options())
-        venv = DummyVecEnv([make])
+        venv = DummyVecEnv([lambda: Monitor(make())])
         pol = baseline_policy(venv.envs[0], "lqr")
         rewards, _ = evaluate_policy(pol, venv, n_eval_episodes=1, return_episode_rewards=True)
-        assert rewards[0] == pytest.approx(rec["metrics"]["return"], rel=1e-9)
+        # SB3's DummyVecEnv keeps rewards in a float32 buffer: each step's reward is rounded to
+        # float32 (relative 6e-8) before evaluate_policy sums them
+        assert rewards[0] == pytest.approx(rec["metrics"]["return"], rel=1e-6)
 
 
 class _FixedReset(gym.Wrapper):
