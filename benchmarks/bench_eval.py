@@ -41,7 +41,7 @@ def _overhead(reps: int):
     evaluate(entry, suite, "BodyVelocity", progress=False)
     t_h = time.perf_counter() - t0
     steps = reps * int(round(dur / 0.01))
-    venv = DummyVecEnv([lambda: gym.make("cmd_env/BodyVelocity-v0", dt=0.01, max_episode_steps=int(dur / 0.01))])
+    venv = DummyVecEnv([lambda: gym.make("cmd_env/BodyVelocity-v0", dt=0.01, episode_seconds=dur)])
     pol = baseline_policy(venv.envs[0], "lqr")
     evaluate_policy(pol, venv, n_eval_episodes=1)
     t0 = time.perf_counter()

@@ -58,12 +58,7 @@ def observation_names(env) -> tuple:
 
 def constraint_bounds(env) -> dict:
     """The env's constraint bounds by name (its constraint spec)."""
-    u = env.unwrapped
-    spec = getattr(u, "constraint_spec", None)
-    if spec is not None:
-        return dict(spec.bounds())
-    core = u.core  # (before the constraint spec existed: the same four bounds)
-    return dict(zip(("theta_p", "v_x_dot", "phi_ddot", "tau"), (float(b) for b in core._bounds)))
+    return dict(env.unwrapped.constraint_spec.bounds())
 
 
 def nominal_params(env_params):

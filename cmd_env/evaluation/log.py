@@ -128,7 +128,7 @@ def score_log(path, suite=None, tracking_scale=None, grid_dt: float | None = Non
     env = make_env(task, "analytic", dt, duration)
     try:
         bounds = constraint_bounds(env)
-        forced = env.unwrapped.config.constraints.accel_mode == "forced"
+        forced = env.unwrapped.constraint_spec.accel_mode == "forced"
     finally:
         env.close()
     p = np.stack([cols[c] for c in STATE[:4]], axis=1)

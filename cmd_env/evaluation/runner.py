@@ -88,9 +88,10 @@ def make_env(task: str, backend: str, dt: float, duration: float, overrides: dic
         raise ParameterError("duration", duration, f"a multiple of the entry's period {dt} s")
     kw = dict(overrides or {})
     kw["dt"] = dt
+    kw["episode_seconds"] = duration
     if backend == "mujoco" and dt < MUJOCO_TIMESTEP:
         kw["mujoco"] = {**kw.get("mujoco", {}), "timestep": dt}
-    return gym.make(env_id(task, backend), max_episode_steps=n, **kw)
+    return gym.make(env_id(task, backend), **kw)
 
 
 def _stride(grid_dt: float, dt: float) -> int:
@@ -155,11 +156,10 @@ def score_samples(scenario: Scenario, ts, errs, refs, cvs, bounds: dict, taus, g
     of a log; an episode that ended early is filled to the scenario's duration (metrics doc)."""
     n_grid = int(round(scenario.duration / grid_dt))
     names = list(bounds)
-    b = np.array([bounds[c] for c in names])
     err = np.array(errs, dtype=float).reshape(len(errs), -1)
     tau = np.array(taus, dtype=float).reshape(len(taus), -1)
     cv = np.array(cvs, dtype=float).reshape(len(cvs), len(names))
-    ratios = {c: cv[:, i] / b[i] for i, c in enumerate(names)}
+    ratios = {c: constraint_ratio(c, cv[:, i], bounds[c]) for i, c in enumerate(names)}
     t_full = grid_dt * np.arange(1, n_grid + 1)
     ref_full = scenario.reference_at(t_full) if scenario.reference is not None else None
     if fell and len(ts) < n_grid:
@@ -187,6 +187,21 @@ def score_samples(scenario: Scenario, ts, errs, refs, cvs, bounds: dict, taus, g
     if scenario.sweep is not None:
         out["sweep"] = _jsonable(scenario.sweep)
     return out
+
+
+def constraint_ratio(name: str, value, bound):
+    """``value / bound`` (<= 1: within the bound). ``lift_off`` is a lower bound on the smallest
+    wheel normal force [N]: its ratio is ``1 - (value - bound) / F_static`` with ``F_static`` the
+    paper robot's static normal force per wheel (``(m_p + n_w m_w) g / n_w``, 7.8 N): 0 at rest,
+    1 at the bound (a wheel lifting off), above 1 beyond it."""
+    value = np.asarray(value, dtype=float)
+    if name == "lift_off":
+        from cmd_env.model import CMDParams
+
+        P = CMDParams.paper()
+        f_static = (P.m_p + P.n_w * P.m_w) * P.g / P.n_w
+        return 1.0 - (value - bound) / f_static
+    return value / bound
 
 
 def _bounds(env, info) -> dict:

@@ -121,7 +121,7 @@ def test_evaluate_policy_matches_the_harness_returns(tmp_path):
     res = evaluate(baseline("lqr", dt=0.01), s, "BodyVelocity", progress=False)
     for scen, rec in zip(s.task("BodyVelocity").scenarios, res["scenarios"]):
         def make():
-            e = gym.make("cmd_env/BodyVelocity-v0", dt=0.01, max_episode_steps=int(round(scen.duration / 0.01)))
+            e = gym.make("cmd_env/BodyVelocity-v0", dt=0.01, episode_seconds=scen.duration)
             return _FixedReset(e, scen.seed, scen.reset_options())
         venv = DummyVecEnv([lambda: Monitor(make())])
         pol = baseline_policy(venv.envs[0], "lqr")
@@ -175,7 +175,7 @@ def test_log_scoring_equals_the_run(tmp_path):
     """A log written from a run's own states scores the run's tracking figures."""
     from cmd_env.evaluation.log import score_log, write_log
 
-    env = gym.make("cmd_env/BodyVelocity-v0", dt=0.01, max_episode_steps=100)
+    env = gym.make("cmd_env/BodyVelocity-v0", dt=0.01, episode_seconds=1.0)
     pol = baseline_policy(env, "lqr")
     obs, _ = env.reset(seed=3, options={"reference": [[0.0, 0.2, 0.1, 0.5]], "p": [0, 0, 0, 0.02],
                                         "v": [0, 0, 0, 0]})
@@ -184,14 +184,19 @@ def test_log_scoring_equals_the_run(tmp_path):
         a, _ = pol.predict(obs)
         obs, _, term, trunc, info = env.step(np.asarray(a, np.float32))
         rows.append((info["t"], info["p"].copy(), info["v"].copy(), info["reference"].copy(), info["tau"].copy(),
-                     info["tracking_error"].copy()))
-    t, p, v, ref, tau, err = (np.array(c) for c in zip(*rows))
+                     info["tracking_error"].copy(), [info["constraint_values"][c] for c in ("v_x_dot", "phi_ddot")]))
+    t, p, v, ref, tau, err, cv = (np.array(c) for c in zip(*rows))
     log = write_log(tmp_path / "run.csv", "BodyVelocity", 0.01, t, p, v, ref, tau)
     suite = _suite(tmp_path, BV)
     rec = score_log(log, suite)
     rms = np.sqrt(np.mean(err ** 2, axis=0))
     np.testing.assert_allclose(rec["metrics"]["tracking_rms"], rms, rtol=1e-12)
-    assert rec["metrics"]["constraint_max_ratio"]["theta_p"] == pytest.approx(np.max(np.abs(p[:, 3])) / 0.6)
+    cm = rec["metrics"]["constraint_max_ratio"]
+    assert cm["theta_p"] == pytest.approx(np.max(np.abs(p[:, 3])) / 0.6)
+    # the rate constraints from the model's state derivative at the logged state and torque are
+    # the env's own (its constraint values come from the same derivative, not finite differences)
+    assert cm["v_x_dot"] == pytest.approx(np.max(cv[:, 0]) / 2.0, rel=1e-9)
+    assert cm["phi_ddot"] == pytest.approx(np.max(cv[:, 1]) / 4.0, rel=1e-9)
     bad = tmp_path / "bad.csv"
     bad.write_text(log.read_text().replace("cmd-bench-log/1", "v0"))
     with pytest.raises(ParameterError, match="format"):
