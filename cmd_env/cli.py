@@ -48,7 +48,6 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "figures": ("cmd_env.reports.figures", "main", "regenerate the paper-figure reproductions"),
     "leaderboard": ("cmd_env.evaluation.leaderboard", "main", "regenerate results/leaderboard.md from the result files"),
     "export": ("agents.export", "main", "export an SB3 policy or a controller to a robot bundle (ONNX/numpy)"),
-    "figures": ("cmd_env.reports.figures", "main", "regenerate the paper-figure reproductions"),
     "hw": ("cmd_env.hardware.cli", "main", "hardware adapter (hw run) and simulated robot (hw sim-robot) over UDP"),
     "mujoco-study": ("cmd_env.mujoco.fidelity", "main", "MuJoCo vs analytic model: envelope and controller study"),
     "render": ("cmd_env.mujoco.render", "main", "render a MuJoCo rollout to a video"),
