@@ -51,16 +51,12 @@ def _entry(a):
     if a.entry in ("backstepping", "lqr"):
         return baseline(a.entry, **({"dt": a.dt} if a.dt else {}))
     kind, _, path = a.entry.partition(":")
-    loaders = {"agent": "agents.policy:load_entry", "bundle": "cmd_env.hardware.runtime:load_entry"}
-    if kind in loaders and path:
-        import importlib
+    if kind in ("agent", "bundle") and path:
+        from cmd_env.evaluation.entries import agent_entry, bundle_entry
 
-        mod, fn = loaders[kind].split(":")
-        try:
-            loader = getattr(importlib.import_module(mod), fn)
-        except (ImportError, AttributeError):
-            raise ParameterError("--entry", a.entry, f"{kind}: entries need {loaders[kind]} (not installed here)") from None
-        return loader(path, **({"dt": a.dt} if a.dt else {}))
+        if not Path(path).exists():
+            raise ParameterError("--entry", a.entry, f"{kind}:PATH with an existing {'run' if kind == 'agent' else 'bundle'} directory")
+        return (agent_entry if kind == "agent" else bundle_entry)(path, dt=a.dt)
     raise ParameterError("--entry", a.entry, "backstepping, lqr, agent:RUN_DIR or bundle:DIR")
 
 

@@ -217,3 +217,62 @@ def ctrl_gains(ctrl) -> dict:
         else:
             g.update(obj.as_dict())
     return g
+
+
+# ------------------------------------------------------------------ trained agents and bundles
+def agent_policy(env, run_dir: str, which: str = "final"):
+    """Builder of an ``agent:RUN_DIR`` entry: the trained SB3 model of a ``cmd-bench train`` run
+    (with its VecNormalize statistics; a residual run with its base built for ``env``)."""
+    from agents.policy import load_policy
+
+    base = None
+    from agents.checkpoint import read_run_config
+
+    cfg = read_run_config(run_dir)
+    if cfg.get("residual"):
+        base = baseline_policy(env, cfg["residual"])
+    return load_policy(run_dir, which, base=base)
+
+
+def bundle_policy(env, path: str, runtime: str = "numpy"):
+    """Builder of a ``bundle:DIR`` entry: an exported bundle through its robot-side runtime.
+
+    An MLP bundle reads the env's observation as it is (the layout it was exported with). A
+    controller bundle's runtime takes the robot's state estimate (``[p, v, reference]``); here
+    its exported controller reads the env's observation through the same decoder as the
+    baselines, and returns the env's normalised action."""
+    from cmd_env.hardware.runtime import ControllerBundle, load_bundle
+
+    b = load_bundle(path, runtime=runtime)
+    if not isinstance(b, ControllerBundle):
+        return b
+    tau_lim = float(constraint_bounds(env)["tau"])
+    dec = ObservationDecoder(task_name(env), observation_names(env))
+    layout = {"InertialVelocity": _RotatedReference(dec)} if b.meta["controller"]["kind"] == "lqr" else {}
+    layout = layout.get(task_name(env), _ZeroVelocity(dec) if (b.meta["controller"]["kind"] == "lqr"
+                                                                and task_name(env) == "Balance") else dec)
+    return ControllerPolicy(b.controller, obs_layout=layout, action="normalized", tau_scale=tau_lim)
+
+
+def agent_entry(run_dir: str, dt: float | None = None, which: str = "final"):
+    """The :class:`~cmd_env.evaluation.runner.Entry` of a trained run (its period: the run's env dt)."""
+    from agents.checkpoint import read_run_config
+    from cmd_env.evaluation.runner import Entry
+
+    cfg = read_run_config(run_dir)
+    period = dt or cfg.get("dt") or (cfg.get("env_kwargs") or {}).get("dt") or 0.01
+    name = f"{cfg.get('algo', 'agent')}" + (f"+{cfg['residual']}" if cfg.get("residual") else "")
+    return Entry(name=name, kind="residual" if cfg.get("residual") else "agent", dt=float(period),
+                 builder="cmd_env.evaluation.entries:agent_policy", args={"run_dir": str(run_dir), "which": which})
+
+
+def bundle_entry(path: str, dt: float | None = None, runtime: str = "numpy"):
+    """The :class:`~cmd_env.evaluation.runner.Entry` of an exported bundle (its period: the bundle's)."""
+    import json
+    from pathlib import Path
+
+    from cmd_env.evaluation.runner import Entry
+
+    meta = json.loads((Path(path) / "metadata.json").read_text())
+    return Entry(name=f"bundle-{Path(path).name}", kind="bundle", dt=float(dt or meta["dt"]),
+                 builder="cmd_env.evaluation.entries:bundle_policy", args={"path": str(path), "runtime": runtime})

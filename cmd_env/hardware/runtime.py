@@ -293,7 +293,7 @@ class ControllerBundle(BundlePolicy):
             else:
                 ctrl = bs.PositionController(par, gains, vg)
         self.controller = ctrl
-        self.policy = ControllerPolicy(ctrl, action="torque")
+        self.policy = ControllerPolicy(ctrl, obs_layout="state", action="torque")
 
     def reset(self) -> None:
         self.policy.reset()

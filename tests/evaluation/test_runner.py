@@ -224,3 +224,18 @@ def test_cli_eval_errors_are_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "cmd_env.cli", "eval", "--entry", "nope"], cwd=ROOT, env=env,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode != 0 and "Traceback" not in r.stderr and "--entry" in r.stderr
+
+
+def test_an_exported_lqr_bundle_scores_like_the_lqr_baseline(tmp_path):
+    """The same controller, exported and run through the robot-side runtime, is the same entry:
+    the harness gives the same figures for the bundle and for the baseline factory's LQR."""
+    from agents.export import export_controller
+    from cmd_env.evaluation.entries import bundle_entry
+
+    out = export_controller("lqr", "BodyVelocity", tmp_path / "lqr-bundle", dt=0.01)
+    s = _suite(tmp_path, BV)
+    b = evaluate(bundle_entry(str(out)), s, "BodyVelocity", progress=False)
+    ref = evaluate(baseline("lqr", dt=0.01), s, "BodyVelocity", progress=False)
+    for rb, rr in zip(b["scenarios"], ref["scenarios"]):
+        assert rb["metrics"]["tracking_score"] == pytest.approx(rr["metrics"]["tracking_score"], rel=1e-6)
+        assert rb["metrics"]["worst_violation"] == pytest.approx(rr["metrics"]["worst_violation"], rel=1e-6)
