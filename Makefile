@@ -21,7 +21,7 @@ export MUJOCO_GL ?= egl
 .PHONY: help venv demo test test-slow bench figures check-paper
 
 help:
-	@echo "make demo         LQR balancing demo (< 1 min), writes results/demo.md"
+	@echo "make demo         the baselines scored by the evaluation harness on the smoke suite, and their leaderboard (< 2 min)"
 	@echo "make test         fast test suite (-m 'not slow', $(PYTEST_WORKERS) workers)"
 	@echo "make test-slow    the slow-marked tests only"
 	@echo "make bench        run every benchmarks/*.py script"

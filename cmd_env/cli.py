@@ -31,6 +31,11 @@ from cmd_env import __version__
 
 #: name -> (module path, function name, one-line help). Keep the rows sorted by name.
 COMMANDS: dict[str, tuple[str, str, str]] = {
+    "balance-demo": (
+        "cmd_env.demo",
+        "main",
+        "LQR balancing rollout of the paper robot (< 1 min); writes results/demo.md",
+    ),
     "baseline": ("baselines.run", "main", "run a baseline controller on the analytic model"),
     "bench": ("cmd_env.cli", "run_benchmarks", "run every benchmarks/*.py script and summarise"),
     "check-paper": (
@@ -38,11 +43,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "main",
         "check the model against the paper's printed numbers",
     ),
-    "demo": (
-        "cmd_env.demo",
-        "main",
-        "LQR balancing rollout of the paper robot (< 1 min); writes results/demo.md",
-    ),
+    "demo": ("cmd_env.evaluation.demo", "main", "the baselines scored on the smoke suite, and their leaderboard (< 2 min)"),
     "envs": ("cmd_env.envs.cli", "main", "list the Gymnasium env IDs, describe one, or smoke-run/record it"),
     "eval": ("cmd_env.evaluation.cli", "main", "score an entry (baseline, agent, bundle) or a log on a scenario suite"),
     "export": ("agents.export", "main", "export an SB3 policy or a controller to a robot bundle (ONNX/numpy)"),

@@ -72,7 +72,7 @@ def _tilt(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(
-        prog="cmd-bench demo",
+        prog="cmd-bench balance-demo",
         description="LQR balancing rollout of the CMD on the nonlinear model (RK4).",
     )
     parser.add_argument("--preset", default="paper", help="parameter preset (paper, prototype)")

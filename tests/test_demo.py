@@ -85,7 +85,7 @@ def test_demo_rejects_bad_arguments(args, fragment, capsys):
 def test_unknown_preset_is_a_one_line_error_through_the_cli(capsys):
     from cmd_env import cli
 
-    assert cli.run_command("demo", ["--preset", "papr", "--out", "-"]) == 1
+    assert cli.run_command("balance-demo", ["--preset", "papr", "--out", "-"]) == 1
     err = capsys.readouterr().err
-    assert "cmd-bench demo: error: invalid parameter preset='papr'" in err
+    assert "cmd-bench balance-demo: error: invalid parameter preset='papr'" in err
     assert "paper" in err and "prototype" in err
