@@ -142,6 +142,7 @@ class SolverConfig:
     accept_tol: float = 1e-5  #: a non-converged iterate is used if it violates g by at most this
     qpsol: str = "qrqp"  #: QP solver of sqpmethod
     options: dict = field(default_factory=dict)  #: extra solver options, passed through
+    task_options: dict = field(default_factory=dict)  #: task -> options merged over ``options``
 
     def __post_init__(self):
         if self.name not in SOLVERS:
@@ -151,6 +152,13 @@ class SolverConfig:
         object.__setattr__(self, "accept_tol", _num("solver.accept_tol", self.accept_tol, lo=0.0, lo_open=True))
         if not isinstance(self.options, dict):
             raise ParameterError("solver.options", self.options, "a mapping of solver options")
+        if not isinstance(self.task_options, dict):
+            raise ParameterError("solver.task_options", self.task_options, "a mapping task -> solver options")
+        for t, o in self.task_options.items():
+            if t not in TASKS:
+                raise ParameterError(f"solver.task_options.{t}", o, f"one of {TASKS}", _closest(t, TASKS))
+            if not isinstance(o, dict):
+                raise ParameterError(f"solver.task_options.{t}", o, "a mapping of solver options")
 
 
 @dataclass(frozen=True)
@@ -404,7 +412,8 @@ class _OCP:
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g), "p": par}
         self._lbg, self._ubg = self.lbg, self.ubg
-        self.solver = self._make_solver(nlp, cfg.solver)
+        self.solver = self._make_solver(nlp, cfg.solver, task, warm=True)
+        self.solver_cold = self._make_solver(nlp, cfg.solver, task, warm=False) if cfg.solver.name == "ipopt" else self.solver
         self.block = NX + nu + NS  # one stage of the decision vector
         self.gblock = NX + NG_PATH
 
@@ -423,14 +432,22 @@ class _OCP:
         self.Ad, self.Bd = Ad, Bd
         return scipy.linalg.solve_discrete_are(Ad, Bd, dt * Q, dt * R)
 
-    def _make_solver(self, nlp, sc: SolverConfig):
+    def _make_solver(self, nlp, sc: SolverConfig, task: str, warm: bool = True):
+        """``warm``: the solver for warm-started steps; otherwise IPOPT's default barrier
+        settings, used after a reset and as the retry of a failed warm solve (the warm settings
+        below fail from a cold start, e.g. from rest with reference (1, 0, 0))."""
         ca = self.ca
-        if sc.name == "ipopt":
+        if sc.name == "ipopt" and not warm:
+            opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                    "ipopt.max_iter": sc.max_iter, "ipopt.tol": sc.tol}
+        elif sc.name == "ipopt":
             opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                     "ipopt.max_iter": sc.max_iter, "ipopt.tol": sc.tol,
                     # warm start from the shifted primal-dual solution: with the default pushes
-                    # IPOPT moves the warm start back into the interior and needs ~9 iterations
-                    # a step instead of ~2 (measured, docs/baselines.md)
+                    # and the monotone barrier update IPOPT moves the warm start back into the
+                    # interior and needs ~11 iterations a step instead of ~2 (measured, Fig 5
+                    # transient; docs/baselines.md)
+                    "ipopt.mu_strategy": "adaptive",
                     "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
                     "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
                     "ipopt.warm_start_slack_bound_push": 1e-9}
@@ -447,6 +464,7 @@ class _OCP:
             opts = {"print_time": False, "structure_detection": "auto", "fatrop.print_level": 0,
                     "fatrop.max_iter": sc.max_iter, "fatrop.tol": sc.tol, "equality": [bool(e) for e in eq]}
         opts.update(sc.options)
+        opts.update(sc.task_options.get(task, {}))
         return ca.nlpsol("mpc", sc.name, nlp, opts)
 
 
@@ -526,7 +544,7 @@ class MPCController:
         self._tau_prev = np.array(self._tau_t, dtype=float)
         self.plan = None
         self.infeasible_reference = False
-        self.diagnostics = {"steps": 0, "fallbacks": 0, "solver_not_converged": 0, "slack_steps": 0,
+        self.diagnostics = {"steps": 0, "fallbacks": 0, "cold_retries": 0, "solver_not_converged": 0, "slack_steps": 0,
                             "max_slack_theta_p": 0.0, "max_slack_v_x_dot": 0.0, "max_slack_phi_ddot": 0.0,
                             "iterations": 0}
         self.last = {}
@@ -565,6 +583,25 @@ class MPCController:
         lg[(N - 1) * G:] = self._lam_g[(N - 1) * G:]
         return w0, lx, lg
 
+    def _solve(self, solver, w0, lbw, ubw, par, lx0, lg0):
+        """One NLP solve: ``(ok, status, iterations, solution)``; never raises."""
+        o = self._ocp
+        try:
+            sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=o.lbg, ubg=o.ubg, p=par, lam_x0=lx0, lam_g0=lg0)
+            st = solver.stats()
+        except RuntimeError as e:  # a CasADi/solver error: fall back, never raise mid-episode
+            return False, f"exception: {e}"[:200], 0, None
+        status = str(st.get("return_status", ""))
+        iters = int(st.get("iter_count", 0) or 0)
+        wv = np.asarray(sol["x"]).ravel()
+        gv = np.asarray(sol["g"]).ravel()
+        finite = bool(np.all(np.isfinite(wv)) and np.all(np.isfinite(gv)))
+        viol = float(np.max(np.concatenate([[0.0], o.lbg - gv, gv - o.ubg]))) if finite else math.inf
+        ok = finite and (bool(st.get("success", False)) or viol <= self.config.solver.accept_tol)
+        if ok and not st.get("success", False):
+            self.diagnostics["solver_not_converged"] += 1
+        return ok, status, iters, sol
+
     def control(self, state, reference=None, t=None):
         """Wheel torques (list of n_w floats, within the torque bound) for ``state`` (8) and
         ``reference`` (the task's triple; None keeps the current one). ``t`` is informational."""
@@ -580,27 +617,20 @@ class MPCController:
         ubw[:NX] = x
         par = np.concatenate([x, self.reference, [self._theta_t], self._tau_t, self._tau_prev])
         t0 = time.perf_counter()
-        ok, status, iters = False, "exception", 0
-        sol = None
-        try:
-            sol = o.solver(x0=w0, lbx=lbw, ubx=ubw, lbg=o.lbg, ubg=o.ubg, p=par, lam_x0=lx0, lam_g0=lg0)
-            st = o.solver.stats()
-            status = str(st.get("return_status", ""))
-            iters = int(st.get("iter_count", 0) or 0)
-            wv = np.asarray(sol["x"]).ravel()
-            gv = np.asarray(sol["g"]).ravel()
-            finite = np.all(np.isfinite(wv)) and np.all(np.isfinite(gv))
-            viol = float(np.max(np.concatenate([[0.0], o.lbg - gv, gv - o.ubg]))) if finite else math.inf
-            ok = finite and (bool(st.get("success", False)) or viol <= self.config.solver.accept_tol)
-            if ok and not st.get("success", False):
-                self.diagnostics["solver_not_converged"] += 1
-        except RuntimeError as e:  # a CasADi/solver error: fall back, never raise mid-episode
-            status = f"exception: {e}"[:200]
-        solve_s = time.perf_counter() - t0
         d = self.diagnostics
         d["steps"] += 1
-        d["iterations"] += iters
+        solvers = [o.solver] if self._w is not None else []
+        solvers.append(o.solver_cold)
+        for attempt, solver in enumerate(solvers):
+            ok, status, iters, sol = self._solve(solver, w0, lbw, ubw, par, lx0, lg0)
+            d["iterations"] += iters
+            if ok:
+                break
+            if attempt + 1 < len(solvers):
+                d["cold_retries"] += 1
+        solve_s = time.perf_counter() - t0
         if ok:
+            wv = np.asarray(sol["x"]).ravel()
             self._w = wv
             self._lam_x = np.asarray(sol["lam_x"]).ravel()
             self._lam_g = np.asarray(sol["lam_g"]).ravel()
@@ -611,7 +641,7 @@ class MPCController:
             self._plan_U = U
             self._plan_i = 0
             tau = np.clip(U[0], -self.tau_bar, self.tau_bar)
-            smax = S.max(axis=0)
+            smax = np.maximum(S.max(axis=0), 0.0)  # IPOPT keeps bounds within ~1e-8
             if smax.max() > 1e-6:
                 d["slack_steps"] += 1
             for j, name in enumerate(SOFT_NAMES):
@@ -724,5 +754,75 @@ def closed_loop(controller, params: CMDParams, reference, t_end: float, task: st
     return out
 
 
-__all__ = ["MPCConfig", "MPCController", "SolverConfig", "TASKS", "TaskWeights", "closed_loop", "load_config",
+SCENARIO_TASKS = {"fig5": "body_velocity", "fig6": "body_velocity", "fig7": "inertial_velocity",
+                  "fig8": "inertial_velocity", "fig11": "position", "fig12": "position"}
+
+
+def compare(name: str, t_end: float | None = None, config: MPCConfig | None = None, progress=None) -> dict:
+    """MPC, backstepping and (body-velocity scenarios) LQR on a paper-figure scenario of
+    ``configs/baselines/figures.yaml``, scored by the same :func:`closed_loop` code.
+
+    Backstepping runs with the figure's gains (its own bounds, from the caption); the MPC with
+    ``config`` (default: the YAML, i.e. the envs' ConstraintSpec defaults); LQR with its YAML.
+    Returns ``{"mpc": metrics, "backstepping": metrics, "lqr": metrics or None, "bounds": ...}``.
+    """
+    from baselines.config import load_gains
+    from baselines.lqr import LQRController
+    from baselines.scenarios import build
+
+    if name not in SCENARIO_TASKS:
+        raise ParameterError("scenario", name, f"one of {sorted(SCENARIO_TASKS)}", _closest(name, SCENARIO_TASKS))
+    params = CMDParams.paper()
+    task = SCENARIO_TASKS[name]
+    bs, sc = build(name, params)
+    ref = tuple(float(a) for a in sc["reference"])
+    T = float(sc["t_end"] if t_end is None else t_end)
+    cfg = config if config is not None else load_config()
+    out = {"scenario": name, "task": task, "reference": ref, "t_end": T,
+           "bounds": {"theta_p": cfg.theta_p, "v_x_dot": cfg.v_x_dot, "phi_ddot": cfg.phi_ddot,
+                      "tau": float(params.tau_max if cfg.tau is None else cfg.tau)}}
+    runs = [("mpc", lambda: MPCController(params, task, cfg, ref)), ("backstepping", lambda: bs)]
+    if task == "body_velocity":
+        runs.append(("lqr", lambda: LQRController(params, load_gains("lqr"), ref)))
+    else:
+        out["lqr"] = None  # the LQR baseline tracks body velocities only
+    for key, make in runs:
+        if progress:
+            progress(f"{name}: {key} ({T:g} s)")
+        out[key] = closed_loop(make(), params, ref, T, task)
+        out[key].pop("trace")
+    return out
+
+
+def _main(argv=None) -> int:
+    """``python -m baselines.mpc --compare fig5 fig7 fig11 [--t-end S]``: the comparison table."""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m baselines.mpc", description=compare.__doc__.split("\n")[0])
+    ap.add_argument("--compare", nargs="+", default=["fig5", "fig7", "fig11"], metavar="SCENARIO")
+    ap.add_argument("--t-end", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    a = ap.parse_args(argv)
+    try:
+        for name in a.compare:
+            r = compare(name, a.t_end, progress=lambda m: print(m, file=sys.stderr, flush=True))
+            print(f"\n{name} ({r['task']}, reference {r['reference']}, {r['t_end']:g} s); bounds {r['bounds']}")
+            keys = [k for k in r["mpc"] if k not in ("diagnostics", "t_fell")]
+            print("| metric | " + " | ".join(c for c in ("mpc", "backstepping", "lqr") if r.get(c)) + " |")
+            print("|---" * (1 + sum(1 for c in ("mpc", "backstepping", "lqr") if r.get(c))) + "|")
+            for k in keys:
+                vals = [r[c][k] for c in ("mpc", "backstepping", "lqr") if r.get(c)]
+                print(f"| {k} | " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in vals) + " |")
+            print("mpc diagnostics:", r["mpc"]["diagnostics"])
+    except ParameterError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+__all__ = ["MPCConfig", "MPCController", "SolverConfig", "TASKS", "TaskWeights", "closed_loop", "compare", "load_config",
            "mpc_policy"]
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())

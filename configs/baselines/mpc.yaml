@@ -20,7 +20,10 @@ solver:
   tol: 1.0e-6
   accept_tol: 1.0e-5  # a non-converged iterate is used if it violates the constraints by <= this
   qpsol: qrqp
-  options: {}
+  options: {}         # passed to casadi.nlpsol (e.g. {ipopt.print_level: 5})
+  task_options:       # per task, over `options`: the adaptive barrier update (the default) takes
+                      # 50 iterations (the limit) a step on the position task; monotone ~10
+    position: {ipopt.mu_strategy: monotone}
 weights:              # stage cost dt * (e' Q e + r_tau |tau - tau_t|^2 + r_dtau |dtau|^2)
   body_velocity:   {q_theta: 1.0, q_vx: 10.0, q_vy: 10.0, q_phidot: 1.0, q_thetadot: 0.1, r_tau: 0.1, r_dtau: 0.0}
   inertial_velocity: {q_theta: 0.1, q_vx: 10.0, q_vy: 10.0, q_phidot: 1.0, q_thetadot: 0.1, r_tau: 0.1, r_dtau: 0.0}

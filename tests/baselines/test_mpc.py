@@ -223,3 +223,23 @@ def test_body_velocity_fig5_short_run_holds_the_bounds_and_beats_backstepping(bo
     t = np.arange(1, 76) * 0.02
     best = np.sqrt(np.mean((np.minimum(4 * t, 4.0) - 4.0) ** 2))
     assert best <= m["rms phi_dot"] < 1.3 * best
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario, t_end, rms_key", [
+    ("fig5", 10.0, "rms phi_dot"),
+    ("fig7", 10.0, "rms inertial speed"),
+    ("fig11", 8.0, "rms position"),
+])
+def test_paper_scenarios_mpc_holds_every_bound_and_tracks_at_least_as_well_as_backstepping(scenario, t_end, rms_key):
+    """Figs 5, 7, 11 (references (1, 1, 4), (1, 1, 6), (2, 2, 2 pi)) from rest: 0 falls, 0
+    fallbacks, every bound of the spec held at every 1 ms plant step, and the MPC's tracking
+    RMS no worse than backstepping's (figure gains) by the same scoring code."""
+    from baselines.mpc import compare
+
+    r = compare(scenario, t_end)
+    m, b = r["mpc"], r["backstepping"]
+    assert not m["fell"] and m["diagnostics"]["fallbacks"] == 0
+    for k, bar in r["bounds"].items():
+        assert m[f"max |{k}|"] <= bar * (1 + 1e-9), (k, m[f"max |{k}|"], bar)
+    assert m[rms_key] <= b[rms_key]
