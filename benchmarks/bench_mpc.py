@@ -6,10 +6,12 @@ For each task (paper-figure reference, from rest, the analytic model as plant) t
 closed loop for ``--seconds`` simulated seconds; every ``control()`` call is timed (wall clock
 ``perf_counter`` and this process's CPU time ``process_time``: on a shared machine the wall
 clock includes waiting for a core, the CPU time does not). The baseline row is the backstepping
-body-velocity controller's ``control()`` on the Fig 5 scenario, in the same process. The table
-gives median and p99 per step [ms], the ratio to the baseline's median, the IPOPT iterations
-per step, and whether the p99 fits the control period (real time). Timings are machine-
-dependent: they are printed (``--out FILE`` also writes the table, atomically), never checked in.
+body-velocity controller's ``control()`` on the Fig 5 scenario, in the same process. The
+table gives median and p99 per step [ms], the ratio of CPU medians to the baseline's, the
+IPOPT iterations per step, and whether the p99 fits the control period (real time), by wall
+clock and by CPU time (the solver is single-threaded, so on an idle machine the two agree).
+Timings are machine-dependent: they are printed (``--out FILE`` also writes the table,
+atomically), never checked in.
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ def main(argv=None) -> int:
                                                                        "w_bar_2": 4.0}), REFS["body_velocity"])
     print(f"baseline: backstepping body velocity, {a.seconds:g} s at dt = {bs.dt:g} s ...", flush=True)
     bw, bc, _ = _timed_run(bs, params, REFS["body_velocity"], a.seconds, 1)
-    base = float(np.median(bw))
+    base = float(np.median(bc))
     rows = [("backstepping (baseline)", "body_velocity", "-", bs.dt, bw, bc, float("nan"))]
     for N in horizons:
         cfg = cfg0.replace(horizon=N)
@@ -81,15 +83,15 @@ def main(argv=None) -> int:
         f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)",
         "",
         "| controller | task | N | dt [ms] | wall median [ms] | wall p99 [ms] | CPU median [ms] | CPU p99 [ms] "
-        "| median / baseline | iterations/step | real time (wall p99 <= dt) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| CPU median / baseline | iterations/step | wall p99 <= dt | CPU p99 <= dt |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, task, N, dt, w, cp, it in rows:
-        md, p99 = np.median(w), np.percentile(w, 99)
+        md, p99, cmd, cp99 = np.median(w), np.percentile(w, 99), np.median(cp), np.percentile(cp, 99)
         lines.append(
-            f"| {name} | {task} | {N} | {dt * 1e3:g} | {md:.3f} | {p99:.3f} | {np.median(cp):.3f} | "
-            f"{np.percentile(cp, 99):.3f} | {md / base:.0f}x | {'-' if it != it else f'{it:.1f}'} | "
-            f"{'yes' if p99 <= dt * 1e3 else 'no'} |"
+            f"| {name} | {task} | {N} | {dt * 1e3:g} | {md:.3f} | {p99:.3f} | {cmd:.3f} | {cp99:.3f} | "
+            f"{cmd / base:.0f}x | {'-' if it != it else f'{it:.1f}'} | {'yes' if p99 <= dt * 1e3 else 'no'} | "
+            f"{'yes' if cp99 <= dt * 1e3 else 'no'} |"
         )
     text = "\n".join(lines)
     print("\n" + text)

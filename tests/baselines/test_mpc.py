@@ -65,6 +65,7 @@ from baselines.mpc import (  # noqa: E402
 from cmd_env.errors import StateShapeError  # noqa: E402
 
 PAPER = CMDParams.paper()
+SHORT = load_config({"horizon": 10})  # tests of the mechanics: a short horizon builds and solves faster
 KA_WEIGHTS = TaskWeights(q_theta=100, q_vx=10, q_vy=10, q_phidot=1, q_thetadot=1, r_tau=1.0)
 KA_X0 = np.array([0.0, 0.0, 0.0, 0.03, 0.05, -0.1, 0.2, 0.1])
 
@@ -154,9 +155,9 @@ def test_bad_state_and_reference_raise_typed_errors(body_mpc):
         MPCController(PAPER, "body_velocty")
 
 
-def test_policy_adapter_returns_bounded_actions(body_mpc):
-    pol = mpc_policy(PAPER, "body_velocity", reference=(0.5, 0.0, 1.0), action="normalized")
-    assert pol.dt == load_config().dt
+def test_policy_adapter_returns_bounded_actions():
+    pol = mpc_policy(PAPER, "body_velocity", SHORT, reference=(0.5, 0.0, 1.0), action="normalized")
+    assert pol.dt == SHORT.dt
     obs = np.zeros((2, 11))
     obs[:, 8:11] = (0.5, 0.0, 1.0)
     obs[1, 3] = 0.05
@@ -170,7 +171,7 @@ def test_policy_adapter_returns_bounded_actions(body_mpc):
 def test_solver_failure_falls_back_to_the_previous_plan():
     """A genuine non-converged solve (1 IPOPT iteration, no tolerance for an infeasible iterate)
     applies the previous plan's next inputs, counted, without raising."""
-    cfg = load_config()
+    cfg = SHORT
     c = MPCController(PAPER, "body_velocity", cfg, (1.0, 0.0, 0.0))
     x = np.zeros(8)
     c.control(x)
@@ -190,7 +191,7 @@ def test_solver_failure_falls_back_to_the_previous_plan():
 def test_slack_only_where_feasibility_needs_it():
     """Starting beyond the lean bound the hard problem is infeasible: the slack absorbs it
     (reported), the controller does not raise, and the lean is brought back inside."""
-    c = MPCController(PAPER, "balance", load_config())
+    c = MPCController(PAPER, "balance", SHORT)
     x = np.zeros(8)
     x[3] = 0.66  # > theta_p bound 0.6
     r = closed_loop(c, PAPER, (0.0, 0.0, 0.0), 0.6, "balance", x0=x)
