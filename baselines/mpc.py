@@ -24,6 +24,10 @@ the torque held, the scheme of :func:`cmd_env.model.rk4_step`)::
          |phi_ddot(x_j, tau_k)| <= m w_bar_2 + s_k,2  (j = k, k+1),  |(phi_dot_{k+1} - phi_dot_k)/dt| <= m w_bar_2 + s_k,2
          s_k >= 0                                              (s = 0 for bounds not in ``soft``)
 
+(``accel_mode: forced``, the default on the inertial-velocity and position tasks as in the
+envs: ``v_x_dot - v_y phi_dot`` (eq 94) in place of ``v_x_dot``; a spinning robot tracking an
+inertial velocity cannot keep the total ``|v_x_dot|`` small.)
+
 with ``m = bound_margin`` (default 0.97: room for the ZOH-interval peaks between nodes and the
 plant's finer integration). The accelerations are bounded as the state derivative under the
 held torque at both ends of each interval (the end is the constraint spec's definition; the
@@ -84,6 +88,15 @@ NX = 8
 NS = 3  # slacks per interval: theta_p, v_x_dot, phi_ddot
 NG_PATH = 14  # path constraints per interval (two one-sided rows per bounded quantity)
 _VEL_IDX = (3, 4, 5, 6, 7)
+ACCEL_MODES = ("auto", "total", "forced")
+#: ``accel_mode: auto``: the envs' defaults (configs/envs/*.yaml: forced on the inertial-velocity
+#: and position tasks, eq 94; total on body velocity and balance, eq 81)
+AUTO_ACCEL_MODE = {"body_velocity": "total", "balance": "total", "inertial_velocity": "forced", "position": "forced"}
+
+
+def accel_mode_of(task: str, mode: str) -> str:
+    """The acceleration-bound mode ``total`` or ``forced`` for ``task`` (resolving ``auto``)."""
+    return AUTO_ACCEL_MODE[task] if mode == "auto" else mode
 
 
 def _closest(key, names):
@@ -174,6 +187,7 @@ class MPCConfig:
     phi_ddot: float = 4.0  #: |phi_ddot| bound [rad/s^2] (ConstraintSpec.phi_ddot)
     tau: float | None = None  #: per-wheel torque bound [N m]; None: params.tau_max
     terminal: str = "dare"  #: terminal cost: dare (DARE of the upright linearisation) | none
+    accel_mode: str = "auto"  #: total: bound v_x_dot; forced: v_x_dot - v_y phi_dot (eq 94); auto: the env's
     bound_margin: float = 0.97  #: the MPC enforces this fraction of the lean/acceleration bounds
     soft: tuple = SOFT_NAMES  #: bounds that may be relaxed by a penalised slack
     slack_l1: float = 1e4  #: exact L1 penalty on the slacks
@@ -188,6 +202,8 @@ class MPCConfig:
         s(self, "substeps", _num("substeps", self.substeps, lo=1, integer=True))
         if self.model not in ("nonlinear", "linear"):
             raise ParameterError("model", self.model, "'nonlinear' or 'linear'")
+        if self.accel_mode not in ACCEL_MODES:
+            raise ParameterError("accel_mode", self.accel_mode, f"one of {ACCEL_MODES}", _closest(self.accel_mode, ACCEL_MODES))
         if self.terminal not in ("dare", "none"):
             raise ParameterError("terminal", self.terminal, "'dare' or 'none'")
         for n in ("theta_p", "v_x_dot", "phi_ddot"):
@@ -354,6 +370,8 @@ class _OCP:
         n += NX
         u_prev = p_tp
         stagewise = cfg.solver.name == "fatrop"
+        forced = accel_mode_of(task, cfg.accel_mode) == "forced"
+        self.accel_mode = "forced" if forced else "total"
         for k in range(N):
             uk = ca.SX.sym(f"U{k}", nu)
             sk = ca.SX.sym(f"S{k}", NS)
@@ -388,11 +406,18 @@ class _OCP:
             xe = xn if stagewise else xk1
             a0 = f(xk, uk)  # start of the interval: the new torque at the old state
             a1 = f(xe, uk)  # end of the interval under the held torque
+            # forced mode (eq 94): v_x_dot - v_y phi_dot; the finite difference as the env
+            # computes it, minus the mean of v_y phi_dot at the two ends
+            q0 = a0[4] - xk[5] * xk[6] if forced else a0[4]
+            q1 = a1[4] - xe[5] * xe[6] if forced else a1[4]
+            qm = (xe[4] - xk[4]) / dt
+            if forced:
+                qm = qm - 0.5 * (xk[5] * xk[6] + xe[5] * xe[6])
             rows = [
                 (xe[3], sk[0], bars[0]),
-                (a0[4], sk[1], bars[1]),
-                (a1[4], sk[1], bars[1]),
-                ((xe[4] - xk[4]) / dt, sk[1], bars[1]),
+                (q0, sk[1], bars[1]),
+                (q1, sk[1], bars[1]),
+                (qm, sk[1], bars[1]),
                 (a0[6], sk[2], bars[2]),
                 (a1[6], sk[2], bars[2]),
                 ((xe[6] - xk[6]) / dt, sk[2], bars[2]),
@@ -683,7 +708,7 @@ def mpc_policy(params: CMDParams, task: str = "body_velocity", config: MPCConfig
 
 # ---------------------------------------------------------------------- closed-loop checks
 def closed_loop(controller, params: CMDParams, reference, t_end: float, task: str, plant_dt: float = 0.001,
-                x0=None, fall_threshold: float = 1.2):
+                x0=None, fall_threshold: float = 1.2, accel_mode: str = "auto"):
     """Run any ``control(state, reference, t) -> tau`` controller on the analytic model.
 
     The torque is held over the controller's period ``controller.dt``; the plant is
@@ -693,7 +718,9 @@ def closed_loop(controller, params: CMDParams, reference, t_end: float, task: st
     under the new torque -- so the maxima cover every point the spec could measure. The
     same code scores every controller. Returns a dict of metrics (SI):
 
-    ``max |theta_p|``, ``max |v_x_dot|``, ``max |phi_ddot|``, ``max |tau|``, ``fell``,
+    ``max |theta_p|``, ``max |v_x_dot|`` (``accel_mode`` forced, the default on the inertial-
+    velocity and position tasks as in the envs: ``|v_x_dot - v_y phi_dot|``), ``max |phi_ddot|``,
+    ``max |tau|``, ``fell``,
     ``t_fell`` and per task the RMS tracking errors over the run at the control period
     (body velocity: ``rms v_x``, ``rms v_y``, ``rms phi_dot``; inertial velocity:
     ``rms inertial speed`` = sqrt(mean((x_dot - x_dot_r)^2 + (y_dot - y_dot_r)^2)),
@@ -711,6 +738,11 @@ def closed_loop(controller, params: CMDParams, reference, t_end: float, task: st
     p, v = x[:4].copy(), x[4:].copy()
     controller.reset(x)
     ref = tuple(float(a) for a in reference)
+    forced = accel_mode_of(task, accel_mode) == "forced"
+
+    def ax(v, vd):
+        return abs(vd[0] - v[1] * v[2]) if forced else abs(vd[0])
+
     mx = {"theta_p": abs(p[3]), "v_x_dot": 0.0, "phi_ddot": 0.0, "tau": 0.0}
     E = []  # tracking samples at the control period
     fell, t_fell = False, math.nan
@@ -719,13 +751,13 @@ def closed_loop(controller, params: CMDParams, reference, t_end: float, task: st
         tau = np.asarray(controller.control(np.concatenate([p, v]), ref, t), dtype=float)
         mx["tau"] = max(mx["tau"], float(np.max(np.abs(tau))))
         _, vd = rhs(p, v, tau, params)
-        mx["v_x_dot"] = max(mx["v_x_dot"], abs(vd[0]))
+        mx["v_x_dot"] = max(mx["v_x_dot"], ax(v, vd))
         mx["phi_ddot"] = max(mx["phi_ddot"], abs(vd[2]))
         for _ in range(sub):
             p, v = rk4_step(p, v, tau, params, plant_dt)
             _, vd = rhs(p, v, tau, params)
             mx["theta_p"] = max(mx["theta_p"], abs(p[3]))
-            mx["v_x_dot"] = max(mx["v_x_dot"], abs(vd[0]))
+            mx["v_x_dot"] = max(mx["v_x_dot"], ax(v, vd))
             mx["phi_ddot"] = max(mx["phi_ddot"], abs(vd[2]))
         E.append(np.concatenate([p, v]))
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))) or abs(p[3]) > fall_threshold:
@@ -733,6 +765,7 @@ def closed_loop(controller, params: CMDParams, reference, t_end: float, task: st
             break
     X = np.array(E)
     out = {f"max |{k}|": float(val) for k, val in mx.items()}
+    out["accel_mode"] = "forced" if forced else "total"
     out.update(fell=fell, t_fell=t_fell)
     r = np.asarray(ref)
     if task == "body_velocity":
@@ -807,7 +840,8 @@ def _main(argv=None) -> int:
         for name in a.compare:
             r = compare(name, a.t_end, progress=lambda m: print(m, file=sys.stderr, flush=True))
             print(f"\n{name} ({r['task']}, reference {r['reference']}, {r['t_end']:g} s); bounds {r['bounds']}")
-            keys = [k for k in r["mpc"] if k not in ("diagnostics", "t_fell")]
+            keys = [k for k in r["mpc"] if k not in ("diagnostics", "t_fell", "accel_mode")]
+            print(f"acceleration bound on {'v_x_dot - v_y phi_dot' if r['mpc']['accel_mode'] == 'forced' else 'v_x_dot'}")
             print("| metric | " + " | ".join(c for c in ("mpc", "backstepping", "lqr") if r.get(c)) + " |")
             print("|---" * (1 + sum(1 for c in ("mpc", "backstepping", "lqr") if r.get(c))) + "|")
             for k in keys:

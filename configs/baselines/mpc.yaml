@@ -6,6 +6,8 @@ horizon: 25           # shooting intervals N (0.5 s)
 substeps: 1           # RK4 steps per interval in the internal model (20 ms; 2 costs 1.6x)
 model: nonlinear      # nonlinear (generated model under CasADi) | linear (upright linearisation)
 terminal: dare        # terminal cost: dare (DARE solution of the upright linearisation) | none
+accel_mode: auto      # v_x_dot bound on: total | forced (v_x_dot - v_y phi_dot, eq 94) | auto (the
+                      # envs' defaults: forced on inertial_velocity and position, total otherwise)
 theta_p: 0.6          # |theta_p| bound [rad]
 v_x_dot: 2.0          # |v_x_dot| bound [m/s^2]
 phi_ddot: 4.0         # |phi_ddot| bound [rad/s^2]
