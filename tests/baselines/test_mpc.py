@@ -98,6 +98,7 @@ def test_first_input_equals_lqr_with_dare_terminal_cost(N, dlqr_first_input):
     assert np.max(np.abs(tau - ref)) <= 1e-6 * np.max(np.abs(ref))
 
 
+@pytest.mark.slow  # (an IPOPT closed loop / long horizons: tens of seconds on 2 cores)
 def test_first_input_converges_to_lqr_as_the_horizon_grows(dlqr_first_input):
     """Without a terminal cost the first input approaches LQR's as N grows (measured: relative
     error 0.28 at N = 10, 0.038 at N = 40, 5e-6 at N = 160 -- the slow test)."""
@@ -209,6 +210,7 @@ def _backstepping(kind, ref):
     return BodyVelocityController(PAPER, load_gains(kind, {"theta_bar_p": 0.6, "w_bar_1": 2.0, "w_bar_2": 4.0}), ref)
 
 
+@pytest.mark.slow  # (an IPOPT closed loop / long horizons: tens of seconds on 2 cores)
 def test_body_velocity_fig5_short_run_holds_the_bounds_and_beats_backstepping(body_mpc):
     """Fig 5 reference (1, 1, 4), 1.5 s from rest: no fall, every bound of the spec held at every
     1 ms plant step, and the yaw-rate RMS error well below backstepping's on the same window
