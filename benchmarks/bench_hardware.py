@@ -78,7 +78,7 @@ def bench_inference(n_calls: int, rounds: int):
 
 
 def bare_loop(rate_hz: float, seconds: float, spin: float, prio):
-    from cmd_env.hardware.rt import realtime
+    from cmd_env.hardware.rt import realtime, wait_until
 
     dt = 1.0 / rate_hz
     n = int(seconds * rate_hz)
@@ -88,12 +88,7 @@ def bare_loop(rate_hz: float, seconds: float, spin: float, prio):
         start = time.perf_counter()
         for k in range(n):
             deadline = start + k * dt
-            now = time.perf_counter()
-            if deadline - now > spin:
-                time.sleep(deadline - now - spin)
-            while time.perf_counter() < deadline:
-                pass
-            t = time.perf_counter()
+            t = wait_until(deadline, spin)
             late[k] = t - deadline
             if time.perf_counter() > deadline + dt:
                 missed += 1

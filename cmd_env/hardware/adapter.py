@@ -43,6 +43,7 @@ from cmd_env.errors import ParameterError
 from cmd_env.hardware import protocol as proto
 from cmd_env.hardware.estimator import EstimatorConfig, StateEstimator
 from cmd_env.hardware.protocol import Mode, ProtocolError
+from cmd_env.hardware.rt import wait_until
 from cmd_env.hardware.safety import SafetyConfig, SafetyLayer
 
 LOG_FORMAT = "cmd-bench-log/1"
@@ -280,12 +281,7 @@ class Adapter:
         try:
             while True:
                 deadline = start + k * dt
-                now = time.perf_counter()
-                if deadline - now > spin:
-                    time.sleep(deadline - now - spin)
-                while time.perf_counter() < deadline:
-                    pass
-                t_tick = time.perf_counter()
+                t_tick = wait_until(deadline, spin)
                 self.lateness.append(t_tick - deadline)
                 self.tick(k, t_tick)
                 t_sent = time.perf_counter()

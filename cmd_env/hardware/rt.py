@@ -33,3 +33,16 @@ def realtime(priority: int | None):
         yield f"SCHED_FIFO priority {int(priority)}"
     finally:
         os.sched_setscheduler(0, old_policy, old_param)
+
+
+def wait_until(deadline: float, spin: float) -> float:
+    """Sleep until ``spin`` seconds before ``deadline`` (``time.perf_counter`` clock), busy-wait
+    the rest; returns the time it woke (the adapter loop's and the benchmark's timer)."""
+    import time
+
+    now = time.perf_counter()
+    if deadline - now > spin:
+        time.sleep(deadline - now - spin)
+    while time.perf_counter() < deadline:
+        pass
+    return time.perf_counter()
