@@ -84,7 +84,10 @@ def test_subcommand_help_is_answered_by_the_subcommand():
     proc = run_cli("demo", "--help")
     assert proc.returncode == 0, proc.stderr
     assert "usage: cmd-bench demo" in proc.stdout
-    assert "--tilt" in proc.stdout
+    assert "--suite" in proc.stdout
+    proc = run_cli("balance-demo", "--help")
+    assert proc.returncode == 0, proc.stderr
+    assert "usage: cmd-bench balance-demo" in proc.stdout and "--tilt" in proc.stdout
 
 
 def test_table_entries_resolve_when_their_module_exists():

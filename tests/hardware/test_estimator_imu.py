@@ -57,7 +57,11 @@ def _mujoco(par):
     from cmd_env.mujoco.sim import MujocoCMD
 
     if "sim" not in _SIM:
-        _SIM["sim"] = MujocoCMD(par)
+        # a rigid axle, as the analytic model has: with the default wheel suspension the springs
+        # hold their static preload at the instant the state is set, so the pendulum's vertical
+        # acceleration under a pitch rate differs (0.32 m/s^2 at the 'all of it' state) -- a
+        # model difference, not the IMU's
+        _SIM["sim"] = MujocoCMD(par, suspension_stiffness=None)
     return _SIM["sim"]
 
 
