@@ -175,10 +175,12 @@ def planar_rms_pct(e, r) -> float | None:
     return 100 * math.sqrt(float(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2))) / den
 
 
-def fill_after_fall(n_total: int, error, reference_full, ratios, tau, velocity_task: bool):
+def fill_after_fall(n_total: int, error, reference_full, ratios, tau, velocity_task: bool, start_error=None):
     """Extend the samples of an episode that ended early to ``n_total`` (module doc: the robot
     lies where it fell). ``reference_full`` (n_total, 3) is the scenario's reference at every
-    sample; the others have the survived length ``n``. Returns (error, ratios, tau)."""
+    sample; the others have the survived length ``n``; ``start_error`` (pose tasks with no
+    sample, ``n = 0``): the error of the start pose against a zero reference. Returns
+    (error, ratios, tau)."""
     n = len(error)
     if n >= n_total:
         return error, ratios, tau
@@ -187,10 +189,12 @@ def fill_after_fall(n_total: int, error, reference_full, ratios, tau, velocity_t
     if velocity_task:
         e_rest = np.zeros((m, error.shape[1]))
         e_rest[:, :3] = ref_rest
+    elif n == 0:
+        e_rest = np.repeat(np.asarray(start_error, dtype=float)[None], m, axis=0)
+        e_rest[:, :3] += ref_rest
     else:
         e_rest = np.repeat(error[-1:], m, axis=0).astype(float)
-        r_fall = reference_full[n - 1] if n else reference_full[0]
-        e_rest[:, :3] += ref_rest - r_fall
+        e_rest[:, :3] += ref_rest - reference_full[n - 1]
     out_r = {c: np.concatenate([v, np.full(m, max(float(v[-1]) if n else 0.0, VIOLATED))]) for c, v in ratios.items()}
     tau_rest = np.zeros((m, tau.shape[1]))
     return np.concatenate([error, e_rest]), out_r, np.concatenate([tau, tau_rest])

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_env.errors import ParameterError
+from cmd_env.errors import ConvergenceError, InfeasibleError, ParameterError
 from cmd_env.evaluation import metrics as M
 from cmd_env.evaluation.suites import VELOCITY_TASKS, Scenario, Suite
 
@@ -117,9 +117,18 @@ def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: floa
         compute = []
         first = True
         k = 0
+        entry_error = None
         while True:
             c0 = time.perf_counter()
-            action, _ = policy.predict(obs, episode_start=np.array([first]), deterministic=True)
+            try:
+                action, _ = policy.predict(obs, episode_start=np.array([first]), deterministic=True)
+            except (InfeasibleError, ConvergenceError) as e:
+                # the entry cannot act here (a reference outside its feasible set, a solver that
+                # did not converge): the episode ends and is scored as a fall at this time
+                entry_error = f"{type(e).__name__}: {e}"
+                fell = True
+                fall_time = float(k * entry.dt)
+                break
             compute.append(time.perf_counter() - c0)
             first = False
             obs, r, term, trunc, info = env.step(np.asarray(action))
@@ -142,22 +151,26 @@ def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: floa
                 break
     finally:
         env.close()
+    if bounds is None:  # (the entry failed before the first step)
+        bounds = _bounds(env, {"constraint_values": dict.fromkeys(env.unwrapped.constraint_spec.bounds())})
     rec_out = score_samples(scenario, np.array(ts), errs, refs, cvs, bounds, taus, grid_dt, tracking_scale, fell,
-                            diverged, fall_time, ret)
+                            diverged, fall_time, ret, n_w=env.unwrapped.core.n_w)
+    rec_out["metrics"]["entry_failed"] = entry_error is not None
+    rec_out["metrics"]["entry_error"] = entry_error
     c = np.array(compute) * 1e6
-    timing = {"id": scenario.id, "steps": len(c), "predict_us_median": float(np.median(c)),
-              "predict_us_p99": float(np.percentile(c, 99))}
+    timing = {"id": scenario.id, "steps": len(c), "predict_us_median": float(np.median(c)) if len(c) else None,
+              "predict_us_p99": float(np.percentile(c, 99)) if len(c) else None}
     return rec_out, timing
 
 
 def score_samples(scenario: Scenario, ts, errs, refs, cvs, bounds: dict, taus, grid_dt, tracking_scale, fell=False,
-                  diverged=False, fall_time=None, ret=0.0) -> dict:
+                  diverged=False, fall_time=None, ret=0.0, n_w: int = 4) -> dict:
     """Score grid samples (lists of per-sample arrays) of one scenario: the record of a run or
     of a log; an episode that ended early is filled to the scenario's duration (metrics doc)."""
     n_grid = int(round(scenario.duration / grid_dt))
     names = list(bounds)
-    err = np.array(errs, dtype=float).reshape(len(errs), -1)
-    tau = np.array(taus, dtype=float).reshape(len(taus), -1)
+    err = np.array(errs, dtype=float).reshape(len(errs), len(tracking_scale))
+    tau = np.array(taus, dtype=float).reshape(len(taus), n_w)
     cv = np.array(cvs, dtype=float).reshape(len(cvs), len(names))
     ratios = {c: constraint_ratio(c, cv[:, i], bounds[c]) for i, c in enumerate(names)}
     t_full = grid_dt * np.arange(1, n_grid + 1)
@@ -167,7 +180,15 @@ def score_samples(scenario: Scenario, ts, errs, refs, cvs, bounds: dict, taus, g
             last = np.array(refs[-1:] or [[0.0, 0.0, 0.0]], dtype=float)
             ref_full = np.concatenate([np.array(refs, dtype=float).reshape(-1, 3),
                                        np.repeat(last, n_grid - len(refs), axis=0)])
-        err, ratios, tau = M.fill_after_fall(n_grid, err, ref_full, ratios, tau, scenario.task in VELOCITY_TASKS)
+        start = None
+        if len(err) == 0:  # failed before the first sample: the robot stands at its start pose
+            p0 = np.asarray(scenario.init_p if scenario.init_p is not None else (0.0, 0.0, 0.0, 0.0), dtype=float)
+            start = np.zeros(err.shape[1])
+            start[:3] = -p0[:3]
+            if err.shape[1] > 3:
+                start[3] = p0[3]
+        err, ratios, tau = M.fill_after_fall(n_grid, err, ref_full, ratios, tau, scenario.task in VELOCITY_TASKS,
+                                             start_error=start)
         ref = ref_full
     else:
         ref = np.array(refs, dtype=float).reshape(-1, 3)

@@ -239,3 +239,16 @@ def test_an_exported_lqr_bundle_scores_like_the_lqr_baseline(tmp_path):
     for rb, rr in zip(b["scenarios"], ref["scenarios"]):
         assert rb["metrics"]["tracking_score"] == pytest.approx(rr["metrics"]["tracking_score"], rel=1e-6)
         assert rb["metrics"]["worst_violation"] == pytest.approx(rr["metrics"]["worst_violation"], rel=1e-6)
+
+
+def test_an_entry_that_cannot_act_is_scored_as_a_fall_not_raised(tmp_path):
+    """LQR's feed-forward has no lean for (v_x, phi_dot) = (1.5, 6) within its bound: the
+    controller raises InfeasibleError at the first step. The run goes on; the scenario is a fall
+    at t = 0, scored as standing still for its whole duration (velocity task: e = r)."""
+    s = _suite(tmp_path, BV.replace("[[0.0, 0.2, 0.1, 0.5], [0.5, 0.0, 0.3, 0.0]]", "[[0.0, 1.5, 0.0, 6.0]]"))
+    r = evaluate(baseline("lqr", dt=0.01), s, "BodyVelocity", progress=False, scenario_ids=["a"])
+    m = r["scenarios"][0]["metrics"]
+    assert m["entry_failed"] and "InfeasibleError" in m["entry_error"]
+    assert m["fell"] and m["fall_time"] == 0.0
+    assert m["tracking_rms"] == pytest.approx([1.5, 0.0, 6.0])
+    assert m["within_bounds_frac"] == 0.0
