@@ -152,6 +152,17 @@ class _ZeroVelocity:
         return state, (0.0, 0.0, 0.0)
 
 
+def _layout(kind: str, task: str, decoder):
+    """``obs -> (state8, reference)`` for a controller of ``kind`` on ``task``: the decoder as it
+    is, except LQR (a body-velocity law) on InertialVelocity (reference rotated into B) and on
+    Balance (zero velocity reference)."""
+    if kind == "lqr" and task == "InertialVelocity":
+        return _RotatedReference(decoder)
+    if kind == "lqr" and task == "Balance":
+        return _ZeroVelocity(decoder)
+    return decoder
+
+
 def baseline_policy(env, kind: str, params=None, gains=None, **overrides) -> ControllerPolicy:
     """A baseline entry for ``env`` (module doc): reads ``env``'s observation, returns its action.
 
@@ -182,12 +193,10 @@ def baseline_policy(env, kind: str, params=None, gains=None, **overrides) -> Con
     if kind == "lqr":
         g = load_gains("lqr", {**common, **ov})
         ctrl = LQRController(P, g)
-        layout = {"BodyVelocity": decoder, "InertialVelocity": _RotatedReference(decoder)}.get(task, _ZeroVelocity(decoder))
     elif task == "BodyVelocity":
         g = load_gains("body_velocity", {**common, "theta_bar_p": b["theta_p"], "w_bar_1": b["v_x_dot"],
                                          "w_bar_2": b["phi_ddot"], **ov})
         ctrl = BodyVelocityController(P, g)
-        layout = decoder
     else:
         vel = load_gains("inertial_velocity", {**common, "theta_bar_p": b["theta_p"], "v_bar_xf": b["v_x_dot"],
                                                "w_bar_2": b["phi_ddot"],
@@ -197,8 +206,7 @@ def baseline_policy(env, kind: str, params=None, gains=None, **overrides) -> Con
         else:
             pos = load_gains("position", {k[4:]: v for k, v in ov.items() if k.startswith("pos.")})
             ctrl = PositionController(P, pos, vel)
-        layout = decoder
-    pol = ControllerPolicy(ctrl, obs_layout=layout, action="normalized", tau_scale=tau_lim)
+    pol = ControllerPolicy(ctrl, obs_layout=_layout(kind, task, decoder), action="normalized", tau_scale=tau_lim)
     pol.name = kind
     pol.task = task
     pol.config = {"kind": kind, "task": task, "dt": dt, "gains": ctrl_gains(ctrl)}
@@ -248,9 +256,7 @@ def bundle_policy(env, path: str, runtime: str = "numpy"):
         return b
     tau_lim = float(constraint_bounds(env)["tau"])
     dec = ObservationDecoder(task_name(env), observation_names(env))
-    layout = {"InertialVelocity": _RotatedReference(dec)} if b.meta["controller"]["kind"] == "lqr" else {}
-    layout = layout.get(task_name(env), _ZeroVelocity(dec) if (b.meta["controller"]["kind"] == "lqr"
-                                                                and task_name(env) == "Balance") else dec)
+    layout = _layout(b.meta["controller"]["kind"], task_name(env), dec)
     return ControllerPolicy(b.controller, obs_layout=layout, action="normalized", tau_scale=tau_lim)
 
 

@@ -35,7 +35,6 @@ from cmd_env.evaluation import metrics as M
 from cmd_env.evaluation.suites import VELOCITY_TASKS, Scenario, Suite
 
 FORMAT = "cmd-bench-result/1"
-MUJOCO_TIMESTEP = 0.002  # the MuJoCo model's default step [s]; entries faster than that step at their period
 
 
 @dataclass(frozen=True)
@@ -89,8 +88,11 @@ def make_env(task: str, backend: str, dt: float, duration: float, overrides: dic
     kw = dict(overrides or {})
     kw["dt"] = dt
     kw["episode_seconds"] = duration
-    if backend == "mujoco" and dt < MUJOCO_TIMESTEP:
-        kw["mujoco"] = {**kw.get("mujoco", {}), "timestep": dt}
+    if backend == "mujoco":
+        from cmd_env.mujoco.builder import MujocoOptions
+
+        if dt < MujocoOptions().timestep:  # an entry faster than the model's step: step MuJoCo at its period
+            kw["mujoco"] = {**kw.get("mujoco", {}), "timestep": dt}
     return gym.make(env_id(task, backend), **kw)
 
 
