@@ -137,10 +137,7 @@ class MujocoBatch:
             m, d = s.model, s.data
             d.ctrl[s.index.actuators] = tau[i]
             s.last_clipped = bool(np.any(np.abs(tau[i]) > s.params.tau_max))
-            for _ in range(n_sub):
-                s.pre_step()
-                mujoco.mj_step(m, d)
-            s._track_heading()
+            s.advance(n_sub)
 
     def _bad(self):
         return np.array([sum(int(s.data.warning[int(k)].number) for k in _BAD) for s in self.sims])

@@ -19,6 +19,7 @@ import mujoco
 from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model.params import CMDParams
 from cmd_env.model.validation import check_last_dim
+from cmd_env.mujoco import _fast
 from cmd_env.mujoco.bridge import (qpos_qvel_to_state, roll_from_qpos, set_analytic_pose,
                                    state_to_qpos_qvel)
 from cmd_env.mujoco.builder import BuiltModel, MujocoOptions, build, roller_geometries
@@ -65,6 +66,7 @@ class MujocoCMD:
         self._damp = np.zeros(idx.roller_geoms.size)
         self._roller_body = self.model.geom_bodyid[idx.roller_geoms.ravel()]
         self._inv_b2 = np.repeat(1.0 / b**2, idx.n_rollers)
+        self._bind_buffers()
         self.z_offset = 0.0
         self._phi = 0.0
         key = (params, n_rollers, self.options)
@@ -150,8 +152,11 @@ class MujocoCMD:
         return p, v
 
     def _track_heading(self) -> None:
-        p, _ = qpos_qvel_to_state(self.built, self.data.qpos, self.data.qvel)
-        self._phi += math.remainder(float(p[2]) - self._phi, 2.0 * math.pi)
+        # the heading of qpos_qvel_to_state (atan2 of the axle's floor projection), alone
+        r = self.index.root_qpos
+        R = self._R9
+        mujoco.mju_quat2Mat(R, self._qpos[r + 3 : r + 7])
+        self._phi += math.remainder(math.atan2(R[3], R[0]) - self._phi, 2.0 * math.pi)
 
     # ------------------------------------------------------------------ stepping
     def step(self, tau, n_substeps: int = 1) -> None:
@@ -166,21 +171,35 @@ class MujocoCMD:
         tmax = self.params.tau_max
         self.last_clipped = bool(np.any(np.abs(tau) > tmax))
         self.data.ctrl[self.index.actuators] = tau
-        for _ in range(int(n_substeps)):
-            self.pre_step()
-            mujoco.mj_step(self.model, self.data)
+        self.advance(int(n_substeps))
+
+    def advance(self, n_substeps: int) -> None:
+        """``n_substeps`` physics steps (each :meth:`pre_step` + ``mj_step``) at the current
+        ``data.ctrl``, then the heading update; no checks (:meth:`step` checks). What
+        :meth:`step` and the batched backend's threads run."""
+        m, d = self.model, self.data
+        if self._flags:
+            self._check_contacts()
+            kern, args = _fast.pre_step, self._args
+            for _ in range(n_substeps):
+                n = d.ncon
+                if n and self._cview is None:
+                    self._check_contacts()
+                kern(n, self._cgeom, self._cpos, *args)
+                mujoco.mj_step(m, d)
+        else:
+            for _ in range(n_substeps):
+                mujoco.mj_step(m, d)
         self._track_heading()
 
     def pre_step(self) -> None:
-        """What :meth:`step` does before every ``mj_step`` (also for batched stepping).
-
-        Rolling friction (``rolling_friction="torque"``) and the massless-roller emulation
-        (``roller_spin="massless"``, see :meth:`_massless_rollers`).
-        """
-        if self._torque_rf:
-            self._apply_rolling_friction()
-        if self._massless:
-            self._massless_rollers()
+        """What :meth:`step` does before every ``mj_step``: rolling friction
+        (``rolling_friction="torque"``) and the massless-roller emulation
+        (``roller_spin="massless"``, see :meth:`_massless_rollers`), in one compiled call
+        (:func:`cmd_env.mujoco._fast.pre_step`)."""
+        if self._flags:
+            self._check_contacts()
+            _fast.pre_step(self.data.ncon, self._cgeom, self._cpos, *self._args)
 
     def _massless_rollers(self) -> None:
         """Emulate the analytic model's massless rollers (``roller_spin="massless"``).
@@ -188,40 +207,61 @@ class MujocoCMD:
         A roller not in the current contact list gets no hinge damping and the eq (7) spin
         rate ``v_x / (b sin alpha_i)`` of its wheel (``v_x`` of B along the axle), so that it
         meets the floor already spinning with it; rollers in contact keep the ``k_vr``
-        damping (implicit in MuJoCo's Euler step). Without this, a roller leaves contact,
+        damping (implicit in MuJoCo's Euler step) at the roller's own contact radius: the
+        contact sits ``rho < b`` from the roller axis off the barrel centre, so the roller
+        spins ``v / rho``; damping ``k_vr (rho/b)^2`` gives the analytic force ``k_vr v / b^2``
+        and power ``k_vr (v/b)^2`` (eq (7)'s roller). Without this, a roller leaves contact,
         stops within ``I / k_vr ~ 0.3 ms`` and must be spun up from rest by friction at every
         roller transition -- with the implicit damping its effective inertia in a step is
         ``I + dt k_vr`` (8x ``I`` at 2 ms), and the spin-up slip and impulses are what made
         the robot slip, yaw and fall when moving along the axle (docs/mujoco.md). The
         momentum this adds is that of the free rollers, ``I Omega`` (~1e-5 N m s each).
+        Contacts, roller poses and the axle are those of the last ``mj_step``'s (or
+        ``mj_forward``'s) position stage; ``v_x`` is from the current ``qvel``.
         """
-        d, free = self.data, self._free
-        free[:] = True
-        damp = self._damp
-        damp[:] = 0.0
-        n = d.ncon
-        if n:
-            con = d.contact
-            g = con.geom[:n]
-            r = self._geom_roller[g].max(axis=1)  # the roller of each contact (floor: -1)
-            ok = r >= 0
-            r = r[ok]
-            free[r] = False
-            # k_vr at the roller's own contact radius: the contact sits rho < b from the roller
-            # axis off the barrel centre, so the roller spins v / rho; damping k_vr (rho/b)^2
-            # gives the analytic force k_vr v / b^2 and power k_vr (v/b)^2 (eq (7)'s roller)
-            body = self._roller_body[r]
-            rel = con.pos[:n][ok] - d.xpos[body]
-            ax = d.xmat[body][:, [0, 3, 6]]  # roller axis (hinge x) in world coordinates
-            perp = rel - np.sum(rel * ax, axis=1)[:, None] * ax
-            rho2 = np.sum(perp * perp, axis=1)
-            damp[r] = self.params.k_vr * rho2 * self._inv_b2[r]
-        d_ = self.index.root_dof
-        axle = d.xmat[self.index.pendulum_body].reshape(3, 3)[:, 0]
-        v_x = float(axle @ d.qvel[d_ : d_ + 3])
-        dofs = self._roller_dofs
-        d.qvel[dofs[free]] = v_x * self._spin_per_vx[free]
-        self.model.dof_damping[dofs] = damp
+        if self._massless:
+            self._check_contacts()
+            _fast.pre_step(self.data.ncon, self._cgeom, self._cpos,
+                           *self._args[:-4], self._ints_massless, *self._args[-3:])
+
+    def _apply_rolling_friction(self) -> None:
+        """Ground torque ``-k_rw theta_i_dot`` about the axle on each wheel (theta_i abs. rate),
+        as a body torque in ``xfrc_applied`` (compiled, :func:`cmd_env.mujoco._fast.pre_step`)."""
+        _fast.pre_step(0, self._cgeom, self._cpos, *self._args[:-4], self._ints_rf, *self._args[-3:])
+
+    # ------------------------------------------------------------------ compiled pre-step buffers
+    def _bind_buffers(self) -> None:
+        """Views of the model/data buffers that :func:`cmd_env.mujoco._fast.pre_step` works on
+        (taken once: MuJoCo never reallocates them for a given ``MjModel``/``MjData``)."""
+        m, d, idx = self.model, self.data, self.index
+        flags = (_fast.ROLLING_FRICTION if self._torque_rf else 0) | (_fast.MASSLESS if self._massless else 0)
+        self._flags = flags
+        ints = np.array([idx.root_dof, idx.pendulum_body, flags], dtype=np.int64)
+        self._ints_massless = ints.copy()
+        self._ints_massless[_fast.I_FLAGS] = _fast.MASSLESS
+        self._ints_rf = ints.copy()
+        self._ints_rf[_fast.I_FLAGS] = _fast.ROLLING_FRICTION
+        floats = np.array([self.params.k_vr, self.params.k_rw], dtype=float)
+        self._qpos = d.qpos
+        self._R9 = np.zeros(9)
+        self._args = (d.xpos, d.xmat, d.qvel, m.dof_damping, d.xfrc_applied, self._geom_roller,
+                      self._roller_body.astype(np.int64), self._roller_dofs.astype(np.int64),
+                      self._spin_per_vx, self._inv_b2, idx.wheel_dof.astype(np.int64),
+                      idx.wheel_bodies.astype(np.int64), ints, floats, self._free, self._damp)
+        # placeholders of the contact views' type while there is no contact (never read)
+        self._cgeom = np.lib.stride_tricks.as_strided(np.zeros(2, np.int32), (1, 2), (8, 4))
+        self._cpos = np.lib.stride_tricks.as_strided(np.zeros(3), (1, 3), (24, 8))
+        self._cview = None
+
+    def _check_contacts(self) -> None:
+        """(Re)bind the contact views if there are contacts and they are unbound or moved."""
+        d = self.data
+        if not d.ncon:
+            return
+        if self._cview is not None and _fast.contact_address(d) == self._cview:
+            return
+        v = _fast.contact_views(d)
+        self._cview, self._cgeom, self._cpos = v
 
     def applied_torque(self) -> np.ndarray:
         """The wheel torques actually applied in the last physics step [N m], (n_w,).
@@ -287,15 +327,6 @@ class MujocoCMD:
         return {"roll": self.roll(), "axle_height": z, "heave": z - self.params.r_w,
                 "n_contacts": int(self.data.ncon), "applied_torque": self.applied_torque(),
                 "clipped": self.last_clipped, "wheel_normal_forces": self.wheel_normal_forces()}
-
-    def _apply_rolling_friction(self) -> None:
-        """Ground torque ``-k_rw theta_i_dot`` about the axle on each wheel (theta_i abs. rate)."""
-        d, idx = self.data, self.index
-        # absolute wheel rate about the axle: hinge rate + pendulum rate about its x axis
-        thd = d.qvel[idx.wheel_dof] + d.qvel[idx.root_dof + 3]
-        axle = d.xmat[idx.pendulum_body].reshape(3, 3)[:, 0]
-        tq = -self.params.k_rw * thd
-        d.xfrc_applied[idx.wheel_bodies, 3:6] = tq[:, None] * axle[None, :]
 
     # ------------------------------------------------------------------ rendering
     def render_frame(self, renderer, camera: str | int = "side") -> np.ndarray:
