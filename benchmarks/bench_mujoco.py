@@ -14,8 +14,13 @@ of its own 0.02 s timestep... its ``frame_skip`` -- whatever gymnasium does in `
   rolling-friction torque), then ``get_state``. Target: >= 0.15x the baseline env step.
 * ``CMD bare mj_step x n_sub`` -- the same physics without the Python per-step work.
 * ``MujocoBatch N`` -- one 10 ms period of N envs (``--batch``) on ``--threads`` threads,
-  reported as env-steps/s relative to the single model's env-steps/s (target >= 1.8x at N = 16
-  on 2 threads), and the same batch on 1 thread.
+  reported as env-steps/s relative to the single model's env-steps/s, and the same batch on 1
+  thread.
+* ``BodyVelocity-MuJoCo-v0 env.step`` -- the single Gymnasium env (task, constraints, reward,
+  observation on top of the physics), and ``make_vec(..., num_envs=N)`` -- the batched
+  Gymnasium VectorEnv over ``MujocoBatch`` (``--threads`` threads), per env step. The targets:
+  single env step >= 0.15x the baseline env step; batched env at N = 16 on 2 threads >= 1.8x
+  the single env's steps/s.
 
 Usage: ``python benchmarks/bench_mujoco.py [--rounds 5] [--periods 100] [--batch 16]
 [--threads 2] [--out FILE]`` (timings: write them to an untracked file).
@@ -97,7 +102,27 @@ def main(argv=None) -> int:
                       np.tile([0.3, 0.2, 0.5, 0.0], (args.batch, 1)) + 0.01 * rng.standard_normal((args.batch, 4)))
     TB = np.zeros((args.batch, params.n_w))
 
-    rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_bare", "batch", "batch1")}
+    import cmd_env.envs  # noqa: F401  (registers the IDs)
+
+    kw = dict(dt=args.dt, episode_seconds=5.0)
+    senv = gymnasium.make("cmd_env/BodyVelocity-MuJoCo-v0", disable_env_checker=True, **kw)
+    senv.reset(seed=0)
+    venv = gymnasium.make_vec("cmd_env/BodyVelocity-MuJoCo-v0", num_envs=args.batch,
+                              vectorization_mode="vector_entry_point", **kw)
+    venv.unwrapped.core.backend.close()  # (the backend's pool: rebuilt with --threads)
+    be = venv.unwrapped.core.backend
+    be.n_threads = min(args.threads, args.batch)
+    be._start_pool()
+    venv.reset(seed=0)
+    a_s = np.zeros(senv.action_space.shape, dtype=np.float32)
+    a_v = np.zeros(venv.action_space.shape, dtype=np.float32)
+
+    def env_step():
+        _, _, term, trunc, _ = senv.step(a_s)
+        if term or trunc:
+            senv.reset()
+
+    rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_bare", "batch", "batch1", "env", "venv")}
     n = args.periods
     for r in range(args.rounds):
         if r % 2 == 0:  # keep the robots near the start (they drift at constant torque)
@@ -108,6 +133,8 @@ def main(argv=None) -> int:
         rows["cmd_bare"].append(_timed(cmd_bare, n))
         rows["batch"].append(_timed(lambda: batch.step(TB), max(1, n // 8)) / args.batch)
         rows["batch1"].append(_timed(lambda: batch1.step(TB), max(1, n // 8)) / args.batch)
+        rows["env"].append(_timed(env_step, n))
+        rows["venv"].append(_timed(lambda: venv.step(a_v), max(1, n // 8)) / args.batch)
     per = {k: np.array(v) for k, v in rows.items()}
     base = per["ip_env"]
 
@@ -130,18 +157,24 @@ def main(argv=None) -> int:
         f"| CMD bare mj_step x {n_sub} (no pre_step) | {med('cmd_bare') * 1e6:.1f} | {1 / med('cmd_bare'):.0f} | {ratio('cmd_bare'):.3f} |",
         f"| MujocoBatch N={args.batch}, {args.threads} threads (per env) | {med('batch') * 1e6:.1f} | {1 / med('batch'):.0f} | {ratio('batch'):.3f} |",
         f"| MujocoBatch N={args.batch}, 1 thread (per env) | {med('batch1') * 1e6:.1f} | {1 / med('batch1'):.0f} | {ratio('batch1'):.3f} |",
+        f"| BodyVelocity-MuJoCo-v0 env.step | {med('env') * 1e6:.1f} | {1 / med('env'):.0f} | {ratio('env'):.3f} |",
+        f"| make_vec BodyVelocity-MuJoCo-v0 N={args.batch}, {args.threads} threads (per env) | {med('venv') * 1e6:.1f} | {1 / med('venv'):.0f} | {ratio('venv'):.3f} |",
         "",
-        f"single env step vs InvertedPendulum-v5 env.step: {ratio('cmd'):.3f}x (target >= 0.15x) -> "
-        f"{'MET' if ratio('cmd') >= 0.15 else 'NOT MET'}",
-        f"batch N={args.batch} on {args.threads} threads vs single model: "
-        f"{float(np.median(per['cmd'] / per['batch'])):.2f}x env steps/s (target >= 1.8x) -> "
-        f"{'MET' if np.median(per['cmd'] / per['batch']) >= 1.8 else 'NOT MET'}; "
+        f"MujocoCMD.step vs InvertedPendulum-v5 env.step: {ratio('cmd'):.3f}x; "
+        f"single env step: {ratio('env'):.3f}x (target >= 0.15x) -> {'MET' if ratio('env') >= 0.15 else 'NOT MET'}",
+        f"MujocoBatch N={args.batch} on {args.threads} threads vs the single model: "
+        f"{float(np.median(per['cmd'] / per['batch'])):.2f}x env steps/s; "
         f"{args.threads} threads vs 1 thread: {float(np.median(per['batch1'] / per['batch'])):.2f}x",
+        f"batched env N={args.batch} on {args.threads} threads vs the single env: "
+        f"{float(np.median(per['env'] / per['venv'])):.2f}x env steps/s (target >= 1.8x) -> "
+        f"{'MET' if np.median(per['env'] / per['venv']) >= 1.8 else 'NOT MET'}",
     ]
     text = "\n".join(lines)
     print(text)
     batch.close()
     batch1.close()
+    senv.close()
+    venv.close()
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text + "\n")

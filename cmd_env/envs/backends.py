@@ -9,7 +9,9 @@ read ``p``, ``v`` and write torques, so switching backend changes nothing else.
   call on an ``(N, 8)`` state array (``N = 1`` is the same call). Per-env parameters
   (randomisation) are rows of per-env ``Lambda`` and lumped constants, updated at reset.
 * :class:`MujocoBackend`: :class:`cmd_env.mujoco.sim.MujocoCMD` (one robot with rollers in
-  contact), ``round(dt / timestep)`` MuJoCo steps per control period.
+  contact), ``round(dt / timestep)`` MuJoCo steps per control period; for ``n_envs > 1``
+  :func:`make_backend` returns :class:`cmd_env.mujoco.batch.MujocoBatch` (the same per env,
+  the envs stepped in native threads).
 """
 
 from __future__ import annotations
@@ -201,7 +203,7 @@ class MujocoBackend:
 
     def __init__(self, params: CMDParams, n_envs: int, dt: float, substeps: int, options: dict):
         if n_envs != 1:
-            raise ParameterError("n_envs", n_envs, "1 for backend='mujoco' (the batched env is analytic only)")
+            raise ParameterError("n_envs", n_envs, "1 (make_backend gives n_envs > 1 to cmd_env.mujoco.batch.MujocoBatch)")
         try:
             from cmd_env.mujoco.sim import MujocoCMD
         except ImportError as e:  # the simulator module or mujoco itself is missing
@@ -380,5 +382,12 @@ def make_backend(name: str, params: CMDParams, n_envs: int, dt: float, substeps:
     if name == "analytic":
         return AnalyticBackend(params, n_envs, dt, substeps)
     if name == "mujoco":
-        return MujocoBackend(params, n_envs, dt, substeps, options or {})
+        try:  # the batched MuJoCo backend and the envs' default MuJoCo options: cmd_env/mujoco/batch.py
+            from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS, MujocoBatch
+        except ImportError as e:
+            raise MissingDependencyError("mujoco", purpose=f"backend='mujoco' ({e})") from e
+        options = {**ENV_DEFAULT_OPTIONS, **(options or {})}
+        if n_envs > 1:
+            return MujocoBatch(params, n_envs, dt, substeps, options)
+        return MujocoBackend(params, n_envs, dt, substeps, options)
     raise ParameterError("backend", name, "one of ('analytic', 'mujoco')")

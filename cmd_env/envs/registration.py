@@ -5,7 +5,7 @@ IDs (all ``-v0``):
 * ``cmd_env/<Task>-v0`` -- backend chosen by the ``backend`` kwarg (default ``"analytic"``);
   has a ``vector_entry_point`` (batched analytic env) for ``gymnasium.make_vec``.
 * ``cmd_env/<Task>-Analytic-v0`` -- explicit alias with ``backend="analytic"`` (also batched).
-* ``cmd_env/<Task>-MuJoCo-v0`` -- explicit alias with ``backend="mujoco"`` (single env only).
+* ``cmd_env/<Task>-MuJoCo-v0`` -- explicit alias with ``backend="mujoco"`` (single, or batched through ``make_vec``).
 
 ``<Task>`` is one of Balance, BodyVelocity, InertialVelocity, Position, Trajectory. A wrong ID
 raises Gymnasium's ``NameNotFound`` / ``VersionNotFound`` with the closest ID ("Did you mean").
@@ -87,7 +87,7 @@ def register_envs() -> list[str]:
         vec = f"{mod}:{name}VectorEnv"
         variants = [(f"{NAMESPACE}/{name}-v{VERSION}", {}, vec)]
         for alias, be in BACKEND_ALIASES.items():
-            variants.append((f"{NAMESPACE}/{name}-{alias}-v{VERSION}", {"backend": be}, vec if be == "analytic" else None))
+            variants.append((f"{NAMESPACE}/{name}-{alias}-v{VERSION}", {"backend": be}, vec))
         for env_id, kwargs, vep in variants:
             ids.append(env_id)
             if env_id in registry:

@@ -4,6 +4,7 @@ Auto-reset in the same step with ``info["terminal_observation"]`` and
 ``info["TimeLimit.truncated"]`` exactly as SB3's ``DummyVecEnv`` of single envs (tested against
 it); ``seed(s)`` then ``reset()`` seeds env ``i`` with ``s + i``. Each info also carries the
 step's constraint ``cost`` (and ``fell`` / ``diverged`` at the end of an episode).
+``backend="mujoco"`` runs it over :class:`cmd_env.mujoco.batch.MujocoBatch`.
 """
 
 from __future__ import annotations
@@ -34,8 +35,6 @@ class CMDSB3VecEnv(VecEnv):
         spec_kwargs.update(kwargs)
         self.task_cls = task_cls
         self.config = make_config(task_cls, spec_kwargs)
-        if self.config.backend != "analytic":
-            raise ParameterError("backend", self.config.backend, "'analytic' for the batched env")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ParameterError("render_mode", render_mode, f"None or one of {RENDER_MODES}")
         self._render_mode = render_mode

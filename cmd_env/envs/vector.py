@@ -12,7 +12,8 @@ gives one seed per env); SB3 ``seed(s)`` then ``reset()`` does the same. Unseede
 continue each env's episode sequence. Both are tested against ``SyncVectorEnv`` /
 ``DummyVecEnv`` of single envs (``tests/envs/test_vector.py``).
 
-The MuJoCo backend is single-robot; ``backend="mujoco"`` here raises a ParameterError.
+``backend="mujoco"``: the same classes over :class:`cmd_env.mujoco.batch.MujocoBatch` (N MuJoCo
+models stepped in native threads; env ``i`` equals a single MuJoCo env seeded the same way).
 """
 
 from __future__ import annotations
@@ -137,8 +138,6 @@ class CMDVectorEnv(VectorEnv):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ParameterError("render_mode", render_mode, f"None or one of {RENDER_MODES}")
         self.config = make_config(self.task_cls, kwargs)
-        if self.config.backend != "analytic":
-            raise ParameterError("backend", self.config.backend, "'analytic' for the batched env")
         self.num_envs = int(num_envs)
         if max_episode_steps is not None:
             from cmd_env.envs.config import _check_range

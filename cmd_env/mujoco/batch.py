@@ -1,19 +1,30 @@
-"""``MujocoBatch``: N MuJoCo roller models stepped in native threads, with the backend API.
+"""``MujocoBatch``: N MuJoCo roller models stepped in native threads -- the batched MuJoCo backend.
 
-The same methods as ``cmd_env.envs.backends.MujocoBackend`` (``set_params``, ``reset_state``,
-``set_state``, ``get_state``, ``step(tau)``, ``tipped``, ``lambda_matrix``, ``model_params``,
-``params_of``, ``render_pose``, ``close``) for ``n_envs >= 1`` robots, so a batched env can
-use it where the analytic batch is used (``supports_batch = True``).
+It implements the envs' ``Backend`` protocol (:class:`cmd_env.envs.backends.Backend`:
+``set_params``, ``reset_state``, ``set_state``, ``get_state``, ``step(tau)``,
+``state_derivative``, ``extra_constraints``, ``tipped``, ``model_params``, ``params_of``,
+``render_pose``, ``close``) for ``n_envs >= 1`` robots, so the batched Gymnasium ``VectorEnv``
+and SB3 ``VecEnv`` run on it with ``backend="mujoco"`` (``make_backend`` picks it for
+``n_envs > 1``). Per env it does exactly what the single-env ``MujocoBackend`` does in a control
+period -- ``round(dt / timestep)`` physics steps (:meth:`MujocoCMD.advance`), then
+:meth:`MujocoCMD.finish_period` (``mj_forward`` at the end of the period, for the
+accelerations and contact forces the constraints read) -- so env ``i`` of a batch follows the
+trajectory of a single env seeded the same way, bit for bit (tested against Gymnasium's
+``SyncVectorEnv`` of single MuJoCo envs).
 
-Each env is its own :class:`~cmd_env.mujoco.sim.MujocoCMD` (own ``MjModel``: the
-massless-roller emulation writes the roller damping into the model each step). One control
-period is ``n_sub = dt / timestep`` physics steps; the envs are split into ``n_threads``
-contiguous chunks, each advanced by one worker thread of a pool: ``MujocoCMD.pre_step`` (numpy,
-holds the GIL) then ``mujoco.mj_step`` (releases the GIL while it runs, so the chunks' physics
-overlaps on several cores). ``mujoco.rollout`` is not used: it cannot run the per-step
-``pre_step`` (massless rollers, rolling-friction torque) that the model needs.
+Threads: each env is its own :class:`~cmd_env.mujoco.sim.MujocoCMD` (own ``MjModel``: the
+massless-roller emulation writes the roller damping into the model every step). The envs are
+split into ``n_threads`` contiguous chunks, each advanced by one worker of a thread pool; the
+per-step work (:func:`cmd_env.mujoco._fast.pre_step`, compiled, ``nogil``) and ``mj_step`` /
+``mj_forward`` release the GIL, so the chunks' physics runs on several cores; what holds the
+GIL per step is the Python loop and the calls' dispatch (~10 % of a step). ``mujoco.rollout``
+is not used: it cannot run the per-step ``pre_step`` that the model needs between physics
+steps. Results do not depend on ``n_threads`` (each model is stepped by one thread, in order;
+tested).
 
-Results do not depend on ``n_threads`` (each model is stepped by one thread, in order; tested).
+Default options: the accelerometer sensor is off (``accelerometer_sensor=False``; the envs
+read no sensor, and it costs ~8 % of a step; it changes no trajectory -- tested bit for bit);
+pass ``options={"accelerometer_sensor": True}`` to keep it.
 """
 
 from __future__ import annotations
@@ -23,17 +34,20 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-import mujoco
-
 from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model.params import CMDParams
 from cmd_env.mujoco.sim import MujocoCMD
 
-_BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
+#: options the envs' MuJoCo backends default to (any of them can be overridden)
+ENV_DEFAULT_OPTIONS = {"accelerometer_sensor": False}
+
+# the MjData fields that make up the simulation state (mj_forward recomputes the rest)
+_DATA_FIELDS = ("time", "qpos", "qvel", "act", "ctrl", "qacc_warmstart", "xfrc_applied", "qfrc_applied",
+                "mocap_pos", "mocap_quat")
 
 
 class MujocoBatch:
-    """``n_envs`` MuJoCo robots advanced together by a thread pool.
+    """``n_envs`` MuJoCo robots advanced together by a thread pool (the batched MuJoCo backend).
 
     Args:
         params: parameters of every env (change per env with :meth:`set_params`).
@@ -41,33 +55,42 @@ class MujocoBatch:
         dt: control period [s], a multiple of the MuJoCo timestep.
         substeps: ignored (MuJoCo's own timestep sets the physics steps; kept for the backend
             signature).
-        options: :class:`~cmd_env.mujoco.builder.MujocoOptions` fields and ``n_rollers``.
+        options: :class:`~cmd_env.mujoco.builder.MujocoOptions` fields and ``n_rollers``, on top
+            of :data:`ENV_DEFAULT_OPTIONS`.
         n_threads: worker threads (default ``min(n_envs, os.cpu_count())``).
     """
 
     supports_batch = True
+    fused_step = False
 
     def __init__(self, params: CMDParams, n_envs: int, dt: float, substeps: int = 1, options=None,
                  n_threads: int | None = None):
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ParameterError("n_envs", n_envs, "an integer >= 1")
+        if options is not None and not isinstance(options, dict):
+            raise ParameterError("mujoco", options, "a dict of MujocoOptions fields (and n_rollers), or None")
         self.n_envs = int(n_envs)
         self.n_w = params.n_w
         self.dt = float(dt)
-        self.options = dict(options or {})
+        self.options = {**ENV_DEFAULT_OPTIONS, **(options or {})}
         nt = min(self.n_envs, os.cpu_count() or 1) if n_threads is None else n_threads
         if isinstance(nt, bool) or not isinstance(nt, (int, np.integer)) or nt < 1:
             raise ParameterError("n_threads", n_threads, "an integer >= 1 or None")
         self.n_threads = int(min(nt, self.n_envs))
+        self.render_quality = "fast"
         self._params = [params] * self.n_envs
         self.sims = [self._make(params) for _ in range(self.n_envs)]
         self.n_sub = self._substeps(self.sims[0])
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
+        self._bad = np.zeros(self.n_envs, dtype=bool)
+        self._start_pool()
+        self._renderer = None
+        self._render_index = None
+
+    def _start_pool(self):
         bounds = np.linspace(0, self.n_envs, self.n_threads + 1).round().astype(int)
         self._chunks = [range(bounds[k], bounds[k + 1]) for k in range(self.n_threads)]
         self._pool = ThreadPoolExecutor(self.n_threads) if self.n_threads > 1 else None
-        self._renderer = None
-        self._render_index = None
 
     # -------------------------------------------------------------- construction
     def _make(self, params):
@@ -115,6 +138,7 @@ class MujocoBatch:
         for i, pi, vi in zip(*self._rows(idx, p, v)):
             self.sims[i].reset()
             self.sims[i].set_state(pi, vi)
+            self._bad[i] = False
 
     def set_state(self, idx, p, v):
         """Change the state of envs ``idx`` mid-episode (pushes)."""
@@ -134,36 +158,44 @@ class MujocoBatch:
         n_sub = self.n_sub
         for i in chunk:
             s = self.sims[i]
-            m, d = s.model, s.data
-            d.ctrl[s.index.actuators] = tau[i]
+            s.data.ctrl[s.index.actuators] = tau[i]
             s.last_clipped = bool(np.any(np.abs(tau[i]) > s.params.tau_max))
+            before = s.warning_count()
             s.advance(n_sub)
-
-    def _bad(self):
-        return np.array([sum(int(s.data.warning[int(k)].number) for k in _BAD) for s in self.sims])
+            s.finish_period()
+            self._bad[i] = s.warning_count() > before
 
     def step(self, tau):
         """Advance every env by one control period with torques ``tau`` (n_envs, n_w).
 
         Returns ``(p, v)`` (n_envs, 4). An env whose MuJoCo state blew up (MuJoCo resets it
-        and warns) gets NaN rows, as ``MujocoBackend`` does.
+        and warns) gets NaN rows (and NaN derivatives), as ``MujocoBackend`` does.
         """
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (self.n_envs, self.n_w):
             raise StateShapeError(f"tau must have shape ({self.n_envs}, {self.n_w}); got {tau.shape}")
         if not np.all(np.isfinite(tau)):
             raise StateShapeError("tau contains NaN or inf")
-        before = self._bad()
         if self._pool is None:
             self._advance(range(self.n_envs), tau)
         else:
             for f in [self._pool.submit(self._advance, c, tau) for c in self._chunks]:
                 f.result()
         p, v = self.get_state()
-        bad = self._bad() > before
-        p[bad] = np.nan
-        v[bad] = np.nan
+        p[self._bad] = np.nan
+        v[self._bad] = np.nan
         return p, v
+
+    def state_derivative(self) -> np.ndarray:
+        """(n_envs, 4) ``v_dot`` at the end of the last step (:meth:`MujocoCMD.body_acceleration`)."""
+        D = np.array([s.body_acceleration() for s in self.sims])
+        D[self._bad] = np.nan
+        return D
+
+    def extra_constraints(self) -> np.ndarray:
+        """(n_envs, 2) ``(|roll| [rad], smallest wheel normal force [N])`` at the end of the
+        last step (:meth:`MujocoCMD.roll`, :meth:`MujocoCMD.wheel_normal_forces`)."""
+        return np.array([[abs(s.roll()), float(s.wheel_normal_forces().min())] for s in self.sims])
 
     # -------------------------------------------------------------- what the analytic state drops
     def tipped(self, threshold: float = 0.2) -> np.ndarray:
@@ -182,12 +214,43 @@ class MujocoBatch:
         """(n_envs, n_w) torques MuJoCo applied in the last physics step [N m]."""
         return np.array([s.applied_torque() for s in self.sims])
 
+    # -------------------------------------------------------------- pickling
+    def __getstate__(self):
+        """Parameters, options and every env's MuJoCo state (models are built again on
+        unpickling; the thread pool and GL context are made afresh)."""
+        d = self.__dict__.copy()
+        d["_data"] = [{k: np.array(getattr(s.data, k)) for k in _DATA_FIELDS} for s in self.sims]
+        d["_phi"] = [s._phi for s in self.sims]
+        for k in ("sims", "_pool", "_chunks", "_renderer"):
+            d.pop(k, None)
+        return d
+
+    def __setstate__(self, d):
+        import mujoco
+
+        data, phis = d.pop("_data"), d.pop("_phi")
+        self.__dict__.update(d)
+        self._renderer = None
+        self._render_index = None
+        self.sims = [self._make(p) for p in self._params]
+        for s, fields, phi in zip(self.sims, data, phis):
+            for k, val in fields.items():
+                if k == "time":
+                    s.data.time = float(val)
+                else:
+                    getattr(s.data, k)[...] = val
+            s._phi = phi
+            mujoco.mj_forward(s.model, s.data)
+        self._start_pool()
+
     # -------------------------------------------------------------- rendering / closing
     def render_pose(self, index, width, height):
         if self._renderer is None or self._render_index != index:
             self.close_renderer()
+            from cmd_env.envs.render import set_render_quality
             from cmd_env.mujoco.render import make_renderer
 
+            set_render_quality(self.sims[index].model, self.render_quality)
             self._renderer = make_renderer(self.sims[index].model, int(width), int(height))
             self._render_index = index
         return np.array(self.sims[index].render_frame(self._renderer), dtype=np.uint8, copy=True)

@@ -31,6 +31,10 @@ __all__ = ["MujocoCMD", "set_analytic_pose"]
 #: model is settled once per process (construction cost)
 _PENETRATION: dict = {}
 
+#: MuJoCo's warnings of a numerical blow-up (it resets the data when one occurs)
+_BAD_WARNINGS = tuple(int(k) for k in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                       mujoco.mjtWarning.mjWARN_BADQPOS))
+
 
 class MujocoCMD:
     """MuJoCo roller model of the CMD described by ``params``.
@@ -191,6 +195,42 @@ class MujocoCMD:
             for _ in range(n_substeps):
                 mujoco.mj_step(m, d)
         self._track_heading()
+
+    def finish_period(self) -> None:
+        """Accelerations and contact forces at the end of a control period: ``mj_forward`` at
+        the final state under the period's torques (with the rolling-friction torque of that
+        state). ``mj_step`` leaves those of the start of its last physics step; this integrates
+        nothing and leaves ``qacc_warmstart`` alone. It does refresh the contacts that the next
+        :meth:`pre_step` reads, which is why the envs (that call it every period) and a bare
+        :meth:`step` loop differ after the first period (both deterministic)."""
+        if self._torque_rf:
+            self._apply_rolling_friction()
+        mujoco.mj_forward(self.model, self.data)
+
+    def body_acceleration(self) -> np.ndarray:
+        """``(v_x_dot, v_y_dot, phi_ddot, theta_p_ddot)`` (4,) from MuJoCo's ``qacc`` of the
+        free joint (after :meth:`finish_period`: at the end of the period), in the body frame:
+        with ``(x_ddot, y_ddot)`` the world linear acceleration of B, ``alpha`` the angular
+        acceleration (local frame; world ``R alpha``), ``c, s = cos, sin phi``:
+        ``v_x_dot = c x_ddot + s y_ddot + phi_dot v_y``, ``v_y_dot = -s x_ddot + c y_ddot -
+        phi_dot v_x``, ``phi_ddot = (R alpha)_z``, ``theta_p_ddot = alpha_x`` (about the axle).
+        Exact for zero roll, like :func:`cmd_env.mujoco.bridge.qpos_qvel_to_state`."""
+        d = self.data
+        r = self.index.root_dof
+        R = d.xmat[self.index.pendulum_body].reshape(3, 3)
+        p, v = self.get_state()
+        c, s = np.cos(p[2]), np.sin(p[2])
+        xdd, ydd = float(d.qacc[r]), float(d.qacc[r + 1])
+        alpha = np.asarray(d.qacc[r + 3:r + 6], dtype=float)
+        wd = R @ alpha
+        vx, vy, phid = v[0], v[1], v[2]
+        return np.array([c * xdd + s * ydd + phid * vy, -s * xdd + c * ydd - phid * vx, wd[2], alpha[0]])
+
+    def warning_count(self) -> int:
+        """How many times MuJoCo has flagged a numerical blow-up (bad qpos/qvel/qacc: it then
+        resets the data) since the last reset; compare before and after a step."""
+        w = self.data.warning
+        return sum(int(w[k].number) for k in _BAD_WARNINGS)
 
     def pre_step(self) -> None:
         """What :meth:`step` does before every ``mj_step``: rolling friction

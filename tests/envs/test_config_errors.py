@@ -63,7 +63,7 @@ def test_trajectory_options_validated():
 
 def test_vector_env_kwargs_validated():
     with pytest.raises(ParameterError) as exc:
-        gym.make_vec("cmd_env/Balance-v0", num_envs=4, vectorization_mode="vector_entry_point", backend="mujoco")
+        gym.make_vec("cmd_env/Balance-v0", num_envs=4, vectorization_mode="vector_entry_point", backend="bullet")
     assert exc.value.field == "backend"
     with pytest.raises(ParameterError) as exc:
         gym.make_vec("cmd_env/Balance-v0", num_envs=4, vectorization_mode="vector_entry_point", autoreset_mode="always")

@@ -124,8 +124,9 @@ def test_batch_matches_single_models_and_is_thread_count_independent():
     np.testing.assert_array_equal(outs[0][0], outs[1][0])
     sim = MujocoCMD(P)
     sim.set_state(p0[1], v0[1])
-    for _ in range(3):
+    for _ in range(3):  # what the env backends do in a period: the steps, then mj_forward
         sim.step(tau[1], 10)
+        sim.finish_period()
     ps, vs = sim.get_state()
     np.testing.assert_array_equal(outs[0][0][1], ps)
     np.testing.assert_array_equal(outs[0][1][1], vs)

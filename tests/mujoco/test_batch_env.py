@@ -1,0 +1,105 @@
+"""The batched MuJoCo backend behind the Gymnasium VectorEnv and the SB3 VecEnv.
+
+Known answer: env ``i`` of a batch equals a single MuJoCo env seeded the same way (Gymnasium's
+``SyncVectorEnv`` / SB3's ``DummyVecEnv`` of single envs), bit for bit, including the
+constraint values (roll, wheel lift-off) that only the MuJoCo backend has.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cmd_env.envs  # noqa: F401  (registers the IDs)
+from cmd_env.mujoco.batch import MujocoBatch
+
+ID = "cmd_env/BodyVelocity-MuJoCo-v0"
+KW = dict(dt=0.01, episode_seconds=0.3)  # 30 periods: one autoreset inside the run
+
+
+def _actions(rng, n, shape):
+    return [rng.uniform(-0.6, 0.6, (n,) + shape).astype(np.float32) for _ in range(45)]
+
+
+def test_gymnasium_vector_env_on_mujoco_equals_single_envs():
+    n = 3
+    vec = gym.make_vec(ID, num_envs=n, vectorization_mode="vector_entry_point", **KW)
+    ref = gym.vector.SyncVectorEnv([lambda: gym.make(ID, disable_env_checker=True, **KW) for _ in range(n)])
+    assert isinstance(vec.unwrapped.core.backend, MujocoBatch)
+    assert vec.unwrapped.constraint_spec.roll is not None
+    o1, _ = vec.reset(seed=11)
+    o2, _ = ref.reset(seed=11)
+    np.testing.assert_array_equal(o1, o2)
+    done_seen = False
+    for a in _actions(np.random.default_rng(0), n, vec.single_action_space.shape):
+        r1 = vec.step(a)
+        r2 = ref.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            np.testing.assert_array_equal(x, y)
+        m = r2[4]["_constraint_values"]  # (the envs that stepped; a reset env has no values)
+        np.testing.assert_array_equal(r1[4]["_constraint_values"], m)
+        for k in ("roll", "lift_off", "phi_ddot", "v_x_dot"):
+            np.testing.assert_array_equal(r1[4]["constraint_values"][k][m], r2[4]["constraint_values"][k][m])
+        done_seen |= bool(np.any(r1[2] | r1[3]))
+    assert done_seen
+    vec.close()
+    ref.close()
+
+
+def test_sb3_vec_env_on_mujoco_equals_dummy_vec_env():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from cmd_env.envs.sb3 import CMDSB3VecEnv
+
+    n = 2
+    vec = CMDSB3VecEnv(ID, n, **KW)
+    ref = DummyVecEnv([lambda: gym.make(ID, disable_env_checker=True, **KW) for _ in range(n)])
+    vec.seed(4)
+    ref.seed(4)
+    np.testing.assert_array_equal(vec.reset(), ref.reset())
+    for a in _actions(np.random.default_rng(1), n, vec.action_space.shape):
+        o1, r1, d1, i1 = vec.step(a)
+        o2, r2, d2, i2 = ref.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for a_, b_ in zip(i1, i2):
+            if "terminal_observation" in b_:
+                np.testing.assert_array_equal(a_["terminal_observation"], b_["terminal_observation"])
+    vec.close()
+    ref.close()
+
+
+def test_batch_results_do_not_depend_on_the_thread_count_and_it_pickles():
+    import pickle
+
+    from cmd_env.model.params import CMDParams
+
+    P = CMDParams.paper()
+    tau = np.array([[0.3, -0.2, 0.1, 0.4], [-0.3, 0.2, 0.5, -0.1], [0.1, 0.1, -0.1, -0.1]])
+    outs = []
+    for nt in (1, 2, 3):
+        b = MujocoBatch(P, 3, 0.01, n_threads=nt)
+        b.reset_state(np.arange(3), np.zeros((3, 4)), np.array([[0.3, 0, 0, 0], [0, 0.3, 0.5, 0], [0.2, 0.2, 0.2, 0]]))
+        for _ in range(4):
+            b.step(tau)
+        outs.append((b.get_state(), b.state_derivative(), b.extra_constraints()))
+        if nt == 2:
+            c = pickle.loads(pickle.dumps(b))
+            np.testing.assert_array_equal(c.step(tau)[0], b.step(tau)[0])
+            c.close()
+        b.close()
+    for o in outs[1:]:
+        for x, y in zip(o[0] + o[1:], outs[0][0] + outs[0][1:]):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_batch_rejects_bad_options():
+    from cmd_env.errors import ParameterError
+    from cmd_env.model.params import CMDParams
+
+    with pytest.raises(ParameterError, match="mujoco"):
+        MujocoBatch(CMDParams.paper(), 2, 0.01, options=[("timestep", 0.001)])
+    with pytest.raises(ParameterError, match="n_threads"):
+        MujocoBatch(CMDParams.paper(), 2, 0.01, n_threads=0)
