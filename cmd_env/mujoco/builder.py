@@ -65,6 +65,7 @@ JACOBIANS = {
 }
 ROLLING_FRICTION = ("torque", "damping")
 ROLLER_SPIN = ("massless", "physical")
+ROLLER_CONTACTS = ("previous", "current")
 
 #: CMDParams.friction models the MuJoCo model reproduces (joint damping = Rayleigh dissipation)
 SUPPORTED_FRICTION = ("rayleigh",)
@@ -156,6 +157,15 @@ class MujocoOptions:
             spin-up impulse; the rollers in contact carry the ``k_vr`` hinge damping.
             ``"physical"``: ``k_vr`` damping on every roller hinge at all times (rollers out of
             contact stop within ~0.3 ms and must be spun up by friction at each transition).
+        roller_contacts: which contacts the per-step work of ``roller_spin="massless"`` (and the
+            rolling-friction torque) reads before each ``mj_step``: ``"previous"`` (default here,
+            the model as it was): those of the previous ``mj_step``'s position stage -- one
+            physics step stale, so a roller that has just touched the floor is still spun
+            freely and undamped for one step (docs/mujoco.md "Stale contacts"); ``"current"``:
+            the position stage (kinematics, collision) is computed at the current ``qpos``
+            first, the per-step work reads its contacts, and the step goes on from the
+            velocity stage (``mj_fwdPosition``, ``pre_step``, ``mj_forwardSkip(mjSTAGE_POS)``,
+            ``mj_Euler`` -- without the per-step work, bit-identical to ``mj_step``; tested).
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
@@ -182,6 +192,7 @@ class MujocoOptions:
     suspension_stiffness: float | None = 8000.0
     suspension_damping_ratio: float = 0.7
     roller_spin: str = "massless"
+    roller_contacts: str = "previous"
 
     def __post_init__(self):
         def chk(name, ok, allowed):
@@ -234,6 +245,7 @@ class MujocoOptions:
             chk("suspension_stiffness", _finite(self.suspension_stiffness) and self.suspension_stiffness > 0,
                 "None (rigid axle) or a spring rate > 0 N/m")
         chk("roller_spin", _choice(self.roller_spin, ROLLER_SPIN), f"one of {ROLLER_SPIN}")
+        chk("roller_contacts", _choice(self.roller_contacts, ROLLER_CONTACTS), f"one of {ROLLER_CONTACTS}")
         chk("suspension_damping_ratio", _finite(self.suspension_damping_ratio) and self.suspension_damping_ratio >= 0,
             ">= 0")
         # store plain Python types (numpy scalars are accepted on input)

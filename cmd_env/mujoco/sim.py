@@ -31,6 +31,8 @@ __all__ = ["MujocoCMD", "set_analytic_pose"]
 #: model is settled once per process (construction cost)
 _PENETRATION: dict = {}
 
+_STAGE_POS = int(mujoco.mjtStage.mjSTAGE_POS)
+
 #: MuJoCo's warnings of a numerical blow-up (it resets the data when one occurs)
 _BAD_WARNINGS = tuple(int(k) for k in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
                                        mujoco.mjtWarning.mjWARN_BADQPOS))
@@ -58,6 +60,10 @@ class MujocoCMD:
         self.last_clipped = False
         self._torque_rf = self.options.rolling_friction == "torque" and params.k_rw > 0
         self._massless = self.options.roller_spin == "massless" and params.k_vr > 0
+        self._current = self.options.roller_contacts == "current"
+        self._integrate = {"euler": mujoco.mj_Euler, "implicit": mujoco.mj_implicit,
+                           "implicitfast": mujoco.mj_implicit,
+                           "rk4": lambda m, d: mujoco.mj_RungeKutta(m, d, 4)}[self.options.integrator]
         idx = self.index
         self._roller_dofs = idx.roller_dof.ravel()
         # geom id -> flat roller index (-1: not a roller)
@@ -182,7 +188,22 @@ class MujocoCMD:
         ``data.ctrl``, then the heading update; no checks (:meth:`step` checks). What
         :meth:`step` and the batched backend's threads run."""
         m, d = self.model, self.data
-        if self._flags:
+        if self._flags and self._current:
+            # roller_contacts="current": mj_step split at the position stage (mj_step is
+            # checkPos, checkVel, forward, checkAcc, integrator), the per-step work in between
+            kern, args, skip, integrate = _fast.pre_step, self._args, _STAGE_POS, self._integrate
+            for _ in range(n_substeps):
+                mujoco.mj_checkPos(m, d)
+                mujoco.mj_checkVel(m, d)
+                mujoco.mj_fwdPosition(m, d)
+                mujoco.mj_sensorPos(m, d)
+                if d.ncon:
+                    self._check_contacts()
+                kern(d.ncon, self._cgeom, self._cpos, *args)
+                mujoco.mj_forwardSkip(m, d, skip, 0)
+                mujoco.mj_checkAcc(m, d)
+                integrate(m, d)
+        elif self._flags:
             self._check_contacts()
             kern, args = _fast.pre_step, self._args
             for _ in range(n_substeps):

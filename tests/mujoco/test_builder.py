@@ -170,6 +170,7 @@ def test_invalid_params_raise_the_analytic_models_error():
     (dict(integrator=["euler"]), "integrator"),
     (dict(jacobian=None), "jacobian"),
     (dict(rolling_friction="none"), "rolling_friction"),
+    (dict(roller_contacts="now"), "roller_contacts"),
     (dict(timestep="0.002"), "timestep"),
     (dict(friction=True), "friction"),
 ])

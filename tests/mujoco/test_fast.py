@@ -107,3 +107,26 @@ def test_accelerometer_off_changes_no_trajectory():
         b.step(tau, 10)
     np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
     np.testing.assert_array_equal(a.data.qvel, b.data.qvel)
+
+
+def test_current_contacts_equal_forward_then_pre_step_then_mj_step():
+    """``roller_contacts="current"`` (mj_step split at the position stage) against the plain
+    way to give the pre-step the current contacts: ``mj_forward``, pre-step, ``mj_step``."""
+    fast, ref = _pair(roller_contacts="current")
+    rng = np.random.default_rng(9)
+    for _ in range(30):
+        tau = rng.uniform(-1, 1, P.n_w)
+        fast.step(tau, 10)
+        ref.data.ctrl[ref.index.actuators] = tau
+        for _ in range(10):
+            mujoco.mj_forward(ref.model, ref.data)
+            _numpy_pre_step(ref)
+            mujoco.mj_step(ref.model, ref.data)
+    np.testing.assert_array_equal(fast.data.qpos, ref.data.qpos)
+    np.testing.assert_array_equal(fast.data.qvel, ref.data.qvel)
+    # and it is a different model from "previous" (stale contacts), not a relabelling
+    prev, _ = _pair()
+    rng = np.random.default_rng(9)
+    for _ in range(30):
+        prev.step(rng.uniform(-1, 1, P.n_w), 10)
+    assert not np.array_equal(prev.data.qpos, fast.data.qpos)
