@@ -130,3 +130,25 @@ def test_current_contacts_equal_forward_then_pre_step_then_mj_step():
     for _ in range(30):
         prev.step(rng.uniform(-1, 1, P.n_w), 10)
     assert not np.array_equal(prev.data.qpos, fast.data.qpos)
+
+
+def test_env_at_the_physics_step_is_the_same_for_both_contact_modes():
+    """An env whose period is one physics step (1 ms, the baselines' period) refreshes the
+    contacts every step (the end-of-period ``mj_forward``), so ``roller_contacts`` changes
+    nothing there (bit for bit); at 10 ms (ten physics steps per period) it does."""
+    import gymnasium as gym
+
+    import cmd_env.envs  # noqa: F401
+
+    for dt, same in ((0.001, True), (0.01, False)):
+        obs = []
+        for mode in ("previous", "current"):
+            env = gym.make("cmd_env/BodyVelocity-MuJoCo-v0", dt=dt, episode_seconds=100 * dt,
+                           mujoco={"roller_contacts": mode}, disable_env_checker=True)
+            o, _ = env.reset(seed=3, options={"v": [0.5, 0.3, 1.0, 0.0]})
+            rng = np.random.default_rng(2)
+            for _ in range(60):
+                o, *_ = env.step(rng.uniform(-0.8, 0.8, env.action_space.shape).astype(np.float32))
+            obs.append(o)
+            env.close()
+        assert np.array_equal(obs[0], obs[1]) == same, dt
