@@ -30,7 +30,7 @@ def test_three_ids_per_task_registered_after_import():
     assert gym.spec("cmd_env/BodyVelocity-MuJoCo-v0").kwargs == {"backend": "mujoco"}
     assert gym.spec("cmd_env/BodyVelocity-Analytic-v0").kwargs == {"backend": "analytic"}
     assert spec.vector_entry_point is not None
-    assert gym.spec("cmd_env/BodyVelocity-MuJoCo-v0").vector_entry_point is None
+    assert gym.spec("cmd_env/BodyVelocity-MuJoCo-v0").vector_entry_point == spec.vector_entry_point  # (batched MuJoCo)
 
 
 def test_register_envs_is_idempotent():
