@@ -191,15 +191,17 @@ class MujocoCMD:
         if self._flags and self._current:
             # roller_contacts="current": mj_step split at the position stage (mj_step is
             # checkPos, checkVel, forward, checkAcc, integrator), the per-step work in between
+            self._check_contacts()
             kern, args, skip, integrate = _fast.pre_step, self._args, _STAGE_POS, self._integrate
             for _ in range(n_substeps):
                 mujoco.mj_checkPos(m, d)
                 mujoco.mj_checkVel(m, d)
                 mujoco.mj_fwdPosition(m, d)
                 mujoco.mj_sensorPos(m, d)
-                if d.ncon:
+                n = d.ncon
+                if n and self._cview is None:
                     self._check_contacts()
-                kern(d.ncon, self._cgeom, self._cpos, *args)
+                kern(n, self._cgeom, self._cpos, *args)
                 mujoco.mj_forwardSkip(m, d, skip, 0)
                 mujoco.mj_checkAcc(m, d)
                 integrate(m, d)
