@@ -22,17 +22,31 @@ then spins):
 ``t,x,y,phi,theta_p,v_x,v_y,phi_dot,theta_p_dot,ref_0,ref_1,ref_2,tau_0..``, then one row per
 control period ``k`` with ``t = (k + 1) dt`` (the end of the period, relative to the first RUN
 tick), the state at that time (the truth packet's state when the robot sends one -- ``# state:
-truth`` -- else the estimate, ``# state: estimate``), the reference and the torques sent for
-period ``k``. Rows start at the first tick in mode RUN; the file is written atomically at the
+truth`` -- else the estimate, ``# state: estimate``), the reference at that time ``t`` (as the
+env reports ``info["reference"]`` at the end of a step: the reference of the next period) and
+the torques sent for period ``k``. Rows start at the first tick in mode RUN; the file is written atomically at the
 end of the run (also after an error or Ctrl-C).
+
+**Entry period**: the loop period ``1 / rate_hz`` may be the bundle's ``dt`` or an integer
+fraction of it (``policy_every = dt * rate_hz`` ticks per entry period, e.g. a 10 ms policy in a
+200 Hz loop every 2nd tick, in a 500 Hz loop every 5th). The entry then runs on the RUN ticks
+``run_k, run_k + m, ...`` and its torque is held over the ``m`` ticks in between (the
+zero-order hold the env applies over one control period); reading, estimating, the safety layer
+(watchdog, tilt, clamp, rate limit) and the command packet run every tick. The log has one row
+per loop tick (``dt`` = the loop period; ``# entry_dt`` = the bundle's).
 
 **Timing** (``summary["timing"]``): per tick the lateness of the tick start after its deadline
 and the compute time; a *missed deadline* is a tick whose command was sent after the next
-tick's deadline.
+tick's deadline. The loop (:meth:`Adapter.run`) waits with :func:`~cmd_env.hardware.rt.
+wait_until` (sleep, then spin the last ``spin_s``), runs with Python's cyclic garbage collector
+off (``gc.freeze`` of everything allocated before, ``gc.disable`` while looping: a full
+collection would stall a tick by milliseconds) and keeps its log and timings in preallocated
+arrays.
 """
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import dataclass, field
@@ -55,9 +69,17 @@ LOG_FORMAT = "cmd-bench-log/1"
 PLAUSIBLE = dict(gyro=1e3, accel=1e3, enc_rate=1e4, enc_angle=1e9)
 
 
+_PLAUSIBLE_ITEMS = tuple(PLAUSIBLE.items())
+
+
 def plausible(pkt) -> bool:
-    """Whether every reading of a sensor packet is finite and within :data:`PLAUSIBLE`."""
-    return all(bool(np.all(np.abs(getattr(pkt, k)) <= lim)) for k, lim in PLAUSIBLE.items())
+    """Whether every reading of a sensor packet is finite and within :data:`PLAUSIBLE` (NaN
+    fails every comparison; a handful of floats: plain Python beats numpy calls here)."""
+    for k, lim in _PLAUSIBLE_ITEMS:
+        for x in getattr(pkt, k).tolist():
+            if not -lim <= x <= lim:
+                return False
+    return True
 
 
 class ReferenceSchedule:
@@ -123,10 +145,14 @@ class Adapter:
         self.cfg = config
         self.dt = 1.0 / float(config.rate_hz)
         self.n_w = bundle.n_w
-        if abs(bundle.dt - self.dt) > 1e-9:
+        ratio = float(bundle.dt) * float(config.rate_hz)
+        m = int(round(ratio))
+        if m < 1 or abs(ratio - m) > 1e-6:
             raise ParameterError("rate_hz", config.rate_hz,
-                                 f"1 / dt of the bundle = {1.0 / bundle.dt:g} Hz (its entry was exported for "
-                                 f"dt = {bundle.dt:g} s; re-export for another rate)")
+                                 f"1 / dt of the bundle = {1.0 / bundle.dt:g} Hz or an integer multiple of it "
+                                 f"(its entry was exported for dt = {bundle.dt:g} s; re-export for another rate)")
+        self.policy_every = m
+        """loop ticks per entry period (module docstring, "Entry period")"""
         tau_max = bundle.params.tau_max
         if config.safety.tau_max > tau_max:
             raise ParameterError("safety.tau_max", config.safety.tau_max, f"<= params.tau_max = {tau_max}")
@@ -134,9 +160,10 @@ class Adapter:
         self.estimator = StateEstimator(bundle.params, config.estimator)
         self.reference = reference or ReferenceSchedule.constant((0.0, 0.0, 0.0))
         self.entry_name = entry_name
-        self.rows: list[list[float]] = []
+        self._rows = np.empty((0, 12 + self.n_w))
+        self._n_rows = 0
         self.stats = dict(ticks=0, run_ticks=0, bad_packets=0, stale_packets=0, sensor_packets=0, missed_ticks=0,
-                          entry_errors=0, truth_packets=0)
+                          entry_errors=0, truth_packets=0, entry_calls=0)
         self.lateness: list[float] = []
         self.compute: list[float] = []
         self.missed_deadlines = 0
@@ -206,9 +233,16 @@ class Adapter:
         self._truth = None
         self._missed = 0
         self.run_k = None  # tick index of the first RUN tick
-        self._prev = None  # (ref, tau) of the previous RUN-phase tick, logged at the next tick
+        self._prev = None  # tau of the previous RUN-phase tick, logged at the next tick
         self._reset_done = False
+        self._hold = 0  # ticks left on the held entry torque
+        self._tau_held = self._zeros
         self._start = time.perf_counter()
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The log rows so far, ``(n, 12 + n_w)`` (module docstring, "Log")."""
+        return self._rows[: self._n_rows]
 
     def tick(self, k: int, t_tick: float | None = None):
         """Tick ``k`` (module docstring, steps 1-5); returns ``(tau, mode)`` as sent."""
@@ -232,17 +266,23 @@ class Adapter:
             safety.estop()
         tau_d = self._zeros
         if est.valid and safety.latched is None and not safety.estopped:
-            try:
-                if not self._reset_done:
-                    bundle.reset()
-                    self._reset_done = True
-                obs = bundle.observe(est.p, est.v, ref)
-                action, _ = bundle.predict(obs, episode_start=None, deterministic=True)
-                tau_d = bundle.torque(action)
-            except Exception as e:  # noqa: BLE001 - any entry failure turns the motors off
-                self.stats["entry_errors"] += 1
-                safety.fault(f"entry raised {type(e).__name__}: {e}")
-                tau_d = self._zeros
+            if self._hold > 0:  # between two entry ticks: the entry's torque is held
+                self._hold -= 1
+                tau_d = self._tau_held
+            else:
+                try:
+                    if not self._reset_done:
+                        bundle.reset()
+                        self._reset_done = True
+                    obs = bundle.observe(est.p, est.v, ref)
+                    action, _ = bundle.predict(obs, episode_start=None, deterministic=True)
+                    tau_d = self._tau_held = bundle.torque(action)
+                    self._hold = self.policy_every - 1
+                    self.stats["entry_calls"] += 1
+                except Exception as e:  # noqa: BLE001 - any entry failure turns the motors off
+                    self.stats["entry_errors"] += 1
+                    safety.fault(f"entry raised {type(e).__name__}: {e}")
+                    tau_d = self._zeros
         tau, mode = safety.apply(tau_d, est.valid, float(est.p[3]), self._missed)
         ack = self._last_seq or 0
         self.transport.send(proto.encode_command(k, int((t_tick - self._start) * 1e6), mode, tau, ack))
@@ -251,9 +291,9 @@ class Adapter:
         if run_k is None and mode == Mode.RUN:
             self.run_k = run_k = k
         if run_k is not None:
-            if self._prev is not None:
-                self._log_row((k - run_k) * dt, self._prev)
-            self._prev = (ref, tau)
+            if self._prev is not None:  # the row of the period that ends now: ref(t) as the env reports it
+                self._log_row(t_run, ref, self._prev)
+            self._prev = tau
             self.stats["run_ticks"] += 1
         self.stats["ticks"] = k + 1
         return tau, mode
@@ -268,7 +308,18 @@ class Adapter:
         self.warm_up()
         with realtime(cfg.realtime) as status:
             self.scheduler = status
-            return self._loop(progress)
+            n = int(round(cfg.duration / dt)) + int(round(cfg.max_safe_start / dt)) + 8
+            self._reserve(n)
+            gc_was_on = gc.isenabled()
+            gc.collect()
+            gc.freeze()  # objects allocated so far are never scanned again
+            gc.disable()  # no collection pause inside the loop
+            try:
+                return self._loop(progress)
+            finally:
+                if gc_was_on:
+                    gc.enable()
+                gc.unfreeze()
 
     def _loop(self, progress):
         cfg = self.cfg
@@ -305,13 +356,27 @@ class Adapter:
                                                          self._zeros, 0))
         return self.summary()
 
-    def _log_row(self, t_end, prev):
-        ref, tau = prev
+    def _reserve(self, n: int) -> None:
+        if self._rows.shape[0] < n:
+            new = np.empty((n, 12 + self.n_w))
+            new[: self._n_rows] = self._rows[: self._n_rows]
+            self._rows = new
+
+    def _log_row(self, t_end, ref, tau):
         if self._truth is not None:
             p, v = self._truth.p, self._truth.v
         else:
             p, v = self.estimator.p, self.estimator.v
-        self.rows.append([t_end, *p[:3], p[3], *v, *ref, *tau])
+        i = self._n_rows
+        if i >= self._rows.shape[0]:
+            self._reserve(max(64, 2 * i))
+        r = self._rows[i]
+        r[0] = t_end
+        r[1:5] = p
+        r[5:9] = v
+        r[9:12] = ref
+        r[12:] = tau
+        self._n_rows = i + 1
 
     # ------------------------------------------------------------------ results
     def summary(self) -> dict:
@@ -322,9 +387,9 @@ class Adapter:
             timing = dict(lateness_ms_p50=float(np.percentile(lat, 50)), lateness_ms_p99=float(np.percentile(lat, 99)),
                           lateness_ms_max=float(lat.max()), compute_us_p50=float(np.percentile(comp, 50)),
                           compute_us_p99=float(np.percentile(comp, 99)), missed_deadlines=self.missed_deadlines)
-        rows = np.asarray(self.rows) if self.rows else np.zeros((0, 12 + self.n_w))
+        rows = self.rows
         out = dict(self.stats, scheduler=getattr(self, "scheduler", None), safety=dict(self.safety.stats), latched=self.safety.latched,
-                   estopped=self.safety.estopped, timing=timing, rows=len(self.rows),
+                   estopped=self.safety.estopped, timing=timing, rows=len(rows), policy_every=self.policy_every,
                    state_source="truth" if self._truth is not None else "estimate", backend=self.backend)
         if len(rows):
             out["max_abs_theta_p"] = float(np.max(np.abs(rows[:, 4])))
@@ -334,6 +399,8 @@ class Adapter:
     def log_text(self) -> str:
         b = self.bundle
         meta = [("format", LOG_FORMAT), ("task", b.task), ("dt", repr(self.dt)), ("n_w", str(self.n_w))]
+        if self.policy_every != 1:
+            meta.append(("entry_dt", repr(float(b.dt))))
         if b.meta.get("env_id"):
             meta.append(("env_id", b.meta["env_id"]))
         meta.append(("entry", self.entry_name))

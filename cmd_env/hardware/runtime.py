@@ -152,7 +152,24 @@ class _EnvObservation:
 
 
 class MLPBundle(BundlePolicy):
-    """The exported actor in numpy (float64 arithmetic on the float32 weights)."""
+    """The exported actor in numpy.
+
+    Two paths give the same action (to float32 round-off; tests/agents/test_export.py):
+
+    * a **single observation** (the robot's case, :meth:`predict` with an ``(obs_dim,)`` array)
+      runs a precompiled float32 pass with preallocated buffers and no allocation but the
+      returned copy: the VecNormalize affine map ``(x - mean) / std`` is folded into the first
+      layer (its clip becomes a clip of the raw observation to ``mean +- clip_obs std``), each
+      bias is the last row of an augmented weight matrix (the buffers end with a constant 1), so
+      a layer is one ``np.dot(..., out=)`` and one in-place activation. Folding is skipped (the
+      float64 path below serves) when some ``|mean_i| / std_i > FOLD_LIMIT``: the folded
+      float32 sum would lose digits by cancellation.
+    * a **batch** ``(n, obs_dim)`` (and the fallback) runs :meth:`forward` in float64 on the
+      float32 weights, as the bundle stores them.
+    """
+
+    #: largest ``|mean_i| / std_i`` for which the normalisation is folded into the float32 first layer
+    FOLD_LIMIT = 10.0
 
     def __init__(self, meta: dict, path: Path):
         super().__init__(meta, path)
@@ -179,11 +196,70 @@ class MLPBundle(BundlePolicy):
         self.high = np.asarray(act["high"], float)
         self.tau_max = float(act["tau_max"])
         self.obs_dim = int(self.layers[0][0].shape[0])
+        self._shape1 = (self.obs_dim,)
         self._obs = _EnvObservation(meta) if meta.get("task") else None
+        self._single = self._compile()
+
+    # -------------------------------------------------------------- the single-observation pass
+    def _compile(self):
+        """The single-observation pass (class docstring) as a closure over its buffers, or
+        None when the normalisation cannot be folded (then :meth:`forward` serves)."""
+        f32 = np.float32
+        layers = [(WT.copy(), b.copy(), a) for WT, b, a in self.layers]
+        clip_in = None
+        if self.norm is not None:
+            m, s, c = self.norm
+            if np.max(np.abs(m) / s) > self.FOLD_LIMIT:
+                return None
+            WT0, b0, a0 = layers[0]
+            layers[0] = (WT0 / s[:, None], b0 - (m / s) @ WT0, a0)  # float64 fold, then float32
+            clip_in = ((m - c * s).astype(f32), (m + c * s).astype(f32))
+        sizes = [self.obs_dim] + [WT.shape[1] for WT, _, _ in layers]
+        bufs = [np.ones(n + 1, f32) for n in sizes[:-1]]  # trailing 1 multiplies the bias row
+        out = np.empty(sizes[-1], f32)
+        mats = [np.vstack([WT, b[None, :]]).astype(f32) for WT, b, _ in layers]
+        steps = []  # (augmented input, matrix, output view, activation)
+        for i, (A, (_, _, a)) in enumerate(zip(mats, layers)):
+            dst = bufs[i + 1][:-1] if i + 1 < len(bufs) else out
+            steps.append((bufs[i], A, dst, a))
+        steps = tuple(steps)
+        x_in = bufs[0][:-1]
+        alpha = self.alpha
+        dot, tanh, mn, mx, copyto = np.dot, np.tanh, np.minimum, np.maximum, np.copyto
+        if self.squash:
+            half = (0.5 * (self.high - self.low)).astype(f32)
+            mid = (self.low + 0.5 * (self.high - self.low)).astype(f32)
+        else:
+            lo_a, hi_a = self.low.astype(f32), self.high.astype(f32)
+        squash = self.squash
+
+        def single(obs):
+            if clip_in is None:
+                copyto(x_in, obs, casting="unsafe")
+            else:
+                mn(obs, clip_in[1], out=x_in, casting="unsafe")
+                mx(x_in, clip_in[0], out=x_in)
+            for src, A, dst, a in steps:
+                dot(src, A, out=dst)
+                if a == "tanh":
+                    tanh(dst, out=dst)
+                elif a == "relu":
+                    mx(dst, 0.0, out=dst)
+                elif a != "identity":
+                    dst[...] = _act(a, dst, alpha)
+            if squash:
+                tanh(out, out=out)
+                np.multiply(out, half, out=out)
+                np.add(out, mid, out=out)
+            else:
+                mn(out, hi_a, out=out)
+                mx(out, lo_a, out=out)
+            return out.copy()
+
+        return single
 
     def forward(self, obs: np.ndarray) -> np.ndarray:
-        """The actor's action for ``obs`` (float64; in-place operations: a single observation
-        costs a few numpy calls per layer)."""
+        """The actor's action for ``obs`` (float64 on the float32 weights; any batch shape)."""
         x = np.array(obs, dtype=np.float64)
         if self.norm is not None:
             m, s, c = self.norm
@@ -191,13 +267,12 @@ class MLPBundle(BundlePolicy):
             x /= s
             np.minimum(x, c, out=x)
             np.maximum(x, -c, out=x)
-        last = len(self.layers) - 1
-        for i, (WT, b, a) in enumerate(self.layers):
+        for WT, b, a in self.layers:
             x = np.dot(x, WT)
             x += b
             if a == "tanh":
                 np.tanh(x, out=x)
-            elif a != "identity" and (i < last or a != "identity"):
+            elif a != "identity":
                 x = _act(a, x, self.alpha)
         if self.squash:
             np.tanh(x, out=x)
@@ -210,6 +285,8 @@ class MLPBundle(BundlePolicy):
         return x
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        if self._single is not None and type(observation) is np.ndarray and observation.shape == self._shape1:
+            return self._single(observation), None
         obs = np.asarray(observation)
         if obs.shape[-1] != self.obs_dim or obs.ndim not in (1, 2):
             raise StateShapeError(f"observation must be ({self.obs_dim},) or (n, {self.obs_dim}); got {obs.shape}")

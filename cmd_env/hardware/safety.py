@@ -109,14 +109,15 @@ class SafetyLayer:
         if tau.shape != (self.n_w,) or not np.all(np.isfinite(tau)):
             return self._zero("nonfinite", Mode.IDLE)
         lim = cfg.tau_max
-        clipped = np.clip(tau, -lim, lim)
-        if np.any(clipped != tau):
+        # np.minimum / np.maximum rather than np.clip: the same result, a fraction of the call cost
+        clipped = np.maximum(np.minimum(tau, lim), -lim)
+        if (clipped != tau).any():
             self.stats["clamped"] += 1
         step = cfg.rate_limit * self.dt
-        out = np.clip(clipped, self.prev - step, self.prev + step)
-        if np.any(out != clipped):
+        out = np.maximum(np.minimum(clipped, self.prev + step), self.prev - step)
+        if (out != clipped).any():
             self.stats["rate_limited"] += 1
-        out = np.clip(out, -lim, lim)
+        out = np.maximum(np.minimum(out, lim), -lim)
         self.prev = out
         self.stats["run"] += 1
         return out.copy(), Mode.RUN

@@ -61,6 +61,16 @@ def _check_equal(model, path, X, normalize=None):
         assert err <= TOL, f"{runtime} runtime differs from SB3 predict by {err}"
         one, _ = b.predict(X[17])  # a single observation as well
         assert np.max(np.abs(one - ref[17])) <= TOL
+    # the numpy runtime's single-observation pass (float32, folded normalisation, preallocated
+    # buffers: what the robot runs) on every observation, one call each
+    b = load_bundle(path, "numpy")
+    assert b._single is not None
+    single = np.stack([b.predict(x)[0] for x in X])
+    err = float(np.max(np.abs(single - ref)))
+    assert err <= TOL, f"single-observation pass differs from SB3 predict by {err}"
+    a1, _ = b.predict(X[0])
+    a2, _ = b.predict(X[1])
+    assert a1 is not a2 and np.array_equal(a1, single[0])  # a fresh array per call, not a reused buffer
 
 
 def test_ppo_with_vecnormalize_matches_predict(tmp_path, logged_obs):
@@ -76,6 +86,24 @@ def test_ppo_with_vecnormalize_matches_predict(tmp_path, logged_obs):
     assert meta["observation"]["normalization"]["clip_obs"] == 5.0
     assert meta["network"]["activations"] == ["tanh", "tanh", "identity"]
     assert meta["action"]["squash"] is False
+
+
+def test_unfoldable_normalisation_falls_back_to_float64(tmp_path, logged_obs):
+    """|mean| / std beyond MLPBundle.FOLD_LIMIT: no float32 fold (cancellation); the float64
+    path serves single observations and still matches SB3."""
+    from cmd_env.hardware.runtime import MLPBundle
+
+    model = sb3.PPO("MlpPolicy", _env(), policy_kwargs=dict(net_arch=[64, 64]), seed=0, device="cpu")
+    vn = _vecnormalize()
+    vn.obs_rms.mean[2] = 3.0
+    vn.obs_rms.var[2] = 1e-4  # |mean| / std = 300
+    path = export_sb3(model, ENV, tmp_path / "ppo", vecnormalize=vn)
+    b = load_bundle(path, "numpy")
+    assert b._single is None and 3.0 / 1e-2 > MLPBundle.FOLD_LIMIT
+    X = logged_obs[:500]
+    ref, _ = model.predict(vn.normalize_obs(X), deterministic=True)
+    single = np.stack([b.predict(x)[0] for x in X])
+    assert float(np.max(np.abs(single - ref))) <= TOL
 
 
 @pytest.mark.slow
