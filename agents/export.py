@@ -2,6 +2,7 @@
 
     cmd-bench export sb3 --model runs/ppo.zip --algo ppo --env-id cmd_env/BodyVelocity-v0 \\
         [--vecnormalize runs/vecnormalize.pkl] --out runs/bundles/ppo
+    cmd-bench export sb3 --run runs/ppo/Balance-v0/seed0 --out runs/bundles/ppo-balance   # a train run
     cmd-bench export controller --controller backstepping --task BodyVelocity --dt 0.005 \\
         [--preset paper] [--set K_v=5] --out runs/bundles/bs
 
@@ -194,8 +195,10 @@ def _onnx_bytes(layers, squash, low, high, norm, obs_dim) -> bytes:
     return buf.getvalue()
 
 
-def export_sb3(model, env_id: str, out, vecnormalize=None, env_kwargs: dict | None = None) -> Path:
-    """Write the bundle of SB3 algorithm ``model`` (trained on ``env_id``) to directory ``out``."""
+def export_sb3(model, env_id: str, out, vecnormalize=None, env_kwargs: dict | None = None,
+               source: dict | None = None) -> Path:
+    """Write the bundle of SB3 algorithm ``model`` (trained on ``env_id``) to directory ``out``
+    (``source``: provenance of the model, stored as the metadata's ``source``)."""
     desc = _env_description(env_id, env_kwargs)
     if desc["action_mode"] != "torque":
         raise ExportError(f"env action_mode={desc['action_mode']!r}: only action_mode='torque' is exported")
@@ -228,6 +231,8 @@ def export_sb3(model, env_id: str, out, vecnormalize=None, env_kwargs: dict | No
                      activations=[a for _, a in layers], sizes=[int(l.out_features) for l, _ in layers],
                      algorithm=type(model).__name__),
     )
+    if source is not None:
+        meta["source"] = source
     write_atomic(out / "metadata.json", json.dumps(meta, indent=2) + "\n")
     return out
 
@@ -269,15 +274,40 @@ def export_controller(kind: str, task: str, out, dt: float, preset: str = "paper
         ctrl["feedforward"] = feedforward
     meta = _base_meta(kind, desc)
     ref_units = ["m", "m", "rad"] if task == "Balance" else [s[1] for s in TASKS[task].obs_spec[:3]]
-    meta.update(controller=ctrl,
-                observation=dict(layout="state", names=["x", "y", "phi", "theta_p", "v_x", "v_y", "phi_dot",
-                                                        "theta_p_dot", "ref_0", "ref_1", "ref_2"],
-                                 units=["m", "m", "rad", "rad", "m/s", "m/s", "rad/s", "rad/s"] + ref_units),
+    # the env's observation, as for MLP bundles (the runtime decodes it like the harness does)
+    meta.update(controller=ctrl, observation=dict(desc["observation"], layout="env", normalization=None,
+                                                  reference_units=ref_units),
                 action=dict(mode="torque_si", tau_max=desc["tau_max"], meaning="wheel torques [N m]"))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_atomic(out / "metadata.json", json.dumps(meta, indent=2) + "\n")
     return out
+
+
+def export_run(run_dir, out, which: str = "final") -> Path:
+    """Export the model of a ``cmd-bench train`` run (``<run_dir>/<which>/model.zip`` and its
+    ``vecnormalize.pkl``; algorithm, env ID and env kwargs from ``config.yml``) to ``out``."""
+    import pickle
+
+    from agents.checkpoint import read_run_config
+
+    run_dir = Path(run_dir)
+    cfg = read_run_config(run_dir)
+    if cfg.get("residual"):
+        raise ExportError(f"{run_dir} is a residual run (base + network): residual bundles are not exported yet")
+    src = run_dir / which
+    if not (src / "model.zip").is_file() and (run_dir / "checkpoints" / which / "model.zip").is_file():
+        src = run_dir / "checkpoints" / which
+    if not (src / "model.zip").is_file():
+        raise ParameterError("--which", which, f"'final' or a checkpoint of {run_dir} (with model.zip)")
+    vn = None
+    if (src / "vecnormalize.pkl").is_file():
+        with open(src / "vecnormalize.pkl", "rb") as f:
+            vn = pickle.load(f)
+    model = load_sb3(src / "model.zip", cfg["algo"])
+    source = dict(kind="cmd-bench train", run_dir=run_dir.name, which=which, algo=cfg["algo"], seed=cfg.get("seed"),
+                  timesteps=int(model.num_timesteps), conf_file=cfg.get("conf_file"), train_commit=cfg.get("commit"))
+    return export_sb3(model, cfg["env_id"], out, vn, env_kwargs=cfg.get("env_kwargs") or None, source=source)
 
 
 def _kv(items):
@@ -309,10 +339,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="cmd-bench export", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="what", required=True)
-    a = sub.add_parser("sb3", help="export an SB3 policy (.zip)")
-    a.add_argument("--model", required=True)
+    a = sub.add_parser("sb3", help="export an SB3 policy (.zip) or a `cmd-bench train` run")
+    a.add_argument("--run", help="a `cmd-bench train` run directory: its final model, VecNormalize "
+                                 "statistics, algorithm, env ID and env kwargs (instead of the next flags)")
+    a.add_argument("--which", default="final", help="with --run: 'final' (default) or a checkpoint directory name")
+    a.add_argument("--model")
     a.add_argument("--algo", default="ppo")
-    a.add_argument("--env-id", required=True)
+    a.add_argument("--env-id")
     a.add_argument("--vecnormalize", help="VecNormalize statistics (.pkl) saved with the model")
     a.add_argument("--out", required=True)
     c = sub.add_parser("controller", help="export a model-based controller's configuration")
@@ -325,14 +358,19 @@ def main(argv=None) -> int:
     c.add_argument("--out", required=True)
     ns = ap.parse_args(argv)
     if ns.what == "sb3":
-        model = load_sb3(ns.model, ns.algo)
-        vn = None
-        if ns.vecnormalize:
-            import pickle
+        if ns.run:
+            out = export_run(ns.run, ns.out, ns.which)
+        else:
+            if not ns.model or not ns.env_id:
+                raise ParameterError("--model/--env-id", None, "both (or --run RUN_DIR)")
+            model = load_sb3(ns.model, ns.algo)
+            vn = None
+            if ns.vecnormalize:
+                import pickle
 
-            with open(ns.vecnormalize, "rb") as f:
-                vn = pickle.load(f)
-        out = export_sb3(model, ns.env_id, ns.out, vn)
+                with open(ns.vecnormalize, "rb") as f:
+                    vn = pickle.load(f)
+            out = export_sb3(model, ns.env_id, ns.out, vn)
     else:
         out = export_controller(ns.controller, ns.task, ns.out, ns.dt, ns.preset, ns.set, ns.set_velocity)
     print(f"bundle written to {out}")

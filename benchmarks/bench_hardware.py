@@ -6,7 +6,9 @@
 
 1. **Inference** of a 64x64 tanh MLP actor (an untrained SB3 PPO ``MlpPolicy`` on
    ``cmd_env/BodyVelocity-v0``: 11 observations -> 4 actions), one observation per call:
-   baseline ``SB3 predict`` (torch), then the bundle's numpy runtime and onnxruntime (1 thread).
+   baseline ``SB3 predict`` (torch), then the bundle's numpy runtime -- its float64 path (batches;
+   what a single observation ran before) and its float32 single-observation pass, without and
+   with VecNormalize statistics folded in -- and onnxruntime (1 thread).
    The rows are interleaved in rounds; median and p99 per call [us]; ratio = baseline median /
    row median. Target: <= 20 us median.
 2. **Loop period jitter** at 500 Hz: the adapter running the exported backstepping controller
@@ -15,7 +17,10 @@
    work) in this process for the same time. Lateness of each tick start after its deadline
    (p50/p99/max [ms]) and missed deadlines (a command sent after the next tick's deadline).
    Target: p99 <= 0.5 ms, 0 missed. Both loops run under SCHED_FIFO (``--realtime``, default
-   priority 10) where permitted; the table says which scheduler ran.
+   priority 10) where permitted, the adapter (and the bare loop) pinned to the last CPU and the
+   robot to the first (``--no-pin``: not pinned); the table says which scheduler ran. The
+   adapter's loop runs with the garbage collector off (:mod:`cmd_env.hardware.adapter`); the
+   bare loop is the plain timer.
 
 Timings depend on the machine and its load: nothing here is written to a tracked file
 (``--json FILE`` saves the numbers where you choose).
@@ -58,8 +63,22 @@ def bench_inference(n_calls: int, rounds: int):
     model = PPO("MlpPolicy", env, policy_kwargs=dict(net_arch=[64, 64]), seed=0, device="cpu")
     tmp = tempfile.mkdtemp(prefix="bench_hw_")
     path = export_sb3(model, "cmd_env/BodyVelocity-v0", Path(tmp) / "mlp")
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    vn = VecNormalize(DummyVecEnv([lambda: gym.make("cmd_env/BodyVelocity-v0")]))
+    rng = np.random.default_rng(1)
+    vn.obs_rms.mean = rng.normal(0, 0.3, 11)
+    vn.obs_rms.var = rng.uniform(0.01, 2.0, 11)
+    path_n = export_sb3(model, "cmd_env/BodyVelocity-v0", Path(tmp) / "mlp_norm", vecnormalize=vn)
+    b = load_bundle(path, "numpy")
+
+    def f64(o):  # the float64 path (what the runtime ran for one observation before the float32 pass)
+        return b.forward(o).astype(np.float32)
+
     rows = {"SB3 predict (baseline)": lambda o: model.predict(o, deterministic=True),
-            "numpy runtime": load_bundle(path, "numpy").predict,
+            "numpy runtime, float64 path": f64,
+            "numpy runtime": b.predict,
+            "numpy runtime + VecNormalize": load_bundle(path_n, "numpy").predict,
             "onnxruntime": load_bundle(path, "onnx").predict}
     rng = np.random.default_rng(0)
     obs = (rng.normal(0, 0.2, (n_calls, 11))).astype(np.float32)
@@ -77,14 +96,15 @@ def bench_inference(n_calls: int, rounds: int):
     return {k: _stats(v) for k, v in times.items()}
 
 
-def bare_loop(rate_hz: float, seconds: float, spin: float, prio):
-    from cmd_env.hardware.rt import realtime, wait_until
+def bare_loop(rate_hz: float, seconds: float, spin: float, prio, cpu=None):
+    from cmd_env.hardware.rt import pinned, realtime, wait_until
 
     dt = 1.0 / rate_hz
     n = int(seconds * rate_hz)
     late = np.empty(n)
     missed = 0
-    with realtime(prio) as status:
+    with pinned(cpu) as where, realtime(prio) as status:
+        status = status if cpu is None else f"{status}, {where}"
         start = time.perf_counter()
         for k in range(n):
             deadline = start + k * dt
@@ -95,7 +115,7 @@ def bare_loop(rate_hz: float, seconds: float, spin: float, prio):
     return late, missed, status
 
 
-def adapter_loop(seconds: float, prio):
+def adapter_loop(seconds: float, prio, cpus=(None, None)):
     from agents.export import export_controller
     from cmd_env.hardware.adapter import Adapter, AdapterConfig, ReferenceSchedule
     from cmd_env.hardware.runtime import load_bundle
@@ -107,13 +127,15 @@ def adapter_loop(seconds: float, prio):
            "--silence-exit", "0.5", "--duration", str(seconds + 60), "--summary", str(tmp / "sim.json")]
     if prio is not None:
         cmd += ["--realtime", str(prio)]
+    if cpus[1] is not None:
+        cmd += ["--cpu", str(cpus[1])]
     sim = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
         line = sim.stdout.readline()
         host, port = line.strip().rsplit(" ", 1)[1].rsplit(":", 1)
         b = load_bundle(path)
         tr = UdpTransport(("127.0.0.1", 0), remote=(host, int(port)))
-        ad = Adapter(b, tr, AdapterConfig(rate_hz=500, duration=seconds, realtime=prio),
+        ad = Adapter(b, tr, AdapterConfig(rate_hz=500, duration=seconds, realtime=prio, cpu=cpus[0]),
                      ReferenceSchedule([(0.0, (0.0, 0.0, 0.0)), (1.0, (0.0, 0.3, 0.0)), (5.0, (0.2, 0.3, 0.5)),
                                         (9.0, (0.0, 0.0, 0.0))]))
 
@@ -139,22 +161,27 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=10.0, help="RUN time of the 500 Hz jitter run [s]")
     ap.add_argument("--realtime", type=int, default=10, help="SCHED_FIFO priority (-1: normal scheduler)")
+    ap.add_argument("--no-pin", action="store_true",
+                    help="do not pin the adapter (last CPU) and the robot (CPU 0) to different CPUs")
     ap.add_argument("--skip-loop", action="store_true")
     ap.add_argument("--json")
     a = ap.parse_args(argv)
     prio = None if a.realtime < 0 else a.realtime
-    out = {}
+    out = {"load_start": os.getloadavg()}
+    print(f"machine: {os.cpu_count()} CPUs, load average at start {os.getloadavg()[0]:.1f}", flush=True)
+    ncpu = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+    cpus = (None, None) if a.no_pin or ncpu < 2 else (max(os.sched_getaffinity(0)), min(os.sched_getaffinity(0)))
     print(f"1. inference, one observation per call, {a.calls} calls x {a.rounds} rounds, 64x64 tanh MLP", flush=True)
     inf = bench_inference(a.calls, a.rounds)
     base = inf["SB3 predict (baseline)"][0]
-    print(f"{'row':28} {'median us':>10} {'p99 us':>10} {'speed-up':>9}")
+    print(f"{'row':30} {'median us':>10} {'p99 us':>10} {'speed-up':>9}")
     for k, (med, p99) in inf.items():
-        print(f"{k:28} {med:10.2f} {p99:10.2f} {base / med:8.1f}x")
+        print(f"{k:30} {med:10.2f} {p99:10.2f} {base / med:8.1f}x")
     out["inference"] = inf
     if not a.skip_loop:
         print(f"\n2. loop period jitter at 500 Hz over {a.seconds:g} s (lateness of the tick start)", flush=True)
-        late_b, missed_b, status_b = bare_loop(500.0, a.seconds, 0.0002, prio)
-        late_a, s, simsum = adapter_loop(a.seconds, prio)
+        late_b, missed_b, status_b = bare_loop(500.0, a.seconds, 0.0002, prio, cpus[0])
+        late_a, s, simsum = adapter_loop(a.seconds, prio, cpus)
         timing = s["timing"]
         print(f"{'row':34} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'missed':>7}  scheduler")
         for name, late, missed, status in (("bare timer loop (baseline)", late_b, missed_b, status_b),

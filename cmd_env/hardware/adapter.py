@@ -125,6 +125,8 @@ class AdapterConfig:
     """trigger the e-stop at this RUN time [s] (tests, demonstrations)"""
     realtime: int | None = None
     """run the loop under SCHED_FIFO at this priority (1-99) where permitted (:mod:`cmd_env.hardware.rt`)"""
+    cpu: int | None = None
+    """pin the loop to this CPU (``os.sched_setaffinity``) where permitted; None: any CPU"""
 
     def __post_init__(self):
         if not 100 <= float(self.rate_hz) <= 1000:
@@ -303,11 +305,11 @@ class Adapter:
         (or the safe start timed out, or an e-stop came before RUN); returns :meth:`summary`."""
         cfg = self.cfg
         dt = self.dt
-        from cmd_env.hardware.rt import realtime
+        from cmd_env.hardware.rt import pinned, realtime
 
         self.warm_up()
-        with realtime(cfg.realtime) as status:
-            self.scheduler = status
+        with pinned(cfg.cpu) as where, realtime(cfg.realtime) as status:
+            self.scheduler = status if cfg.cpu is None else f"{status}, {where}"
             n = int(round(cfg.duration / dt)) + int(round(cfg.max_safe_start / dt)) + 8
             self._reserve(n)
             gc_was_on = gc.isenabled()

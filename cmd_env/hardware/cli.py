@@ -96,6 +96,7 @@ def sim_robot(argv) -> int:
                     help="exit this many seconds after the last command (once commands came)")
     ap.add_argument("--summary")
     ap.add_argument("--realtime", type=int, metavar="PRIO", help="SCHED_FIFO priority (1-99) where permitted")
+    ap.add_argument("--cpu", type=int, help="pin the loop to this CPU where permitted")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
     doc = load_config(a.config)
@@ -117,7 +118,7 @@ def sim_robot(argv) -> int:
                   f"max|theta_p|={st['max_abs_theta_p']:.3f} fallen={st['fallen']}", flush=True)
 
     try:
-        summary = robot.run(tr, a.duration, a.silence_exit, prog, realtime=a.realtime)
+        summary = robot.run(tr, a.duration, a.silence_exit, prog, realtime=a.realtime, cpu=a.cpu)
     finally:
         tr.close()
     _print_summary(summary, a.summary)
@@ -144,6 +145,7 @@ def run(argv) -> int:
     ap.add_argument("--log", help="write the run log (CSV, cmd-bench-log/1) here")
     ap.add_argument("--summary")
     ap.add_argument("--realtime", type=int, metavar="PRIO", help="SCHED_FIFO priority (1-99) where permitted")
+    ap.add_argument("--cpu", type=int, help="pin the loop to this CPU where permitted")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
     doc = load_config(a.config)
@@ -152,7 +154,7 @@ def run(argv) -> int:
     if "rate_hz" not in ad and a.rate_hz is None:
         ad["rate_hz"] = 1.0 / bundle.dt
     cfg = build(AdapterConfig, ad, "adapter", rate_hz=a.rate_hz, duration=a.duration, estop_at=a.estop_at,
-                realtime=a.realtime,
+                realtime=a.realtime, cpu=a.cpu,
                 safety=build(SafetyConfig, dict({"tau_max": bundle.params.tau_max}, **(doc.get("safety") or {})), "safety"),
                 estimator=build(EstimatorConfig, doc.get("estimator"), "estimator"))
     if a.reference is not None:

@@ -86,10 +86,13 @@ class StateEstimator:
         return math.atan2(accel[1], accel[2]) - math.atan2(ay, self.params.g)
 
     def update(self, pkt) -> None:
-        """Fold in one sensor packet (newest first-come; older ones must be dropped by the caller)."""
+        """Fold in one sensor packet (newest first-come; older ones must be dropped by the caller).
+
+        Scalar arithmetic in Python floats and two small matrix products: the adapter calls
+        this once per tick, where a few microseconds per numpy call add up."""
         gyro, accel = pkt.gyro, pkt.accel
-        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel)) and np.all(np.isfinite(pkt.enc_angle))
-                and np.all(np.isfinite(pkt.enc_rate))):
+        g, acc = gyro.tolist(), accel.tolist()
+        if not all(map(math.isfinite, g + acc + pkt.enc_angle.tolist() + pkt.enc_rate.tolist())):
             return  # a non-finite reading is dropped (counted by the caller as a bad packet)
         stamp = pkt.stamp_us * 1e-6
         cfg = self.cfg
@@ -101,12 +104,12 @@ class StateEstimator:
             self._last_stamp = stamp
             self._last_angle = pkt.enc_angle.copy()
             if pkt.stamp_us - self._t0 >= round(cfg.warmup_s * 1e6):  # integer microseconds
-                g = np.mean([w[0] for w in self._warm], axis=0)
-                a = np.mean([w[1] for w in self._warm], axis=0)
-                self.bias = g if cfg.calibrate_gyro else np.zeros(3)
-                self.p = np.array([0.0, 0.0, 0.0, self._accel_tilt(a, 0.0)])
+                gm = np.mean([w[0] for w in self._warm], axis=0)
+                am = np.mean([w[1] for w in self._warm], axis=0)
+                self.bias = gm if cfg.calibrate_gyro else np.zeros(3)
+                self.p = np.array([0.0, 0.0, 0.0, self._accel_tilt(am, 0.0)])
                 self.v = np.zeros(4)
-                self.v[3] = gyro[0] - self.bias[0]
+                self.v[3] = g[0] - float(self.bias[0])
                 self._warm = []
                 self.valid = True
             return
@@ -115,11 +118,9 @@ class StateEstimator:
             return  # out-of-order or duplicate stamp
         h = min(h, cfg.max_gap)
         self._last_stamp = stamp
-        w = gyro - self.bias
-        thd = w[0]
-        theta_prev = self.p[3]
-        body = (pkt.enc_rate + thd) @ self._FT
-        vx, vy, dphi = (float(a) for a in body)
+        thd = g[0] - float(self.bias[0])
+        x0, y0, phi0, theta_prev = self.p.tolist()
+        vx, vy, dphi = np.dot(pkt.enc_rate + thd, self._FT).tolist()
         # forward acceleration of the axle: d v_y / dt (low-passed) + phi_dot v_x
         if self._vy_prev is not None and cfg.accel_compensation:
             raw = (vy - self._vy_prev) / h
@@ -128,12 +129,12 @@ class StateEstimator:
         self._vy_prev = vy
         ay = (self._ay + dphi * vx) if cfg.accel_compensation else 0.0
         a = cfg.tau_cf / (cfg.tau_cf + h)
-        theta = a * (theta_prev + h * thd) + (1.0 - a) * self._accel_tilt(accel, ay)
+        theta = a * (theta_prev + h * thd) + (1.0 - a) * (math.atan2(acc[1], acc[2]) - math.atan2(ay, self.params.g))
         # odometry from angle increments: absolute wheel angle change = encoder change + pitch change
-        dtheta = (pkt.enc_angle - self._last_angle) + (theta - theta_prev)
-        self._last_angle = pkt.enc_angle.copy()
-        dx, dy, dph = (float(a) for a in dtheta @ self._FT)
-        phi_mid = self.p[2] + 0.5 * dph
+        ang = pkt.enc_angle
+        dx, dy, dph = np.dot((ang - self._last_angle) + (theta - theta_prev), self._FT).tolist()
+        self._last_angle = ang.copy()
+        phi_mid = phi0 + 0.5 * dph
         ix, iy = body_to_inertial(phi_mid, dx, dy)
-        self.p = np.array([self.p[0] + float(ix), self.p[1] + float(iy), self.p[2] + dph, theta])
+        self.p = np.array([x0 + float(ix), y0 + float(iy), phi0 + dph, theta])
         self.v = np.array([vx, vy, dphi, thd])

@@ -35,6 +35,31 @@ def realtime(priority: int | None):
         os.sched_setscheduler(0, old_policy, old_param)
 
 
+@contextlib.contextmanager
+def pinned(cpus):
+    """Run the block with the calling thread on the CPUs ``cpus`` (an int or a set of ints;
+    ``os.sched_setaffinity``) and restore the previous set afterwards; ``None`` leaves the
+    affinity alone. Yields a status string like :func:`realtime`. Pinning the adapter and the
+    simulated robot to different CPUs keeps two real-time loops from competing for one core."""
+    if cpus is None:
+        yield "any CPU"
+        return
+    want = {int(cpus)} if isinstance(cpus, (int, str)) else {int(c) for c in cpus}
+    if not hasattr(os, "sched_setaffinity"):
+        yield "any CPU (CPU affinity not available on this OS)"
+        return
+    old = os.sched_getaffinity(0)
+    try:
+        os.sched_setaffinity(0, want)
+    except (OSError, ValueError) as e:
+        yield f"any CPU (affinity {sorted(want)} refused: {e})"
+        return
+    try:
+        yield f"CPU {','.join(map(str, sorted(want)))}"
+    finally:
+        os.sched_setaffinity(0, old)
+
+
 def wait_until(deadline: float, spin: float) -> float:
     """Sleep until ``spin`` seconds before ``deadline`` (``time.perf_counter`` clock), busy-wait
     the rest; returns the time it woke (the adapter loop's and the benchmark's timer)."""

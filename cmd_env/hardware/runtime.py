@@ -14,10 +14,15 @@ A bundle is a directory written by :mod:`agents.export`::
 -> (action, None)``, ``reset()``, ``dt``) with two helpers the hardware loop uses:
 
 * ``observe(p, v, reference) -> obs``: the entry's observation from a state estimate and the
-  task reference. MLP bundles build the env's observation (SENSOR_SPEC then the task part, by
-  the task's own compiled observation kernel, clipped to the observation bounds, float32; the
-  privileged part, if the policy was trained with one, is filled from the estimate).
-  Controller bundles take ``[p, v, reference]`` (``ControllerPolicy``'s ``"state"`` layout).
+  task reference: the env's observation (SENSOR_SPEC then the task part, by the task's own
+  compiled observation kernel, clipped to the observation bounds, float32; the privileged
+  part, if the policy was trained with one, is filled from the estimate) -- for MLP and
+  controller bundles alike (the benchmark's rule: every entry sees the same observation).
+  A controller bundle decodes it with the harness's decoder
+  (:class:`cmd_env.evaluation.entries.ObservationDecoder`, the layout choice ``_layout``), so
+  on the robot and in ``cmd-bench eval --entry bundle:DIR`` its controller gets the same input.
+  (Controller bundles written before this layout, ``observation.layout: "state"``, take
+  ``[p, v, reference]``.)
 * ``torque(action) -> tau`` [N m]: MLP bundles map the normalised action ``a`` to
   ``a * tau_max`` (``action_mode="torque"``, the only mode exported); controllers return
   torques already.
@@ -370,12 +375,25 @@ class ControllerBundle(BundlePolicy):
             else:
                 ctrl = bs.PositionController(par, gains, vg)
         self.controller = ctrl
-        self.policy = ControllerPolicy(ctrl, obs_layout="state", action="torque")
+        self.layout = meta["observation"].get("layout", "state")
+        if self.layout == "env":  # the env's observation, decoded as the harness decodes it for the baselines
+            from cmd_env.evaluation.entries import ObservationDecoder, _layout
+
+            self._obs = _EnvObservation(meta)
+            dec = ObservationDecoder(self.task, tuple(meta["observation"]["names"]))
+            self.policy = ControllerPolicy(ctrl, obs_layout=_layout(c["kind"], self.task, dec), action="torque")
+        elif self.layout == "state":  # bundles written before the env layout: [p, v, reference]
+            self._obs = None
+            self.policy = ControllerPolicy(ctrl, obs_layout="state", action="torque")
+        else:
+            raise BundleError(f"controller observation layout {self.layout!r}; expected 'env' or 'state'")
 
     def reset(self) -> None:
         self.policy.reset()
 
     def observe(self, p, v, reference):
+        if self._obs is not None:
+            return self._obs(p, v, reference)
         return np.concatenate([np.asarray(p, float), np.asarray(v, float), np.asarray(reference, float)])
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):

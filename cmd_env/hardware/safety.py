@@ -108,16 +108,23 @@ class SafetyLayer:
             tau = np.full(self.n_w, np.nan)
         if tau.shape != (self.n_w,) or not np.all(np.isfinite(tau)):
             return self._zero("nonfinite", Mode.IDLE)
+        # clamp, then rate-limit, then clamp again, per wheel in Python floats (n_w numbers:
+        # cheaper than a dozen numpy calls per tick)
         lim = cfg.tau_max
-        # np.minimum / np.maximum rather than np.clip: the same result, a fraction of the call cost
-        clipped = np.maximum(np.minimum(tau, lim), -lim)
-        if (clipped != tau).any():
-            self.stats["clamped"] += 1
         step = cfg.rate_limit * self.dt
-        out = np.maximum(np.minimum(clipped, self.prev + step), self.prev - step)
-        if (out != clipped).any():
+        vals = []
+        clamped = limited = False
+        for x, p in zip(tau.tolist(), self.prev.tolist()):
+            c = lim if x > lim else -lim if x < -lim else x
+            clamped |= c != x
+            o = p + step if c > p + step else p - step if c < p - step else c
+            limited |= o != c
+            vals.append(lim if o > lim else -lim if o < -lim else o)
+        if clamped:
+            self.stats["clamped"] += 1
+        if limited:
             self.stats["rate_limited"] += 1
-        out = np.maximum(np.minimum(out, lim), -lim)
+        out = np.array(vals)
         self.prev = out
         self.stats["run"] += 1
         return out.copy(), Mode.RUN

@@ -216,13 +216,14 @@ class SimRobot:
         return gyro, accel, ang, rate
 
     def run(self, transport, duration: float = 60.0, silence_exit: float = 1.0, progress=None,
-            realtime: int | None = None) -> dict:
+            realtime: int | None = None, cpu: int | None = None) -> dict:
         """The real-time loop (module docstring) until ``duration`` [s] or ``silence_exit`` [s]
         after the last command; ``realtime``: SCHED_FIFO priority (:mod:`cmd_env.hardware.rt`)."""
+        from cmd_env.hardware.rt import pinned
         from cmd_env.hardware.rt import realtime as _rt
 
-        with _rt(realtime) as status:
-            self.stats["scheduler"] = status
+        with pinned(cpu) as where, _rt(realtime) as status:
+            self.stats["scheduler"] = status if cpu is None else f"{status}, {where}"
             return self._run(transport, duration, silence_exit, progress)
 
     def _run(self, transport, duration, silence_exit, progress) -> dict:

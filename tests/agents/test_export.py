@@ -166,12 +166,50 @@ def test_controller_bundle_reproduces_the_controller(tmp_path):
     p, v = np.array([0, 0, 0, 0.05]), np.zeros(4)
     ctrl.reset(np.r_[p, v])
     b.reset()
+    assert b.layout == "env"
     for _ in range(200):
         tau_direct = np.asarray(ctrl.control(np.r_[p, v], ref))
-        tau_bundle = b.torque(b.predict(b.observe(p, v, ref))[0])
-        np.testing.assert_array_equal(tau_bundle, tau_direct)
+        obs = b.observe(p, v, ref)
+        assert obs.dtype == np.float32 and obs.shape == (11,)  # the env's observation, not the state
+        tau_bundle = b.torque(b.predict(obs)[0])
+        # the controller gets the float32 observation's values: equal to the direct law to round-off
+        np.testing.assert_allclose(tau_bundle, tau_direct, rtol=0, atol=1e-4)
         p, v = rk4_step(p, v, tau_direct, par, 0.005, 2)
     assert abs(v[1] - 0.3) < 0.05  # and it tracks
+
+
+def test_controller_bundle_sees_the_observation_the_harness_gives(tmp_path):
+    """Robot route (``observe`` from the state, ``predict``, ``torque``) == harness route
+    (``cmd-bench eval --entry bundle:DIR``: the env's own observation, normalised action x the
+    env's torque limit), step by step along an env episode, to the last bit."""
+    import gymnasium as gym
+
+    from cmd_env.evaluation.entries import bundle_policy
+
+    for kind, task in (("backstepping", "BodyVelocity"), ("backstepping", "Balance"), ("lqr", "Balance")):
+        path = export_controller(kind, task, tmp_path / f"{kind}-{task}", 0.005)
+        robot = load_bundle(path)
+        env = gym.make(f"cmd_env/{task}-v0", dt=0.005)
+        harness = bundle_policy(env, str(path))
+        tau_lim = env.unwrapped.constraint_spec.bounds()["tau"]
+        ref = (0.2, 0.3, 0.5) if task == "BodyVelocity" else (0.0, 0.0, 0.0)
+        p, v = np.array([0.1, -0.2, 0.3, 0.05]), np.array([0.0, 0.1, 0.0, 0.0])
+        options = {"p": p.tolist(), "v": v.tolist()}
+        if task == "BodyVelocity":
+            options["reference"] = [[0.0, *ref]]
+        obs, _ = env.reset(seed=2, options=options)
+        robot.reset()
+        harness.reset()
+        for k in range(100):
+            o_robot = robot.observe(p, v, ref)
+            np.testing.assert_array_equal(o_robot, obs)
+            tau_robot = robot.torque(robot.predict(o_robot)[0])
+            a, _ = harness.predict(obs)
+            np.testing.assert_allclose(tau_robot, np.asarray(a, float) * tau_lim, rtol=1e-12, atol=1e-12)
+            obs, _, term, trunc, info = env.step(np.asarray(a, np.float32))
+            p, v = info["p"], info["v"]
+            assert not term
+        env.close()
 
 
 def test_unsupported_exports_raise_typed_errors(tmp_path):

@@ -1,6 +1,7 @@
 """Shared fixtures of the hardware tests: exported bundles, a robot-side socket, sensor packets."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -48,10 +49,11 @@ class Link:
         tr = UdpTransport(("127.0.0.1", 0), remote=self.robot.address)
         b = load_bundle(bundle_path)
         safety = cfg.pop("safety", SafetyConfig(tau_max=b.params.tau_max))
-        self.adapter = Adapter(b, tr, AdapterConfig(rate_hz=1 / b.dt, safety=safety, **cfg),
+        rate = cfg.pop("rate_hz", 1 / b.dt)
+        self.adapter = Adapter(b, tr, AdapterConfig(rate_hz=rate, safety=safety, **cfg),
                                ReferenceSchedule.constant(reference))
         self.adapter.begin()
-        self.dt = b.dt
+        self.dt = 1.0 / rate
         self.k = 0
         self.tau_max = safety.tau_max
 
@@ -87,8 +89,8 @@ class Link:
 def link(bs_bundle_200):
     links = []
 
-    def make(**kw):
-        ln = Link(bs_bundle_200, **kw)
+    def make(bundle=None, **kw):
+        ln = Link(bundle or bs_bundle_200, **kw)
         links.append(ln)
         return ln
 
@@ -161,7 +163,8 @@ def run_adapter(bundle_path, address, duration, schedule, runtime="numpy", keep_
     safety = cfg.pop("safety", SafetyConfig(tau_max=b.params.tau_max))
     tr = UdpTransport(("127.0.0.1", 0), remote=address)
     cfg.setdefault("realtime", RT_PRIORITY)
-    ad = Adapter(b, tr, AdapterConfig(rate_hz=round(1 / b.dt), duration=duration, safety=safety, **cfg),
+    rate = cfg.pop("rate_hz", round(1 / b.dt))
+    ad = Adapter(b, tr, AdapterConfig(rate_hz=rate, duration=duration, safety=safety, **cfg),
                  ReferenceSchedule(schedule))
     ad.keep_commands = keep_commands
     try:
@@ -219,3 +222,15 @@ def bc_bundles(tmp_path_factory):
         out[hz] = export_sb3(model, "cmd_env/BodyVelocity-v0", tmp_path_factory.mktemp(f"bc{hz}"),
                              env_kwargs={"dt": dt, "params": "paper"})
     return out
+
+
+#: the RL policy checked in for the hardware path (results/agents/hw-ppo-Balance-seed0/README.md)
+RL_BUNDLE = Path(__file__).resolve().parents[2] / "results" / "agents" / "hw-ppo-Balance-seed0"
+
+
+@pytest.fixture(scope="session")
+def rl_bundle():
+    """The checked-in PPO Balance bundle (trained with ``cmd-bench train --algo ppo``, 10 ms)."""
+    if not (RL_BUNDLE / "metadata.json").is_file():
+        pytest.fail(f"{RL_BUNDLE} is missing (see its README.md for how it is made)")
+    return RL_BUNDLE
