@@ -246,9 +246,9 @@ def bundle_policy(env, path: str, runtime: str = "numpy"):
     """Builder of a ``bundle:DIR`` entry: an exported bundle through its robot-side runtime.
 
     An MLP bundle reads the env's observation as it is (the layout it was exported with). A
-    controller bundle's runtime takes the robot's state estimate (``[p, v, reference]``); here
-    its exported controller reads the env's observation through the same decoder as the
-    baselines, and returns the env's normalised action."""
+    controller bundle's exported controller reads the env's observation through the same decoder
+    as the baselines -- as its robot-side runtime does with the observation it builds from the
+    estimate (docs/hardware.md) -- and returns the env's normalised action."""
     from cmd_env.hardware.runtime import ControllerBundle, load_bundle
 
     b = load_bundle(path, runtime=runtime)
