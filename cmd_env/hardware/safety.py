@@ -108,15 +108,23 @@ class SafetyLayer:
             tau = np.full(self.n_w, np.nan)
         if tau.shape != (self.n_w,) or not np.all(np.isfinite(tau)):
             return self._zero("nonfinite", Mode.IDLE)
+        # clamp, then rate-limit, then clamp again, per wheel in Python floats (n_w numbers:
+        # cheaper than a dozen numpy calls per tick)
         lim = cfg.tau_max
-        clipped = np.clip(tau, -lim, lim)
-        if np.any(clipped != tau):
-            self.stats["clamped"] += 1
         step = cfg.rate_limit * self.dt
-        out = np.clip(clipped, self.prev - step, self.prev + step)
-        if np.any(out != clipped):
+        vals = []
+        clamped = limited = False
+        for x, p in zip(tau.tolist(), self.prev.tolist()):
+            c = lim if x > lim else -lim if x < -lim else x
+            clamped |= c != x
+            o = p + step if c > p + step else p - step if c < p - step else c
+            limited |= o != c
+            vals.append(lim if o > lim else -lim if o < -lim else o)
+        if clamped:
+            self.stats["clamped"] += 1
+        if limited:
             self.stats["rate_limited"] += 1
-        out = np.clip(out, -lim, lim)
+        out = np.array(vals)
         self.prev = out
         self.stats["run"] += 1
         return out.copy(), Mode.RUN
