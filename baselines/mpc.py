@@ -493,6 +493,26 @@ class _OCP:
         return ca.nlpsol("mpc", sc.name, nlp, opts)
 
 
+#: compiled OCPs by (params, task, config): a process scoring many scenarios (the evaluation
+#: harness builds one controller per scenario) builds each NLP and its solvers once (~2 s each)
+_OCP_CACHE: dict = {}
+_OCP_CACHE_SIZE = 8
+
+
+def _ocp(params: CMDParams, task: str, cfg: MPCConfig) -> _OCP:
+    """The :class:`_OCP` of ``(params, task, cfg)``, built once per process. It is immutable
+    after construction (plans, warm starts and counts live in the controller), so controllers
+    share it, as their deep copies already do."""
+    key = (repr(params), task, repr(cfg))
+    o = _OCP_CACHE.get(key)
+    if o is None:
+        o = _OCP(params, task, cfg)
+        if len(_OCP_CACHE) >= _OCP_CACHE_SIZE:
+            _OCP_CACHE.pop(next(iter(_OCP_CACHE)))
+        _OCP_CACHE[key] = o
+    return o
+
+
 class MPCController:
     """Constrained NMPC: ``control(state, reference, t) -> tau`` (see the module docstring).
 
@@ -521,7 +541,7 @@ class MPCController:
         self.config = cfg
         self.dt = cfg.dt
         self.n_w = params.n_w
-        self._ocp = _OCP(params, task, cfg)
+        self._ocp = _ocp(params, task, cfg)
         self.tau_bar = self._ocp.tau_bar
         self.reference = None
         self.set_reference(reference)

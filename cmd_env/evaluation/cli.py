@@ -4,6 +4,7 @@ Examples::
 
     cmd-bench eval --entry backstepping --suite standard --task all --backend both
     cmd-bench eval --entry lqr --task BodyVelocity --suite smoke --workers 2
+    cmd-bench eval --entry mpc --suite standard --task Position --backend mujoco
     cmd-bench eval --builder mypkg.policies:make --dt 0.01 --name mine --task BodyVelocity
     cmd-bench eval --log robot_run.csv --suite standard
 """
@@ -23,10 +24,10 @@ def _parser():
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog=__doc__.split("\n\n", 1)[1])
     ap.add_argument("--entry", default=None,
-                    help="a baseline (backstepping, lqr), or agent:RUN_DIR / bundle:DIR when those packages exist")
+                    help="a baseline (backstepping, lqr, mpc), or agent:RUN_DIR / bundle:DIR when those packages exist")
     ap.add_argument("--builder", default=None, help="module:function(env, **args) -> Policy (a custom entry)")
     ap.add_argument("--name", default=None, help="entry name for --builder (default: the function name)")
-    ap.add_argument("--dt", type=float, default=None, help="the entry's control period [s] (baselines: 0.001)")
+    ap.add_argument("--dt", type=float, default=None, help="the entry's control period [s] (backstepping, lqr: 0.001; mpc: 0.02)")
     ap.add_argument("--suite", default="standard", help="suite name (configs/suites/) or path (default standard)")
     ap.add_argument("--task", nargs="+", default=["all"], help="task names, or 'all' (the suite's tasks the entry supports)")
     ap.add_argument("--backend", default="analytic", choices=["analytic", "mujoco", "both"])
@@ -48,7 +49,7 @@ def _entry(a):
         if ":" not in a.builder or a.dt is None:
             raise ParameterError("--builder", a.builder, "module:function together with --dt SECONDS")
         return Entry(name=a.name or a.builder.split(":")[1], kind="custom", dt=a.dt, builder=a.builder)
-    if a.entry in ("backstepping", "lqr"):
+    if a.entry in ("backstepping", "lqr", "mpc"):
         return baseline(a.entry, **({"dt": a.dt} if a.dt else {}))
     kind, _, path = a.entry.partition(":")
     if kind in ("agent", "bundle") and path:
@@ -57,7 +58,7 @@ def _entry(a):
         if not Path(path).exists():
             raise ParameterError("--entry", a.entry, f"{kind}:PATH with an existing {'run' if kind == 'agent' else 'bundle'} directory")
         return (agent_entry if kind == "agent" else bundle_entry)(path, dt=a.dt)
-    raise ParameterError("--entry", a.entry, "backstepping, lqr, agent:RUN_DIR or bundle:DIR")
+    raise ParameterError("--entry", a.entry, "backstepping, lqr, mpc, agent:RUN_DIR or bundle:DIR")
 
 
 def main(argv) -> int:

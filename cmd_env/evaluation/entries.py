@@ -25,6 +25,19 @@ Position           + phi = phi_ref - e_phi, (x, y) = ref - R(phi) e_body; refere
 Balance            + phi = -e_phi, (x, y) = -R(phi) e_body; reference: the start pose
 =================  ====================================================================
 
+``"mpc"`` (every task): the constrained nonlinear MPC of :mod:`baselines.mpc` with the
+configuration of ``configs/baselines/mpc.yaml`` (overrides: its dotted keys, e.g.
+``horizon=30``; ``period`` = its control period, the YAML's ``dt``, 20 ms). Its bounds are the
+env's constraint spec (``theta_p``, ``v_x_dot`` with the spec's ``accel_mode``, ``phi_ddot``,
+``tau``; MuJoCo's ``roll`` and ``lift_off`` are not in its model and not constrained) and its
+internal model the analytic one (:func:`nominal_params`), also on MuJoCo. It solves once per
+control period and holds the torque (zero-order hold) over the env steps in between
+(:class:`HeldPolicy`): the MPC entry runs in an env at 10 ms (the suites' 10 ms scoring grid
+needs an env period dividing it) and acts every second step. It reports its compute per
+episode (:meth:`HeldPolicy.episode_stats`): solver iterations, fallbacks and slack steps
+(deterministic, into ``result.json``) and wall-clock solve times (into the untracked
+``timings.json``).
+
 Kinds: ``"backstepping"`` (BodyVelocity: :class:`~baselines.backstepping.BodyVelocityController`;
 InertialVelocity: the inertial-velocity controller; Position and Balance: the position
 controller holding the reference pose) and ``"lqr"`` (BodyVelocity and Balance with a zero
@@ -40,11 +53,15 @@ import numpy as np
 from baselines.policy import ControllerPolicy
 from cmd_env.errors import ParameterError, StateShapeError
 
-KINDS = ("backstepping", "lqr")
+KINDS = ("backstepping", "lqr", "mpc")
 SUPPORTED = {
     "backstepping": ("Balance", "BodyVelocity", "InertialVelocity", "Position"),
     "lqr": ("Balance", "BodyVelocity", "InertialVelocity"),
+    "mpc": ("Balance", "BodyVelocity", "InertialVelocity", "Position"),
 }
+#: the MPC's task names (baselines.mpc.TASKS) of the envs' tasks
+MPC_TASKS = {"BodyVelocity": "body_velocity", "InertialVelocity": "inertial_velocity", "Position": "position",
+             "Balance": "balance"}
 SENSORS = ("theta_p", "theta_p_dot", "v_x", "v_y", "phi_dot")
 
 
@@ -163,12 +180,105 @@ def _layout(kind: str, task: str, decoder):
     return decoder
 
 
+class HeldPolicy:
+    """A policy acting every ``hold``-th env step, its action held in between (zero-order hold).
+
+    A controller with period ``hold * env_dt`` in an env stepping at ``env_dt``: ``predict`` on
+    the steps ``0, hold, 2 hold, ...`` of an episode (counted from ``reset()`` /
+    ``episode_start``) calls ``inner.predict`` with that step's observation and returns the
+    same action until the next one. ``dt`` is the controller's period. Single env only (1-D
+    observations). Times each inner call (wall clock, :func:`time.perf_counter`) and, through
+    :meth:`episode_stats`, reports the controller's solver counts (``diagnostics``)."""
+
+    def __init__(self, inner, hold: int):
+        if int(hold) != hold or hold < 1:
+            raise ParameterError("hold", hold, "an integer >= 1 (env steps per control period)")
+        self.inner = inner
+        self.hold = int(hold)
+        self._k = 0
+        self._action = None
+        self._solve_s: list[float] = []
+
+    @property
+    def dt(self) -> float:
+        return self.inner.dt
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._k = 0
+        self._action = None
+        self._solve_s = []
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        import time
+
+        obs = np.asarray(observation, dtype=float)
+        if obs.ndim != 1:
+            raise StateShapeError(f"{type(self).__name__} acts on one env: observation must be 1-D; got {obs.shape}")
+        start = episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0])
+        if start:
+            self._k = 0
+            self._solve_s = []
+        if self._k % self.hold == 0 or self._action is None:
+            t0 = time.perf_counter()
+            a, _ = self.inner.predict(obs, episode_start=np.array([start]), deterministic=deterministic)
+            self._solve_s.append(time.perf_counter() - t0)
+            self._action = np.asarray(a, dtype=float)
+        self._k += 1
+        return self._action.copy(), None
+
+    def episode_stats(self):
+        """``(counts, timings)`` of the episode so far. ``counts`` (deterministic: same inputs,
+        same values; into result.json): ``solves``, ``iterations`` (solver iterations, all
+        attempts), ``iterations_per_solve``, ``fallbacks``, ``cold_retries``,
+        ``solver_not_converged``, ``slack_steps``, ``max_slack_*``. ``timings`` (wall clock,
+        machine- and load-dependent; into the untracked timings.json): ``solve_ms_median``,
+        ``solve_ms_p99``, ``solve_ms_max`` over the episode's control steps (the decode of the
+        observation and the solve), ``period_ms``."""
+        d = dict(getattr(self.inner.controller, "diagnostics", {}) or {})
+        n = int(d.pop("steps", len(self._solve_s)))
+        counts = {"solves": n, **d}
+        counts["iterations_per_solve"] = float(d.get("iterations", 0)) / n if n else None
+        ms = np.asarray(self._solve_s, dtype=float) * 1e3
+        timings = {"period_ms": float(self.dt) * 1e3, "solves": len(ms),
+                   "solve_ms_median": float(np.median(ms)) if len(ms) else None,
+                   "solve_ms_p99": float(np.percentile(ms, 99)) if len(ms) else None,
+                   "solve_ms_max": float(ms.max()) if len(ms) else None}
+        return counts, timings
+
+
+def _mpc_policy(env, task: str, P, decoder, tau_lim: float, overrides: dict) -> HeldPolicy:
+    """The ``"mpc"`` kind of :func:`baseline_policy` (module doc)."""
+    from baselines.mpc import MPCController, load_config
+
+    ov = dict(overrides)
+    if "period" in ov:
+        ov["dt"] = ov.pop("period")
+    cfg = load_config(ov)
+    spec = env.unwrapped.constraint_spec
+    cfg = cfg.with_spec(spec).replace(accel_mode=spec.accel_mode)
+    edt = env_dt(env)
+    hold = int(round(cfg.dt / edt))
+    if hold < 1 or abs(hold * edt - cfg.dt) > 1e-9 * cfg.dt:
+        raise ParameterError("period", cfg.dt, f"a multiple of the env period {edt} s (the MPC holds its torque "
+                             "over whole env steps)")
+    ctrl = MPCController(P, MPC_TASKS[task], cfg)
+    inner = ControllerPolicy(ctrl, obs_layout=_layout("mpc", task, decoder), action="normalized", tau_scale=tau_lim)
+    pol = HeldPolicy(inner, hold)
+    pol.name = "mpc"
+    pol.task = task
+    pol.config = {"kind": "mpc", "task": task, "dt": cfg.dt, "env_dt": edt, "horizon": cfg.horizon,
+                  "solver": cfg.solver.name}
+    return pol
+
+
 def baseline_policy(env, kind: str, params=None, gains=None, **overrides) -> ControllerPolicy:
     """A baseline entry for ``env`` (module doc): reads ``env``'s observation, returns its action.
 
     ``params``: the controller's model (default :func:`nominal_params` of the env: its preset,
     so a plant with overridden fields is a model mismatch); ``gains`` / ``overrides``: gain
-    overrides (``K_v=5``) on top of the YAML defaults and the env's constraint spec."""
+    overrides (``K_v=5``) on top of the YAML defaults and the env's constraint spec; for
+    ``"mpc"`` dotted keys of ``configs/baselines/mpc.yaml`` (``horizon=30``, ``period=0.02``)."""
     from baselines.backstepping import BodyVelocityController, InertialVelocityController, PositionController
     from baselines.config import load_gains
     from baselines.lqr import LQRController
@@ -189,6 +299,8 @@ def baseline_policy(env, kind: str, params=None, gains=None, **overrides) -> Con
     decoder = ObservationDecoder(task, observation_names(env))
     ov = dict(gains or {})
     ov.update(overrides)
+    if kind == "mpc":
+        return _mpc_policy(env, task, P, decoder, tau_lim, ov)
     common = {"dt": dt}  # (torques: Lambda^+ u; the env saturates at its limit and reports it)
     if kind == "lqr":
         g = load_gains("lqr", {**common, **ov})

@@ -9,7 +9,10 @@ samples ``info`` on the suite's common grid and scores the record with
 
 Output (``results/runs/<run_id>/``, written atomically, deterministic: same inputs -> the same
 bytes): ``result.json`` (provenance, every scenario's metrics), ``result.csv`` (one row per
-scenario) and the untracked ``timings.json`` (compute time per step). Finished scenarios are kept
+scenario) and the untracked ``timings.json`` (compute time per step). An entry whose policy
+has ``episode_stats() -> (counts, timings)`` (the MPC) adds ``"compute": counts`` to each
+scenario record (deterministic: solver iterations, fallbacks, ...) and ``timings`` to the
+scenario's line of ``timings.json`` (wall clock: solve ms median/p99). Finished scenarios are kept
 in ``.resume/`` while a run is under way, so an interrupted run leaves no partial result file
 and ``resume=True`` skips the finished scenarios; the folder is removed when the run completes.
 """
@@ -58,14 +61,29 @@ class Entry:
         return {"name": self.name, "kind": self.kind, "dt": self.dt, "config": _jsonable(self.args)}
 
 
-def baseline(kind: str, dt: float = 0.001, **gains) -> Entry:
-    """A backstepping or LQR baseline entry at control period ``dt`` (default: the YAML's 1 ms)."""
+#: the env period of the MPC entry: the suites' scoring grid (10 ms); the MPC acts every
+#: ``period / MPC_ENV_DT`` steps (entries.HeldPolicy)
+MPC_ENV_DT = 0.01
+
+
+def baseline(kind: str, dt: float | None = None, **gains) -> Entry:
+    """A baseline entry: backstepping or LQR at control period ``dt`` (default: the YAML's
+    1 ms); ``"mpc"`` at control period ``dt`` (default: configs/baselines/mpc.yaml's 20 ms) in
+    an env at :data:`MPC_ENV_DT` (or at ``dt`` where that is shorter), the torque held between
+    its solves. ``gains``: the kind's overrides (MPC: dotted config keys)."""
     from cmd_env.evaluation.entries import KINDS
 
     if kind not in KINDS:
         raise ParameterError("entry", kind, f"one of {KINDS}")
-    return Entry(name=kind, kind="baseline", dt=float(dt), builder="cmd_env.evaluation.entries:baseline_policy",
-                 args={"kind": kind, **gains})
+    if kind == "mpc":
+        from baselines.mpc import load_config
+
+        period = float(dt) if dt is not None else float(load_config().dt)
+        env_dt = min(MPC_ENV_DT, period)
+        return Entry(name="mpc", kind="baseline", dt=env_dt, builder="cmd_env.evaluation.entries:baseline_policy",
+                     args={"kind": "mpc", "period": period, **gains})
+    return Entry(name=kind, kind="baseline", dt=float(0.001 if dt is None else dt),
+                 builder="cmd_env.evaluation.entries:baseline_policy", args={"kind": kind, **gains})
 
 
 def env_id(task: str, backend: str) -> str:
@@ -106,6 +124,7 @@ def _stride(grid_dt: float, dt: float) -> int:
 def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: float, backend: str):
     """Run and score one scenario; returns ``(record dict, timing dict)``."""
     env = make_env(scenario.task, backend, entry.dt, scenario.duration, scenario.env)
+    policy = None
     try:
         policy = entry.build(env)
         stride = _stride(grid_dt, entry.dt)
@@ -162,6 +181,13 @@ def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: floa
     c = np.array(compute) * 1e6
     timing = {"id": scenario.id, "steps": len(c), "predict_us_median": float(np.median(c)) if len(c) else None,
               "predict_us_p99": float(np.percentile(c, 99)) if len(c) else None}
+    stats = getattr(policy, "episode_stats", None) if policy is not None else None
+    if callable(stats):
+        # an entry that reports its compute (the MPC): deterministic counts (solver iterations,
+        # fallbacks) into the record, wall-clock solve times only into the untracked timings
+        counts, tim = stats()
+        rec_out["compute"] = _jsonable(counts)
+        timing.update(_jsonable(tim))
     return rec_out, timing
 
 
