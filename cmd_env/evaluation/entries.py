@@ -234,7 +234,10 @@ class HeldPolicy:
         ``solver_not_converged``, ``slack_steps``, ``max_slack_*``. ``timings`` (wall clock,
         machine- and load-dependent; into the untracked timings.json): ``solve_ms_median``,
         ``solve_ms_p99``, ``solve_ms_max`` over the episode's control steps (the decode of the
-        observation and the solve), ``period_ms``."""
+        observation and the solve), ``period_ms``, ``load_1min`` (the machine's 1-minute load
+        average at the end of the episode: timings under load are not comparable)."""
+        import os
+
         d = dict(getattr(self.inner.controller, "diagnostics", {}) or {})
         n = int(d.pop("steps", len(self._solve_s)))
         counts = {"solves": n, **d}
@@ -243,7 +246,8 @@ class HeldPolicy:
         timings = {"period_ms": float(self.dt) * 1e3, "solves": len(ms),
                    "solve_ms_median": float(np.median(ms)) if len(ms) else None,
                    "solve_ms_p99": float(np.percentile(ms, 99)) if len(ms) else None,
-                   "solve_ms_max": float(ms.max()) if len(ms) else None}
+                   "solve_ms_max": float(ms.max()) if len(ms) else None,
+                   "load_1min": float(os.getloadavg()[0]) if hasattr(os, "getloadavg") else None}
         return counts, timings
 
 

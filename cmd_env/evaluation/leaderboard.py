@@ -22,6 +22,15 @@ Columns and their conventions (statistics: :mod:`cmd_env.evaluation.aggregate`):
   named ``backstepping`` in the same table, on ``tracking_score`` (lower is better, so both
   are negated: the probability that the entry's score is lower); 0.500 for backstepping itself,
   ``-`` where the table has no backstepping entry.
+* **solver iterations / step** and **fallbacks** (only in tables where an entry reports its
+  compute, i.e. its scenario records carry ``"compute"``: the MPC) -- the entry's solver
+  iterations summed over runs x scenarios divided by its solves (control steps), and the
+  number of control steps that fell back to the previous plan; ``-`` for entries that do not
+  report. Compute *time* is wall clock, machine- and load-dependent, so it is not in the
+  checked-in table (deterministic): iterations per step are its deterministic proxy, and the
+  milliseconds per step are in the run directories' untracked ``timings.json``, summarised by
+  ``cmd-bench leaderboard`` into the untracked ``results/timings/leaderboard-compute.md``
+  (:func:`render_compute_timings`) and measured by ``benchmarks/bench_mpc.py``.
 * **fidelity gap** (MuJoCo tables only) -- the entry's MuJoCo IQM tracking score divided by its
   analytic IQM tracking score: same entry name, same task, same suite (name and hash); ``-``
   where the analytic result is missing. 1 means the analytic model predicted the MuJoCo
@@ -120,6 +129,9 @@ class RunResult:
     sweeps: tuple[tuple[str, float] | None, ...]
     #: trajectory groups in ``trajectories.npz`` beside the result (see plots), sorted
     trajectory_groups: tuple[str, ...] = ()
+    #: the entry's compute counts summed over runs x scenarios (``solves``, ``iterations``,
+    #: ``fallbacks``, ``slack_steps``) where every scenario record reports them, else None
+    compute: Mapping[str, int] | None = None
 
     @property
     def runs(self) -> int:
@@ -230,6 +242,7 @@ def load_result(path) -> RunResult:
                                   f"{sw!r} differs from {sweeps[sid]!r} in another run of {sid!r}")
         sweeps[sid] = sw
 
+    compute = _compute_counts(scen, path)
     ids = tuple(sorted({sid for _, sid in cells}))
     runs = sorted({run for run, _ in cells})
     if runs != list(range(len(runs))):
@@ -260,7 +273,33 @@ def load_result(path) -> RunResult:
         metrics=metrics,
         sweeps=tuple(sweeps[s] for s in ids),
         trajectory_groups=_trajectory_groups(path.parent),
+        compute=compute,
     )
+
+
+#: the compute counts a scenario record's ``"compute"`` must carry (integers >= 0)
+COMPUTE_COUNTS = ("solves", "iterations", "fallbacks", "slack_steps")
+
+
+def _compute_counts(scen: list, path: Path) -> dict[str, int] | None:
+    """Sum of the records' ``compute`` counts, None where no record has ``compute``; a file
+    where only some records have it, or with a bad count, is malformed."""
+    have = [isinstance(rec, dict) and rec.get("compute") is not None for rec in scen]
+    if not any(have):
+        return None
+    tot = dict.fromkeys(COMPUTE_COUNTS, 0)
+    for i, rec in enumerate(scen):
+        where = f"scenarios[{i}].compute"
+        c = rec.get("compute")
+        if not isinstance(c, dict):
+            raise ResultFileError(path, where, "missing in this record while other records have it "
+                                  "(an entry reports its compute in every scenario or in none)")
+        for k in COMPUTE_COUNTS:
+            v = c.get(k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ResultFileError(path, f"{where}.{k}", f"{v!r} is not an integer >= 0")
+            tot[k] += v
+    return tot
 
 
 def _missing(path: Path, name: str, kind: str):
@@ -326,6 +365,10 @@ class Row:
     p_improvement: float | None
     fidelity_gap: float | None
     commit: str
+    #: solver iterations per control step (None: the entry does not report its compute)
+    iterations_per_step: float | None = None
+    #: control steps that fell back to the previous plan (None: not reported)
+    fallbacks: int | None = None
 
 
 @dataclass(frozen=True)
@@ -412,6 +455,8 @@ def build_tables(
                 falls=int(r.metrics["fell"].sum()), episodes=int(r.metrics["fell"].size),
                 effort_rms=aggregate.mean(r.metrics["effort_rms"]),
                 p_improvement=poi, fidelity_gap=None, commit=r.commit,
+                iterations_per_step=_per_step(r.compute),
+                fallbacks=None if r.compute is None else int(r.compute["fallbacks"]),
             )
             for i, (r, ci, poi) in enumerate(stats)
         )
@@ -419,6 +464,12 @@ def build_tables(
         tables.append(Table(suite, members[0].suite_version, members[0].suite_hash, task,
                             backend, members[0].scenario_ids, rows, tuple(members)))
     return _with_fidelity_gaps(tables)
+
+
+def _per_step(compute) -> float | None:
+    if compute is None or compute["solves"] == 0:
+        return None
+    return compute["iterations"] / compute["solves"]
 
 
 def _with_fidelity_gaps(tables: list[Table]) -> list[Table]:
@@ -526,7 +577,12 @@ def render_markdown(tables: Sequence[Table], figures: Figures, *, reps: int, see
         "value / bound. *Falls*: episodes that fell / episodes. *Effort*: mean RMS wheel "
         f"torque. *P(better)*: probability of improvement over `{BASELINE_ENTRY}` on the "
         "tracking score. *Fidelity gap*: MuJoCo IQM / analytic IQM of the same entry. "
-        "Conventions: `cmd_env/evaluation/leaderboard.py`.",
+        + ("*Solver iterations / step*, *fallbacks* (tables with an entry that reports its "
+           "compute): solver iterations per control step and steps that fell back to the previous "
+           "plan; milliseconds per step are machine-dependent and kept out of this file "
+           "(`results/timings/leaderboard-compute.md`, untracked). "
+           if any(row.iterations_per_step is not None for t in tables for row in t.rows) else "")
+        + "Conventions: `cmd_env/evaluation/leaderboard.py`.",
     ]
     for t in tables:
         mj = t.backend == "mujoco"
@@ -546,6 +602,9 @@ def render_markdown(tables: Sequence[Table], figures: Figures, *, reps: int, see
                 "effort RMS [N m]", "P(better)"]
         if mj:
             head.append("fidelity gap")
+        comp = any(row.iterations_per_step is not None for row in t.rows)
+        if comp:
+            head += ["solver iterations / step", "fallbacks"]
         out.append("| " + " | ".join(head) + " |")
         out.append("|" + "|".join(["---:", "---", "---", "---:"] + ["---:"] * (len(head) - 4))
                    + "|")
@@ -556,6 +615,8 @@ def render_markdown(tables: Sequence[Table], figures: Figures, *, reps: int, see
                      fmt(row.effort_rms), fmt(row.p_improvement)]
             if mj:
                 cells.append(fmt(row.fidelity_gap))
+            if comp:
+                cells += [fmt(row.iterations_per_step), "-" if row.fallbacks is None else str(row.fallbacks)]
             out.append("| " + " | ".join(cells) + " |")
         links = [f"[bars with CIs]({figures.link(figures.bars(t))})",
                  f"[performance profile]({figures.link(figures.profile(t))})"]
@@ -591,7 +652,7 @@ CSV_COLUMNS = (
     "scenarios", "tracking_iqm", "tracking_iqm_low", "tracking_iqm_high", "tracking_mean",
     "tracking_mean_low", "tracking_mean_high", "within_bounds_mean", "worst_violation_max",
     "falls", "episodes", "effort_rms_mean", "p_improvement_vs_backstepping", "fidelity_gap",
-    "commit",
+    "commit", "solver_iterations_per_step", "solver_fallbacks",
 )
 
 
@@ -612,6 +673,7 @@ def render_csv(tables: Sequence[Table]) -> str:
                 _num(r.iqm.high), _num(r.mean.point), _num(r.mean.low), _num(r.mean.high),
                 _num(r.within_bounds), _num(r.worst_violation), r.falls, r.episodes,
                 _num(r.effort_rms), _num(r.p_improvement), _num(r.fidelity_gap), r.commit,
+                _num(r.iterations_per_step), "" if r.fallbacks is None else r.fallbacks,
             ])
     return buf.getvalue()
 
@@ -650,12 +712,53 @@ def write_leaderboard(
     csv_path = out.with_suffix(".csv")
     write_atomic(out, md)
     write_atomic(csv_path, render_csv(tables))
+    timing_md = render_compute_timings(results)
+    if timing_md is not None:  # untracked (results/timings/ is git-ignored): wall-clock figures
+        write_atomic(out.parent / "timings" / "leaderboard-compute.md", timing_md)
     written: list[Path] = []
     if plots:
         from cmd_env.evaluation import plots as plotting
 
         written = plotting.write_figures(tables, figs, reps=reps, seed=seed, progress=progress)
     return Written(out, csv_path, tuple(written), tuple(tables))
+
+
+def render_compute_timings(results: Sequence[RunResult]) -> str | None:
+    """Wall-clock compute per control step of the entries that report it, from each run
+    directory's untracked ``timings.json`` (``solve_ms_median`` / ``solve_ms_p99`` per scenario):
+    the median over scenarios of the per-scenario medians, the max of the p99s, and whether
+    that p99 fits the control period. Not deterministic (machine, load): written only to the
+    untracked ``results/timings/``. None where no run has such timings."""
+    lines = []
+    for r in sorted(results, key=lambda r: (_table_order((r.suite, r.task, r.backend)), r.entry)):
+        f = r.run_dir / "timings.json"
+        if r.compute is None or not f.is_file():
+            continue
+        try:
+            tim = json.loads(f.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            continue
+        med = [t["solve_ms_median"] for t in tim if isinstance(t, dict) and t.get("solve_ms_median") is not None]
+        p99 = [t["solve_ms_p99"] for t in tim if isinstance(t, dict) and t.get("solve_ms_p99") is not None]
+        per = [t.get("period_ms") for t in tim if isinstance(t, dict) and t.get("period_ms")]
+        load = [t["load_1min"] for t in tim if isinstance(t, dict) and t.get("load_1min") is not None]
+        if not med:
+            continue
+        period = float(per[0]) if per else float("nan")
+        worst = max(p99) if p99 else float("nan")
+        lines.append(f"| {r.suite} | {r.task} | {r.backend} | `{r.entry}` | {period:g} | {float(np.median(med)):.1f} | "
+                     f"{worst:.1f} | {'yes' if worst <= period else 'no'} | {fmt(_per_step(r.compute))} | "
+                     f"{f'{min(load):.1f}-{max(load):.1f}' if load else '-'} |")
+    if not lines:
+        return None
+    head = ["# Compute time per control step (untracked: wall clock on the machine that ran each result)", "",
+            "From each run's `timings.json` (written by `cmd-bench eval` beside `result.json`): median over "
+            "scenarios of the per-scenario median solve time, the largest per-scenario p99, and the range of "
+            "the machine's 1-minute load average at the end of the scenarios (on a shared machine the wall "
+            "clock includes waiting for a core).", "",
+            "| suite | task | backend | entry | period [ms] | median [ms] | worst p99 [ms] | p99 <= period "
+            "| iterations / step | load |", "|---|---|---|---|---:|---:|---:|---|---:|---:|"]
+    return "\n".join(head + lines) + "\n"
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -232,3 +232,60 @@ def test_unreadable_trajectories_file_is_named(tmp_path):
     with pytest.raises(lb.ResultFileError, match="not a readable .npz") as exc:
         lb.load_results(root)
     assert exc.value.path == npz
+
+
+# ------------------------------------------------------------------------- compute column
+def _with_compute(d, solves=(100, 50, 50, 100), iterations=(250, 50, 100, 200), fallbacks=(0, 1, 0, 2)):
+    for rec, s, i, f in zip(d["scenarios"], solves, iterations, fallbacks, strict=True):
+        rec["compute"] = {"solves": s, "iterations": i, "iterations_per_solve": i / s, "fallbacks": f,
+                          "slack_steps": 0, "cold_retries": 0}
+
+
+def test_compute_columns_only_where_an_entry_reports_its_compute(tmp_path):
+    """Iterations per step = all iterations / all solves over the scenarios: (250 + 50 + 100 +
+    200) / (100 + 50 + 50 + 100) = 2.00 (not the mean of the per-scenario ratios, 1.875);
+    fallbacks summed (3). An entry without compute shows "-"; a table without any entry that
+    reports it has no compute columns (the markdown of such tables is unchanged)."""
+    lqr = "lqr--standard--BodyVelocity--analytic"
+    mj = "lqr--standard--BodyVelocity--mujoco"
+    root = _copy(tmp_path, BS, lqr, mj)
+    _edit(root, lqr, _with_compute)
+    tables = lb.build_tables(lb.load_results(root), reps=100)
+    ana = next(t for t in tables if t.backend == "analytic")
+    rows = {r.entry: r for r in ana.rows}
+    assert rows["lqr"].iterations_per_step == pytest.approx(2.0) and rows["lqr"].fallbacks == 3
+    assert rows["backstepping"].iterations_per_step is None and rows["backstepping"].fallbacks is None
+    code, out = _run(tmp_path, "--no-plots", results=root)
+    assert code == 0
+    md = out.read_text()
+    analytic_part, mujoco_part = md.split("## BodyVelocity · mujoco")
+    assert "| solver iterations / step | fallbacks |" in analytic_part
+    assert "| solver iterations / step |" not in mujoco_part
+    line = next(s for s in analytic_part.splitlines() if s.startswith("| ") and "`lqr`" in s)
+    assert line.endswith("| 2.00 | 3 |")
+    line = next(s for s in analytic_part.splitlines() if s.startswith("| ") and "`backstepping`" in s)
+    assert line.endswith("| - | - |")
+    csv_rows = out.with_suffix(".csv").read_text().splitlines()
+    assert csv_rows[0].endswith(",solver_iterations_per_step,solver_fallbacks")
+    assert next(r for r in csv_rows if ",analytic," in r and ",lqr," in r).endswith(",2.00000,3")
+    # ms per step come only from the untracked timings.json, into the untracked timings folder
+    assert not (tmp_path / "timings").exists()  # (no timings.json beside these result files)
+    (root / lqr / "timings.json").write_text(json.dumps(
+        [{"id": s, "solve_ms_median": m, "solve_ms_p99": p, "period_ms": 20.0, "load_1min": 1.5}
+         for s, m, p in (("bv-a", 4.0, 9.0), ("bv-b", 5.0, 30.0), ("bv-c", 6.0, 12.0), ("bv-d", 7.0, 8.0))]))
+    code, out2 = _run(tmp_path, "--no-plots", results=root)
+    assert code == 0 and out2.read_bytes() == md.encode()  # the checked-in table ignores timings
+    timing = (tmp_path / "timings" / "leaderboard-compute.md").read_text()
+    assert "| standard | BodyVelocity | analytic | `lqr` | 20 | 5.5 | 30.0 | no | 2.00 | 1.5-1.5 |" in timing
+
+
+def test_compute_in_some_records_only_is_refused(tmp_path):
+    root = _copy(tmp_path, BS)
+    path = _edit(root, BS, lambda d: (_with_compute(d), d["scenarios"][2].pop("compute")))
+    with pytest.raises(lb.ResultFileError, match="in every scenario or in none") as exc:
+        lb.load_results(root)
+    assert exc.value.path == path and exc.value.field == "scenarios[2].compute"
+    _edit(root, BS, lambda d: (_with_compute(d), d["scenarios"][1]["compute"].update(iterations=-1)))
+    with pytest.raises(lb.ResultFileError, match="integer >= 0") as exc:
+        lb.load_results(root)
+    assert exc.value.field == "scenarios[1].compute.iterations"
