@@ -1,6 +1,7 @@
 """Solve time per control step of the nonlinear MPC, against the backstepping controller.
 
     python benchmarks/bench_mpc.py [--seconds 2] [--horizon N ...] [--tasks body_velocity ...]
+                                   [--set KEY=VALUE ...]   (MPC config overrides, e.g. solver.max_iter=10)
 
 For each task (paper-figure reference, from rest, the analytic model as plant) the MPC runs
 closed loop for ``--seconds`` simulated seconds; every ``control()`` call is timed (wall clock
@@ -53,6 +54,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per task")
     ap.add_argument("--horizon", type=int, nargs="+", default=None, help="horizons (default: the YAML's)")
     ap.add_argument("--tasks", nargs="+", default=["body_velocity", "inertial_velocity", "position", "balance"])
+    ap.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE",
+                    help="overrides of configs/baselines/mpc.yaml (dotted keys), for the MPC rows")
     ap.add_argument("--out", default=None, help="also write the table to this file (atomically)")
     a = ap.parse_args(argv)
 
@@ -62,7 +65,7 @@ def main(argv=None) -> int:
     from cmd_env.model import CMDParams
 
     params = CMDParams.paper()
-    cfg0 = load_config()
+    cfg0 = load_config(a.set)
     horizons = a.horizon or [cfg0.horizon]
     bs = BodyVelocityController(params, load_gains("body_velocity", {"theta_bar_p": 0.6, "w_bar_1": 2.0,
                                                                        "w_bar_2": 4.0}), REFS["body_velocity"])
@@ -80,7 +83,8 @@ def main(argv=None) -> int:
             rows.append((f"mpc {cfg.solver.name}", task, N, c.dt, w, cp, it))
     lines = [
         f"MPC solve time per control step (analytic model, paper preset, {a.seconds:g} s per task from rest; "
-        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)",
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
+        + (f"; overrides {' '.join(a.set)}" if a.set else ""),
         "",
         "| controller | task | N | dt [ms] | wall median [ms] | wall p99 [ms] | CPU median [ms] | CPU p99 [ms] "
         "| CPU median / baseline | iterations/step | wall p99 <= dt | CPU p99 <= dt |",

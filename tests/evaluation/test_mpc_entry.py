@@ -104,9 +104,10 @@ def test_mpc_entry_takes_the_env_bounds_and_refuses_a_period_it_cannot_hold():
     env = gym.make("cmd_env/InertialVelocity-v0", dt=0.01,
                    constraints={"theta_bar_p": 0.4, "w_bar_1": 1.5, "w_bar_2": 3.0})
     spec = env.unwrapped.constraint_spec
-    cfg = baseline_policy(env, "mpc").inner.controller.config
+    cfg = baseline_policy(env, "mpc", horizon=3).inner.controller.config  # (a short OCP: cheap to build)
+    assert cfg.horizon == 3
     assert (cfg.theta_p, cfg.v_x_dot, cfg.phi_ddot, cfg.tau) == (0.4, 1.5, 3.0, spec.tau)
-    assert cfg.accel_mode == spec.accel_mode
+    assert cfg.accel_mode == spec.accel_mode == "forced"  # (configs/envs/inertial_velocity.yaml, eq 94)
     with pytest.raises(ParameterError, match="period"):
         baseline_policy(env, "mpc", period=0.015)
     with pytest.raises(ParameterError, match="horizon"):
