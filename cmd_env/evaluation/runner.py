@@ -80,6 +80,11 @@ def baseline(kind: str, dt: float | None = None, **gains) -> Entry:
 
         period = float(dt) if dt is not None else float(load_config().dt)
         env_dt = min(MPC_ENV_DT, period)
+        hold = round(period / env_dt)
+        if not (period > 0 and abs(hold * env_dt - period) <= 1e-9 * period):
+            raise ParameterError("dt", dt, f"an MPC period that is a multiple of {MPC_ENV_DT} s, or at most "
+                                 f"{MPC_ENV_DT} s (the env steps at {MPC_ENV_DT} s and the MPC holds its torque "
+                                 "over whole steps)")
         return Entry(name="mpc", kind="baseline", dt=env_dt, builder="cmd_env.evaluation.entries:baseline_policy",
                      args={"kind": "mpc", "period": period, **gains})
     return Entry(name=kind, kind="baseline", dt=float(0.001 if dt is None else dt),

@@ -127,3 +127,15 @@ def test_mpc_entry_smoke_on_position_and_on_mujoco(tmp_path, task, backend):
     assert m["constraint_max_ratio"]["theta_p"] <= 1.0 and m["constraint_max_ratio"]["tau"] <= 1.0 + 1e-9
     if backend == "analytic":
         assert m["within_bounds_frac"] == 1.0 and m["worst_violation"] <= 1.0
+
+
+def test_cli_refuses_an_mpc_period_the_env_cannot_hold(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "cmd_env.cli", "eval", "--entry", "mpc", "--dt", "0.015", "--suite",
+                        "smoke", "--task", "BodyVelocity", "--out", str(tmp_path), "--quiet"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "multiple of 0.01" in r.stderr
+    assert baseline("mpc", dt=0.04).args["period"] == 0.04 and baseline("mpc", dt=0.005).dt == 0.005
