@@ -158,14 +158,15 @@ class MujocoOptions:
             ``"physical"``: ``k_vr`` damping on every roller hinge at all times (rollers out of
             contact stop within ~0.3 ms and must be spun up by friction at each transition).
         roller_contacts: which contacts the per-step work of ``roller_spin="massless"`` (and the
-            rolling-friction torque) reads before each ``mj_step``: ``"previous"`` (default here,
-            the model as it was): those of the previous ``mj_step``'s position stage -- one
-            physics step stale, so a roller that has just touched the floor is still spun
-            freely and undamped for one step (docs/mujoco.md "Stale contacts"); ``"current"``:
+            rolling-friction torque) reads before each ``mj_step``: ``"current"`` (default):
             the position stage (kinematics, collision) is computed at the current ``qpos``
             first, the per-step work reads its contacts, and the step goes on from the
             velocity stage (``mj_fwdPosition``, ``pre_step``, ``mj_forwardSkip(mjSTAGE_POS)``,
-            ``mj_Euler`` -- without the per-step work, bit-identical to ``mj_step``; tested).
+            ``mj_Euler`` -- without the per-step work, bit-identical to ``mj_step``; tested);
+            ``"previous"`` (the model before this fix): those of the previous ``mj_step``'s
+            position stage -- one physics step stale, so a roller that has just touched the
+            floor is still spun freely and undamped for one step, which tipped Figs 5-7 over
+            (docs/mujoco.md "Stale contacts").
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
@@ -192,7 +193,7 @@ class MujocoOptions:
     suspension_stiffness: float | None = 8000.0
     suspension_damping_ratio: float = 0.7
     roller_spin: str = "massless"
-    roller_contacts: str = "previous"
+    roller_contacts: str = "current"
 
     def __post_init__(self):
         def chk(name, ok, allowed):

@@ -111,7 +111,9 @@ def test_steady_lean_matches_f_vy_ss_within_10_percent(case):
 def test_open_loop_segments_agree_within_tolerance():
     """Held torques |tau| <= 0.1 N m (below the traction limit) for 0.1 s from sampled states."""
     res = open_loop_segments(MujocoCMD(P), n_segments=8, t_seg=0.1, tau_scale=0.1, seed=0)
-    tol = np.array([3e-3, 3e-3, 8e-3, 5e-3, 0.05, 0.05, 0.15, 0.15])
+    # phi_dot: the worst of the 8 segments (the strafing yaw response, docs/mujoco.md) is 0.158 rad/s
+    # with roller_contacts="current" (0.143 with the stale "previous" contacts); median 0.035
+    tol = np.array([3e-3, 3e-3, 8e-3, 5e-3, 0.05, 0.05, 0.17, 0.15])
     for r in res:
         assert np.all(r["max_abs_diff"] < tol), (r["max_abs_diff"], r["p0"], r["v0"])
 

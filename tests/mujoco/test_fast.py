@@ -65,7 +65,7 @@ def _reference_steps(s, tau, n):
 
 
 def test_compiled_pre_step_follows_the_numpy_trajectory_bit_for_bit():
-    fast, ref = _pair()
+    fast, ref = _pair(roller_contacts="previous")
     rng = np.random.default_rng(5)
     for _ in range(40):  # 0.4 s of random torques, 10 physics steps each
         tau = rng.uniform(-1, 1, P.n_w)
@@ -81,7 +81,7 @@ def test_compiled_pre_step_follows_the_numpy_trajectory_bit_for_bit():
 def test_compiled_pre_step_binds_contacts_that_appear_mid_period():
     """Dropped from 5 mm above the floor: no contact at the first physics steps, then landing
     within the period (the contact views are bound lazily)."""
-    fast, ref = _pair()
+    fast, ref = _pair(roller_contacts="previous")
     for s in (fast, ref):
         s.data.qpos[s.index.root_qpos + 2] += 0.005
         mujoco.mj_forward(s.model, s.data)
@@ -97,7 +97,7 @@ def test_compiled_pre_step_binds_contacts_that_appear_mid_period():
 def test_accelerometer_off_changes_no_trajectory():
     """The envs build their models without the accelerometer (a sensor: it feeds nothing back)."""
     a = MujocoCMD(P)
-    b = MujocoCMD(P, accelerometer_sensor=False)
+    b = MujocoCMD(P, accelerometer_sensor=False)  # (with the default roller_contacts)
     rng = np.random.default_rng(1)
     for s in (a, b):
         s.set_state(np.zeros(4), np.array([0.5, 0.2, 1.0, 0.0]))
@@ -125,7 +125,7 @@ def test_current_contacts_equal_forward_then_pre_step_then_mj_step():
     np.testing.assert_array_equal(fast.data.qpos, ref.data.qpos)
     np.testing.assert_array_equal(fast.data.qvel, ref.data.qvel)
     # and it is a different model from "previous" (stale contacts), not a relabelling
-    prev, _ = _pair()
+    prev, _ = _pair(roller_contacts="previous")
     rng = np.random.default_rng(9)
     for _ in range(30):
         prev.step(rng.uniform(-1, 1, P.n_w), 10)

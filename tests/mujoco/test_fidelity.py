@@ -145,13 +145,13 @@ def test_batch_rejects_bad_input():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,t_end,ratio", [("fig5", 4.0, 2.0), ("fig8", 10.0, None), ("fig11", 15.0, 2.0)])
+@pytest.mark.parametrize("name,t_end,ratio", [("fig5", 30.0, 2.0), ("fig6", 10.0, 2.0), ("fig7", 60.0, None),
+                                          ("fig8", 10.0, None), ("fig11", 15.0, 2.0)])
 def test_paper_controllers_on_mujoco_do_not_fall(name, t_end, ratio):
     """Each of the paper's controllers on a figure scenario, on MuJoCo: 0 falls, and where
-    stated the tracking RMS within ``ratio`` x the analytic closed loop's. Body velocity: Fig 5
-    over its first 4 s (it falls at ~4.6 s, xfail below); inertial velocity: Fig 8 (the
-    paper's experiment; Fig 7 falls, and Fig 8's steady error is ~28x the analytic one,
-    docs/mujoco.md); position: Fig 11."""
+    stated the tracking RMS within ``ratio`` x the analytic closed loop's. Body velocity: Figs 5
+    and 6; inertial velocity: Figs 7 and 8 (no ratio: their steady errors are many times the
+    analytic ones, docs/mujoco.md); position: Fig 11."""
     from baselines import scenarios
     from cmd_env.mujoco.fidelity import run_both
 
@@ -177,13 +177,28 @@ def test_envelope_grid_within_tolerance():
                 assert abs(r.power_ratio - 1.0) < TOL_POWER, (label, s, r.power_ratio)
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known open defect (docs/mujoco.md, Known limits): the fast "
-                   "sustained turn of Fig 5 (1, 1, 4) tips the roller model over at ~4.6 s")
-def test_fig5_full_scenario_on_mujoco_does_not_fall():
+def test_fig6_does_not_tip_over_and_the_end_of_period_forward_changes_nothing():
+    """Stale contacts (``roller_contacts="previous"``) tipped Fig 6 (experiment gains, axial
+    acceleration 3 m/s^2) over at 0.87 s. With the contacts at the current ``qpos`` it stands,
+    and the envs' end-of-period ``mj_forward`` (``finish_period``) -- what made the env loop and
+    ``baselines.simulate`` differ -- no longer changes the trajectory (bit for bit)."""
     from baselines import scenarios
-    from baselines.simulate import simulate
 
-    c, s = scenarios.build("fig5", P)
-    r = simulate(c, P, tuple(s["reference"]), 8.0, backend="mujoco")
-    assert not r["fell"]
+    runs = []
+    for finish in (False, True):
+        c, s = scenarios.build("fig6", P)
+        sim = MujocoCMD(P)
+        p, v = sim.get_state(unwrap=True)
+        c.reset(np.concatenate([p, v]))
+        roll = 0.0
+        for i in range(1500):
+            sim.step(np.asarray(c.control(np.concatenate([p, v]), tuple(s["reference"]), i * c.dt)), 1)
+            if finish:
+                sim.finish_period()
+            p, v = sim.get_state(unwrap=True)
+            roll = max(roll, abs(sim.roll()))
+        runs.append((sim.data.qpos.copy(), sim.data.qvel.copy(), roll, v))
+    (q0, qd0, roll0, v0), (q1, qd1, _, _) = runs
+    np.testing.assert_array_equal(q0, q1)
+    np.testing.assert_array_equal(qd0, qd1)
+    assert roll0 < 0.02 and v0[0] > 0.5, (roll0, v0)  # upright, and tracking v_x = 1 m/s
