@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from cmd_env.envs.tasks import POS_LIMIT, Task, register_task, world_to_body, wrap_angle
+from cmd_env.envs.rewards import fall_or_roll_over, tracking_reward
 from cmd_env.model._fast import jit
 
 POS_MAX = POS_LIMIT
@@ -25,6 +26,10 @@ class BalanceTask(Task):
         ("e_phi", "rad", -np.pi, np.pi),
     )
     error_spec = (("e_x", "m"), ("e_y", "m"), ("e_phi", "rad"), ("theta_p", "rad"))
+    # reward: alive + tracking (errors scaled by reward.track_scale) - effort - constraint - fall;
+    # terminated on a fall (|theta_p| > fall_threshold) or a roll-over (cmd_env.envs.rewards)
+    reward_kernel = tracking_reward
+    termination_kernel = fall_or_roll_over
 
     info_columns = (("reference", 0, 3, "f"),)
 

@@ -231,9 +231,11 @@ class RobustnessConfig(_Section):
     v_x, v_y [m/s], phi_dot [rad/s], pose (x, y [m], phi [rad])."""
     sensor_bias: dict = field(default_factory=dict)
     """{channel: std}: a constant bias per episode, Gaussian with this std (same channels)."""
-    action_delay: int = 0
-    """Actuator delay in control periods (the torque applied is the one commanded k steps ago);
-    shorter than the episode."""
+    action_delay: float = 0.0
+    """Actuator delay [s]: the torque applied is the one commanded ``action_delay`` earlier. The
+    delay line works in control periods: ``round(action_delay / dt)`` of them
+    (``EnvConfig.delay_steps``; a delay that is not a whole number of periods is rounded to the
+    nearest); 0 <= action_delay <= 1 s and shorter than the episode."""
     actuator_lag: float = 0.0
     """First-order actuator lag time constant [s] (0 = none); exact discretisation per period."""
     push: Any = None
@@ -264,7 +266,7 @@ class RobustnessConfig(_Section):
                                          _closest(k, SENSOR_CHANNELS))
                 out[k] = _check_range(f"{p}{name}.{k}", s, 0.0)
             setattr(self, name, out)
-        self.action_delay = _check_range(p + "action_delay", self.action_delay, 0, 100, integer=True)
+        self.action_delay = _check_range(p + "action_delay", self.action_delay, 0.0, 1.0)
         self.actuator_lag = _check_range(p + "actuator_lag", self.actuator_lag, 0.0, 10.0)
         self.push = PushConfig.from_dict(
             dataclasses.asdict(self.push) if isinstance(self.push, PushConfig) else self.push, p + "push"
@@ -352,10 +354,10 @@ class EnvConfig(_Section):
         self.render_height = _check_range(p + "render_height", self.render_height, 16, 4096, integer=True)
         if self.render_quality not in ("fast", "full"):
             raise ParameterError(p + "render_quality", self.render_quality, "'fast' or 'full'")
-        if self.robustness.action_delay >= self.max_episode_steps:
+        if self.delay_steps >= self.max_episode_steps:
             raise ParameterError(p + "robustness.action_delay", self.robustness.action_delay,
-                                 f"< the episode's {self.max_episode_steps} control periods "
-                                 f"(episode_seconds / dt), else no action ever acts")
+                                 f"< the episode's {self.episode_seconds} s ({self.max_episode_steps} control "
+                                 f"periods of {self.dt} s), else no action ever acts")
         if self.constraints.theta_bar_p >= self.fall_threshold:
             raise ParameterError(p + "constraints.theta_bar_p", self.constraints.theta_bar_p,
                                  f"< fall_threshold = {self.fall_threshold}")
@@ -366,7 +368,13 @@ def _max_steps(self) -> int:
     return int(round(self.episode_seconds / self.dt))
 
 
+def _delay_steps(self) -> int:
+    """``round(robustness.action_delay / dt)``: the actuator delay in control periods."""
+    return int(round(self.robustness.action_delay / self.dt))
+
+
 EnvConfig.max_episode_steps = property(_max_steps)
+EnvConfig.delay_steps = property(_delay_steps)
 
 
 def _as_dict(x):

@@ -2,29 +2,33 @@
 
 ``CMDCore`` holds ``N`` environments of one task over one backend and advances all of them with
 one backend call per control period (no Python loop over environments). The single env is
-``N = 1`` of the same code. The per-step arithmetic runs in compiled kernels that loop over the
-envs (:mod:`cmd_env.envs._kernels`, the task's kernel, the backend's RK4); the Python here only
-sequences them and runs the optional robustness features.
+``N = 1`` of the same code, and every env of every task takes the same path (:meth:`CMDCore.advance`):
+the task's fused step, generated from its kernels (:mod:`cmd_env.envs._fused`), over the core's
+named state (:mod:`cmd_env.envs._layout`). The Python here only checks the action and runs the
+optional robustness features around that call.
 
 Step, in order (all per env, vectorised):
 
 1. check the action (shape, finite; else a typed error naming ``action``); clip it to the
    action space [-1, 1] (documented; ``info["action_clipped"]``);
-2. map it to demanded wheel torques: ``torque``: ``tau = a tau_max``; ``u``: ``u = a u_scale``,
-   ``tau = Lambda^+ u``; ``w``: ``w = a w_scale`` through the PFL input transform (eqs 51-54),
-   ``u = (G_r)^-1 (w - f_r)`` from :func:`cmd_env.model.drift_and_input` (rows v_x, phi_dot,
-   theta_p_dot of ``v_dot = f + G u``), ``tau = Lambda^+ u``;
-3. saturate: ``tau = clip(tau, -tau_max, tau_max)`` per wheel (``info["tau_saturated"]``; the
+2. a push, if one is due: an instantaneous change of ``(v_x, v_y, theta_p_dot)``;
+3. map the action to demanded wheel torques: ``torque``: ``tau = a tau_max``; ``u``: ``u = a
+   u_scale``, ``tau = Lambda^+ u``; ``w``: ``w = a w_scale`` through the PFL input transform
+   (eqs 51-54, at the state before the push), ``u = (G_r)^-1 (w - f_r)`` from
+   :func:`cmd_env.model.drift_and_input` (rows v_x, phi_dot, theta_p_dot of ``v_dot = f + G
+   u``), ``tau = Lambda^+ u``;
+4. saturate: ``tau = clip(tau, -tau_max, tau_max)`` per wheel (``info["tau_saturated"]``; the
    demanded torque is reported and counts as a torque-limit violation);
-4. actuator delay (k periods) and first-order lag;
-5. a push, if one is due: an instantaneous change of ``(v_x, v_y, theta_p_dot)``;
+5. actuator delay (``robustness.action_delay`` [s], a whole number of periods) and
+   first-order lag;
 6. backend step (zero-order hold over the control period);
 7. constraints (:mod:`cmd_env.envs.constraints`; accelerations from the backend's state
-   derivative at the end of the step), divergence (non-finite or |v_x|,|v_y| > 50 m/s, |phi_dot|,|theta_p_dot| > 200
-   rad/s: terminated with ``info["diverged"]``, the observation is the last finite one), fall
-   (|theta_p| > fall_threshold: terminated), truncation (``max_episode_steps = round(
-   episode_seconds / dt)`` periods, or fewer with ``max_steps``);
-8. observation from the measured state (bias + white noise), reward.
+   derivative at the end of the step), divergence (non-finite or |v_x|, |v_y| > 50 m/s,
+   |phi_dot|, |theta_p_dot| > 200 rad/s: terminated with ``info["diverged"]``, the
+   observation is the last finite one), the task's termination (built-in tasks: |theta_p| >
+   fall_threshold or a roll-over), truncation (``max_episode_steps = round(episode_seconds /
+   dt)`` periods, or fewer with ``max_steps``);
+8. observation from the measured state (bias + white noise), the task's reward.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ import sys
 import numpy as np
 
 from cmd_env.envs import _kernels as _k
+from cmd_env.envs import _layout as _L
 from cmd_env.envs import constraints as _con
 from cmd_env.envs import rng
 from cmd_env.envs.backends import make_backend
@@ -68,7 +73,7 @@ PRIVILEGED_SPEC = (
     ("theta_p_dot_true", "rad/s", -W_LIMIT, W_LIMIT),
 )
 CONSTRAINT_NAMES = _con.NAMES
-REWARD_TERMS = ("alive", "tracking", "effort", "constraint", "fall")
+REWARD_TERMS = _L.REWARD_TERMS
 _KERNEL_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))  # native-endian actions the kernels take as they are
 
 
@@ -212,18 +217,15 @@ class CMDCore:
         self._biased = bool(np.any(self._bias_std > 0))
         self._measured = self._noisy or self._biased
         self._randomise = bool(rb.param_randomization) or rb.roller_friction_scale is not None
-        self._delay = rb.action_delay
+        #: the actuator delay in control periods: robustness.action_delay [s] / dt, rounded
+        self.delay_steps = cfg.delay_steps
         self._lag = 1.0 - math.exp(-cfg.dt / rb.actuator_lag) if rb.actuator_lag > 0 else 1.0
         self._push = rb.push if rb.push.enabled else None
         self._push_dv = np.asarray(self._push.dv_max, float) if self._push is not None else None
 
-        # ---- per-step constants of the kernels (hot path)
+        # ---- constraints
         cc = cfg.constraints
         self._mode = cfg.action_mode
-        self._direct = self._mode == "torque"
-        self._scale = self.u_scale if self._mode == "u" else np.ones(3)
-        self._forced = cc.accel_mode == "forced"
-        self._sat_thr = self.tau_max * (1 + 1e-9)
         mj = cfg.backend == "mujoco"
         self.constraint_spec = ConstraintSpec(
             theta_p=cc.theta_bar_p, v_x_dot=cc.w_bar_1, phi_ddot=cc.w_bar_2, tau=self.tau_max,
@@ -231,85 +233,63 @@ class CMDCore:
             accel_mode=cc.accel_mode)
         self._ncon = len(self.constraint_spec.names)
         self._extra = mj  # the backend reports roll and wheel normal forces
-        self._bounds = np.array([cc.theta_bar_p, cc.w_bar_1, cc.w_bar_2, self.tau_max, cc.roll_max,
-                                 cc.normal_force_min])
-        self._viol_thr = self._bounds * (1 + 1e-9)
-        self._v_lim = np.array([V_LIMIT, V_LIMIT, W_LIMIT, W_LIMIT])
+        bounds = np.array([cc.theta_bar_p, cc.w_bar_1, cc.w_bar_2, self.tau_max, cc.roll_max, cc.normal_force_min])
+
+        # ---- the named state (cmd_env.envs._layout): settings and per-env state in (W, J)
         rw = cfg.reward
-        self._ref_spec = task_cls.info_columns
-        rcols = [c for _, a, b, _ in self._ref_spec for c in range(a, b)]
-        lay = _k.float_layout(self.n_w, self._n_err, len(rcols))
-        self._nf = lay.pop("nf")
-        self._blocks = lay
-        self._info_spec = _info_spec(lay)
-        self._slices = tuple(slice(*lay[k]) for k in ("tracking_error", "tau", "tau_demanded", "push", "p", "v"))
-        # result_of() spells the record's columns out: keep it in step with the layout
-        assert (_k.F_T, _k.F_CV, _k.F_COST, _k.F_TERMS, _k.F_REWARD) == (0, 1, 7, 8, 13)
-        assert (_k.B_VIOL, _k.B_SATURATED, _k.B_CLIPPED, _k.B_FELL, _k.B_TIPPED, _k.B_DIVERGED, _k.B_TERMINATED,
-                _k.B_TRUNCATED) == (0, 6, 7, 8, 9, 10, 11, 12)
-        # the per-env state and the kernels' constants live in one workspace (W, J) whose blocks
-        # are the arrays below (cmd_env.envs._kernels.views); C_* and I_* name the constants
         n = self.n
-        n_rows = n if self._randomise else 1  # rows of Lambda^+ (per env with randomisation)
-        self._W, self._J = _k.make_workspace(n, self.n_w, max(self._delay, 1), self._n_task_obs, self._n_err, n_rows,
-                                             self.obs_dim, _k.C_TS + self._n_err, len(rcols))
-        C, low, high = self._bind_views()
-        self._rcols[:] = rcols
-        self._scale_w[:] = self._scale
-        self.lam_pinv[:] = self.params.Lambda_pinv
-        low[:] = self.obs_low
-        high[:] = self.obs_high
-        I = self._J
-        C[[_k.C_DT, _k.C_TAU_MAX, _k.C_SAT_THR, _k.C_LAG, _k.C_FALL]] = (
-            cfg.dt, self.tau_max, self._sat_thr, self._lag, cfg.fall_threshold)
-        C[_k.C_BOUNDS:_k.C_BOUNDS + _k.NC] = self._bounds
-        C[_k.C_VIOL:_k.C_VIOL + _k.NC] = self._viol_thr
-        C[_k.C_VLIM:_k.C_VLIM + 4] = self._v_lim
-        C[_k.C_W:_k.C_W + 5] = (rw.w_alive, rw.w_track, rw.w_effort, rw.w_constraint, rw.w_fall)
+        rcols = [c for _, a, b, _ in task_cls.info_columns for c in range(a, b)]
+        dims = dict(n=n, nw=self.n_w, nd=max(self.delay_steps, 1), nk=len(task_cls.obs_spec),
+                    ne=len(task_cls.error_spec), nm=n if self._randomise else 1, no=self.obs_dim, nr=len(rcols))
+        self._W, self._J = _L.make_workspace(**dims)
+        _L.set_settings(
+            self._W, self._J, direct=self._mode == "torque", clip=self._mode != "w", delay=self.delay_steps,
+            max_steps=self.max_steps, forced=cc.accel_mode == "forced", measured=self._measured,
+            privileged=cfg.privileged, has_ts=bool(rw.track_scale), substeps=cfg.substeps, ncon=self._ncon,
+            dt=cfg.dt, h=cfg.dt / cfg.substeps, tau_max=self.tau_max, sat_thr=self.tau_max * (1 + 1e-9),
+            lag=self._lag, fall_threshold=cfg.fall_threshold, w_alive=rw.w_alive, w_track=rw.w_track,
+            w_effort=rw.w_effort, w_constraint=rw.w_constraint, w_fall=rw.w_fall)
+        ws = self._bind_views()
+        ws.bounds[:] = bounds
+        ws.viol_thr[:] = bounds * (1 + 1e-9)
+        ws.v_lim[:] = (V_LIMIT, V_LIMIT, W_LIMIT, W_LIMIT)
         if rw.track_scale:
-            C[_k.C_TS:] = rw.track_scale
-        I[_k.I_DIRECT] = self._direct
-        I[_k.I_DELAY] = self._delay
-        I[_k.I_MAX_STEPS] = self.max_steps
-        I[_k.I_NCON] = self._ncon
-        I[_k.I_FORCED] = self._forced
-        I[_k.I_MEASURED] = self._measured
-        I[_k.I_PRIVILEGED] = cfg.privileged
-        I[_k.I_HAS_TS] = bool(rw.track_scale)
-        I[[_k.I_O_DEM, _k.I_O_TAU, _k.I_O_P, _k.I_O_V, _k.I_O_ERR, _k.I_O_REF]] = (
-            lay["tau_demanded"][0], lay["tau"][0], lay["p"][0], lay["v"][0], lay["tracking_error"][0],
-            lay["reference"][0])
-        # the task's info entries: (key, kind, columns of F)
-        o = lay["reference"][0]
-        self._ref_info = []
-        for key, a, b, kind in self._ref_spec:
-            self._ref_info.append((key, kind, slice(o, o + b - a)))
+            ws.track_scale[:] = rw.track_scale
+        ws.scale[:] = self.u_scale if self._mode == "u" else np.ones(3)
+        ws.lam_pinv[:] = self.params.Lambda_pinv
+        ws.low[:] = self.obs_low
+        ws.high[:] = self.obs_high
+        ws.rcols[:] = rcols
+
+        # ---- the step record (one float row F, one bool row B per env and step) and info
+        self._cols, nf, nb = _L.record_columns(dims)
+        self._fshape, self._bshape, self._oshape = (n, nf), (n, nb), (n, self.obs_dim)
+        self._ashape = (n, self.action_dim)
+        o = self._cols["reference"][1]
+        self._ref_info = []  # the task's info entries: (key, kind, first column of F, end)
+        for key, a, b, kind in task_cls.info_columns:
+            self._ref_info.append((key, kind, o, o + b - a))
             o += b - a
-        if self.backend.fused_step:
-            C[_k.C_H] = self.backend.h
-            I[_k.I_SUBSTEPS] = self.backend.substeps
-        self._C = C
-        # the fused step generated from the task's kernels (cmd_env.envs._fused), or None
+        self._active = {"constraint_values": self.constraint_spec.names, "violations": self.constraint_spec.names}
+        self._result_of = _result_of_function(self._cols, self._active, self._ref_info)
+
+        # ---- the one step path: the fused step generated from the task's kernels
         from cmd_env.envs import _fused
 
         self._fused = _fused.module_for(task_cls)
         self._notice_step = f"step of {task_cls.name}"  # (the compile notice, once per task and process)
         self._notice_reset = f"reset of {task_cls.name}"
-        I[_k.I_CLIP] = self._mode != "w"
-        self._fused_head = self.backend.fused_step  # (the step fuses the physics too)
-        self.use_fused = True  # False: the separate kernels (tests compare the two)
-        self._ashape = (self.n, self.action_dim)
-        self._fshape, self._bshape, self._oshape = (self.n, self._nf), (self.n, _k.NB), (self.n, self.obs_dim)
+        self._fused_physics = self.backend.fused_step  # the analytic RK4 runs inside the step
 
-        # ---- per-env state (besides the workspace blocks above)
+        # ---- per-env state (besides the workspace)
         self.key = np.zeros(n, dtype=np.uint64)
         self.bias = np.zeros((n, 8))
         self.next_push = np.full(n, np.inf)
         self._push_skip = 0
         self.push_count = np.zeros(n, dtype=np.uint64)
-        self._F = np.zeros((n, self._nf))
-        self._B = np.zeros((n, _k.NB), dtype=bool)
-        self._obs = np.zeros((n, self.obs_dim), dtype=np.float32)
+        self._F = np.zeros(self._fshape)
+        self._B = np.zeros(self._bshape, dtype=bool)
+        self._obs = np.zeros(self._oshape, dtype=np.float32)
 
     # ------------------------------------------------------------------ reset
     def reset(self, idx: np.ndarray, keys: np.ndarray, p0=None, v0=None, reference=None):
@@ -346,7 +326,7 @@ class CMDCore:
                                      "task (BodyVelocity, InertialVelocity and Position take one)")
             for j in idx:
                 self.task.set_schedule(int(j), reference)
-        if self._fused_head:
+        if self._fused_physics:
             P, V = ps, vs  # exactly the stored state (the analytic backend copies it)
         else:
             p, v = self.backend.get_state()
@@ -354,22 +334,7 @@ class CMDCore:
         if self._measured:
             self._off[idx] = self._offset(idx, self.steps[idx])
         obs = np.empty((m, self.obs_dim), dtype=np.float32)
-        if self._fused_tail:
-            if self._notice_reset not in _CompileNotice.seen:
-                with _CompileNotice(self._notice_reset):
-                    self._fused.reset_observe(self._W, self._J, self.task.R, idx, P, V, obs)
-            else:
-                self._fused.reset_observe(self._W, self._J, self.task.R, idx, P, V, obs)
-        else:
-            self.task.update(self.t, idx)
-            S = np.empty((4, m, 4))
-            S[0] = P
-            S[1] = V
-            _k.measure(S, self._J, self._off[idx])
-            tobs = np.zeros((m, self._n_task_obs))
-            self.task.observe_error(S, tobs, np.empty((m, self._n_err)), idx)
-            _k.observe(S, tobs, self._J, self.obs_low, self.obs_high, obs)
-            self.last_obs[idx] = obs
+        self._compiled(self._notice_reset, self._fused.reset_observe, self._W, self._J, self.task.R, idx, P, V, obs)
         return obs
 
     def _offset(self, sel, counter):
@@ -431,132 +396,81 @@ class CMDCore:
         self.advance(action)
         return self.result()
 
-    def advance(self, action) -> None:
-        """Step all envs (the results are read by :meth:`result` or :meth:`result_of`).
+    def step_one(self, action):
+        """:meth:`advance` then :meth:`result_of` (0): the single env's step."""
+        self.advance(action)
+        return self._result_of(self._F, self._B, self._obs, 0)
 
-        Sequence (compiled, looping over envs): the optional push (pushes do not depend on the
-        action), :func:`_kernels.command` (action -> torques), the backend step,
-        :func:`_kernels.post_step`, the task's reference update and observation/error kernels,
-        :func:`_kernels.finish`. For a task with compiled kernels (every built-in one) these run
-        fused (the module :mod:`cmd_env.envs._fused` generates for the task): one call on the analytic backend, command + backend + one
-        call on MuJoCo. The batched env equals N single envs bit
-        for bit (tests/envs/test_vector.py)."""
+    def advance(self, action) -> None:
+        """Step all envs -- the one step path of the single env, the batched envs and every
+        task (the results are read by :meth:`result` or :meth:`result_of`).
+
+        In order: the action check (a typed error, or a float64 copy of an action the kernels
+        would have to compile another specialisation for); in the w mode the clip and the PFL
+        input transform (numpy); the pushes due (they change the state before the command);
+        the sensor offsets; then the task's fused step (:mod:`cmd_env.envs._fused`) -- one
+        compiled call on the analytic backend, its ``command`` and ``tail`` around the
+        backend's step on MuJoCo. The batched env equals N single envs bit for bit
+        (tests/envs/test_vector.py)."""
         a = np.asarray(action)
         if a.shape != self._ashape or not _kernel_ready(a):
             a = self.check_action(a)  # the typed error, or a float64 copy (ints, float16, views, ...)
-        n = self.n
-        F = np.zeros((n, self._nf))
-        B = np.zeros((n, _k.NB), dtype=bool)
+        F = np.zeros(self._fshape)
+        B = np.zeros(self._bshape, dtype=np.bool_)
+        x = a
         if self._mode == "w":
             a = self.check_action(a)  # before anything changes
             ac = np.empty_like(a)
-            _k.clip_rows(a, ac, B)  # (the w mode: clipped before its PFL transform)
+            _k.clip_rows(a, ac, B[:, self._cols["action_clipped"][1]])  # (clipped before its PFL transform)
             x = self._pfl_inputs(ac)  # from the state before a push, as the torque is commanded
-            clip = False
-        else:
-            x, clip = a, True
-        fused = self._fused_tail
         if self._push is not None:
             self._apply_pushes(a, F)
-        obs = np.empty((n, self.obs_dim), dtype=np.float32)
+        obs = np.empty(self._oshape, dtype=np.float32)
         if self._measured:
             self._off[:] = self._offset(ALL, self.steps + 1)
         # compiled code raises no floating-point warnings: divergence is detected, never hidden
-        if self._fused_all:
-            if self._notice_step not in _CompileNotice.seen:
-                with _CompileNotice(self._notice_step):
-                    self._step_fused(x, F, B, obs)
-            else:
-                self._step_fused(x, F, B, obs)
-        else:
-            bad = _k.command(x, clip, self._C, self._J, self._scale_w, self.lam_pinv, self.delay_buf, self.tau_act,
-                             F, B)
+        if self._fused_physics:
+            be = self.backend
+            Xn = np.empty((self.n, 8))
+            lam, K = be.kernel_params()
+            bad = self._compiled(self._notice_step, self._fused.step, x, self._W, self._J, be.X, lam, K, self.task.R,
+                                 Xn, obs, F, B)
             if bad >= 0:
                 self._non_finite(x, bad)
-            p0, v0 = self._state()
+            be.X = Xn
+        else:
+            bad = self._compiled(self._notice_step, self._fused.command, x, self._W, self._J, F, B)
+            if bad >= 0:
+                self._non_finite(x, bad)
+            p0, v0 = self.backend.get_state()
             p, v = self.backend.step(self.tau_act)
             D = self.backend.state_derivative()
             E = self.backend.extra_constraints() if self._extra else D
             self._tipped[:] = self.backend.tipped()
-            if fused:
-                self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, D, E, obs, F, B)
-            else:
-                _k.post_step(p0, v0, p, v, D, E, self.t, self.steps, self._C, self._J, self._tipped, self._off,
-                             self._S, F, B)
-                self.task.update(self.t)  # at the advanced time, as the fused tail does
-                self.task.observe_error(self._S, self._tobs, self._err)
-                _k.finish(self._S, self._tobs, self._err, self.tau_act, self._C, self._J, self.obs_low,
-                          self.obs_high, self.last_obs, obs, F, B, self.task.R, self._rcols)
+            self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, D, E, obs, F, B)
         self._F, self._B, self._obs = F, B, obs
+
+    @staticmethod
+    def _compiled(notice, f, *args):
+        """``f(*args)``, under a compile notice on the first call of ``notice`` in this process."""
+        if notice in _CompileNotice.seen:
+            return f(*args)
+        with _CompileNotice(notice):
+            return f(*args)
 
     @property
     def fused_module(self):
-        """The task's generated fused-step module (:mod:`cmd_env.envs._fused`), or None."""
+        """The task's generated fused-step module (:mod:`cmd_env.envs._fused`)."""
         return self._fused
-
-    @property
-    def use_fused(self) -> bool:
-        """Run the fused step (default, for a task with compiled kernels) or the separate kernels."""
-        return self._use_fused
-
-    @use_fused.setter
-    def use_fused(self, on: bool):
-        self._use_fused = bool(on)
-        self._fused_tail = self._use_fused and self._fused is not None
-        self._fused_all = self._fused_tail and self._fused_head
-        # the single env's shortest path (step_one): nothing but the fused call to sequence
-        self._plain_one = self._fused_all and self.n == 1 and self._mode != "w" and not self._measured
-
-    def step_one(self, action):
-        """:meth:`advance` then :meth:`result_of` (0): the single env's step. Without sensor
-        noise/bias or the w mode, and with a fused task on the analytic backend, only the push
-        check precedes the one compiled call, so it is made directly (the same calls as in
-        :meth:`advance`; ``tests/envs/test_vector.py`` compares single and batched envs)."""
-        if not self._plain_one:
-            self.advance(action)
-            return self.result_of(0)
-        a = np.asarray(action)
-        if a.shape != self._ashape or not _kernel_ready(a):
-            a = self.check_action(a)
-        F = np.zeros(self._fshape)
-        B = np.zeros(self._bshape, dtype=np.bool_)
-        obs = np.empty(self._oshape, dtype=np.float32)
-        if self._push is not None:
-            self._apply_pushes(a, F)
-        if self._notice_step not in _CompileNotice.seen:
-            with _CompileNotice(self._notice_step):
-                self._step_fused(a, F, B, obs)
-        else:
-            self._step_fused(a, F, B, obs)
-        self._F, self._B, self._obs = F, B, obs
-        return self.result_of(0)
 
     if not _fast.AVAILABLE:  # interpreted kernels compute on numpy scalars, which warn
         advance = _quiet(advance)
         reset = _quiet(reset)
-        step_one = _quiet(step_one)
-
-    def _state(self):
-        """The current ``(p, v)``: views of the analytic state (never written into: the backend
-        replaces it), or the backend's copies (MuJoCo resets its data after a blow-up)."""
-        if self._fused_head:
-            return self.backend.p, self.backend.v
-        return self.backend.get_state()
-
-    def _step_fused(self, x, F, B, obs):
-        """The one compiled call of a fused task on the analytic backend (``_fused.step``)."""
-        be = self.backend
-        Xn = np.empty((self.n, 8))
-        lam, K = be.kernel_params()
-        bad = self._fused.step(x, self._W, self._J, be.X, lam, K, self.task.R, Xn, obs, F, B)
-        if bad >= 0:
-            self._non_finite(x, bad)
-        be.X = Xn
 
     def _pfl_inputs(self, ac):
         """Body inputs ``u`` (N, 3) for the clipped w-mode action (the PFL, eqs 51-54)."""
-        with np.errstate(all="ignore"):  # an overflowing transform is flagged by command()
-            p0, v0 = self._state()
+        with np.errstate(all="ignore"):  # an overflowing transform is flagged by the step (tau_bad)
+            p0, v0 = self.backend.get_state()
             u = pfl_body_inputs(p0, v0, ac * self.w_scale, self.backend.model_params(),
                                 self.cfg.fall_threshold)
         return np.ascontiguousarray(u, dtype=np.float64)
@@ -580,7 +494,7 @@ class CMDCore:
         k = self.key[due]
         u = rng.uniform(k, rng.STREAM_PUSH, self.push_count[due] + np.uint64(1), 4)
         dv = (2 * u[:, :3] - 1) * self._push_dv
-        a, _ = self._blocks["push"]
+        a = self._cols["push"][1]
         F[due, a:a + 3] = dv
         p0, v0 = self.backend.get_state()
         v0[due, 0] += dv[:, 0]
@@ -594,80 +508,48 @@ class CMDCore:
     # ------------------------------------------------------------------ results
     def result(self):
         """``(obs, reward, terminated, truncated, info)`` of the last step, arrays (N, ...); the
-        info arrays are views of that step's records (fresh every step, never written again)."""
-        F, B = self._F, self._B
+        info arrays are column views of that step's records (fresh every step, never written
+        again), read through the layout's :data:`~cmd_env.envs._layout.INFO` table."""
+        F, B, cols = self._F, self._B, self._cols
+
+        def column(field):
+            buf, a, width = cols[field]
+            A = F if buf == "F" else B
+            return A[:, a] if _L._WIDTH[field] == 1 else A[:, a:a + width]
+
         info = {}
-        for key, kind, a, names in self._info_spec:
-            if kind == "f":
-                info[key] = F[:, a]
-            elif kind == "b":
-                info[key] = B[:, a]
-            elif kind == "block":
-                info[key] = F[:, a[0]:a[1]]
-            elif kind == "fdict":
-                info[key] = {nm: F[:, a + i] for i, nm in enumerate(names)}
+        for key, field, names in _L.INFO:
+            if names is None:
+                info[key] = column(field)
             else:
-                info[key] = {nm: B[:, a + i] for i, nm in enumerate(names)}
-        if self._ncon < _k.NC:  # (the analytic backend: no roll, no lift-off)
-            for key in ("constraint_values", "violations"):
-                for nm in CONSTRAINT_NAMES[self._ncon:]:
-                    del info[key][nm]
-        for key, kind, cols in self._ref_info:
-            info[key] = F[:, cols] if kind == "f" else F[:, cols.start].astype(np.int64)
-        return (self._obs, F[:, _k.F_REWARD].copy(), B[:, _k.B_TERMINATED].copy(), B[:, _k.B_TRUNCATED].copy(),
-                info)
+                buf, a, _ = cols[field]
+                A = F if buf == "F" else B
+                info[key] = {nm: A[:, a + names.index(nm)] for nm in self._active.get(field, names)}
+        for key, kind, a, b in self._ref_info:
+            info[key] = F[:, a:b] if kind == "f" else F[:, a].astype(np.int64)
+        return (self._obs, column("reward").copy(), column("terminated").copy(), column("truncated").copy(), info)
 
     def result_of(self, i: int):
         """:meth:`result` of env ``i`` with Python scalars (the single env's step return); array
-        entries are views of that step's record (fresh every step, never written again).
-
-        Written out rather than looped over ``_info_spec`` (this is the single env's hot path);
-        ``tests/envs/test_kernels.py`` checks it equals row ``i`` of :meth:`result`."""
-        F = self._F[i]
-        f = F.tolist()
-        b = self._B[i].tolist()
-        sl = self._slices
-        cv = {"theta_p": f[1], "v_x_dot": f[2], "phi_ddot": f[3], "tau": f[4]}
-        vi = {"theta_p": b[0], "v_x_dot": b[1], "phi_ddot": b[2], "tau": b[3]}
-        if self._extra:
-            cv["roll"], cv["lift_off"], vi["roll"], vi["lift_off"] = f[5], f[6], b[4], b[5]
-        info = {
-            "t": f[0],
-            "tracking_error": F[sl[0]],
-            "constraint_values": cv,
-            "violations": vi,
-            "cost": f[7],
-            "reward_terms": {"alive": f[8], "tracking": f[9], "effort": f[10], "constraint": f[11], "fall": f[12]},
-            "tau": F[sl[1]],
-            "tau_demanded": F[sl[2]],
-            "tau_saturated": b[6],
-            "action_clipped": b[7],
-            "fell": b[8],
-            "tipped": b[9],
-            "diverged": b[10],
-            "push": F[sl[3]],
-            "p": F[sl[4]],
-            "v": F[sl[5]],
-        }
-        for key, kind, cols in self._ref_info:
-            info[key] = F[cols] if kind == "f" else int(f[cols.start])
-        return self._obs[i], f[13], b[11], b[12], info  # (obs: fresh every step, like the record)
+        entries are views of that step's record (fresh every step, never written again). A
+        function generated from the same table (:func:`cmd_env.envs._layout.result_of_source`):
+        the single env's hot path; ``tests/envs/test_kernels.py`` checks it equals row ``i`` of
+        :meth:`result`."""
+        return self._result_of(self._F, self._B, self._obs, i)
 
     # ------------------------------------------------------------------ pickling
     def _bind_views(self):
-        """The workspace blocks as attributes (views of ``_W``, ``_J``); returns (C, low, high)."""
-        (C, self._scale_w, self.lam_pinv, self.delay_buf, self.tau_act, self.t, self._S, self._tobs, self._err,
-         self._off, low, high, self.last_obs, self.steps, self._tipped, self._rcols) = _k.views(self._W, self._J)
-        self._C = C
-        return C, low, high
-
-    _VIEWS = ("_C", "_scale_w", "lam_pinv", "delay_buf", "tau_act", "t", "_S", "_tobs", "_err", "_off", "last_obs",
-              "steps", "_tipped", "_rcols")
+        """The workspace blocks as attributes (numpy views of ``_W``, ``_J``); returns them."""
+        ws = _L.views(self._W, self._J)
+        for name in _VIEWS:
+            setattr(self, _VIEWS[name], getattr(ws, name))
+        return ws
 
     def __getstate__(self):
         d = self.__dict__.copy()
-        d.pop("_fused", None)  # (a module; re-imported on unpickling)
-        for k in self._VIEWS:  # (views of the workspace: bound again to the unpickled one)
+        for k in ("_fused", "_result_of"):  # (a module and a generated function: made again on unpickling)
+            d.pop(k, None)
+        for k in _VIEWS.values():  # (views of the workspace: bound again to the unpickled one)
             d.pop(k, None)
         return d
 
@@ -676,29 +558,24 @@ class CMDCore:
 
         self.__dict__.update(d)
         self._fused = _fused.module_for(type(self.task))
+        self._result_of = _result_of_function(self._cols, self._active, self._ref_info)
         self._bind_views()
 
 
-def _info_spec(blocks):
-    """The ``info`` entries as (key, kind, column(s), names) over the step records F and B."""
-    return (
-        ("t", "f", _k.F_T, None),
-        ("tracking_error", "block", blocks["tracking_error"], None),
-        ("constraint_values", "fdict", _k.F_CV, CONSTRAINT_NAMES),
-        ("violations", "bdict", _k.B_VIOL, CONSTRAINT_NAMES),
-        ("cost", "f", _k.F_COST, None),
-        ("reward_terms", "fdict", _k.F_TERMS, REWARD_TERMS),
-        ("tau", "block", blocks["tau"], None),
-        ("tau_demanded", "block", blocks["tau_demanded"], None),
-        ("tau_saturated", "b", _k.B_SATURATED, None),
-        ("action_clipped", "b", _k.B_CLIPPED, None),
-        ("fell", "b", _k.B_FELL, None),
-        ("tipped", "b", _k.B_TIPPED, None),
-        ("diverged", "b", _k.B_DIVERGED, None),
-        ("push", "block", blocks["push"], None),
-        ("p", "block", blocks["p"], None),
-        ("v", "block", blocks["v"], None),
-    )
+#: workspace blocks bound as core attributes (name in the layout -> attribute)
+_VIEWS = {"lam_pinv": "lam_pinv", "delay_buf": "delay_buf", "tau_act": "tau_act", "t": "t", "offset": "_off",
+          "last_obs": "last_obs", "steps": "steps", "tipped": "_tipped"}
+
+
+@functools.lru_cache(maxsize=None)
+def _compile_result_of(source: str):
+    ns = {}
+    exec(compile(source, "<cmd_env.envs._layout.result_of>", "exec"), ns)
+    return ns["result_of"]
+
+
+def _result_of_function(cols, active, ref_info):
+    return _compile_result_of(_L.result_of_source(cols, active, ref_info))
 
 
 _V_RANGES = (("v_x", V_LIMIT), ("v_y", V_LIMIT), ("phi_dot", W_LIMIT), ("theta_p_dot", W_LIMIT))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from cmd_env.envs.tasks import PiecewiseConstantTask, V_LIMIT, W_LIMIT, body_to_inertial, register_task, world_to_body
+from cmd_env.envs.rewards import fall_or_roll_over, tracking_reward
 from cmd_env.model._fast import jit
 
 VMAX, WMAX = V_LIMIT, W_LIMIT
@@ -32,6 +33,10 @@ class InertialVelocityTask(PiecewiseConstantTask):
         ("e_phi_dot", "rad/s", -2 * WMAX, 2 * WMAX),
     )
     error_spec = (("e_x_dot", "m/s"), ("e_y_dot", "m/s"), ("e_phi_dot", "rad/s"))
+    # reward: alive + tracking (errors scaled by reward.track_scale) - effort - constraint - fall;
+    # terminated on a fall (|theta_p| > fall_threshold) or a roll-over (cmd_env.envs.rewards)
+    reward_kernel = tracking_reward
+    termination_kernel = fall_or_roll_over
 
 
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from cmd_env.envs.config import _Section, _check_range, _pair
 from cmd_env.envs.tasks import POS_LIMIT, SegmentedTask, register_task, world_to_body
+from cmd_env.envs.rewards import fall_or_roll_over, tracking_reward
 from cmd_env.model._fast import jit
 
 POS_MAX = POS_LIMIT
@@ -59,6 +60,10 @@ class PositionTask(SegmentedTask):
         ("e_phi", "rad", -2 * PHI_REF_MAX, 2 * PHI_REF_MAX),
     )
     error_spec = (("e_x", "m"), ("e_y", "m"), ("e_phi", "rad"))  # e_phi unwrapped
+    # reward: alive + tracking (errors scaled by reward.track_scale) - effort - constraint - fall;
+    # terminated on a fall (|theta_p| > fall_threshold) or a roll-over (cmd_env.envs.rewards)
+    reward_kernel = tracking_reward
+    termination_kernel = fall_or_roll_over
 
     def __init__(self, n_envs, options, dt, horizon):
         super().__init__(n_envs, options, dt, horizon)

@@ -3,23 +3,23 @@
 A task is one module (plus, optionally, ``configs/envs/<config_name>.yaml``) that declares a
 :class:`Task` subclass decorated with :func:`register_task`: its observation and tracking-error
 spec, its reference data ``R`` and schedule (``reset``: draw at reset; ``update_kernel``: the
-compiled per-step update), its compiled observation/error kernel (``kernel``), its ``info``
-columns and its defaults (``defaults``: any :class:`~cmd_env.envs.config.EnvConfig` fields --
-episode length, reward weights and scales, task options; the YAML, if present, overrides
-them). The reward and termination are the common ones of :mod:`cmd_env.envs._kernels`,
-configured per task by those defaults (``reward``, ``fall_threshold``, ``constraints``).
-Registration defines ``<name>Env`` and ``<name>VectorEnv`` in the task's module, registers
-``cmd_env/<name>-v0`` (and ``-Analytic-v0``, ``-MuJoCo-v0``) with Gymnasium, and the fused
-compiled step is generated from the kernels (:mod:`cmd_env.envs._fused`). Nothing else has to
-be edited (tests/envs/test_task_registry.py writes a task outside the package).
+compiled per-step update), its compiled observation/error kernel (``kernel``), its reward and
+termination (``reward_kernel``, ``termination_kernel``: compiled kernels, e.g. those of
+:mod:`cmd_env.envs.rewards`), its ``info`` columns and its defaults (``defaults``: any
+:class:`~cmd_env.envs.config.EnvConfig` fields -- episode length, reward weights and scales,
+task options; the YAML, if present, overrides them). Registration defines ``<name>Env`` and
+``<name>VectorEnv`` in the task's module, registers ``cmd_env/<name>-v0`` (and
+``-Analytic-v0``, ``-MuJoCo-v0``) with Gymnasium, and the fused compiled step -- the one step
+path of every env -- is generated from the four kernels (:mod:`cmd_env.envs._fused`). Nothing
+else has to be edited (tests/envs/test_task_registry.py registers ``tests/data/tasks/spin_task.py``).
 
 A task is vectorised over ``N`` environments (arrays with a leading axis ``N``); the single env
 is ``N = 1``. The task sees only the state ``(p, v)`` (true, for rewards and scoring) and the
 measured state (with sensor noise and bias, for observations), never the backend.
 
 References are drawn at reset (numpy, counter-based random streams); the per-step work -- the
-reference update and :meth:`Task.observe_error` -- runs in small compiled kernels
-(:func:`cmd_env.model._fast.jit`) that loop over the envs, one per task module.
+reference update, the observation/error, termination and reward -- runs in small compiled
+kernels (:func:`cmd_env.model._fast.jit`) that loop over the envs, one set per task module.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from cmd_env.envs.config import _Section, _check_range, _pair
 from cmd_env.model._fast import jit
 from cmd_env.model.kinematics import body_to_inertial, inertial_to_body
 
-ALL = slice(None)  # "every env" selector for Task.update / Task.observe_error
+ALL = slice(None)  # "every env" selector (CMDCore._offset)
 
 # the limits of the state, one definition: observation bounds of the sensors and references,
 # and the divergence thresholds of the core
@@ -63,15 +63,6 @@ def pose_error(p, ref, q, j):
     """``(x_r - x, y_r - y, wrap(phi_r - phi))`` of state row ``q`` of ``p`` against reference
     row ``j`` of ``ref`` (columns x, y, phi): the Position and Trajectory tasks' error."""
     return ref[j, 0] - p[q, 0], ref[j, 1] - p[q, 1], wrap_angle(ref[j, 2] - p[q, 2])
-
-
-def kernel_index(sel) -> np.ndarray:
-    """``sel`` (``ALL`` or indices) as the kernels take it (an empty array means every env)."""
-    if isinstance(sel, slice):
-        if sel != ALL:
-            raise ValueError(f"a task selector is ALL (slice(None)) or an index array; got {sel}")
-        return NO_INDEX
-    return np.asarray(sel, dtype=np.int64)
 
 
 @dataclass
@@ -122,21 +113,23 @@ def register_task(cls=None, *, gym_ids: bool = True):
 
 
 def check_task_class(task_cls):
-    """A TypeError for a task class the core cannot run: task observations or errors that
-    nothing writes, or an ``obs_spec`` / ``error_spec`` / ``info_columns`` of the wrong form."""
+    """A TypeError for a task class the core cannot run: an ``obs_spec`` / ``error_spec`` /
+    ``info_columns`` of the wrong form, or a kernel that is missing or not importable by name
+    (:func:`cmd_env.envs._fused.check_kernels`)."""
     for attr, width in (("obs_spec", 4), ("error_spec", 2), ("info_columns", 4)):
         spec = getattr(task_cls, attr)
         if not isinstance(spec, tuple) or any(not isinstance(s, tuple) or len(s) != width for s in spec):
             raise TypeError(f"{task_cls.__name__}.{attr} must be a tuple of {width}-tuples")
-    if ((task_cls.obs_spec or task_cls.error_spec) and task_cls.kernel is _kernels.no_observe
-            and task_cls.observe_error is Task.observe_error):
-        raise TypeError(f"{task_cls.__name__} declares task observations/errors but no kernel or "
-                        "observe_error writes them")
+    if "update" in vars(task_cls) or "observe_error" in vars(task_cls):
+        raise TypeError(f"{task_cls.__name__} overrides update/observe_error: the per-step work of a task is its "
+                        "compiled kernels (update_kernel, kernel), which the fused step runs")
+    from cmd_env.envs._fused import check_kernels
+
+    check_kernels(task_cls)
 
 
 class Task:
-    """Base class. Subclasses set the class attributes and the kernels (or override the
-    Python methods :meth:`observe_error` / :meth:`update`, which then run unfused)."""
+    """Base class: subclasses set the class attributes and the kernels."""
 
     name = "Task"
     config_name = "task"
@@ -153,38 +146,33 @@ class Task:
         self.opt = options
         self.dt = float(dt)
         self.horizon = float(horizon)
-        self.R = np.zeros((self.n, 0))  # reference data read by the kernel (set by subclasses)
+        self.R = np.zeros((self.n, 0))  # reference data read by the kernels (set by subclasses)
 
-    # -- to implement ---------------------------------------------------------------------------
     def reset(self, idx: np.ndarray, key: np.ndarray) -> None:
         """Sample new references for envs ``idx`` (``key`` their episode keys)."""
 
-    def update(self, t: np.ndarray, sel=ALL) -> None:
-        """Evaluate the reference data ``R`` of envs ``sel`` (an index array or ``ALL``) at times
-        ``t[sel]`` (:attr:`update_kernel`; called after each step's time advance and at reset)."""
-        type(self).update_kernel(self.R, kernel_index(sel), t)
-
-    #: the task's compiled reference update ``update_kernel(R, sel, t)``: evaluate the rows
-    #: ``R`` of envs ``sel`` (kernel index; empty = every env) at times ``t``
+    #: the compiled reference update ``update_kernel(R, sel, t)``: evaluate the rows ``R`` of
+    #: envs ``sel`` (indices; empty = every env) at times ``t`` (after each step's time
+    #: advance, and at reset)
     update_kernel = _kernels.no_update
 
-    #: the task's compiled observation/error kernel ``kernel(R, sel, S, tobs, err)``: for the
-    #: envs ``sel`` (kernel index) write the task observation ``tobs`` (len, k) from the measured
-    #: state ``S[2]``, ``S[3]`` (p, v) and the tracking error ``err`` (len, e), SI units, from the
-    #: true state ``S[0]``, ``S[1]`` (the state rows are those envs'); ``R`` the reference data.
-    #: The base class has none (zero-width ``tobs`` and ``err``). A task written in Python instead
-    #: overrides :meth:`observe_error` and :meth:`update` (then it runs the separate kernels).
+    #: the compiled observation/error kernel ``kernel(R, sel, S, tobs, err)``: for the envs
+    #: ``sel`` (indices; empty = every env) write the task observation ``tobs`` (len, k) from
+    #: the measured state ``S[2]``, ``S[3]`` (p, v) and the tracking error ``err`` (len, e), SI
+    #: units, from the true state ``S[0]``, ``S[1]`` (the state rows are those envs');
+    #: ``R`` the reference data. The base class has none (zero-width ``tobs`` and ``err``).
     kernel = _kernels.no_observe
 
-    def observe_error(self, S, tobs, err, sel=ALL) -> None:
-        """Run :attr:`kernel` on this task's reference data ``R``."""
-        type(self).kernel(self.R, kernel_index(sel), S, tobs, err)
+    #: the task's compiled reward ``reward_kernel(s, w, rec, R, j) -> float`` and termination
+    #: ``termination_kernel(s, w, R, j) -> bool`` (signatures: :mod:`cmd_env.envs.rewards`).
+    #: Every task declares both (the base class: None, refused by :func:`register_task`).
+    reward_kernel = None
+    termination_kernel = None
 
     #: the task's entries of ``info``: ``(key, start, stop, kind)`` -- columns ``start:stop`` of
     #: ``R`` (copied into the step record by the kernels), ``kind`` "f" (a float array) or "i"
     #: (one column, an integer code)
     info_columns: tuple = ()
-
 
 
 # ----------------------------------------------------------------------------- piecewise-constant

@@ -11,6 +11,7 @@ from cmd_env.envs import rng
 from cmd_env.envs import trajectories as trj
 from cmd_env.envs.config import _Section, _check_range, _closest, _pair
 from cmd_env.envs.tasks import POS_LIMIT, Task, V_LIMIT, W_LIMIT, pose_error, register_task, world_to_body
+from cmd_env.envs.rewards import fall_or_roll_over, tracking_reward
 from cmd_env.model._fast import jit
 from cmd_env.errors import ParameterError
 
@@ -90,6 +91,10 @@ class TrajectoryTask(Task):
         ("phi_ddot_ref", "rad/s^2", -100.0, 100.0),
     )
     error_spec = (("e_x", "m"), ("e_y", "m"), ("e_phi", "rad"))
+    # reward: alive + tracking (errors scaled by reward.track_scale) - effort - constraint - fall;
+    # terminated on a fall (|theta_p| > fall_threshold) or a roll-over (cmd_env.envs.rewards)
+    reward_kernel = tracking_reward
+    termination_kernel = fall_or_roll_over
 
     def __init__(self, n_envs, options, dt, horizon):
         super().__init__(n_envs, options, dt, horizon)

@@ -87,9 +87,12 @@ def test_reference_range_is_bounded_by_the_observation():
 
 
 def test_action_delay_longer_than_the_episode_is_refused():
+    # action_delay is in seconds: 0.1 s is the whole 10-period episode, 0.09 s leaves one period
     with pytest.raises(ParameterError, match="robustness.action_delay"):
-        gym.make("cmd_env/BodyVelocity-v0", episode_seconds=0.1, robustness={"action_delay": 100})
-    gym.make("cmd_env/BodyVelocity-v0", episode_seconds=0.1, robustness={"action_delay": 9})
+        gym.make("cmd_env/BodyVelocity-v0", episode_seconds=0.1, robustness={"action_delay": 0.1})
+    gym.make("cmd_env/BodyVelocity-v0", episode_seconds=0.1, robustness={"action_delay": 0.09})
+    with pytest.raises(ParameterError, match="robustness.action_delay"):
+        gym.make("cmd_env/BodyVelocity-v0", robustness={"action_delay": 2})  # > 1 s: periods, not seconds
 
 
 def test_max_episode_steps_is_not_an_env_option():

@@ -168,7 +168,7 @@ def test_time_limit_truncates():
 
 
 def test_actuator_delay():
-    env = _make(robustness={"action_delay": 2, "push": {"enabled": False}})
+    env = _make(robustness={"action_delay": 0.02, "push": {"enabled": False}})
     env.reset(seed=0)
     cmds = [np.full(4, x, np.float32) for x in (0.1, 0.2, 0.3, 0.4, 0.5)]
     applied = [env.step(c)[4]["tau"] for c in cmds]
@@ -176,6 +176,27 @@ def test_actuator_delay():
     np.testing.assert_allclose(applied[1], 0)
     for k in range(2, 5):
         np.testing.assert_allclose(applied[k], cmds[k - 2].astype(float) * 1.0)
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.001])
+def test_action_delay_is_in_seconds(dt):
+    # 20 ms of delay: 2 periods at 10 ms, 20 at 1 ms -- a torque step commanded at t = 0 acts
+    # from t = 20 ms on at either period (the torque over the step ending at t is applied at t - dt)
+    env = _make(dt=dt, robustness={"action_delay": 0.02, "push": {"enabled": False}})
+    env.reset(seed=0)
+    assert env.unwrapped.core.delay_steps == round(0.02 / dt)
+    t_on = None
+    for k in range(int(round(0.05 / dt))):
+        info = env.step(np.full(4, 0.3, np.float32))[4]
+        if t_on is None and info["tau"][0] != 0.0:
+            t_on = info["t"] - dt  # the start of the first period with the torque applied
+    assert t_on == pytest.approx(0.02, abs=1e-9)
+
+
+def test_action_delay_rounds_to_whole_periods():
+    # the delay line works in periods: a delay between two multiples of dt is rounded to the nearest
+    for delay, periods in ((0.004, 0), (0.006, 1), (0.016, 2), (0.024, 2)):
+        assert _make(robustness={"action_delay": delay}).unwrapped.core.delay_steps == periods, delay
 
 
 def test_actuator_first_order_lag():

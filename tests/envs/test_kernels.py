@@ -1,11 +1,12 @@
 """The compiled step kernels against second implementations and known answers.
 
-* the fused step (``cmd_env.envs._fused``: one call on the analytic backend, ``tail`` on MuJoCo)
-  against the separate kernels (``CMDCore.use_fused = False``), bit for bit, every task, action
-  mode and robustness option;
+* every env ID, single and batched, every action mode and robustness option, against rollouts
+  recorded with the code before the named-state refactor (``tests/data/env_rollouts.npz``, bit
+  for bit: ``test_reference_rollouts``);
 * an action of any real dtype against the same numbers cast to float64 (``check_action``);
-* ``CMDCore.result_of(i)`` (written out by hand) against row ``i`` of ``CMDCore.result()``
-  (built from the layout table), values, keys and Python types;
+* ``CMDCore.result_of(i)`` (generated from the layout table) against row ``i`` of
+  ``CMDCore.result()`` (read through the table), values, keys and Python types;
+* the generated ``unpack``/``record`` against the Python reading of the same layout table;
 * splitmix64 against the published test vectors of Vigna's ``splitmix64.c``, and
   ``rng.uniform`` / ``rng.derive`` against a numpy re-implementation of their docstrings;
 * the interpreted fallback (``CMD_BENCH_NO_NUMBA=1``, a subprocess) against the compiled kernels,
@@ -57,105 +58,50 @@ def _flat(info: dict, prefix: str = "") -> dict:
     return out
 
 
-# ============================================================================ fused vs separate
-class _Spy:
-    """Stands in for the ``cmd_env.envs._fused`` module of a core: counts (or forbids) the
-    fused calls and delegates everything else."""
+# ============================================================================ recorded rollouts
+def _load_rollouts():
+    import importlib.util
 
-    def __init__(self, module, forbid: bool):
-        self._module = module
-        self._forbid = forbid
-        self.calls = {"step": 0, "tail": 0}
-
-    def __getattr__(self, name):
-        f = getattr(self._module, name)
-        if name not in ("step", "tail"):
-            return f
-
-        def call(*args):
-            if self._forbid:
-                raise AssertionError(f"_fused.{name} ran with use_fused = False")
-            self.calls[name] += 1
-            return f(*args)
-
-        return call
+    path = Path(__file__).resolve().parents[1] / "data" / "env_rollouts.py"
+    spec = importlib.util.spec_from_file_location("env_rollouts", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
-def _core_state(core):
-    be = core.backend
-    return dict(t=core.t, steps=core.steps, tau_act=core.tau_act, delay_buf=core.delay_buf, last_obs=core.last_obs,
-                next_push=core.next_push, push_count=core.push_count, R=core.task.R, p=be.get_state()[0],
-                v=be.get_state()[1])
+def test_reference_rollouts():
+    """Every task, single and batched (both autoreset modes), every action mode, every
+    robustness option, 1 ms and 10 ms: the same bits as the rollouts recorded with the code
+    before the named-state refactor (main 6899c7f; tests/data/README.md)."""
+    mod = _load_rollouts()
+    got = mod.rollouts()
+    with np.load(mod.FIXTURE) as z:
+        want = {k: z[k] for k in z.files}
+    assert got.keys() == want.keys()
+    bad = [k for k in want if not _same_bits(got[k], want[k])]
+    assert not bad, f"{len(bad)} arrays differ, e.g. {bad[:5]}"
 
 
-def _fused_and_separate(envs):
-    """The cores of two identical envs, the second switched to the separate kernels; spies
-    count the fused calls (and forbid them on the separate one)."""
-    fused, sep = (e.unwrapped.core for e in envs)
-    sep.use_fused = False
-    spy_f, spy_s = _Spy(fused._fused, forbid=False), _Spy(sep._fused, forbid=True)
-    fused._fused, sep._fused = spy_f, spy_s
-    return fused, sep, spy_f
+def test_generated_unpack_reads_the_layout_table():
+    """The compiled ``unpack``/``record`` (generated text) hand out the same memory as the
+    Python reading of the table (``_layout.views``, ``record_columns``)."""
+    from cmd_env.envs import _layout as L
 
-
-def _assert_same_info(info1, info2, k):
-    i1, i2 = _flat(info1), _flat(info2)
-    assert i1.keys() == i2.keys()
-    for key in i1:
-        assert _same_bits(i1[key], i2[key]), f"info[{key!r}] at step {k}"
-
-
-@pytest.mark.parametrize("with_robust", [False, True], ids=["plain", "robust"])
-@pytest.mark.parametrize("action_mode", ["torque", "u", "w"])
-@pytest.mark.parametrize("task", list(TASKS))
-def test_fused_step_equals_separate_kernels(task, action_mode, with_robust, robust):
-    kw = dict(max_episode_steps=25, action_mode=action_mode)
-    if with_robust:
-        kw["robustness"] = robust
-    envs = [gym.make_vec(f"cmd_env/{task}-v0", num_envs=3, vectorization_mode="vector_entry_point", **kw)
-            for _ in range(2)]
-    fused, sep, spy_f = _fused_and_separate(envs)
-    o1, _ = envs[0].reset(seed=7)
-    o2, _ = envs[1].reset(seed=7)
-    assert _same_bits(o1, o2)
-    gen = np.random.default_rng(5)
-    dones = 0
-    for k in range(60):
-        a = gen.uniform(-1.1, 1.1, envs[0].action_space.shape)
-        if k % 2:
-            a = a.astype(np.float32)  # both kernel specialisations
-        r1, r2 = envs[0].step(a), envs[1].step(a)
-        for name, x, y in zip(("obs", "reward", "terminated", "truncated"), r1[:4], r2[:4]):
-            assert _same_bits(x, y), f"{name} at step {k}"
-        _assert_same_info(r1[4], r2[4], k)
-        dones += int(np.sum(r1[2] | r1[3]))
-    s1, s2 = _core_state(fused), _core_state(sep)
-    for key in s1:
-        assert _same_bits(s1[key], s2[key]), key
-    assert spy_f.calls == {"step": 60, "tail": 0}  # the fused path really ran (analytic: one call)
-    assert dones >= 3  # resets (time limits, falls) were exercised
-    for e in envs:
-        e.close()
-
-
-def test_fused_tail_equals_separate_kernels_on_mujoco(robust):
-    # MuJoCo: command + backend step in Python, then _fused.tail vs post_step/task/finish
-    pytest.importorskip("mujoco")
-    kw = dict(robustness=dict(robust, param_randomization={}, roller_friction_scale=None), action_mode="u")
-    envs = [gym.make("cmd_env/Position-MuJoCo-v0", **kw) for _ in range(2)]
-    _, _, spy_f = _fused_and_separate(envs)
-    o1, _ = envs[0].reset(seed=4)
-    o2, _ = envs[1].reset(seed=4)
-    assert _same_bits(o1, o2)
-    gen = np.random.default_rng(2)
-    for k in range(15):
-        a = gen.uniform(-1.1, 1.1, 3).astype(np.float32)
-        r1, r2 = envs[0].step(a), envs[1].step(a)
-        assert _same_bits(r1[0], r2[0]) and r1[1:4] == r2[1:4], k
-        _assert_same_info(r1[4], r2[4], k)
-    assert spy_f.calls == {"step": 0, "tail": 15}
-    for e in envs:
-        e.close()
+    env = gym.make("cmd_env/Trajectory-v0", robustness={"action_delay": 0.03})
+    core = env.unwrapped.core
+    s, w = core.fused_module.unpack(core._W, core._J)
+    py = L.views(core._W, core._J)
+    for name in L.Work._fields:
+        x, y = getattr(w, name), getattr(py, name)
+        assert x.shape == y.shape and x.ctypes.data == y.ctypes.data, name
+    assert (s.n, s.nw, s.nd, s.delay, s.tau_max, s.dt) == (1, 4, 3, 3, core.tau_max, 0.01)
+    F, B = np.zeros(core._fshape), np.zeros(core._bshape, dtype=bool)
+    rec = core.fused_module.record(F, B, core._J)
+    for name, (buf, a, width) in core._cols.items():
+        col = getattr(rec, name)
+        A = F if buf == "F" else B
+        assert col.ctypes.data == A[:, a:].ctypes.data and col.size == width, name
+    env.close()
 
 
 @pytest.mark.parametrize("dtype", [np.float16, np.longdouble, np.dtype(">f8"), np.int16],
@@ -410,9 +356,9 @@ _CHILD_MAIN = textwrap.dedent('''
     import cmd_env
     from cmd_env.model import _fast
     from cmd_env.envs import _fused, _kernels, balance, body_velocity, inertial_velocity, position, trajectory
-    from cmd_env.envs import trajectories
-    kernels = [_kernels.command, _kernels.post_step, _kernels.observe, _kernels.finish, _kernels.segment_update,
-               _fast.rk4_tau, trajectories.evaluate_into]
+    from cmd_env.envs import rewards, trajectories
+    kernels = [_kernels.command, _kernels.post_step, _kernels.observe, _kernels.report, _kernels.segment_update,
+               _fast.rk4_tau, trajectories.evaluate_into, rewards.tracking_reward, rewards.fall_or_roll_over]
     kernels += [m.observe_error for m in (balance, body_velocity, inertial_velocity, position, trajectory)]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -569,35 +515,50 @@ def test_evaluate_into_sel_updates_only_those_rows():
 
 
 # ============================================================================ custom tasks
-def test_subclass_overriding_observe_error_runs_its_own_code():
-    """A subclass that overrides the Python methods is not run through the built-in kernels."""
-    from cmd_env.envs import _fused
+def test_subclass_overriding_python_methods_is_refused():
+    """A task's per-step work is its compiled kernels: overriding the Python methods instead
+    (which the fused step would never call) is a TypeError at construction."""
     from cmd_env.envs.config import make_config
     from cmd_env.envs.core import CMDCore
     from cmd_env.envs.position import PositionTask
 
     class Shifted(PositionTask):
         def observe_error(self, S, tobs, err, sel=slice(None)):
-            super().observe_error(S, tobs, err, sel)
-            tobs[:, 3] = 7.0  # e_x_body
-            err[:, 0] = 0.0
+            tobs[:, 3] = 7.0
 
-    assert _fused.module_for(PositionTask) is not None and _fused.module_for(Shifted) is None
-    core = CMDCore(Shifted, make_config("position", {}), n_envs=2)
-    obs0 = core.reset(np.arange(2), np.array([5, 6], dtype=np.uint64))
-    obs, _, _, _, info = core.step(np.zeros((2, 4)))
-    assert (obs0[:, 5 + 3] == 7.0).all() and (obs[:, 5 + 3] == 7.0).all()
-    assert (info["tracking_error"][:, 0] == 0.0).all() and (info["tracking_error"][:, 1] != 0.0).all()
+    with pytest.raises(TypeError, match="overrides update/observe_error"):
+        CMDCore(Shifted, make_config("position", {}), n_envs=2)
+
+
+def test_kernel_not_importable_by_name_is_refused():
+    from cmd_env.envs.config import make_config
+    from cmd_env.envs.core import CMDCore
+    from cmd_env.envs.position import PositionTask
+    from cmd_env.model._fast import jit
+
+    @jit
+    def local_kernel(R, sel, S, tobs, err):  # a closure: the generated module cannot import it
+        pass
+
+    class Local(PositionTask):
+        kernel = local_kernel
+
+    with pytest.raises(TypeError, match="module-level function"):
+        CMDCore(Local, make_config("position", {}), n_envs=1)
 
 
 def test_task_without_kernels_has_no_task_observation():
-    """The base Task (no reference, no tracking error) runs: zero-width task parts."""
+    """A task with no reference and no tracking error (the base kernels) runs: zero-width
+    task parts."""
     from cmd_env.envs.config import make_config
     from cmd_env.envs.core import CMDCore
+    from cmd_env.envs.rewards import fall_or_roll_over, tracking_reward
     from cmd_env.envs.tasks import Task
 
     class Bare(Task):
         config_name = "balance"
+        reward_kernel = tracking_reward
+        termination_kernel = fall_or_roll_over
 
     core = CMDCore(Bare, make_config("balance", {"reward": {"track_scale": []}}), n_envs=3)
     obs0 = core.reset(np.arange(3), np.array([1, 2, 3], dtype=np.uint64))
@@ -607,20 +568,22 @@ def test_task_without_kernels_has_no_task_observation():
     np.testing.assert_allclose(info["reward_terms"]["tracking"], core.cfg.reward.w_track)
 
 
-def test_rejected_action_changes_nothing():
-    """A non-finite action raises before any state changes, on both kernel paths."""
-    for fused in (True, False):
-        env = gym.make("cmd_env/Trajectory-v0", disable_env_checker=True)
-        env.reset(seed=2)
-        core = env.unwrapped.core
-        core.use_fused = fused
-        for _ in range(30):
-            env.step(np.full(4, 0.1, np.float32))
-        before = (core.task.R.copy(), core.t.copy(), core.backend.X.copy(), core.tau_act.copy())
-        with pytest.raises(Exception, match="NaN or inf"):
-            env.step(np.array([np.nan, 0, 0, 0], np.float32))
-        after = (core.task.R, core.t, core.backend.X, core.tau_act)
-        assert all(np.array_equal(x, y) for x, y in zip(before, after)), fused
+@pytest.mark.parametrize("env_id", ["cmd_env/Trajectory-v0", "cmd_env/Trajectory-MuJoCo-v0"])
+def test_rejected_action_changes_nothing(env_id):
+    """A non-finite action raises before any state changes (the fused step's command first)."""
+    if "MuJoCo" in env_id:
+        pytest.importorskip("mujoco")
+    env = gym.make(env_id, disable_env_checker=True)
+    env.reset(seed=2)
+    core = env.unwrapped.core
+    for _ in range(5):
+        env.step(np.full(4, 0.1, np.float32))
+    state = lambda: (core.task.R.copy(), core.t.copy(), *core.backend.get_state(), core.tau_act.copy())  # noqa: E731
+    before = state()
+    with pytest.raises(Exception, match="NaN or inf"):
+        env.step(np.array([np.nan, 0, 0, 0], np.float32))
+    assert all(np.array_equal(x, y) for x, y in zip(before, state()))
+    env.close()
 
 
 def test_mix_of_a_scalar_is_a_scalar():

@@ -49,7 +49,7 @@ def _soak_batched(env_id, n_envs, n_steps, seed=0, **kw):
 @pytest.mark.parametrize("mode", ["torque", "u", "w"])
 def test_short_batched_soak(env_id, mode):
     ends = _soak_batched(env_id, 32, 150, action_mode=mode, robustness={
-        "sensor_noise": {"theta_p": 0.01}, "push": {"enabled": True}, "action_delay": 1})
+        "sensor_noise": {"theta_p": 0.01}, "push": {"enabled": True}, "action_delay": 0.01})
     assert ends > 0
 
 
