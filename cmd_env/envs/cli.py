@@ -89,10 +89,14 @@ def main(argv=None) -> int:
 
     ids = list(E.env_ids("all"))
     if args.cmd == "list":
+        from cmd_env.envs.config import make_config
+
         for eid in ids:
             spec = gym.spec(eid)
+            cfg = make_config(TASKS[spec.name.split("-")[0]], {})  # the task's defaults (episode length, dt)
             vec = " (batched: make_vec)" if spec.vector_entry_point else ""
-            print(f"{eid:38s} max_episode_steps={spec.max_episode_steps}{vec}")
+            print(f"{eid:38s} episode {cfg.episode_seconds:g} s = {cfg.max_episode_steps} steps at dt = "
+                  f"{cfg.dt:g} s{vec}")
         return 0
     if args.env_id not in ids:
         return _unknown(args.env_id, ids)

@@ -44,7 +44,6 @@ import numpy as np
 
 from cmd_env.envs import _kernels as _k
 from cmd_env.envs import _layout as _L
-from cmd_env.envs import constraints as _con
 from cmd_env.envs import rng
 from cmd_env.envs.backends import make_backend
 from cmd_env.envs.constraints import ConstraintSpec
@@ -72,8 +71,6 @@ PRIVILEGED_SPEC = (
     ("phi_dot_true", "rad/s", -W_LIMIT, W_LIMIT),
     ("theta_p_dot_true", "rad/s", -W_LIMIT, W_LIMIT),
 )
-CONSTRAINT_NAMES = _con.NAMES
-REWARD_TERMS = _L.REWARD_TERMS
 _KERNEL_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))  # native-endian actions the kernels take as they are
 
 

@@ -65,8 +65,9 @@ _COMMON_DOC = """
     forces ``u = a * u_scale``; ``"w"`` m = 3 PFL inputs ``w = a * w_scale``. Demanded torques
     beyond ``tau_max`` are clipped per wheel (``info["tau_saturated"]``).
 
-    Termination: ``|theta_p| > fall_threshold`` (1.2 rad), on MuJoCo a roll over
-    (``info["tipped"]``), or numerical divergence (``info["diverged"]``). Truncation: after
+    Termination: the task's (``Task.termination_kernel``; the built-in tasks: ``|theta_p| >
+    fall_threshold`` (1.2 rad), on MuJoCo a roll over, ``info["tipped"]``), or numerical
+    divergence (``info["diverged"]``). Truncation: after
     ``episode_seconds`` (task yaml), i.e. ``max_episode_steps = round(episode_seconds / dt)``
     steps at any control period (the env itself truncates; ``gymnasium.make(id,
     max_episode_steps=n)`` adds a ``TimeLimit`` that can only cut it shorter). ``info`` also

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 
 from cmd_env.envs.config import _Section, _check_range, _pair
 from cmd_env.envs.tasks import POS_LIMIT, SegmentedTask, register_task, world_to_body

@@ -9,6 +9,9 @@ def test_list_info_run(capsys, tmp_path):
     assert main(["list"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 15 and lines[0].startswith("cmd_env/Balance-v0")
+    # the episode length in seconds (and in steps at the default 10 ms), not a max_episode_steps=None
+    assert "episode 10 s = 1000 steps at dt = 0.01 s" in lines[0] and "None" not in "".join(lines)
+    assert any(ln.startswith("cmd_env/Trajectory-MuJoCo-v0") and "episode 20 s = 2000 steps" in ln for ln in lines)
     assert main(["info", "cmd_env/Position-v0"]) == 0
     out = capsys.readouterr().out
     assert "`e_x_body`" in out and "torque mode" in out

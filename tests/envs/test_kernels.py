@@ -32,7 +32,6 @@ import cmd_env
 import cmd_env.envs  # noqa: F401  (registers the IDs)
 from cmd_env.envs import rng
 from cmd_env.envs import trajectories as trj
-from cmd_env.envs.registration import TASKS
 from cmd_env.model import _fast
 
 
@@ -46,16 +45,6 @@ def _same_bits(x, y) -> bool:
     x, y = np.asarray(x), np.asarray(y)
     return (x.dtype == y.dtype and x.shape == y.shape
             and np.ascontiguousarray(x).tobytes() == np.ascontiguousarray(y).tobytes())
-
-
-def _flat(info: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in info.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, prefix + k + "."))
-        else:
-            out[prefix + k] = v
-    return out
 
 
 # ============================================================================ recorded rollouts
