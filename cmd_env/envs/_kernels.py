@@ -47,7 +47,7 @@ def clip_rows(a, ac, clipped):
     return -1
 
 
-@jit  # (not inlined: compiled once, shared by every task's fused step)
+@jit(inline=True)  # (inlined into each task's fused step: no call boundary, so numba prunes the refcounts of the named state)
 def command(x, s, w, rec):
     """Wheel torques from the action (or, ``s.clip`` False, from body inputs ``u``: the w mode).
 
@@ -123,7 +123,7 @@ def command(x, s, w, rec):
     return -1
 
 
-@jit  # (not inlined: compiled once, shared by every task's fused step)
+@jit(inline=True)  # (inlined into each task's fused step: no call boundary, so numba prunes the refcounts of the named state)
 def post_step(s, w, rec, p0, v0, p, v, D, E):
     """After the backend step: time, divergence, finite stand-in state, constraints, truncation.
 
@@ -261,7 +261,7 @@ def observe(S, tobs, privileged, low, high, obs):
             obs[j, i] = x if x == x else np.float32(0.0)
 
 
-@jit  # (not inlined: compiled once, shared by every task's fused step)
+@jit(inline=True)  # (inlined into each task's fused step: no call boundary, so numba prunes the refcounts of the named state)
 def report(s, w, rec, R, obs):
     """The observation (:func:`observe`; diverged envs keep their last one, ``w.last_obs`` is
     updated) and the reported tracking error (non-finite -> 0), applied torques and the task's

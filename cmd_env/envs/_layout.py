@@ -211,7 +211,10 @@ def unpack_source() -> str:
         o = "ow" if buf == "W" else "oj"
         size = " * ".join(str(d) for d in shape)
         shp = "(" + ", ".join(str(d) for d in shape) + ("," if len(shape) == 1 else "") + ")"
-        L.append(f"    {name} = {buf}[{o}:{o} + {size}].reshape({shp})")
+        if len(shape) == 1:  # (a slice is the block: no reshape, which costs a runtime contiguity check)
+            L.append(f"    {name} = {buf}[{o}:{o} + {size}]")
+        else:
+            L.append(f"    {name} = {buf}[{o}:{o} + {size}].reshape({shp})")
         L.append(f"    {o} += {size}")
     L.append("    return s, _L.Work(" + ", ".join(b[0] for b in BLOCKS) + ")")
     L += ["", "", "@jit(inline=True)", "def record(F, B, J):"]

@@ -430,8 +430,11 @@ class CMDCore:
             be = self.backend
             Xn = np.empty((self.n, 8))
             lam, K = be.kernel_params()
-            bad = self._compiled(self._notice_step, self._fused.step, x, self._W, self._J, be.X, lam, K, self.task.R,
-                                 Xn, obs, F, B)
+            if self._notice_step in _CompileNotice.seen:  # (the hot path: no wrapper call)
+                bad = self._fused.step(x, self._W, self._J, be.X, lam, K, self.task.R, Xn, obs, F, B)
+            else:
+                bad = self._compiled(self._notice_step, self._fused.step, x, self._W, self._J, be.X, lam, K,
+                                     self.task.R, Xn, obs, F, B)
             if bad >= 0:
                 self._non_finite(x, bad)
             be.X = Xn
