@@ -162,17 +162,17 @@ def test_segment_schedule_equals_direct_count():
     t = np.zeros(n)
     idx = np.arange(n)
     task.reset(idx, rng_.integers(0, 2**63, n, dtype=np.uint64))
-    task.update_kernel(task.R, idx, t)
+    type(task).update_kernel(task.R, idx, t)
     for _ in range(300):
         t += dt
         ends = np.nonzero(rng_.uniform(size=n) < 0.01)[0]
-        task.update_kernel(task.R, NO_INDEX, t)  # (empty index: every env whose next start is due)
+        type(task).update_kernel(task.R, NO_INDEX, t)  # (empty index: every env whose next start is due)
         seg = np.sum(task.starts <= t[:, None] + 1e-9, axis=1) - 1
         assert np.array_equal(task.ref, task.values[np.arange(n), seg])
         if ends.size:  # a reset mid-run, as the vector env's autoreset does
             t[ends] = 0.0
             task.reset(ends, rng_.integers(0, 2**63, ends.size, dtype=np.uint64))
-            task.update_kernel(task.R, ends, t)
+            type(task).update_kernel(task.R, ends, t)
     assert t.max() > 1.0  # past the horizon too: the last segment holds
 
 
