@@ -4,11 +4,12 @@
 
     cmd-bench sweep --algos ppo sac --envs cmd_env/BodyVelocity-v0 cmd_env/Position-v0 \\
                     --seeds 0 1 2 [--timesteps N] [--n-envs N] [--config-dir configs/agents] \\
-                    [--out runs/sweep] [--workers 2] [--backend local|ray] [--ray-address ADDR]
+                    [--out runs/sweep] [--workers 2] [--backend local|ray] [--ray-address ADDR] \\
+                    [--residual backstepping|lqr] [--cost-budget D] [--export results/agents]
 
 Each job is one :func:`agents.train.train` run in its own directory
-``<out>/<algo>/<Task-vN>/seed<N>``. A job whose run is finished is skipped; one with a run
-directory but no final model is resumed (``--resume``), so re-running an interrupted sweep
+``<out>/<run tag>/<Task-vN>/seed<N>`` (tag: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``). A
+job whose run is finished is skipped; one with a run directory but no final model is resumed (``--resume``), so re-running an interrupted sweep
 finishes it. A failing job is recorded with its error and does not stop the others. The sweep
 writes ``<out>/sweep.json`` (one row per job: status, timesteps, quick-evaluation figures) when
 all jobs have ended; the exit code is 1 if any job failed.
@@ -30,17 +31,25 @@ from pathlib import Path
 from cmd_env.errors import CMDError, MissingDependencyError, ParameterError
 
 
-def make_jobs(algos, env_ids, seeds, out, timesteps=None, n_envs=None, config_dir=None, extra=None) -> list[dict]:
-    """The job list (plain dicts, picklable), one per (algo, env ID, seed)."""
-    from agents.train import default_run_dir
+def make_jobs(algos, env_ids, seeds, out, timesteps=None, n_envs=None, config_dir=None, extra=None,
+              export=None) -> list[dict]:
+    """The job list (plain dicts, picklable), one per (algo, env ID, seed), in
+    ``<out>/<run tag>/<Task-vN>/seed<N>`` (the tag names the residual base and the Lagrangian
+    penalty from ``extra``, :func:`agents.train.run_tag`); with ``export``, each job's artifact
+    goes to ``<export>/<run tag>/<Task-vN>/seed<N>``."""
+    from agents.train import env_dir_name, run_tag
 
+    extra = dict(extra or {})
     jobs = []
     for algo, env_id, seed in itertools.product(algos, env_ids, seeds):
-        rel = default_run_dir(algo, env_id, int(seed)).relative_to(default_run_dir(algo, env_id, 0).parents[2])
+        rel = Path(run_tag(algo, extra.get("residual"), extra.get("cost_budget") is not None)) / env_dir_name(
+            env_id) / f"seed{int(seed)}"
         job = {"algo": algo, "env_id": env_id, "seed": int(seed), "timesteps": timesteps, "n_envs": n_envs,
                "run_dir": str(Path(out) / rel),
                "conf_file": None if config_dir is None else str(Path(config_dir) / f"{algo}.yml")}
-        job.update(extra or {})
+        job.update(extra)
+        if export is not None:
+            job["export"] = str(Path(export) / rel)
         jobs.append(job)
     return jobs
 
@@ -66,6 +75,10 @@ def run_job(job: dict) -> dict:
             summary = json.loads(summary_path.read_text())
             target = job.get("timesteps") or read_run_config(run_dir)["timesteps"]
             if summary.get("timesteps", 0) >= target:
+                if job.get("export"):
+                    from agents.artifact import export_artifact
+
+                    export_artifact(run_dir, job["export"])
                 return dict(row, status="skipped (finished)", **_figures(summary))
         resume = (run_dir / "config.yml").is_file()
         kwargs = {k: v for k, v in job.items() if k in TrainConfig.__dataclass_fields__}
@@ -161,6 +174,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ray-address", default=None, help="address of an existing Ray cluster")
     p.add_argument("--eval-episodes", type=int, default=5)
     p.add_argument("--checkpoint-freq", type=int, default=10_000)
+    p.add_argument("--residual", choices=("backstepping", "lqr"), default=None,
+                   help="train residuals on this base controller (every job)")
+    p.add_argument("--residual-scale", type=float, default=0.3)
+    p.add_argument("--cost-budget", type=float, default=None, help="Lagrangian penalty with this episode cost budget")
+    p.add_argument("--lagrangian-lr", type=float, default=0.05)
+    p.add_argument("--export", default=None, metavar="ROOT",
+                   help="copy each finished job's artifact to ROOT/<run tag>/<Task-vN>/seed<N> (e.g. results/agents)")
     return p
 
 
@@ -178,8 +198,13 @@ def main(argv=None) -> int:
         for env_id in args.envs:
             _spec(env_id)
         out = Path(args.out) if args.out else repo_root() / "runs" / "sweep"
+        extra = {"eval_episodes": args.eval_episodes, "checkpoint_freq": args.checkpoint_freq}
+        if args.residual is not None:
+            extra.update(residual=args.residual, residual_scale=args.residual_scale)
+        if args.cost_budget is not None:
+            extra.update(cost_budget=args.cost_budget, lagrangian_lr=args.lagrangian_lr)
         jobs = make_jobs(args.algos, args.envs, args.seeds, out, args.timesteps, args.n_envs, args.config_dir,
-                         extra={"eval_episodes": args.eval_episodes, "checkpoint_freq": args.checkpoint_freq})
+                         extra=extra, export=args.export)
         total = len(jobs)
         count = [0]
 

@@ -7,6 +7,7 @@
                     [--checkpoint-freq STEPS] [--resume]
                     [--residual backstepping|lqr [--residual-scale 0.3]]
                     [--cost-budget D [--lagrangian-lr 0.05] [--lambda-init 0]]
+                    [--export DIR]
 
 Hyperparameters come from the rl-baselines3-zoo YAML file of the algorithm, keyed by env ID
 (:mod:`agents.hyperparams`); ``--timesteps`` / ``--n-envs`` override ``n_timesteps`` /
@@ -61,16 +62,26 @@ class TrainConfig:
     cost_budget: float | None = None
     lagrangian_lr: float = 0.05
     lambda_init: float = 0.0
+    export: str | None = None
     verbose: int = 0
+
+
+def run_tag(algo: str, residual: str | None = None, constrained: bool = False) -> str:
+    """The name of a training configuration: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``,
+    ``ppo-res-lqr-lag``: the run directory's first level and the leaderboard entry name of its
+    seeds (:func:`cmd_env.evaluation.entries.agent_entry`)."""
+    return algo + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
+
+
+def env_dir_name(env_id: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", env_id.split("/")[-1])
 
 
 def default_run_dir(algo: str, env_id: str, seed: int, residual: str | None = None,
                     constrained: bool = False) -> Path:
     from cmd_env import repo_root
 
-    name = re.sub(r"[^A-Za-z0-9._-]+", "-", env_id.split("/")[-1])
-    tag = algo + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
-    return repo_root() / "runs" / tag / name / f"seed{seed}"
+    return repo_root() / "runs" / run_tag(algo, residual, constrained) / env_dir_name(env_id) / f"seed{seed}"
 
 
 def make_base_policy(kind: str, env_id: str, env_kwargs: dict):
@@ -286,6 +297,8 @@ class _Training:
                     model.learn(total_timesteps=remaining, callback=callbacks, progress_bar=cfg.progress,
                                 tb_log_name="run", reset_num_timesteps=self.resumed_from is None)
                 self.save(model, self.run_dir / "final")
+            elif self.resumed_from.name != "final":  # a checkpoint already past the target
+                self.save(model, self.run_dir / "final")
             summary = {"run_dir": str(self.run_dir), "algo": cfg.algo, "env_id": cfg.env_id, "seed": cfg.seed,
                        "target_timesteps": cfg.timesteps, "timesteps": int(model.num_timesteps),
                        "resumed_from_timesteps": done if self.resumed_from is not None else None}
@@ -300,6 +313,10 @@ class _Training:
                 summary["eval"] = {k: ev[k] for k in ("mean_return", "mean_length", "fall_fraction",
                                                       "mean_cost_per_step") if k in ev}
             ck.write_json(self.run_dir / "summary.json", summary)
+            if cfg.export:
+                from agents.artifact import export_artifact
+
+                summary["artifact"] = str(export_artifact(self.run_dir, cfg.export))
             return summary
         finally:
             venv.close()
@@ -388,6 +405,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Lagrangian constraint: episode cost budget (enables the penalty r - lambda c)")
     p.add_argument("--lagrangian-lr", type=float, default=0.05)
     p.add_argument("--lambda-init", type=float, default=0.0)
+    p.add_argument("--export", default=None, metavar="DIR",
+                   help="when done, copy the run's artifact (config, final model, normaliser; <= 1 MB) to DIR")
     p.add_argument("-v", "--verbose", type=int, default=0)
     return p
 
@@ -411,6 +430,8 @@ def main(argv=None) -> int:
         msg += (f"; eval ({cfg.eval_episodes} episodes): return {ev['mean_return']:.2f}, "
                 f"falls {ev['fall_fraction']:.0%}, cost/step {ev['mean_cost_per_step']:.3f}")
     print(msg + f"\nrun directory: {summary['run_dir']}")
+    if summary.get("artifact"):
+        print(f"artifact: {summary['artifact']}")
     return 0
 
 

@@ -25,7 +25,8 @@ def _parser():
     ap.add_argument("--entry", default=None,
                     help="a baseline (backstepping, lqr), or agent:RUN_DIR / bundle:DIR when those packages exist")
     ap.add_argument("--builder", default=None, help="module:function(env, **args) -> Policy (a custom entry)")
-    ap.add_argument("--name", default=None, help="entry name for --builder (default: the function name)")
+    ap.add_argument("--name", default=None, help="entry name for --builder (default: the function name) or "
+                    "agent:DIR (default: the run tag, e.g. ppo, ppo-res-backstepping, ppo-lag)")
     ap.add_argument("--dt", type=float, default=None, help="the entry's control period [s] (baselines: 0.001)")
     ap.add_argument("--suite", default="standard", help="suite name (configs/suites/) or path (default standard)")
     ap.add_argument("--task", nargs="+", default=["all"], help="task names, or 'all' (the suite's tasks the entry supports)")
@@ -56,7 +57,9 @@ def _entry(a):
 
         if not Path(path).exists():
             raise ParameterError("--entry", a.entry, f"{kind}:PATH with an existing {'run' if kind == 'agent' else 'bundle'} directory")
-        return (agent_entry if kind == "agent" else bundle_entry)(path, dt=a.dt)
+        if kind == "agent":
+            return agent_entry(path, dt=a.dt, name=a.name)
+        return bundle_entry(path, dt=a.dt)
     raise ParameterError("--entry", a.entry, "backstepping, lqr, agent:RUN_DIR or bundle:DIR")
 
 
@@ -81,7 +84,10 @@ def main(argv) -> int:
     from cmd_env.evaluation.runner import evaluate
 
     if a.task == ["all"]:
-        tasks = [t for t in sorted(suite.tasks) if entry.kind != "baseline" or t in SUPPORTED[entry.args["kind"]]]
+        if "task" in entry.args:  # a trained agent: the task it was trained on
+            tasks = [entry.args["task"]]
+        else:
+            tasks = [t for t in sorted(suite.tasks) if entry.kind != "baseline" or t in SUPPORTED[entry.args["kind"]]]
     else:
         tasks = a.task
         for t in tasks:
@@ -93,12 +99,13 @@ def main(argv) -> int:
         for be in backends:
             r = evaluate(entry, suite, task, be, out_dir=out, workers=a.workers, resume=a.resume,
                          progress=not a.quiet, scenario_ids=a.scenario)
-            ms = [s["metrics"] for s in r["scenarios"]]
+            ms = [s["metrics"] for s in r["scenarios"]]  # (all runs x scenarios)
             n = len(ms)
             rows.append((task, be, n, sum(m["tracking_score"] for m in ms) / n,
                          sum(m["within_bounds_frac"] for m in ms) / n, max(m["worst_violation"] for m in ms),
                          sum(m["fell"] for m in ms)))
-    print(f"{entry.name} on suite {suite.name} (v{suite.version}, {suite.hash[:12]}) -> {out}")
+    runs = f" ({entry.n_runs} runs)" if entry.n_runs > 1 else ""
+    print(f"{entry.name}{runs} on suite {suite.name} (v{suite.version}, {suite.hash[:12]}) -> {out}")
     print(f"{'task':<18}{'backend':<10}{'n':>4}{'track':>9}{'in-bounds':>11}{'worst':>8}{'falls':>7}")
     for task, be, n, tr, wb, wv, f in rows:
         print(f"{task:<18}{be:<10}{n:>4}{tr:>9.4f}{wb:>11.3f}{wv:>8.2f}{f:>7}")

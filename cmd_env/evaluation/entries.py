@@ -228,18 +228,87 @@ def ctrl_gains(ctrl) -> dict:
 
 
 # ------------------------------------------------------------------ trained agents and bundles
-def agent_policy(env, run_dir: str, which: str = "final"):
+def agent_policy(env, run_dir: str, which: str = "final", task: str | None = None):
     """Builder of an ``agent:RUN_DIR`` entry: the trained SB3 model of a ``cmd-bench train`` run
-    (with its VecNormalize statistics; a residual run with its base built for ``env``)."""
+    (with its VecNormalize statistics; a residual run with its base built for ``env``).
+    ``task``: the task the run was trained on; an env of another task is refused."""
+    from agents.checkpoint import read_run_config
     from agents.policy import load_policy
 
+    if task is not None and task_name(env) != task:
+        raise ParameterError("task", task_name(env), f"{task} (the task {run_dir} was trained on)")
     base = None
-    from agents.checkpoint import read_run_config
-
     cfg = read_run_config(run_dir)
     if cfg.get("residual"):
         base = baseline_policy(env, cfg["residual"])
     return load_policy(run_dir, which, base=base)
+
+
+#: run settings that every run of one multi-run agent entry must share
+_SHARED = ("algo", "env_id", "dt", "residual", "residual_scale", "cost_budget", "env_kwargs")
+
+
+def _rel(path) -> str:
+    """``path`` relative to the repository root when inside it (result files stay portable and
+    deterministic), else as given."""
+    from pathlib import Path
+
+    from cmd_env import repo_root
+
+    p = Path(path).resolve()
+    try:
+        return p.relative_to(repo_root().resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def agent_run_dirs(path) -> list:
+    """The run directories of ``agent:PATH``: PATH itself when it is a run (``config.yml``),
+    else its subdirectories that are runs (``seed<N>``, ...), ordered by seed then name."""
+    from pathlib import Path
+
+    from agents.checkpoint import read_run_config
+
+    p = Path(path)
+    if (p / "config.yml").is_file():
+        return [p]
+    subs = [d for d in sorted(p.iterdir()) if (d / "config.yml").is_file()] if p.is_dir() else []
+    if not subs:
+        raise ParameterError("--entry", f"agent:{path}", "a cmd-bench train run directory (config.yml) or a "
+                             "directory of them (one per training seed)")
+    return sorted(subs, key=lambda d: (int(read_run_config(d).get("seed", 0)), d.name))
+
+
+def agent_entry(run_dir: str, dt: float | None = None, which: str = "final", name: str | None = None):
+    """The :class:`~cmd_env.evaluation.runner.Entry` of a trained agent (its period: the run's env dt).
+
+    ``run_dir``: one ``cmd-bench train`` run, or a directory of runs of the same configuration
+    that differ only in their seed (``results/agents/ppo/BodyVelocity-v0/seed{0,1,2}``): one
+    entry with one run per seed (``runs`` in the result file; the leaderboard's IQM and CIs are
+    over runs x scenarios). Its name (default): the run tag ``ppo``, ``ppo-res-backstepping``,
+    ``ppo-lag`` (:func:`agents.train.run_tag`), so the seeds of one configuration group into one
+    leaderboard entry and different configurations never share a name."""
+    from agents.checkpoint import read_run_config
+    from agents.train import run_tag
+    from cmd_env.evaluation.runner import Entry
+
+    dirs = agent_run_dirs(run_dir)
+    cfgs = [read_run_config(d) for d in dirs]
+    first = cfgs[0]
+    for d, c in zip(dirs[1:], cfgs[1:]):
+        for key in _SHARED:
+            if c.get(key) != first.get(key):
+                raise ParameterError(f"{d}/config.yml: {key}", c.get(key),
+                                     f"{first.get(key)!r} (as in {dirs[0]}: the runs of one entry differ only in seed)")
+    period = dt or first.get("dt") or (first.get("env_kwargs") or {}).get("dt") or 0.01
+    tag = name or run_tag(first.get("algo", "agent"), first.get("residual"), first.get("cost_budget") is not None)
+    task = str(first["env_id"]).split("/")[-1].split("-")[0]
+    args = {"which": which, "task": task}
+    runs = tuple({"run_dir": _rel(d)} for d in dirs)
+    if len(runs) == 1:
+        args["run_dir"], runs = runs[0]["run_dir"], ()
+    return Entry(name=tag, kind="residual" if first.get("residual") else "agent", dt=float(period),
+                 builder="cmd_env.evaluation.entries:agent_policy", args=args, runs=runs)
 
 
 def bundle_policy(env, path: str, runtime: str = "numpy"):
@@ -258,18 +327,6 @@ def bundle_policy(env, path: str, runtime: str = "numpy"):
     dec = ObservationDecoder(task_name(env), observation_names(env))
     layout = _layout(b.meta["controller"]["kind"], task_name(env), dec)
     return ControllerPolicy(b.controller, obs_layout=layout, action="normalized", tau_scale=tau_lim)
-
-
-def agent_entry(run_dir: str, dt: float | None = None, which: str = "final"):
-    """The :class:`~cmd_env.evaluation.runner.Entry` of a trained run (its period: the run's env dt)."""
-    from agents.checkpoint import read_run_config
-    from cmd_env.evaluation.runner import Entry
-
-    cfg = read_run_config(run_dir)
-    period = dt or cfg.get("dt") or (cfg.get("env_kwargs") or {}).get("dt") or 0.01
-    name = f"{cfg.get('algo', 'agent')}" + (f"+{cfg['residual']}" if cfg.get("residual") else "")
-    return Entry(name=name, kind="residual" if cfg.get("residual") else "agent", dt=float(period),
-                 builder="cmd_env.evaluation.entries:agent_policy", args={"run_dir": str(run_dir), "which": which})
 
 
 def bundle_entry(path: str, dt: float | None = None, runtime: str = "numpy"):

@@ -42,20 +42,42 @@ class Entry:
     """What is evaluated: a name, a kind, a control period and how to build its policy.
 
     ``builder`` is ``"module:function"``, called as ``function(env, **args) -> Policy`` (so
-    entries cross process boundaries as data). Built-in: the baselines (:func:`baseline`)."""
+    entries cross process boundaries as data). Built-in: the baselines (:func:`baseline`).
+
+    ``runs``: an entry with several independent runs (training seeds of one learned entry) lists
+    one ``args`` dict per run, each merged over ``args``; the runner scores every scenario once
+    per run and records it with ``"run": r`` (the leaderboard's runs axis: IQM and CIs over
+    runs x scenarios). Empty (the default): one run, ``args`` as they are."""
 
     name: str
     kind: str
     dt: float
     builder: str
     args: dict = field(default_factory=dict, hash=False, compare=False)
+    runs: tuple = field(default=(), hash=False, compare=False)
 
-    def build(self, env):
+    @property
+    def n_runs(self) -> int:
+        return max(1, len(self.runs))
+
+    def run_args(self, run: int = 0) -> dict:
+        if not self.runs:
+            if run != 0:
+                raise ParameterError("run", run, "0 (the entry has one run)")
+            return dict(self.args)
+        if not 0 <= run < len(self.runs):
+            raise ParameterError("run", run, f"0..{len(self.runs) - 1}")
+        return {**self.args, **self.runs[run]}
+
+    def build(self, env, run: int = 0):
         mod, fn = self.builder.split(":")
-        return getattr(importlib.import_module(mod), fn)(env, **self.args)
+        return getattr(importlib.import_module(mod), fn)(env, **self.run_args(run))
 
     def describe(self) -> dict:
-        return {"name": self.name, "kind": self.kind, "dt": self.dt, "config": _jsonable(self.args)}
+        out = {"name": self.name, "kind": self.kind, "dt": self.dt, "config": _jsonable(self.args)}
+        if self.runs:
+            out["runs"] = _jsonable(list(self.runs))
+        return out
 
 
 def baseline(kind: str, dt: float = 0.001, **gains) -> Entry:
@@ -103,11 +125,11 @@ def _stride(grid_dt: float, dt: float) -> int:
     return k
 
 
-def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: float, backend: str):
-    """Run and score one scenario; returns ``(record dict, timing dict)``."""
+def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: float, backend: str, run: int = 0):
+    """Run and score one scenario with run ``run`` of the entry; returns ``(record dict, timing dict)``."""
     env = make_env(scenario.task, backend, entry.dt, scenario.duration, scenario.env)
     try:
-        policy = entry.build(env)
+        policy = entry.build(env, run)
         stride = _stride(grid_dt, entry.dt)
         obs, _ = env.reset(seed=scenario.seed, options=scenario.reset_options())
         policy.reset()
@@ -160,7 +182,8 @@ def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: floa
     rec_out["metrics"]["entry_failed"] = entry_error is not None
     rec_out["metrics"]["entry_error"] = entry_error
     c = np.array(compute) * 1e6
-    timing = {"id": scenario.id, "steps": len(c), "predict_us_median": float(np.median(c)) if len(c) else None,
+    rec_out["run"] = int(run)
+    timing = {"id": scenario.id, "run": int(run), "steps": len(c), "predict_us_median": float(np.median(c)) if len(c) else None,
               "predict_us_p99": float(np.percentile(c, 99)) if len(c) else None}
     return rec_out, timing
 
@@ -255,8 +278,8 @@ def run_id(entry: Entry, suite: Suite, task: str, backend: str) -> str:
 
 
 def _job(args):
-    entry, scen, scale, grid, backend = args
-    return run_scenario(entry, scen, scale, grid, backend)
+    entry, scen, scale, grid, backend, run = args
+    return run_scenario(entry, scen, scale, grid, backend, run)
 
 
 def evaluate(entry: Entry, suite: Suite, task: str, backend: str = "analytic", out_dir=None, workers: int = 1,
@@ -281,16 +304,17 @@ def evaluate(entry: Entry, suite: Suite, task: str, backend: str = "analytic", o
             for f in cache.glob("*.json"):
                 d = json.loads(f.read_text())
                 if d.get("key") == _cache_key(entry, suite, backend):
-                    done[d["record"]["id"]] = (d["record"], d["timing"])
+                    done[(d["record"].get("run", 0), d["record"]["id"])] = (d["record"], d["timing"])
         cache.mkdir(parents=True, exist_ok=True)
-    todo = [s for s in scen if s.id not in done]
-    bar = _progress(len(scen), f"{entry.name} {task} {backend}", progress, initial=len(scen) - len(todo))
-    jobs = [(entry, s, ts.tracking_scale, suite.grid_dt, backend) for s in todo]
+    cells = [(r, s) for r in range(entry.n_runs) for s in scen]
+    todo = [(r, s) for r, s in cells if (r, s.id) not in done]
+    bar = _progress(len(cells), f"{entry.name} {task} {backend}", progress, initial=len(cells) - len(todo))
+    jobs = [(entry, s, ts.tracking_scale, suite.grid_dt, backend, r) for r, s in todo]
 
     def keep(rec, tim):
-        done[rec["id"]] = (rec, tim)
+        done[(rec["run"], rec["id"])] = (rec, tim)
         if cache is not None:
-            write_atomic(cache / f"{_fname(rec['id'])}.json",
+            write_atomic(cache / f"{rec['run']}-{_fname(rec['id'])}.json",
                          json.dumps({"key": _cache_key(entry, suite, backend), "record": rec, "timing": tim}))
         bar.update(1)
 
@@ -306,9 +330,7 @@ def evaluate(entry: Entry, suite: Suite, task: str, backend: str = "analytic", o
                 keep(*_job(j))
     finally:
         bar.close()
-    records = [done[s.id][0] for s in scen]
-    for rec in records:
-        rec["run"] = 0
+    records = [done[(r, s.id)][0] for r, s in cells]
     result = {
         "format": FORMAT,
         "entry": entry.describe(),
@@ -324,7 +346,7 @@ def evaluate(entry: Entry, suite: Suite, task: str, backend: str = "analytic", o
         rdir.mkdir(parents=True, exist_ok=True)
         write_atomic(rdir / "result.json", dumps(result))
         write_atomic(rdir / "result.csv", to_csv(result))
-        write_atomic(rdir / "timings.json", json.dumps([done[s.id][1] for s in scen], indent=1, sort_keys=True))
+        write_atomic(rdir / "timings.json", json.dumps([done[(r, s.id)][1] for r, s in cells], indent=1, sort_keys=True))
         shutil.rmtree(cache, ignore_errors=True)
     return result
 
