@@ -6,7 +6,7 @@
 # the plain agents' horizon in seconds (1 / (1 - gamma) steps = 1 s). Otherwise configs/agents/ppo.yml.
 default: &ppo_res
   n_envs: 16
-  n_timesteps: !!float 1.5e5
+  n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
   normalize: true
   n_steps: 256
