@@ -10,9 +10,15 @@ SB3 algorithm on the penalised reward
 
 and updates the multiplier by projected gradient ascent on the dual, once per rollout:
 
-    lambda <- max(0, lambda + lr * (mean episode cost - d))      (:class:`LagrangianCallback`)
+    lambda <- min(lambda_max, max(0, lambda + lr * (mean episode cost - d)))   (:class:`LagrangianCallback`)
 
-over the episodes completed since the last update (none completed: no update). Choices, and
+over the episodes completed since the last update (none completed: no update). ``lambda_max``
+(default: none) caps the multiplier. Why a cap: the budget is per episode and a fall ends the
+episode, so a large multiplier makes falling the cheapest way to meet the budget -- measured: with
+no cap (budget 5, lr 0.005, 200 k steps on BodyVelocity) lambda reached 8.3 and every seed learned
+to fall at once (falls 100 %). With ``lambda_max * c_max <= w_alive`` (``c_max`` = 4 constraints,
+``w_alive`` = 1: ``lambda_max = 0.25``) a step that violates every bound still earns
+``w_alive - lambda c >= 0``, the envs' own rule that staying up never pays less than falling. Choices, and
 why: one critic on the penalised reward (not a separate cost critic): it works unchanged with
 every SB3 algorithm, on- and off-policy, and with ``VecNormalize`` (which sees ``r'``); the
 budget is undiscounted per-episode cost as in Safety Gym / OmniSafe's ``cost_limit``; the
@@ -69,19 +75,24 @@ class CostPenaltyVecEnv(VecEnvWrapper):
         self.completed_costs = list(state.get("completed_costs", []))
 
 
-def dual_update(lam: float, episode_costs, budget: float, lr: float) -> float:
-    """``max(0, lam + lr * (mean(episode_costs) - budget))``; unchanged if no episode."""
+def dual_update(lam: float, episode_costs, budget: float, lr: float, lam_max: float | None = None) -> float:
+    """``min(lam_max, max(0, lam + lr * (mean(episode_costs) - budget)))``; unchanged if no episode."""
     costs = list(episode_costs)
     if not costs:
         return float(lam)
-    return max(0.0, float(lam) + float(lr) * (float(np.mean(costs)) - float(budget)))
+    out = max(0.0, float(lam) + float(lr) * (float(np.mean(costs)) - float(budget)))
+    return out if lam_max is None else min(float(lam_max), out)
 
 
 class LagrangianCallback(BaseCallback):
     """Updates the multiplier of a :class:`CostPenaltyVecEnv` at the end of every rollout."""
 
-    def __init__(self, penalty_env: CostPenaltyVecEnv, budget: float, lr: float = 0.05, verbose: int = 0):
+    def __init__(self, penalty_env: CostPenaltyVecEnv, budget: float, lr: float = 0.05, verbose: int = 0,
+                 lam_max: float | None = None):
         super().__init__(verbose)
+        if lam_max is not None and not (np.isfinite(lam_max) and lam_max >= 0):
+            raise ParameterError("lambda_max", lam_max, "a finite number >= 0 (or none)")
+        self.lam_max = None if lam_max is None else float(lam_max)
         if not (np.isfinite(budget) and budget >= 0):
             raise ParameterError("cost_budget", budget, "a finite number >= 0 (cost per episode)")
         if not (np.isfinite(lr) and lr > 0):
@@ -98,7 +109,7 @@ class LagrangianCallback(BaseCallback):
         if not costs:
             return
         mean_cost = float(np.mean(costs))
-        env.lam = dual_update(env.lam, costs, self.budget, self.lr)
+        env.lam = dual_update(env.lam, costs, self.budget, self.lr, self.lam_max)
         env.completed_costs = []
         self.history.append((int(self.num_timesteps), mean_cost, env.lam))
         self.logger.record("safety/episode_cost", mean_cost)

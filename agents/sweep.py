@@ -179,6 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--residual-scale", type=float, default=0.3)
     p.add_argument("--cost-budget", type=float, default=None, help="Lagrangian penalty with this episode cost budget")
     p.add_argument("--lagrangian-lr", type=float, default=0.05)
+    p.add_argument("--lambda-max", type=float, default=None)
     p.add_argument("--export", default=None, metavar="ROOT",
                    help="copy each finished job's artifact to ROOT/<run tag>/<Task-vN>/seed<N> (e.g. results/agents)")
     return p
@@ -202,7 +203,7 @@ def main(argv=None) -> int:
         if args.residual is not None:
             extra.update(residual=args.residual, residual_scale=args.residual_scale)
         if args.cost_budget is not None:
-            extra.update(cost_budget=args.cost_budget, lagrangian_lr=args.lagrangian_lr)
+            extra.update(cost_budget=args.cost_budget, lagrangian_lr=args.lagrangian_lr, lambda_max=args.lambda_max)
         jobs = make_jobs(args.algos, args.envs, args.seeds, out, args.timesteps, args.n_envs, args.config_dir,
                          extra=extra, export=args.export)
         total = len(jobs)

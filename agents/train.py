@@ -6,7 +6,7 @@
                     [--n-envs N] [--config configs/agents/ppo.yml] [--run-dir DIR]
                     [--checkpoint-freq STEPS] [--resume]
                     [--residual backstepping|lqr [--residual-scale 0.3]]
-                    [--cost-budget D [--lagrangian-lr 0.05] [--lambda-init 0]]
+                    [--cost-budget D [--lagrangian-lr 0.05] [--lambda-init 0] [--lambda-max L]]
                     [--export DIR]
 
 Hyperparameters come from the rl-baselines3-zoo YAML file of the algorithm, keyed by env ID
@@ -62,6 +62,7 @@ class TrainConfig:
     cost_budget: float | None = None
     lagrangian_lr: float = 0.05
     lambda_init: float = 0.0
+    lambda_max: float | None = None
     export: str | None = None
     verbose: int = 0
 
@@ -162,8 +163,8 @@ class _Training:
                     raise ParameterError(key, getattr(cfg, key), f"{saved[key]!r} (the run being resumed)")
             self.saved = saved
             target = cfg.timesteps if cfg.timesteps is not None else saved["timesteps"]
-            cfg = dataclasses.replace(cfg, **{k: saved[k] for k in (
-                "n_envs", "residual", "residual_scale", "cost_budget", "lagrangian_lr", "lambda_init",
+            cfg = dataclasses.replace(cfg, **{k: saved.get(k, getattr(cfg, k)) for k in (
+                "n_envs", "residual", "residual_scale", "cost_budget", "lagrangian_lr", "lambda_init", "lambda_max",
                 "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
             cfg.timesteps = target
             raw = saved["hyperparams"]
@@ -195,7 +196,7 @@ class _Training:
                 "n_envs": cfg.n_envs, "dt": self.dt, "conf_file": str(cfg.conf_file or "default"),
                 "hyperparams": raw, "env_kwargs": self.hp.env_kwargs, "residual": cfg.residual,
                 "residual_scale": cfg.residual_scale, "cost_budget": cfg.cost_budget,
-                "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init,
+                "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init, "lambda_max": cfg.lambda_max,
                 "checkpoint_freq": cfg.checkpoint_freq, "keep_checkpoints": cfg.keep_checkpoints,
                 "eval_episodes": cfg.eval_episodes, "eval_seed": cfg.eval_seed,
                 "commit": git_commit(), "versions": _versions(), "resumes": [],
@@ -290,7 +291,7 @@ class _Training:
                 callbacks = [_CheckpointCallback(self, cfg.checkpoint_freq, self.on_policy)]
                 lag = None
                 if self.penalty is not None:
-                    lag = LagrangianCallback(self.penalty, cfg.cost_budget, cfg.lagrangian_lr)
+                    lag = LagrangianCallback(self.penalty, cfg.cost_budget, cfg.lagrangian_lr, lam_max=cfg.lambda_max)
                     callbacks.append(lag)
                 remaining = max(0, cfg.timesteps - done)
                 if remaining > 0:
@@ -405,6 +406,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Lagrangian constraint: episode cost budget (enables the penalty r - lambda c)")
     p.add_argument("--lagrangian-lr", type=float, default=0.05)
     p.add_argument("--lambda-init", type=float, default=0.0)
+    p.add_argument("--lambda-max", type=float, default=None,
+                   help="cap of the multiplier (0.25 = w_alive / 4 constraints: falling never pays; default none)")
     p.add_argument("--export", default=None, metavar="DIR",
                    help="when done, copy the run's artifact (config, final model, normaliser; <= 1 MB) to DIR")
     p.add_argument("-v", "--verbose", type=int, default=0)

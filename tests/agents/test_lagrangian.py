@@ -16,6 +16,8 @@ def test_dual_update_closed_form():
     assert dual_update(1.0, [0.0, 1.0], budget=2.0, lr=0.1) == pytest.approx(0.85)  # below: down
     assert dual_update(0.05, [0.0], budget=2.0, lr=0.1) == 0.0                      # projected at 0
     assert dual_update(0.7, [], budget=2.0, lr=0.1) == 0.7                          # no episode
+    assert dual_update(0.2, [30.0], budget=2.0, lr=0.1, lam_max=0.25) == 0.25       # capped (3.0 uncapped)
+    assert dual_update(0.2, [0.0], budget=2.0, lr=0.1, lam_max=0.25) == 0.0         # the cap leaves 0 alone
 
 
 def test_penalised_reward_is_r_minus_lambda_c():
@@ -70,3 +72,5 @@ def test_bad_budget_is_a_parameter_error():
         LagrangianCallback(env, budget=-1.0)
     with pytest.raises(ParameterError, match="lambda_init"):
         CostPenaltyVecEnv(make_base_venv(ENV_ID, 1, seed=0), lam=float("nan"))
+    with pytest.raises(ParameterError, match="lambda_max"):
+        LagrangianCallback(env, budget=1.0, lam_max=-0.1)
