@@ -22,14 +22,14 @@ cmd_env/Balance-v0: *sac
 # sized for 2 shared CPU cores: 16 batched envs, 4 gradient steps per 16 env steps (update-to-data
 # ratio 1/4: env steps are cheap, gradient steps are not), small networks (the artifact stays well
 # under 1 MB: SB3's model file holds the critics, target critics and optimizer states). The
-# committed artifacts were trained with --timesteps 20000 (the CPU budget of that session; see
+# committed artifacts were trained with --timesteps 10000 (the CPU budget of that session; see
 # docs/agents.md), far below this file's n_timesteps.
 cmd_env/BodyVelocity-v0: &sac_budget
   <<: *sac
   n_envs: 16
   n_timesteps: !!float 1e5
   buffer_size: 100000
-  learning_starts: 5000
+  learning_starts: 2000
   gradient_steps: 4
   policy_kwargs: "dict(net_arch=[64, 64])"
 cmd_env/InertialVelocity-v0: *sac
