@@ -1,0 +1,43 @@
+algo: ppo
+env_id: cmd_env/Position-v0
+seed: 2
+timesteps: 100000
+n_envs: 16
+dt: 0.005
+conf_file: configs/agents/residual/ppo.yml
+hyperparams:
+  n_envs: 16
+  n_timesteps: 100000.0
+  policy: MlpPolicy
+  normalize: true
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: 0.0001
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))
+  env_kwargs:
+    dt: 0.005
+env_kwargs:
+  dt: 0.005
+residual: backstepping
+residual_scale: 0.3
+cost_budget: null
+lagrangian_lr: 0.05
+lambda_init: 0.0
+lambda_max: null
+checkpoint_freq: 10000
+keep_checkpoints: 2
+eval_episodes: 5
+eval_seed: 1000
+commit: 59c6b94+dirty
+versions:
+  cmd_env: 0.1.0
+  stable_baselines3: 2.9.2
+  torch: 2.13.0+cpu
+  sb3_contrib: 2.9.2
+resumes: []

@@ -1,0 +1,40 @@
+algo: sac
+env_id: cmd_env/Position-v0
+seed: 2
+timesteps: 10000
+n_envs: 16
+dt: 0.01
+conf_file: default
+hyperparams:
+  n_envs: 16
+  n_timesteps: 100000.0
+  policy: MlpPolicy
+  normalize: true
+  learning_rate: 0.0003
+  buffer_size: 100000
+  batch_size: 256
+  learning_starts: 2000
+  train_freq: 1
+  gradient_steps: 4
+  gamma: 0.99
+  tau: 0.005
+  ent_coef: auto
+  policy_kwargs: dict(net_arch=[64, 64])
+env_kwargs: {}
+residual: null
+residual_scale: 0.3
+cost_budget: null
+lagrangian_lr: 0.05
+lambda_init: 0.0
+lambda_max: null
+checkpoint_freq: 10000
+keep_checkpoints: 2
+eval_episodes: 5
+eval_seed: 1000
+commit: 59c6b94+dirty
+versions:
+  cmd_env: 0.1.0
+  stable_baselines3: 2.9.2
+  torch: 2.13.0+cpu
+  sb3_contrib: 2.9.2
+resumes: []
