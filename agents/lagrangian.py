@@ -15,7 +15,7 @@ and updates the multiplier by projected gradient ascent on the dual, once per ro
 over the episodes completed since the last update (none completed: no update). ``lambda_max``
 (default: none) caps the multiplier. Why a cap: the budget is per episode and a fall ends the
 episode, so a large multiplier makes falling the cheapest way to meet the budget -- measured: with
-no cap (budget 5, lr 0.005, 200 k steps on BodyVelocity) lambda reached 8.3-8.6 and both seeds run
+no cap (budget 5, lr 0.005, 200 k steps on BodyVelocity) lambda reached 8.3-8.6 and both seeds run learned
 to fall at once (falls 100 %). With ``lambda_max * c_max <= w_alive`` (``c_max`` = 4 constraints,
 ``w_alive`` = 1: ``lambda_max = 0.25``) a step that violates every bound still earns
 ``w_alive - lambda c >= 0``, the envs' own rule that staying up never pays less than falling. Choices, and
