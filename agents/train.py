@@ -6,7 +6,8 @@
                     [--n-envs N] [--config configs/agents/ppo.yml] [--run-dir DIR]
                     [--checkpoint-freq STEPS] [--resume]
                     [--residual backstepping|lqr [--residual-scale 0.3]]
-                    [--cost-budget D [--lagrangian-lr 0.05] [--lambda-init 0]]
+                    [--cost-budget D [--lagrangian-lr 0.05] [--lambda-init 0] [--lambda-max L]]
+                    [--export DIR]
 
 Hyperparameters come from the rl-baselines3-zoo YAML file of the algorithm, keyed by env ID
 (:mod:`agents.hyperparams`); ``--timesteps`` / ``--n-envs`` override ``n_timesteps`` /
@@ -61,16 +62,27 @@ class TrainConfig:
     cost_budget: float | None = None
     lagrangian_lr: float = 0.05
     lambda_init: float = 0.0
+    lambda_max: float | None = None
+    export: str | None = None
     verbose: int = 0
+
+
+def run_tag(algo: str, residual: str | None = None, constrained: bool = False) -> str:
+    """The name of a training configuration: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``,
+    ``ppo-res-lqr-lag``: the run directory's first level and the leaderboard entry name of its
+    seeds (:func:`cmd_env.evaluation.entries.agent_entry`)."""
+    return algo + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
+
+
+def env_dir_name(env_id: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", env_id.split("/")[-1])
 
 
 def default_run_dir(algo: str, env_id: str, seed: int, residual: str | None = None,
                     constrained: bool = False) -> Path:
     from cmd_env import repo_root
 
-    name = re.sub(r"[^A-Za-z0-9._-]+", "-", env_id.split("/")[-1])
-    tag = algo + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
-    return repo_root() / "runs" / tag / name / f"seed{seed}"
+    return repo_root() / "runs" / run_tag(algo, residual, constrained) / env_dir_name(env_id) / f"seed{seed}"
 
 
 def make_base_policy(kind: str, env_id: str, env_kwargs: dict):
@@ -151,8 +163,8 @@ class _Training:
                     raise ParameterError(key, getattr(cfg, key), f"{saved[key]!r} (the run being resumed)")
             self.saved = saved
             target = cfg.timesteps if cfg.timesteps is not None else saved["timesteps"]
-            cfg = dataclasses.replace(cfg, **{k: saved[k] for k in (
-                "n_envs", "residual", "residual_scale", "cost_budget", "lagrangian_lr", "lambda_init",
+            cfg = dataclasses.replace(cfg, **{k: saved.get(k, getattr(cfg, k)) for k in (
+                "n_envs", "residual", "residual_scale", "cost_budget", "lagrangian_lr", "lambda_init", "lambda_max",
                 "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
             cfg.timesteps = target
             raw = saved["hyperparams"]
@@ -184,7 +196,7 @@ class _Training:
                 "n_envs": cfg.n_envs, "dt": self.dt, "conf_file": str(cfg.conf_file or "default"),
                 "hyperparams": raw, "env_kwargs": self.hp.env_kwargs, "residual": cfg.residual,
                 "residual_scale": cfg.residual_scale, "cost_budget": cfg.cost_budget,
-                "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init,
+                "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init, "lambda_max": cfg.lambda_max,
                 "checkpoint_freq": cfg.checkpoint_freq, "keep_checkpoints": cfg.keep_checkpoints,
                 "eval_episodes": cfg.eval_episodes, "eval_seed": cfg.eval_seed,
                 "commit": git_commit(), "versions": _versions(), "resumes": [],
@@ -279,12 +291,14 @@ class _Training:
                 callbacks = [_CheckpointCallback(self, cfg.checkpoint_freq, self.on_policy)]
                 lag = None
                 if self.penalty is not None:
-                    lag = LagrangianCallback(self.penalty, cfg.cost_budget, cfg.lagrangian_lr)
+                    lag = LagrangianCallback(self.penalty, cfg.cost_budget, cfg.lagrangian_lr, lam_max=cfg.lambda_max)
                     callbacks.append(lag)
                 remaining = max(0, cfg.timesteps - done)
                 if remaining > 0:
                     model.learn(total_timesteps=remaining, callback=callbacks, progress_bar=cfg.progress,
                                 tb_log_name="run", reset_num_timesteps=self.resumed_from is None)
+                self.save(model, self.run_dir / "final")
+            elif self.resumed_from.name != "final":  # a checkpoint already past the target
                 self.save(model, self.run_dir / "final")
             summary = {"run_dir": str(self.run_dir), "algo": cfg.algo, "env_id": cfg.env_id, "seed": cfg.seed,
                        "target_timesteps": cfg.timesteps, "timesteps": int(model.num_timesteps),
@@ -300,6 +314,10 @@ class _Training:
                 summary["eval"] = {k: ev[k] for k in ("mean_return", "mean_length", "fall_fraction",
                                                       "mean_cost_per_step") if k in ev}
             ck.write_json(self.run_dir / "summary.json", summary)
+            if cfg.export:
+                from agents.artifact import export_artifact
+
+                summary["artifact"] = str(export_artifact(self.run_dir, cfg.export))
             return summary
         finally:
             venv.close()
@@ -388,6 +406,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Lagrangian constraint: episode cost budget (enables the penalty r - lambda c)")
     p.add_argument("--lagrangian-lr", type=float, default=0.05)
     p.add_argument("--lambda-init", type=float, default=0.0)
+    p.add_argument("--lambda-max", type=float, default=None,
+                   help="cap of the multiplier (0.25 = w_alive / 4 constraints: falling never pays; default none)")
+    p.add_argument("--export", default=None, metavar="DIR",
+                   help="when done, copy the run's artifact (config, final model, normaliser; <= 1 MB) to DIR")
     p.add_argument("-v", "--verbose", type=int, default=0)
     return p
 
@@ -411,6 +433,8 @@ def main(argv=None) -> int:
         msg += (f"; eval ({cfg.eval_episodes} episodes): return {ev['mean_return']:.2f}, "
                 f"falls {ev['fall_fraction']:.0%}, cost/step {ev['mean_cost_per_step']:.3f}")
     print(msg + f"\nrun directory: {summary['run_dir']}")
+    if summary.get("artifact"):
+        print(f"artifact: {summary['artifact']}")
     return 0
 
 
