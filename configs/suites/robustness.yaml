@@ -5,7 +5,7 @@
 # milliseconds (the env's robustness.action_delay is in seconds and rounds to whole control
 # periods: 0-4 periods for the 1 ms baselines, 0 for 0-4 ms at a 10 ms period).
 name: robustness
-version: 1
+version: 2              # 2: delay values in ms (action_delay in seconds), were control periods
 grid_dt: 0.01
 tasks:
   BodyVelocity:
