@@ -9,7 +9,9 @@ from pathlib import Path
 
 
 def git_commit(short: bool = True) -> str:
-    """The current commit (``+dirty`` when the tree has changes), or ``unknown``."""
+    """The current commit (``+dirty`` when tracked files outside ``results/`` have changes), or
+    ``unknown``. Changes under ``results/`` are outputs, not code: regenerating a result file
+    (which rewrites or deletes the tracked one first) does not make the code that wrote it dirty."""
     from cmd_env import repo_root
 
     try:
@@ -18,7 +20,7 @@ def git_commit(short: bool = True) -> str:
         if out.returncode != 0 or not out.stdout.strip():
             return "uncommitted"
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)results"],
             cwd=repo_root(), capture_output=True, text=True, timeout=10,
         ).stdout.strip()
         return out.stdout.strip() + ("+dirty" if dirty else "")
