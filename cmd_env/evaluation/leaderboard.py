@@ -7,8 +7,9 @@ the same bytes (fixed float formatting, sorted order, no timestamps, seeded boot
 
 Columns and their conventions (statistics: :mod:`cmd_env.evaluation.aggregate`):
 
-* **rank** by the IQM of ``tracking_score`` over all runs x scenarios (lower is better; ties by
-  entry name). Beside it the IQM's and the mean's 95 % stratified-bootstrap CIs (over runs
+* **rank** first by the fall rate (``fell`` episodes / episodes: fewer first -- a robot on the
+  floor has stopped tracking, and a pose frozen at the fall can score well), then by the IQM of
+  ``tracking_score`` over all runs x scenarios (lower is better; ties by entry name). Beside it the IQM's and the mean's 95 % stratified-bootstrap CIs (over runs
   within each scenario; over scenarios for a single-run entry).
 * **within bounds** -- the **mean** (not the IQM) over runs x scenarios of
   ``within_bounds_frac``, the fraction of time with every constraint within its bound: a mean
@@ -445,7 +446,7 @@ def build_tables(
             done += 1
             if progress is not None:
                 progress(done, total, f"{key[0]}/{key[1]}/{key[2]}/{r.entry}")
-        stats.sort(key=lambda s: (s[1]["iqm"].point, s[0].entry))
+        stats.sort(key=lambda s: (float(np.mean(s[0].metrics["fell"])), s[1]["iqm"].point, s[0].entry))
         rows = tuple(
             Row(
                 rank=i + 1, entry=r.entry, kind=r.kind, runs=r.runs,
@@ -569,8 +570,9 @@ def render_markdown(tables: Sequence[Table], figures: Figures, *, reps: int, see
         "",
         "Regenerated from the result files by `cmd-bench leaderboard`; do not edit by hand.",
         "",
-        "Ranked by the IQM (interquartile mean) of the tracking score (mean over the task's "
-        "axes of RMS tracking error / axis scale; lower is better) over runs x scenarios. "
+        "Ranked by the fall rate (fewer falls first), then by the IQM (interquartile mean) of the "
+        "tracking score (mean over the task's axes of RMS tracking error / axis scale; lower is "
+        "better) over runs x scenarios. "
         f"95 % CIs: percentile, stratified bootstrap over runs ({reps} replications, seed "
         f"{seed}); for single-run entries over scenarios. *Within bounds*: mean fraction of time "
         "with every constraint within its bound. *Worst violation*: max over scenarios of "

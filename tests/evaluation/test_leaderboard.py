@@ -25,7 +25,7 @@ markdown and CSV beside it were checked BY HAND against these derivations:
   1.00; backstepping vs itself 0.5.
 * fidelity gap = MuJoCo IQM / analytic IQM: backstepping 0.2 / 0.1 = 2.00, lqr 0.3 / 0.2 = 1.50,
   residual (no analytic result) "-".
-* ranking by IQM: analytic ppo 0.05 < backstepping 0.1 < lqr 0.2; MuJoCo residual 0.15 <
+* ranking (fall rate, then IQM): analytic ppo 0.05 < backstepping 0.1 < lqr 0.2; MuJoCo residual 0.15 <
   backstepping 0.2 < lqr 0.3. Tables: suite ``standard`` first, then by task, analytic before
   MuJoCo. The robustness table: mean tracking score per ``m_p_scale`` value (one scenario each).
 * header lines: suite name, version, the first 12 hex digits of the suite hash, the sorted
@@ -188,6 +188,20 @@ def test_entries_of_one_table_must_score_the_same_scenarios(tmp_path):
     _edit(root, lqr, lambda d: d["scenarios"][3].update(id="bv-z"))
     with pytest.raises(lb.ResultFileError, match="scenario ids differ"):
         lb.build_tables(lb.load_results(root), reps=100)
+
+
+def test_falls_rank_before_tracking(tmp_path):
+    """Rank is by fall rate first: ppo (IQM 0.05, best tracking) falls in 1 of its 4 scenarios
+    and so ranks below backstepping (IQM 0.1, 0 falls) but above lqr (IQM 0.2, 1 of 4 falls: the
+    same fall rate, worse IQM); with no falls ppo ranks first (the byte-for-byte test above)."""
+    ppo = "ppo--standard--BodyVelocity--analytic"
+    lqr = "lqr--standard--BodyVelocity--analytic"
+    root = _copy(tmp_path, BS, lqr, ppo)
+    _edit(root, ppo, lambda d: [s["metrics"].update(fell=True, fall_time=1.0)
+                                for s in d["scenarios"] if s["id"] == d["scenarios"][0]["id"]])
+    (t,) = lb.build_tables(lb.load_results(root), reps=100)
+    assert [r.entry for r in t.rows] == ["backstepping", "ppo", "lqr"]
+    assert [(r.falls, r.episodes) for r in t.rows] == [(0, 4), (2, 8), (1, 4)]
 
 
 def test_null_cost_counts_as_worst(tmp_path):
