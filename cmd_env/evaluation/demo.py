@@ -26,6 +26,8 @@ def main(argv=None) -> int:
     ap.add_argument("--backend", default="analytic", choices=["analytic", "mujoco", "both"])
     ap.add_argument("--out", default=None, help="output directory (default results/demo)")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--plots", action="store_true",
+                    help="also draw the leaderboard figures (PNG, matplotlib) under OUT/figures/")
     a = ap.parse_args(argv)
     from cmd_env import results_dir
     from cmd_env.evaluation import baseline, evaluate, leaderboard, load_suite
@@ -52,10 +54,15 @@ def main(argv=None) -> int:
                 print(f"  {kind:<13} {task:<17} {be:<8} {len(r['scenarios'])} scenario(s) "
                       f"{time.perf_counter() - t1:5.1f} s", file=sys.stderr)
     md = out / "leaderboard.md"
-    rc = leaderboard.main(["--results", str(runs), "--out", str(md), "--no-plots", "--quiet"])
+    argv = ["--results", str(runs), "--out", str(md), "--figures", str(out / "figures"), "--quiet"]
+    rc = leaderboard.main(argv + ([] if a.plots else ["--no-plots"]))
     if rc:
         return rc
-    print(md.read_text())
+    text = md.read_text()
+    if not a.plots:  # the markdown links the figures either way; none were drawn: don't print dead links
+        text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("Figures: ")) + "\n"
+        print("(figures not drawn: add --plots)", file=sys.stderr)
+    print(text)
     print(f"demo finished in {time.perf_counter() - t0:.1f} s; result files under {runs}", file=sys.stderr)
     return 0
 

@@ -9,4 +9,5 @@ def test_demo_prints_a_leaderboard_of_both_baselines(tmp_path, capsys):
     assert "## BodyVelocity · analytic · suite smoke" in out
     assert "`backstepping`" in out and "`lqr`" in out
     assert (tmp_path / "runs" / "lqr--smoke--BodyVelocity--analytic" / "result.json").exists()
+    assert "Figures: " not in out and not (tmp_path / "figures").exists()  # none drawn, none linked
     assert cli.run_command("demo", ["--tasks", "Bodyvelocity", "--out", str(tmp_path)]) == 1
