@@ -20,11 +20,11 @@ naming the size): shrink the network (``policy_kwargs``) rather than commit it.
 
 from __future__ import annotations
 
-import os
 import shutil
 from pathlib import Path
 
 from cmd_env.errors import ParameterError
+from cmd_env.provenance import atomic_dir
 
 #: the largest artifact accepted (bytes, all files together)
 MAX_BYTES = 1_000_000
@@ -52,19 +52,9 @@ def export_artifact(run_dir, dest, max_bytes: int = MAX_BYTES) -> Path:
                              "use a smaller network (policy_kwargs net_arch) for a committed artifact")
     if dest.resolve() == src.resolve():
         return dest
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.parent / f".tmp-{dest.name}-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    for f in FILES:
-        if (src / f).is_file():
-            (tmp / f).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(src / f, tmp / f)
-    if dest.exists():
-        old = dest.parent / f".old-{dest.name}-{os.getpid()}"
-        os.replace(dest, old)
-        os.replace(tmp, dest)
-        shutil.rmtree(old)
-    else:
-        os.replace(tmp, dest)
+    with atomic_dir(dest) as tmp:
+        for f in FILES:
+            if (src / f).is_file():
+                (tmp / f).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(src / f, tmp / f)
     return dest

@@ -27,7 +27,6 @@ an uninterrupted run.
 from __future__ import annotations
 
 import json
-import os
 import pickle
 import random
 import shutil
@@ -36,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from cmd_env.provenance import write_atomic
+from cmd_env.provenance import atomic_dir, write_atomic
 
 CKPT_PREFIX = "step_"
 
@@ -119,28 +118,17 @@ def restore_rng_state(model, state: dict) -> None:
 def save_checkpoint(dest: Path, model, vec_normalize=None, penalty_env=None, replay_buffer: bool = False) -> Path:
     """Write a complete checkpoint to ``dest`` atomically (temp dir + rename)."""
     dest = Path(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.parent / f".tmp-{dest.name}-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    model.save(tmp / "model.zip")
-    if replay_buffer:
-        model.save_replay_buffer(tmp / "replay_buffer.pkl")
-    if vec_normalize is not None:
-        vec_normalize.save(str(tmp / "vecnormalize.pkl"))
-    state = {"rng": rng_state(model), "lagrangian": None if penalty_env is None else penalty_env.state()}
-    with open(tmp / "state.pkl", "wb") as f:
-        pickle.dump(state, f)
-    with open(tmp / "meta.json", "w", encoding="utf-8") as f:
-        json.dump({"timesteps": int(model.num_timesteps)}, f)
-    if dest.exists():
-        old = dest.parent / f".old-{dest.name}-{os.getpid()}"
-        os.replace(dest, old)
-        os.replace(tmp, dest)
-        shutil.rmtree(old)
-    else:
-        os.replace(tmp, dest)
+    with atomic_dir(dest) as tmp:
+        model.save(tmp / "model.zip")
+        if replay_buffer:
+            model.save_replay_buffer(tmp / "replay_buffer.pkl")
+        if vec_normalize is not None:
+            vec_normalize.save(str(tmp / "vecnormalize.pkl"))
+        state = {"rng": rng_state(model), "lagrangian": None if penalty_env is None else penalty_env.state()}
+        with open(tmp / "state.pkl", "wb") as f:
+            pickle.dump(state, f)
+        with open(tmp / "meta.json", "w", encoding="utf-8") as f:
+            json.dump({"timesteps": int(model.num_timesteps)}, f)
     return dest
 
 

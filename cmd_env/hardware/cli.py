@@ -21,6 +21,14 @@ from pathlib import Path
 from cmd_env.errors import ParameterError
 
 
+
+def _loop_args(ap) -> None:
+    """The flags every fixed-rate loop (sim-robot, adapter) takes."""
+    ap.add_argument("--summary")
+    ap.add_argument("--realtime", type=int, metavar="PRIO", help="SCHED_FIFO priority (1-99) where permitted")
+    ap.add_argument("--cpu", type=int, help="pin the loop to this CPU where permitted")
+    ap.add_argument("--quiet", action="store_true")
+
 def _default_config() -> Path:
     from cmd_env import configs_dir
 
@@ -94,10 +102,7 @@ def sim_robot(argv) -> int:
     ap.add_argument("--duration", type=float, default=120.0, help="exit after this many seconds")
     ap.add_argument("--silence-exit", type=float, default=1.0,
                     help="exit this many seconds after the last command (once commands came)")
-    ap.add_argument("--summary")
-    ap.add_argument("--realtime", type=int, metavar="PRIO", help="SCHED_FIFO priority (1-99) where permitted")
-    ap.add_argument("--cpu", type=int, help="pin the loop to this CPU where permitted")
-    ap.add_argument("--quiet", action="store_true")
+    _loop_args(ap)
     a = ap.parse_args(argv)
     doc = load_config(a.config)
     over = {k: getattr(a, k) for k in ("backend", "rate_hz", "latency", "jitter", "loss", "gyro_noise", "accel_noise",
@@ -143,10 +148,7 @@ def run(argv) -> int:
     ap.add_argument("--reference", type=float, nargs=3, help="a constant reference (else the config's schedule)")
     ap.add_argument("--estop-at", type=float)
     ap.add_argument("--log", help="write the run log (CSV, cmd-bench-log/1) here")
-    ap.add_argument("--summary")
-    ap.add_argument("--realtime", type=int, metavar="PRIO", help="SCHED_FIFO priority (1-99) where permitted")
-    ap.add_argument("--cpu", type=int, help="pin the loop to this CPU where permitted")
-    ap.add_argument("--quiet", action="store_true")
+    _loop_args(ap)
     a = ap.parse_args(argv)
     doc = load_config(a.config)
     bundle = load_bundle(a.bundle, a.runtime)
