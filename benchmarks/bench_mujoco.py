@@ -12,7 +12,12 @@ of its own 0.02 s timestep... its ``frame_skip`` -- whatever gymnasium does in `
 * ``CMD MujocoCMD.step (one 10 ms period)`` -- what the MuJoCo backend does per env step:
   ``n_sub = 10 ms / timestep`` physics steps with the per-step ``pre_step`` (massless rollers,
   rolling-friction torque), then ``get_state``. Target: >= 0.15x the baseline env step.
-* ``CMD bare mj_step x n_sub`` -- the same physics without the Python per-step work.
+* ``CMD MujocoCMD.step, Python loop`` -- the same with ``compiled_period=False``: the physics
+  steps of the period looped in Python (seven MuJoCo binding calls and the compiled pre-step per
+  physics step; what ``MujocoCMD`` did before the compiled period loop). Same trajectory.
+* ``CMD bare mj_step x n_sub`` -- the same physics without the per-step roller work, looped in
+  Python: the ceiling of a Python loop. Its ratio to ``MujocoCMD.step`` is printed too (it is
+  load-robust: both rows are MuJoCo-bound and timed back to back).
 * ``MujocoBatch N`` -- one 10 ms period of N envs (``--batch``) on ``--threads`` threads,
   reported as env-steps/s relative to the single model's env-steps/s, and the same batch on 1
   thread.
@@ -56,6 +61,8 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--dt", type=float, default=0.01, help="control period [s]")
+    ap.add_argument("--python-loop", action="store_true",
+                    help="every CMD row with compiled_period=False (the Python period loop: 'before')")
     ap.add_argument("--out", default=None, help="also write the table (markdown) here")
     args = ap.parse_args(argv)
 
@@ -76,7 +83,8 @@ def main(argv=None) -> int:
             env.reset(seed=0)
 
     params = CMDParams.paper()
-    sim = MujocoCMD(params)
+    mo = {"compiled_period": False} if args.python_loop else {}
+    sim = MujocoCMD(params, **mo)
     n_sub = int(round(args.dt / sim.dt))
     tau = np.zeros(params.n_w)
     rng = np.random.default_rng(0)
@@ -91,12 +99,19 @@ def main(argv=None) -> int:
         sim.step(tau, n_sub)
         sim.get_state()
 
+    sim_py = MujocoCMD(params, compiled_period=False)
+    restart(sim_py)
+
+    def cmd_py():
+        sim_py.step(tau, n_sub)
+        sim_py.get_state()
+
     def cmd_bare():
         for _ in range(n_sub):
             mujoco.mj_step(sim.model, sim.data)
 
-    batch = MujocoBatch(params, args.batch, args.dt, n_threads=args.threads)
-    batch1 = MujocoBatch(params, args.batch, args.dt, n_threads=1)
+    batch = MujocoBatch(params, args.batch, args.dt, n_threads=args.threads, options=mo)
+    batch1 = MujocoBatch(params, args.batch, args.dt, n_threads=1, options=mo)
     for b in (batch, batch1):
         b.reset_state(np.arange(args.batch), np.zeros((args.batch, 4)),
                       np.tile([0.3, 0.2, 0.5, 0.0], (args.batch, 1)) + 0.01 * rng.standard_normal((args.batch, 4)))
@@ -104,7 +119,7 @@ def main(argv=None) -> int:
 
     import cmd_env.envs  # noqa: F401  (registers the IDs)
 
-    kw = dict(dt=args.dt, episode_seconds=5.0)
+    kw = dict(dt=args.dt, episode_seconds=5.0, **({"mujoco": mo} if mo else {}))
     senv = gymnasium.make("cmd_env/BodyVelocity-MuJoCo-v0", disable_env_checker=True, **kw)
     senv.reset(seed=0)
     venv = gymnasium.make_vec("cmd_env/BodyVelocity-MuJoCo-v0", num_envs=args.batch,
@@ -122,14 +137,16 @@ def main(argv=None) -> int:
         if term or trunc:
             senv.reset()
 
-    rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_bare", "batch", "batch1", "env", "venv")}
+    rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv")}
     n = args.periods
     for r in range(args.rounds):
         if r % 2 == 0:  # keep the robots near the start (they drift at constant torque)
             restart(sim)
+            restart(sim_py)
         rows["ip_env"].append(_timed(ip_env, 10 * n))
         rows["ip_mj"].append(_timed(lambda: mujoco.mj_step(ipm, ipd), 10 * n))
         rows["cmd"].append(_timed(cmd_step, n))
+        rows["cmd_py"].append(_timed(cmd_py, n))
         rows["cmd_bare"].append(_timed(cmd_bare, n))
         rows["batch"].append(_timed(lambda: batch.step(TB), max(1, n // 8)) / args.batch)
         rows["batch1"].append(_timed(lambda: batch1.step(TB), max(1, n // 8)) / args.batch)
@@ -146,7 +163,7 @@ def main(argv=None) -> int:
 
     lines = [
         f"MuJoCo benchmark: paper preset, 12 rollers, defaults (timestep {sim.dt:g} s, {n_sub} physics "
-        f"steps per {args.dt:g} s period); MuJoCo {mujoco.__version__}, {os.cpu_count()} CPUs visible, "
+        f"steps per {args.dt:g} s period{'; --python-loop: compiled_period=False' if mo else ''}); MuJoCo {mujoco.__version__}, {os.cpu_count()} CPUs visible, "
         f"load average {os.getloadavg()[0]:.1f}; {args.rounds} interleaved rounds, medians",
         "",
         "| row | us per env step | env steps/s | ratio vs InvertedPendulum-v5 env.step |",
@@ -154,13 +171,17 @@ def main(argv=None) -> int:
         f"| InvertedPendulum-v5 env.step (baseline) | {med('ip_env') * 1e6:.1f} | {1 / med('ip_env'):.0f} | 1.00 |",
         f"| InvertedPendulum-v5 bare mj_step | {med('ip_mj') * 1e6:.1f} | {1 / med('ip_mj'):.0f} | {ratio('ip_mj'):.2f} |",
         f"| CMD MujocoCMD.step, one {args.dt:g} s period | {med('cmd') * 1e6:.1f} | {1 / med('cmd'):.0f} | {ratio('cmd'):.3f} |",
+        f"| CMD MujocoCMD.step, Python loop (compiled_period=False) | {med('cmd_py') * 1e6:.1f} | {1 / med('cmd_py'):.0f} | {ratio('cmd_py'):.3f} |",
         f"| CMD bare mj_step x {n_sub} (no pre_step) | {med('cmd_bare') * 1e6:.1f} | {1 / med('cmd_bare'):.0f} | {ratio('cmd_bare'):.3f} |",
         f"| MujocoBatch N={args.batch}, {args.threads} threads (per env) | {med('batch') * 1e6:.1f} | {1 / med('batch'):.0f} | {ratio('batch'):.3f} |",
         f"| MujocoBatch N={args.batch}, 1 thread (per env) | {med('batch1') * 1e6:.1f} | {1 / med('batch1'):.0f} | {ratio('batch1'):.3f} |",
         f"| BodyVelocity-MuJoCo-v0 env.step | {med('env') * 1e6:.1f} | {1 / med('env'):.0f} | {ratio('env'):.3f} |",
         f"| make_vec BodyVelocity-MuJoCo-v0 N={args.batch}, {args.threads} threads (per env) | {med('venv') * 1e6:.1f} | {1 / med('venv'):.0f} | {ratio('venv'):.3f} |",
         "",
-        f"MujocoCMD.step vs InvertedPendulum-v5 env.step: {ratio('cmd'):.3f}x; "
+        f"MujocoCMD.step vs InvertedPendulum-v5 env.step: {ratio('cmd'):.3f}x; Python loop "
+        f"{ratio('cmd_py'):.3f}x; load-robust: bare mj_step x {n_sub} / MujocoCMD.step time "
+        f"{float(np.median(per['cmd_bare'] / per['cmd'])):.2f} (Python loop "
+        f"{float(np.median(per['cmd_bare'] / per['cmd_py'])):.2f}); "
         f"single env step: {ratio('env'):.3f}x (target >= 0.15x) -> {'MET' if ratio('env') >= 0.15 else 'NOT MET'}",
         f"MujocoBatch N={args.batch} on {args.threads} threads vs the single model: "
         f"{float(np.median(per['cmd'] / per['batch'])):.2f}x env steps/s; "

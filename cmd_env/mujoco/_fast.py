@@ -114,3 +114,184 @@ def pre_step(ncon, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller
             if free[j]:
                 qvel[roller_dofs[j]] = v_x * spin_per_vx[j]
             dof_damping[roller_dofs[j]] = damp[j]
+
+
+# ---------------------------------------------------------------------------------------------
+# The whole control period in one compiled call: MuJoCo's C API called from numba.
+#
+# The per-substep Python work of ``MujocoCMD.advance`` (seven binding calls and the kernel's
+# dispatch per physics step, ~half of a 10 ms env step) goes away when the substep loop itself
+# is compiled: numba calls MuJoCo's C functions through ctypes function pointers of the
+# *same* shared library the Python bindings use (``libmujoco.so.<version>`` in the ``mujoco``
+# package; ``dlopen`` of a loaded library returns the loaded one, so there is one MuJoCo in the
+# process, checked by ``mj_version``), on the ``mjModel*``/``mjData*`` that the bindings'
+# objects wrap (``MjModel._address``, ``MjData._address``; the caller keeps the Python objects
+# alive). The functions are those the Python path calls, in the same order, on the same
+# buffers, so the trajectories are bit-identical (tested). Two ``mjData`` scalars are read in
+# the loop -- ``ncon`` and the ``contact`` pointer -- through one-element views at their offsets
+# in ``struct mjData_``, computed from MuJoCo's own struct description (``mujoco.introspect``)
+# and checked against the bindings' values on a probe model before use (:func:`c_api`).
+#
+# Not available (``c_api()`` returns None, the callers keep the Python loop): without numba,
+# when the library or the introspection cannot be found, or when the checks fail (a MuJoCo
+# whose header differs from its introspection). Limitation: a MuJoCo *fatal* error (``mju_error``:
+# e.g. its stack exhausted) inside the compiled loop cannot be turned into a Python exception
+# (the bindings' error handler throws a C++ exception, which cannot cross numba's frames): it
+# aborts the process; the Python loop raises ``mujoco.FatalError`` instead. The roller model
+# uses ~5 % of its arena (no such error in any test or study run); warnings (e.g. a blow-up's
+# ``mjWARN_BADQACC``) are counted in ``data.warning`` as before.
+# ---------------------------------------------------------------------------------------------
+
+import glob as _glob  # noqa: E402
+import os as _os  # noqa: E402
+
+from cmd_env.model._fast import AVAILABLE as _NUMBA  # noqa: E402
+
+#: integrator codes of :func:`advance_current` (``MujocoOptions.integrator``)
+INTEGRATOR_CODE = {"euler": 0, "implicit": 1, "implicitfast": 1, "rk4": 2}
+
+_CT = {"int": ctypes.c_int, "mjtSize": ctypes.c_int64, "size_t": ctypes.c_size_t,
+       "uintptr_t": ctypes.c_size_t, "mjtBool": ctypes.c_uint8, "mjtNum": ctypes.c_double,
+       "float": ctypes.c_float, "mjtByte": ctypes.c_uint8}
+
+
+def _ctype(t, structs):
+    from mujoco.introspect import ast_nodes
+
+    if isinstance(t, ast_nodes.PointerType):
+        return ctypes.c_void_p
+    if isinstance(t, ast_nodes.ArrayType):
+        base = _ctype(t.inner_type, structs)
+        for n in reversed(t.extents):
+            base = base * n
+        return base
+    if t.name in _CT:
+        return _CT[t.name]
+    return _struct(t.name, structs)
+
+
+def _struct(name, structs, stop=None):
+    fields = []
+    for f in structs[name].fields:
+        fields.append((f.name, _ctype(f.type, structs)))
+        if f.name == stop:
+            break
+    return type(name, (ctypes.Structure,), {"_fields_": fields})
+
+
+def _load_c_api():
+    """``(namespace of C functions, ncon offset, contact-pointer offset)`` or a reason string."""
+    import mujoco
+
+    if not _NUMBA:
+        return "numba is not available"
+    libs = sorted(_glob.glob(_os.path.join(_os.path.dirname(mujoco.__file__), "libmujoco*")))
+    if not libs:
+        return "no libmujoco shared library in the mujoco package"
+    try:
+        lib = ctypes.CDLL(libs[0])
+        lib.mj_version.restype = ctypes.c_int
+        if lib.mj_version() != mujoco.mj_version():
+            return f"{libs[0]} is MuJoCo {lib.mj_version()}, the bindings {mujoco.mj_version()}"
+        from mujoco.introspect import structs
+
+        layout = _struct("mjData", structs.STRUCTS, stop="contact")
+    except Exception as exc:  # noqa: BLE001 - any failure means: use the Python loop
+        return f"MuJoCo C API unavailable: {exc!r}"
+    vp, ci = ctypes.c_void_p, ctypes.c_int
+    fns = {}
+    for name in ("mj_checkPos", "mj_checkVel", "mj_fwdPosition", "mj_sensorPos", "mj_checkAcc",
+                 "mj_Euler", "mj_implicit", "mj_forward"):
+        fns[name] = getattr(lib, name)
+        fns[name].argtypes = [vp, vp]
+    fns["mj_forwardSkip"] = lib.mj_forwardSkip
+    fns["mj_forwardSkip"].argtypes = [vp, vp, ci, ci]
+    fns["mj_RungeKutta"] = lib.mj_RungeKutta
+    fns["mj_RungeKutta"].argtypes = [vp, vp, ci]
+    for f in fns.values():
+        f.restype = None
+    off = {k: getattr(layout, k).offset for k in ("narena", "ncon", "time", "qpos", "contact")}
+    # the layout against the bindings, on a probe with contacts
+    m = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><geom type='plane' size='1 1 .1'/><body pos='0 0 .09'><freejoint/>"
+        "<geom size='.1'/></body><body pos='.5 0 .09'><freejoint/><geom size='.1'/></body>"
+        "</worldbody></mujoco>")
+    d = mujoco.MjData(m)
+    d.time = 1.25
+    mujoco.mj_forward(m, d)
+    a = d._address
+
+    def rd(ct, o):
+        return ct.from_address(a + o).value
+
+    ok = (d.ncon == 2 and rd(ctypes.c_int, off["ncon"]) == d.ncon
+          and rd(ctypes.c_int64, off["narena"]) == d.narena
+          and rd(ctypes.c_double, off["time"]) == d.time
+          and rd(ctypes.c_size_t, off["qpos"]) == d.qpos.__array_interface__["data"][0]
+          and rd(ctypes.c_size_t, off["contact"]) == contact_address(d))
+    if not ok:
+        return "the mjData layout from mujoco.introspect does not match the bindings"
+    return fns, off["ncon"], off["contact"]
+
+
+_C = _load_c_api()
+
+
+def c_api():
+    """``None`` if the compiled period loop is usable, else the reason why not (a string)."""
+    return _C if isinstance(_C, str) else None
+
+
+def data_scalars(data):
+    """``(ncon (1,) int32, contact pointer (1,) int64)``: views of the two ``mjData`` fields that
+    :func:`advance_current` reads (valid while ``data`` lives)."""
+    a = data._address
+    ncon = np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(a + _C[1]))
+    cptr = np.ctypeslib.as_array((ctypes.c_int64 * 1).from_address(a + _C[2]))
+    return ncon, cptr
+
+
+if isinstance(_C, tuple):
+    import numba as _numba
+
+    _f = _C[0]
+    _checkPos, _checkVel, _fwdPosition, _sensorPos = (_f["mj_checkPos"], _f["mj_checkVel"],
+                                                      _f["mj_fwdPosition"], _f["mj_sensorPos"])
+    _forwardSkip, _checkAcc, _Euler, _implicit, _RK = (_f["mj_forwardSkip"], _f["mj_checkAcc"], _f["mj_Euler"],
+                                                       _f["mj_implicit"], _f["mj_RungeKutta"])
+    _forward = _f["mj_forward"]
+
+    # not cached: the C functions' addresses are compiled in (they change per process)
+    @_numba.njit(nogil=True, error_model="numpy", cache=False)
+    def advance_current(m, d, n_sub, integrator, skip, ncon_ref, cptr_ref, caddr, cgeom, cpos, xpos,
+                        xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs, spin_per_vx,
+                        inv_b2, wheel_dof, wheel_body, ints, floats, free, damp):
+        """``n_sub`` physics steps of ``MujocoCMD.advance`` (``roller_contacts="current"``) in
+        one call: per step ``mj_checkPos``, ``mj_checkVel``, ``mj_fwdPosition``,
+        ``mj_sensorPos``, :func:`pre_step` on the current contacts, ``mj_forwardSkip(skip)``,
+        ``mj_checkAcc`` and the integrator (0 ``mj_Euler``, 1 ``mj_implicit``, 2 RK4).
+
+        ``m``, ``d``: the ``mjModel*``/``mjData*`` addresses; ``caddr``: the contact address that
+        ``cgeom``/``cpos`` view (0: unbound). Returns ``n_sub`` when done, or ``-1 - k`` when
+        physics step ``k`` found contacts that the views do not cover (after its position
+        stage): the caller rebinds the views and finishes that step itself.
+        """
+        for k in range(n_sub):
+            _checkPos(m, d)
+            _checkVel(m, d)
+            _fwdPosition(m, d)
+            _sensorPos(m, d)
+            n = ncon_ref[0]
+            if n > 0 and (caddr == 0 or cptr_ref[0] != caddr or n > cgeom.shape[0]):
+                return -1 - k
+            pre_step(n, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
+                     roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp)
+            _forwardSkip(m, d, skip, 0)
+            _checkAcc(m, d)
+            if integrator == 0:
+                _Euler(m, d)
+            elif integrator == 1:
+                _implicit(m, d)
+            else:
+                _RK(m, d, 4)
+        return n_sub

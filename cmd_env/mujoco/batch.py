@@ -83,6 +83,7 @@ class MujocoBatch:
         self.n_sub = self._substeps(self.sims[0])
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
         self._bad = np.zeros(self.n_envs, dtype=bool)
+        self._init_readout()
         self._start_pool()
         self._renderer = None
         self._render_index = None
@@ -91,6 +92,15 @@ class MujocoBatch:
         bounds = np.linspace(0, self.n_envs, self.n_threads + 1).round().astype(int)
         self._chunks = [range(bounds[k], bounds[k + 1]) for k in range(self.n_threads)]
         self._pool = ThreadPoolExecutor(self.n_threads) if self.n_threads > 1 else None
+
+    def _init_readout(self):
+        """The end-of-period read-out, filled by the workers (:meth:`_advance`): state (P, V),
+        ``state_derivative`` rows (D), ``(|roll|, min normal force)`` rows (E); ``_fresh[i]``:
+        row ``i`` is that of env ``i``'s current MuJoCo state (cleared by every state change)."""
+        n = self.n_envs
+        self._P, self._V, self._D = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 4))
+        self._E = np.empty((n, 2))
+        self._fresh = np.zeros(n, dtype=bool)
 
     # -------------------------------------------------------------- construction
     def _make(self, params):
@@ -109,6 +119,7 @@ class MujocoBatch:
             if params[j] != self._params[i]:
                 self._params[i] = params[j]
                 self.sims[i] = self._make(params[j])
+                self._fresh[i] = False
                 self._lam[i] = params[j].Lambda
                 if self._render_index == i:
                     self.close_renderer()
@@ -139,19 +150,38 @@ class MujocoBatch:
             self.sims[i].reset()
             self.sims[i].set_state(pi, vi)
             self._bad[i] = False
+            self._fresh[i] = False
 
     def set_state(self, idx, p, v):
         """Change the state of envs ``idx`` mid-episode (pushes)."""
         for i, pi, vi in zip(*self._rows(idx, p, v)):
             self.sims[i].set_state(pi, vi)
+            self._fresh[i] = False
 
     def get_state(self, unwrap: bool = False):
-        """``(p, v)``, (n_envs, 4) each (copies); ``unwrap``: continuous headings."""
-        P = np.empty((self.n_envs, 4))
-        V = np.empty((self.n_envs, 4))
-        for i, s in enumerate(self.sims):
-            P[i], V[i] = s.get_state(unwrap)
+        """``(p, v)``, (n_envs, 4) each (copies); ``unwrap``: continuous headings.
+
+        After :meth:`step` the rows are those the workers read at the end of the period (the
+        same ``MujocoCMD.get_state`` values, computed in the threads); rows of envs whose
+        state was changed since are read now."""
+        self._refresh()
+        P, V = self._P.copy(), self._V.copy()
+        if unwrap:
+            P[:, 2] = [s._phi for s in self.sims]
         return P, V
+
+    def _read_out(self, i):
+        """Env ``i``'s end-of-period rows (see :meth:`_init_readout`)."""
+        s = self.sims[i]
+        self._P[i], self._V[i] = s.get_state()
+        self._D[i] = s.body_acceleration()
+        self._E[i] = (abs(s.roll()), float(s.wheel_normal_forces().min()))
+        self._fresh[i] = True
+
+    def _refresh(self):
+        if not self._fresh.all():
+            for i in np.nonzero(~self._fresh)[0]:
+                self._read_out(i)
 
     # -------------------------------------------------------------- stepping
     def _advance(self, chunk, tau):
@@ -164,6 +194,9 @@ class MujocoBatch:
             s.advance(n_sub)
             s.finish_period()
             self._bad[i] = s.warning_count() > before
+            # the read-out here, in the worker: its Python overlaps the other workers'
+            # GIL-free physics (after the join it would run alone)
+            self._read_out(i)
 
     def step(self, tau):
         """Advance every env by one control period with torques ``tau`` (n_envs, n_w).
@@ -188,18 +221,23 @@ class MujocoBatch:
 
     def state_derivative(self) -> np.ndarray:
         """(n_envs, 4) ``v_dot`` at the end of the last step (:meth:`MujocoCMD.body_acceleration`)."""
-        D = np.array([s.body_acceleration() for s in self.sims])
+        self._refresh()
+        D = self._D.copy()
         D[self._bad] = np.nan
         return D
 
     def extra_constraints(self) -> np.ndarray:
         """(n_envs, 2) ``(|roll| [rad], smallest wheel normal force [N])`` at the end of the
         last step (:meth:`MujocoCMD.roll`, :meth:`MujocoCMD.wheel_normal_forces`)."""
-        return np.array([[abs(s.roll()), float(s.wheel_normal_forces().min())] for s in self.sims])
+        self._refresh()
+        return self._E.copy()
 
     # -------------------------------------------------------------- what the analytic state drops
     def tipped(self, threshold: float = 0.2) -> np.ndarray:
-        """(n_envs,) bool: ``|roll| > threshold`` (fallen over sideways)."""
+        """(n_envs,) bool: ``|roll| > threshold`` (fallen over sideways; ``MujocoCMD.tipped``)."""
+        if threshold == 0.2:  # (the envs' call: the |roll| column of the read-out)
+            self._refresh()
+            return self._E[:, 0] > 0.2
         return np.array([s.tipped(threshold) for s in self.sims])
 
     def roll(self) -> np.ndarray:
@@ -221,7 +259,7 @@ class MujocoBatch:
         d = self.__dict__.copy()
         d["_data"] = [{k: np.array(getattr(s.data, k)) for k in _DATA_FIELDS} for s in self.sims]
         d["_phi"] = [s._phi for s in self.sims]
-        for k in ("sims", "_pool", "_chunks", "_renderer"):
+        for k in ("sims", "_pool", "_chunks", "_renderer", "_P", "_V", "_D", "_E", "_fresh"):
             d.pop(k, None)
         return d
 
@@ -233,6 +271,7 @@ class MujocoBatch:
         self._renderer = None
         self._render_index = None
         self.sims = [self._make(p) for p in self._params]
+        self._init_readout()
         for s, fields, phi in zip(self.sims, data, phis):
             for k, val in fields.items():
                 if k == "time":

@@ -167,6 +167,13 @@ class MujocoOptions:
             position stage -- one physics step stale, so a roller that has just touched the
             floor is still spun freely and undamped for one step, which tipped Figs 5-7 over
             (docs/mujoco.md "Stale contacts").
+        compiled_period: run the physics steps of a control period (``roller_contacts=
+            "current"``) in one compiled call (:func:`cmd_env.mujoco._fast.advance_current`:
+            numba calling MuJoCo's C API, no Python per physics step, GIL released for the
+            whole period) -- default, when available (:func:`cmd_env.mujoco._fast.c_api`);
+            ``False``: the Python loop over the same MuJoCo functions. Bit-identical
+            trajectories either way (tested); a ``bool``. Not part of the options' repr or
+            equality (it changes how, not what, is simulated).
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
@@ -194,6 +201,9 @@ class MujocoOptions:
     suspension_damping_ratio: float = 0.7
     roller_spin: str = "massless"
     roller_contacts: str = "current"
+    # (how, not what, is simulated: left out of repr, equality and hash, so reports headed by the
+    # options' repr and the per-model caches keyed by them do not change with it)
+    compiled_period: bool = field(default=True, repr=False, compare=False)
 
     def __post_init__(self):
         def chk(name, ok, allowed):
@@ -247,12 +257,13 @@ class MujocoOptions:
                 "None (rigid axle) or a spring rate > 0 N/m")
         chk("roller_spin", _choice(self.roller_spin, ROLLER_SPIN), f"one of {ROLLER_SPIN}")
         chk("roller_contacts", _choice(self.roller_contacts, ROLLER_CONTACTS), f"one of {ROLLER_CONTACTS}")
+        chk("compiled_period", _bool(self.compiled_period), "True or False")
         chk("suspension_damping_ratio", _finite(self.suspension_damping_ratio) and self.suspension_damping_ratio >= 0,
             ">= 0")
         # store plain Python types (numpy scalars are accepted on input)
         for name in ("condim", "noslip_iterations", "solver_iterations"):
             object.__setattr__(self, name, int(getattr(self, name)))
-        for name in ("contact_pairs", "accelerometer_sensor", "visual"):
+        for name in ("contact_pairs", "accelerometer_sensor", "visual", "compiled_period"):
             object.__setattr__(self, name, bool(getattr(self, name)))
 
     @property

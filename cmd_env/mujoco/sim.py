@@ -188,7 +188,9 @@ class MujocoCMD:
         ``data.ctrl``, then the heading update; no checks (:meth:`step` checks). What
         :meth:`step` and the batched backend's threads run."""
         m, d = self.model, self.data
-        if self._flags and self._current:
+        if self._flags and self._current and self._compiled:
+            self._advance_compiled(n_substeps)
+        elif self._flags and self._current:
             # roller_contacts="current": mj_step split at the position stage (mj_step is
             # checkPos, checkVel, forward, checkAcc, integrator), the per-step work in between
             self._check_contacts()
@@ -218,6 +220,29 @@ class MujocoCMD:
             for _ in range(n_substeps):
                 mujoco.mj_step(m, d)
         self._track_heading()
+
+    def _advance_compiled(self, n_substeps: int) -> None:
+        """:meth:`advance`'s ``roller_contacts="current"`` loop as one compiled, GIL-free call
+        (:func:`cmd_env.mujoco._fast.advance_current`: the same MuJoCo functions in the same
+        order, called from numba). When a physics step finds contacts that the contact views do
+        not cover (the first contact of a model, or MuJoCo moved its contact array) the call
+        returns after that step's position stage; the step is finished here and the loop
+        resumed."""
+        m, d = self.model, self.data
+        kern, args, integrate = _fast.advance_current, self._args, self._integrate
+        self._check_contacts()
+        left = n_substeps
+        while left:
+            k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._ncon_ref,
+                     self._cptr_ref, self._cview or 0, self._cgeom, self._cpos, *args)
+            if k >= 0:
+                return
+            self._check_contacts()  # (rebinds: the step's contacts are there)
+            _fast.pre_step(d.ncon, self._cgeom, self._cpos, *args)
+            mujoco.mj_forwardSkip(m, d, _STAGE_POS, 0)
+            mujoco.mj_checkAcc(m, d)
+            integrate(m, d)
+            left -= -k  # the -1 - k steps before it and this one
 
     def finish_period(self) -> None:
         """Accelerations and contact forces at the end of a control period: ``mj_forward`` at
@@ -315,6 +340,12 @@ class MujocoCMD:
         self._cgeom = np.lib.stride_tricks.as_strided(np.zeros(2, np.int32), (1, 2), (8, 4))
         self._cpos = np.lib.stride_tricks.as_strided(np.zeros(3), (1, 3), (24, 8))
         self._cview = None
+        # the compiled period loop (MujocoOptions.compiled_period; _fast.advance_current)
+        self._compiled = self.options.compiled_period and _fast.c_api() is None
+        if self._compiled:
+            self._m_addr, self._d_addr = m._address, d._address
+            self._ncon_ref, self._cptr_ref = _fast.data_scalars(d)
+            self._icode = _fast.INTEGRATOR_CODE[self.options.integrator]
 
     def _check_contacts(self) -> None:
         """(Re)bind the contact views if there are contacts and they are unbound or moved."""
