@@ -1,0 +1,192 @@
+"""The compiled control period (``MujocoOptions.compiled_period``, ``_fast.advance_current``:
+numba calling MuJoCo's C API) against the Python loop over the same MuJoCo functions -- a second
+implementation, kept in ``MujocoCMD.advance`` (``compiled_period=False``) -- and against the
+plain ``mj_forward`` + numpy pre-step + ``mj_step`` reference of ``test_fast.py``: every
+trajectory bit for bit. And the batched backend's read-out in its workers against the per-env
+values read afresh."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from cmd_env.errors import ParameterError
+from cmd_env.model.params import CMDParams
+from cmd_env.mujoco import MujocoCMD, _fast
+from cmd_env.mujoco.builder import MujocoOptions
+
+from .test_fast import _numpy_pre_step
+
+P = CMDParams.paper()
+V0 = np.array([0.6, 0.3, 1.5, 0.0])
+P0 = np.array([0.1, -0.2, 0.3, 0.05])
+
+
+def _pair(**options):
+    a = MujocoCMD(P, **options)
+    b = MujocoCMD(P, compiled_period=False, **options)
+    for s in (a, b):
+        s.set_state(P0, V0)
+    return a, b
+
+
+def _assert_same(a, b):
+    np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
+    np.testing.assert_array_equal(a.data.qvel, b.data.qvel)
+    np.testing.assert_array_equal(a.data.qacc_warmstart, b.data.qacc_warmstart)
+    np.testing.assert_array_equal(a.model.dof_damping, b.model.dof_damping)
+    np.testing.assert_array_equal(a.data.xfrc_applied, b.data.xfrc_applied)
+    assert a.data.time == b.data.time and a._phi == b._phi
+
+
+def test_the_c_api_is_available_and_its_mjdata_layout_matches_the_bindings():
+    """On this install the compiled loop must be in use (else the speed-up silently vanishes):
+    the library is the bindings' own and the two ``mjData`` scalars it reads are where the
+    bindings have them, through a real trajectory (contacts come and go)."""
+    assert _fast.c_api() is None
+    s = MujocoCMD(P)
+    assert s._compiled
+    maps = Path("/proc/self/maps")
+    if maps.exists():  # (Linux) one MuJoCo library mapped: the bindings' and ours are the same
+        assert len({ln.split()[-1] for ln in maps.read_text().splitlines() if "libmujoco" in ln}) == 1
+    ncon, cptr = _fast.data_scalars(s.data)
+    s.set_state(P0, V0)
+    seen = set()
+    for k in range(30):
+        s.step(np.array([0.3, -0.3, 0.2, -0.2]), 3)
+        assert int(ncon[0]) == s.data.ncon
+        seen.add(s.data.ncon)
+        if s.data.ncon:
+            assert int(cptr[0]) == _fast.contact_address(s.data)
+    assert max(seen) > 0
+
+
+def test_compiled_period_equals_the_python_loop_bit_for_bit():
+    a, b = _pair()
+    assert a._compiled and not b._compiled
+    rng = np.random.default_rng(11)
+    in_contact = 0
+    for n in [10] * 40 + [1, 3, 7, 2]:  # 0.4 s of random 10 ms periods, then odd lengths
+        tau = rng.uniform(-1, 1, P.n_w)
+        a.step(tau, n)
+        b.step(tau, n)
+        in_contact += a.data.ncon > 0
+        spin = np.abs(a.data.qvel[a.index.roller_dof]).max()
+    # (unbalanced, it falls forward and bounces on the floor: contacts come and go)
+    assert in_contact >= 20 and spin > 10
+    _assert_same(a, b)
+    assert a.warning_count() == 0 and np.isfinite(a.data.qpos).all()
+
+
+def test_compiled_period_equals_forward_numpy_pre_step_mj_step():
+    """Against the independent reference: ``mj_forward``, the numpy pre-step, ``mj_step``."""
+    a, ref = _pair()
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        tau = rng.uniform(-1, 1, P.n_w)
+        a.step(tau, 10)
+        ref.data.ctrl[ref.index.actuators] = tau
+        for _ in range(10):
+            mujoco.mj_forward(ref.model, ref.data)
+            _numpy_pre_step(ref)
+            mujoco.mj_step(ref.model, ref.data)
+    np.testing.assert_array_equal(a.data.qpos, ref.data.qpos)
+    np.testing.assert_array_equal(a.data.qvel, ref.data.qvel)
+
+
+def test_contacts_appearing_mid_period_are_bound_and_the_period_resumed():
+    """Dropped from 5 mm: no contact at the first physics steps, so the compiled call stops at
+    the landing step (unbound contact views), which is finished in Python, and resumes."""
+    a, b = _pair()
+    for s in (a, b):
+        s.data.qpos[s.index.root_qpos + 2] += 0.005
+        mujoco.mj_forward(s.model, s.data)
+        assert s.data.ncon == 0
+        s._cview = None  # (as a model that has never had a contact)
+    a.step(np.full(P.n_w, 0.2), 60)
+    b.step(np.full(P.n_w, 0.2), 60)
+    assert a.data.ncon > 0 and a._cview is not None
+    _assert_same(a, b)
+
+
+@pytest.mark.parametrize("integrator", ["implicitfast", "implicit"])
+def test_compiled_period_with_the_other_integrators(integrator):
+    a, b = _pair(integrator=integrator)
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        tau = rng.uniform(-1, 1, P.n_w)
+        a.step(tau, 10)
+        b.step(tau, 10)
+    _assert_same(a, b)
+
+
+def test_env_loop_is_unchanged_by_the_compiled_period():
+    """``BodyVelocity-MuJoCo-v0`` at 10 ms, and its batched VectorEnv: the same observations,
+    rewards and constraint values bit for bit with and without the compiled period."""
+    import gymnasium as gym
+
+    import cmd_env.envs  # noqa: F401
+
+    out = []
+    for compiled in (True, False):
+        env = gym.make_vec("cmd_env/BodyVelocity-MuJoCo-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                           dt=0.01, episode_seconds=1.0, mujoco={"compiled_period": compiled})
+        assert env.unwrapped.core.backend.sims[0]._compiled == compiled
+        o, _ = env.reset(seed=3)
+        rng = np.random.default_rng(2)
+        rec = [o]
+        for _ in range(30):
+            o, r, te, tr, info = env.step(rng.uniform(-0.8, 0.8, env.action_space.shape).astype(np.float32))
+            rec += [o, r, te, tr]
+        rec.append(env.unwrapped.core.backend.extra_constraints())
+        out.append(rec)
+        env.close()
+    for x, y in zip(*out):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_compiled_period_option_is_validated_and_changes_no_physics_identity():
+    with pytest.raises(ParameterError, match="compiled_period"):
+        MujocoOptions(compiled_period="yes")
+    with pytest.raises(ParameterError, match="compiled_period"):
+        MujocoOptions(compiled_period=1)
+    a, b = MujocoOptions(), MujocoOptions(compiled_period=False)
+    assert a == b and hash(a) == hash(b) and repr(a) == repr(b) and "compiled_period" not in repr(a)
+    assert b.compiled_period is False and MujocoOptions(compiled_period=np.bool_(True)).compiled_period is True
+
+
+def test_batch_read_out_equals_the_envs_read_afresh():
+    """``MujocoBatch`` reads state, derivative and constraints in its workers at the end of the
+    period; after a push (``set_state``) the changed rows are read again. Both against the
+    per-env ``MujocoCMD`` values."""
+    from cmd_env.mujoco.batch import MujocoBatch
+
+    b = MujocoBatch(P, 3, 0.01, n_threads=2)
+    rng = np.random.default_rng(0)
+    b.reset_state(np.arange(3), np.zeros((3, 4)), V0 + 0.01 * rng.standard_normal((3, 4)))
+
+    def fresh():
+        return (np.array([s.get_state()[0] for s in b.sims]), np.array([s.get_state()[1] for s in b.sims]),
+                np.array([s.body_acceleration() for s in b.sims]),
+                np.array([[abs(s.roll()), s.wheel_normal_forces().min()] for s in b.sims]),
+                np.array([s.tipped() for s in b.sims]))
+
+    for _ in range(3):
+        b.step(rng.uniform(-0.5, 0.5, (3, P.n_w)))
+        got = (*b.get_state(), b.state_derivative(), b.extra_constraints(), b.tipped())
+        for x, y in zip(got, fresh()):
+            np.testing.assert_array_equal(x, y)
+        assert not np.array_equal(got[2], 0) and got[3][:, 1].max() > 0
+    p, v = b.get_state()
+    v[1, 0] += 0.5  # a push on env 1
+    b.set_state([1], p[1:2], v[1:2])
+    for x, y in zip((*b.get_state(), b.state_derivative(), b.extra_constraints(), b.tipped()), fresh()):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(b.get_state(unwrap=True)[0][:, 2], [s._phi for s in b.sims])
+    assert b.tipped(0.5).shape == (3,)
+    with pytest.raises(ParameterError, match="threshold"):
+        b.tipped(2.0)
+    b.close()
