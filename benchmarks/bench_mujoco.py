@@ -137,7 +137,20 @@ def main(argv=None) -> int:
         if term or trunc:
             senv.reset()
 
-    rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv")}
+    def nogil_part():  # what the batch's workers run without the GIL: the periods' physics
+        for s in batch1.sims:
+            s.advance(batch1.n_sub)
+            s.finish_period()
+
+    def venv_serial():  # the batched env with its backend stepping on the calling thread
+        pool, be._pool = be._pool, None
+        try:
+            venv.step(a_v)
+        finally:
+            be._pool = pool
+
+    rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv",
+                            "nogil", "venv1")}
     n = args.periods
     for r in range(args.rounds):
         if r % 2 == 0:  # keep the robots near the start (they drift at constant torque)
@@ -152,6 +165,8 @@ def main(argv=None) -> int:
         rows["batch1"].append(_timed(lambda: batch1.step(TB), max(1, n // 8)) / args.batch)
         rows["env"].append(_timed(env_step, n))
         rows["venv"].append(_timed(lambda: venv.step(a_v), max(1, n // 8)) / args.batch)
+        rows["nogil"].append(_timed(nogil_part, max(1, n // 8)) / args.batch)
+        rows["venv1"].append(_timed(venv_serial, max(1, n // 8)) / args.batch)
     per = {k: np.array(v) for k, v in rows.items()}
     base = per["ip_env"]
 
@@ -190,6 +205,16 @@ def main(argv=None) -> int:
         f"{float(np.median(per['env'] / per['venv'])):.2f}x env steps/s (target >= 1.8x) -> "
         f"{'MET' if np.median(per['env'] / per['venv']) >= 1.8 else 'NOT MET'}",
     ]
+    # load-robust view of the threads: the GIL-free share f of a serial batched step (the
+    # physics, in one compiled call + mj_forward per env) bounds T threads at 1 / (1 - f + f / T)
+    for k, label in (("batch1", "MujocoBatch.step"), ("venv1", "make_vec env.step")):
+        f = float(np.median(per["nogil"] / per[k]))
+        lines.append(f"GIL-free share of a serial {label} N={args.batch}: {f:.2f} -> Amdahl bound on "
+                     f"{args.threads} free cores {1 / (1 - f + f / args.threads):.2f}x its serial rate; "
+                     f"serial batched env vs single env: {float(np.median(per['env'] / per['venv1'])):.2f}x"
+                     if k == "venv1" else
+                     f"GIL-free share of a serial {label} N={args.batch}: {f:.2f} -> Amdahl bound on "
+                     f"{args.threads} free cores {1 / (1 - f + f / args.threads):.2f}x")
     text = "\n".join(lines)
     print(text)
     batch.close()

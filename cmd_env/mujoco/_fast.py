@@ -130,7 +130,9 @@ def pre_step(ncon, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller
 # buffers, so the trajectories are bit-identical (tested). Two ``mjData`` scalars are read in
 # the loop -- ``ncon`` and the ``contact`` pointer -- through one-element views at their offsets
 # in ``struct mjData_``, computed from MuJoCo's own struct description (``mujoco.introspect``)
-# and checked against the bindings' values on a probe model before use (:func:`c_api`).
+# and checked against the bindings' values on a probe model before use (:func:`c_api`); the
+# same layout gives views of the warning counters (:func:`warning_numbers`), and
+# ``mj_contactForce`` is called the same way for the wheel normal forces.
 #
 # Not available (``c_api()`` returns None, the callers keep the Python loop): without numba,
 # when the library or the introspection cannot be found, or when the checks fail (a MuJoCo
@@ -210,7 +212,9 @@ def _load_c_api():
     fns["mj_RungeKutta"].argtypes = [vp, vp, ci]
     for f in fns.values():
         f.restype = None
-    off = {k: getattr(layout, k).offset for k in ("narena", "ncon", "time", "qpos", "contact")}
+    fns["mj_contactForce"] = lib.mj_contactForce
+    fns["mj_contactForce"].argtypes = [vp, vp, ci, vp]
+    off = {k: getattr(layout, k).offset for k in ("narena", "ncon", "time", "qpos", "contact", "warning")}
     # the layout against the bindings, on a probe with contacts
     m = mujoco.MjModel.from_xml_string(
         "<mujoco><worldbody><geom type='plane' size='1 1 .1'/><body pos='0 0 .09'><freejoint/>"
@@ -218,8 +222,12 @@ def _load_c_api():
         "</worldbody></mujoco>")
     d = mujoco.MjData(m)
     d.time = 1.25
+    for k in range(len(d.warning)):
+        d.warning[k].number = 3 + k
     mujoco.mj_forward(m, d)
     a = d._address
+    n_warn = len(d.warning)
+    warn = np.ctypeslib.as_array((ctypes.c_int32 * (2 * n_warn)).from_address(a + off["warning"]))
 
     def rd(ct, o):
         return ct.from_address(a + o).value
@@ -228,10 +236,11 @@ def _load_c_api():
           and rd(ctypes.c_int64, off["narena"]) == d.narena
           and rd(ctypes.c_double, off["time"]) == d.time
           and rd(ctypes.c_size_t, off["qpos"]) == d.qpos.__array_interface__["data"][0]
-          and rd(ctypes.c_size_t, off["contact"]) == contact_address(d))
+          and rd(ctypes.c_size_t, off["contact"]) == contact_address(d)
+          and list(warn[1::2]) == [3 + k for k in range(n_warn)])
     if not ok:
         return "the mjData layout from mujoco.introspect does not match the bindings"
-    return fns, off["ncon"], off["contact"]
+    return fns, off["ncon"], off["contact"], off["warning"], n_warn
 
 
 _C = _load_c_api()
@@ -251,6 +260,13 @@ def data_scalars(data):
     return ncon, cptr
 
 
+def warning_numbers(data):
+    """``(nwarning,) int32`` view of ``data.warning[k].number`` (valid while ``data`` lives)."""
+    a = data._address
+    w = np.ctypeslib.as_array((ctypes.c_int32 * (2 * _C[4])).from_address(a + _C[3]))
+    return w[1::2]
+
+
 if isinstance(_C, tuple):
     import numba as _numba
 
@@ -260,6 +276,17 @@ if isinstance(_C, tuple):
     _forwardSkip, _checkAcc, _Euler, _implicit, _RK = (_f["mj_forwardSkip"], _f["mj_checkAcc"], _f["mj_Euler"],
                                                        _f["mj_implicit"], _f["mj_RungeKutta"])
     _forward = _f["mj_forward"]
+    _contactForce = _f["mj_contactForce"]
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False)
+    def wheel_normal_forces(m, d, ncon, cgeom, geom_roller, n_rollers, out, f6):
+        """``MujocoCMD.wheel_normal_forces`` compiled: ``out[w] += mj_contactForce(c)[0]`` over
+        the roller contacts ``c`` of wheel ``w``, in contact order (the same sums)."""
+        for c in range(ncon):
+            r = max(geom_roller[cgeom[c, 0]], geom_roller[cgeom[c, 1]])
+            if r >= 0:
+                _contactForce(m, d, c, f6.ctypes.data)
+                out[r // n_rollers] += f6[0]
 
     # not cached: the C functions' addresses are compiled in (they change per process)
     @_numba.njit(nogil=True, error_model="numpy", cache=False)

@@ -173,8 +173,9 @@ class MujocoBatch:
     def _read_out(self, i):
         """Env ``i``'s end-of-period rows (see :meth:`_init_readout`)."""
         s = self.sims[i]
-        self._P[i], self._V[i] = s.get_state()
-        self._D[i] = s.body_acceleration()
+        p, v = s.get_state()
+        self._P[i], self._V[i] = p, v
+        self._D[i] = s.body_acceleration((p, v))
         self._E[i] = (abs(s.roll()), float(s.wheel_normal_forces().min()))
         self._fresh[i] = True
 
@@ -184,12 +185,12 @@ class MujocoBatch:
                 self._read_out(i)
 
     # -------------------------------------------------------------- stepping
-    def _advance(self, chunk, tau):
+    def _advance(self, chunk, tau, clipped):
         n_sub = self.n_sub
         for i in chunk:
             s = self.sims[i]
             s.data.ctrl[s.index.actuators] = tau[i]
-            s.last_clipped = bool(np.any(np.abs(tau[i]) > s.params.tau_max))
+            s.last_clipped = bool(clipped[i])
             before = s.warning_count()
             s.advance(n_sub)
             s.finish_period()
@@ -209,10 +210,12 @@ class MujocoBatch:
             raise StateShapeError(f"tau must have shape ({self.n_envs}, {self.n_w}); got {tau.shape}")
         if not np.all(np.isfinite(tau)):
             raise StateShapeError("tau contains NaN or inf")
+        tmax = np.array([p.tau_max for p in self._params])
+        clipped = np.any(np.abs(tau) > tmax[:, None], axis=1)
         if self._pool is None:
-            self._advance(range(self.n_envs), tau)
+            self._advance(range(self.n_envs), tau, clipped)
         else:
-            for f in [self._pool.submit(self._advance, c, tau) for c in self._chunks]:
+            for f in [self._pool.submit(self._advance, c, tau, clipped) for c in self._chunks]:
                 f.result()
         p, v = self.get_state()
         p[self._bad] = np.nan

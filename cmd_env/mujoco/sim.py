@@ -230,8 +230,7 @@ class MujocoCMD:
         resumed."""
         m, d = self.model, self.data
         kern, args, integrate = _fast.advance_current, self._args, self._integrate
-        self._check_contacts()
-        left = n_substeps
+        left = n_substeps  # (the views' address is checked by the kernel, at every step)
         while left:
             k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._ncon_ref,
                      self._cptr_ref, self._cview or 0, self._cgeom, self._cpos, *args)
@@ -255,18 +254,19 @@ class MujocoCMD:
             self._apply_rolling_friction()
         mujoco.mj_forward(self.model, self.data)
 
-    def body_acceleration(self) -> np.ndarray:
+    def body_acceleration(self, state=None) -> np.ndarray:
         """``(v_x_dot, v_y_dot, phi_ddot, theta_p_ddot)`` (4,) from MuJoCo's ``qacc`` of the
         free joint (after :meth:`finish_period`: at the end of the period), in the body frame:
         with ``(x_ddot, y_ddot)`` the world linear acceleration of B, ``alpha`` the angular
         acceleration (local frame; world ``R alpha``), ``c, s = cos, sin phi``:
         ``v_x_dot = c x_ddot + s y_ddot + phi_dot v_y``, ``v_y_dot = -s x_ddot + c y_ddot -
         phi_dot v_x``, ``phi_ddot = (R alpha)_z``, ``theta_p_ddot = alpha_x`` (about the axle).
-        Exact for zero roll, like :func:`cmd_env.mujoco.bridge.qpos_qvel_to_state`."""
+        Exact for zero roll, like :func:`cmd_env.mujoco.bridge.qpos_qvel_to_state`.
+        ``state``: ``get_state()`` of the current data if the caller has it (not recomputed)."""
         d = self.data
         r = self.index.root_dof
         R = d.xmat[self.index.pendulum_body].reshape(3, 3)
-        p, v = self.get_state()
+        p, v = self.get_state() if state is None else state
         c, s = np.cos(p[2]), np.sin(p[2])
         xdd, ydd = float(d.qacc[r]), float(d.qacc[r + 1])
         alpha = np.asarray(d.qacc[r + 3:r + 6], dtype=float)
@@ -277,6 +277,9 @@ class MujocoCMD:
     def warning_count(self) -> int:
         """How many times MuJoCo has flagged a numerical blow-up (bad qpos/qvel/qacc: it then
         resets the data) since the last reset; compare before and after a step."""
+        if self._compiled:  # (the same counters, through a view: no Python wrappers)
+            w = self._warn_ref
+            return int(w[_BAD_WARNINGS[0]]) + int(w[_BAD_WARNINGS[1]]) + int(w[_BAD_WARNINGS[2]])
         w = self.data.warning
         return sum(int(w[k].number) for k in _BAD_WARNINGS)
 
@@ -345,6 +348,8 @@ class MujocoCMD:
         if self._compiled:
             self._m_addr, self._d_addr = m._address, d._address
             self._ncon_ref, self._cptr_ref = _fast.data_scalars(d)
+            self._warn_ref = _fast.warning_numbers(d)
+            self._f6 = np.zeros(6)
             self._icode = _fast.INTEGRATOR_CODE[self.options.integrator]
 
     def _check_contacts(self) -> None:
@@ -399,7 +404,11 @@ class MujocoCMD:
         d, m = self.data, self.model
         out = np.zeros(self.n_w)
         n = d.ncon
-        if n:
+        if n and self._compiled and self._cview is not None and int(self._cptr_ref[0]) == self._cview:
+            # compiled (_fast.wheel_normal_forces): the same contacts, forces and sums
+            _fast.wheel_normal_forces(self._m_addr, self._d_addr, n, self._cgeom, self._geom_roller,
+                                      self.index.n_rollers, out, self._f6)
+        elif n:
             r = self._geom_roller[d.contact.geom[:n]].max(axis=1)
             f6 = np.zeros(6)
             nr = self.index.n_rollers

@@ -190,3 +190,26 @@ def test_batch_read_out_equals_the_envs_read_afresh():
     with pytest.raises(ParameterError, match="threshold"):
         b.tipped(2.0)
     b.close()
+
+
+def test_compiled_wheel_forces_and_warning_counters_equal_the_python_reads():
+    """``wheel_normal_forces`` (compiled ``mj_contactForce`` sums) and ``warning_count`` (a
+    view of ``mjData.warning``) against the Python reads of a twin on the same trajectory,
+    including a real blow-up (NaN velocity: MuJoCo warns and resets)."""
+    a, b = _pair()
+    rng = np.random.default_rng(8)
+    for _ in range(15):
+        tau = rng.uniform(-0.3, 0.3, P.n_w)
+        a.step(tau, 10)
+        b.step(tau, 10)
+        assert a.data.ncon == b.data.ncon
+        np.testing.assert_array_equal(a.wheel_normal_forces(), b.wheel_normal_forces())
+    assert a.wheel_normal_forces().sum() > 0
+    W = (P.m_p + P.n_w * P.m_w) * 9.81
+    a.set_state(np.zeros(4), np.zeros(4))
+    assert abs(a.wheel_normal_forces().sum() - W) < 0.05 * W  # at rest: the robot's weight
+    assert a.warning_count() == b.warning_count() == 0
+    for s in (a, b):
+        s.data.qvel[s.index.roller_dof[0, 0]] = np.nan
+        s.step(np.zeros(P.n_w), 2)
+    assert a.warning_count() == b.warning_count() == 1
