@@ -14,10 +14,13 @@ trajectory of a single env seeded the same way, bit for bit (tested against Gymn
 
 Threads: each env is its own :class:`~cmd_env.mujoco.sim.MujocoCMD` (own ``MjModel``: the
 massless-roller emulation writes the roller damping into the model every step). The envs are
-split into ``n_threads`` contiguous chunks, each advanced by one worker of a thread pool; the
-per-step work (:func:`cmd_env.mujoco._fast.pre_step`, compiled, ``nogil``) and ``mj_step`` /
-``mj_forward`` release the GIL, so the chunks' physics runs on several cores; what holds the
-GIL per step is the Python loop and the calls' dispatch (~10 % of a step). ``mujoco.rollout``
+split into ``n_threads`` contiguous chunks, each advanced by one worker of a thread pool. A
+period's physics steps are one compiled call that releases the GIL for the whole period
+(:func:`cmd_env.mujoco._fast.advance_current`, ``MujocoOptions.compiled_period``; the Python
+loop, if it is off, releases it per MuJoCo call), then ``mj_forward``; the worker also reads
+the env's end-of-period state, derivative and constraint values (:meth:`_read_out`), so that
+this Python work overlaps the other workers' physics instead of running alone after the join
+(~17 % of a serial batched step holds the GIL, docs/mujoco.md "Speed"). ``mujoco.rollout``
 is not used: it cannot run the per-step ``pre_step`` that the model needs between physics
 steps. Results do not depend on ``n_threads`` (each model is stepped by one thread, in order;
 tested).
