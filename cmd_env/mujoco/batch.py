@@ -14,10 +14,13 @@ trajectory of a single env seeded the same way, bit for bit (tested against Gymn
 
 Threads: each env is its own :class:`~cmd_env.mujoco.sim.MujocoCMD` (own ``MjModel``: the
 massless-roller emulation writes the roller damping into the model every step). The envs are
-split into ``n_threads`` contiguous chunks, each advanced by one worker of a thread pool; the
-per-step work (:func:`cmd_env.mujoco._fast.pre_step`, compiled, ``nogil``) and ``mj_step`` /
-``mj_forward`` release the GIL, so the chunks' physics runs on several cores; what holds the
-GIL per step is the Python loop and the calls' dispatch (~10 % of a step). ``mujoco.rollout``
+split into ``n_threads`` contiguous chunks, each advanced by one worker of a thread pool. A
+period's physics steps are one compiled call that releases the GIL for the whole period
+(:func:`cmd_env.mujoco._fast.advance_current`, ``MujocoOptions.compiled_period``; the Python
+loop, if it is off, releases it per MuJoCo call), then ``mj_forward``; the worker also reads
+the env's end-of-period state, derivative and constraint values (:meth:`_read_out`), so that
+this Python work overlaps the other workers' physics instead of running alone after the join
+(~17 % of a serial batched step holds the GIL, docs/mujoco.md "Speed"). ``mujoco.rollout``
 is not used: it cannot run the per-step ``pre_step`` that the model needs between physics
 steps. Results do not depend on ``n_threads`` (each model is stepped by one thread, in order;
 tested).
@@ -83,6 +86,7 @@ class MujocoBatch:
         self.n_sub = self._substeps(self.sims[0])
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
         self._bad = np.zeros(self.n_envs, dtype=bool)
+        self._init_readout()
         self._start_pool()
         self._renderer = None
         self._render_index = None
@@ -91,6 +95,15 @@ class MujocoBatch:
         bounds = np.linspace(0, self.n_envs, self.n_threads + 1).round().astype(int)
         self._chunks = [range(bounds[k], bounds[k + 1]) for k in range(self.n_threads)]
         self._pool = ThreadPoolExecutor(self.n_threads) if self.n_threads > 1 else None
+
+    def _init_readout(self):
+        """The end-of-period read-out, filled by the workers (:meth:`_advance`): state (P, V),
+        ``state_derivative`` rows (D), ``(|roll|, min normal force)`` rows (E); ``_fresh[i]``:
+        row ``i`` is that of env ``i``'s current MuJoCo state (cleared by every state change)."""
+        n = self.n_envs
+        self._P, self._V, self._D = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 4))
+        self._E = np.empty((n, 2))
+        self._fresh = np.zeros(n, dtype=bool)
 
     # -------------------------------------------------------------- construction
     def _make(self, params):
@@ -109,6 +122,7 @@ class MujocoBatch:
             if params[j] != self._params[i]:
                 self._params[i] = params[j]
                 self.sims[i] = self._make(params[j])
+                self._fresh[i] = False
                 self._lam[i] = params[j].Lambda
                 if self._render_index == i:
                     self.close_renderer()
@@ -139,31 +153,54 @@ class MujocoBatch:
             self.sims[i].reset()
             self.sims[i].set_state(pi, vi)
             self._bad[i] = False
+            self._fresh[i] = False
 
     def set_state(self, idx, p, v):
         """Change the state of envs ``idx`` mid-episode (pushes)."""
         for i, pi, vi in zip(*self._rows(idx, p, v)):
             self.sims[i].set_state(pi, vi)
+            self._fresh[i] = False
 
     def get_state(self, unwrap: bool = False):
-        """``(p, v)``, (n_envs, 4) each (copies); ``unwrap``: continuous headings."""
-        P = np.empty((self.n_envs, 4))
-        V = np.empty((self.n_envs, 4))
-        for i, s in enumerate(self.sims):
-            P[i], V[i] = s.get_state(unwrap)
+        """``(p, v)``, (n_envs, 4) each (copies); ``unwrap``: continuous headings.
+
+        After :meth:`step` the rows are those the workers read at the end of the period (the
+        same ``MujocoCMD.get_state`` values, computed in the threads); rows of envs whose
+        state was changed since are read now."""
+        self._refresh()
+        P, V = self._P.copy(), self._V.copy()
+        if unwrap:
+            P[:, 2] = [s._phi for s in self.sims]
         return P, V
 
+    def _read_out(self, i):
+        """Env ``i``'s end-of-period rows (see :meth:`_init_readout`)."""
+        s = self.sims[i]
+        p, v = s.get_state()
+        self._P[i], self._V[i] = p, v
+        self._D[i] = s.body_acceleration((p, v))
+        self._E[i] = (abs(s.roll()), float(s.wheel_normal_forces().min()))
+        self._fresh[i] = True
+
+    def _refresh(self):
+        if not self._fresh.all():
+            for i in np.nonzero(~self._fresh)[0]:
+                self._read_out(i)
+
     # -------------------------------------------------------------- stepping
-    def _advance(self, chunk, tau):
+    def _advance(self, chunk, tau, clipped):
         n_sub = self.n_sub
         for i in chunk:
             s = self.sims[i]
             s.data.ctrl[s.index.actuators] = tau[i]
-            s.last_clipped = bool(np.any(np.abs(tau[i]) > s.params.tau_max))
+            s.last_clipped = bool(clipped[i])
             before = s.warning_count()
             s.advance(n_sub)
             s.finish_period()
             self._bad[i] = s.warning_count() > before
+            # the read-out here, in the worker: its Python overlaps the other workers'
+            # GIL-free physics (after the join it would run alone)
+            self._read_out(i)
 
     def step(self, tau):
         """Advance every env by one control period with torques ``tau`` (n_envs, n_w).
@@ -176,10 +213,12 @@ class MujocoBatch:
             raise StateShapeError(f"tau must have shape ({self.n_envs}, {self.n_w}); got {tau.shape}")
         if not np.all(np.isfinite(tau)):
             raise StateShapeError("tau contains NaN or inf")
+        tmax = np.array([p.tau_max for p in self._params])
+        clipped = np.any(np.abs(tau) > tmax[:, None], axis=1)
         if self._pool is None:
-            self._advance(range(self.n_envs), tau)
+            self._advance(range(self.n_envs), tau, clipped)
         else:
-            for f in [self._pool.submit(self._advance, c, tau) for c in self._chunks]:
+            for f in [self._pool.submit(self._advance, c, tau, clipped) for c in self._chunks]:
                 f.result()
         p, v = self.get_state()
         p[self._bad] = np.nan
@@ -188,18 +227,23 @@ class MujocoBatch:
 
     def state_derivative(self) -> np.ndarray:
         """(n_envs, 4) ``v_dot`` at the end of the last step (:meth:`MujocoCMD.body_acceleration`)."""
-        D = np.array([s.body_acceleration() for s in self.sims])
+        self._refresh()
+        D = self._D.copy()
         D[self._bad] = np.nan
         return D
 
     def extra_constraints(self) -> np.ndarray:
         """(n_envs, 2) ``(|roll| [rad], smallest wheel normal force [N])`` at the end of the
         last step (:meth:`MujocoCMD.roll`, :meth:`MujocoCMD.wheel_normal_forces`)."""
-        return np.array([[abs(s.roll()), float(s.wheel_normal_forces().min())] for s in self.sims])
+        self._refresh()
+        return self._E.copy()
 
     # -------------------------------------------------------------- what the analytic state drops
     def tipped(self, threshold: float = 0.2) -> np.ndarray:
-        """(n_envs,) bool: ``|roll| > threshold`` (fallen over sideways)."""
+        """(n_envs,) bool: ``|roll| > threshold`` (fallen over sideways; ``MujocoCMD.tipped``)."""
+        if threshold == 0.2:  # (the envs' call: the |roll| column of the read-out)
+            self._refresh()
+            return self._E[:, 0] > 0.2
         return np.array([s.tipped(threshold) for s in self.sims])
 
     def roll(self) -> np.ndarray:
@@ -221,7 +265,7 @@ class MujocoBatch:
         d = self.__dict__.copy()
         d["_data"] = [{k: np.array(getattr(s.data, k)) for k in _DATA_FIELDS} for s in self.sims]
         d["_phi"] = [s._phi for s in self.sims]
-        for k in ("sims", "_pool", "_chunks", "_renderer"):
+        for k in ("sims", "_pool", "_chunks", "_renderer", "_P", "_V", "_D", "_E", "_fresh"):
             d.pop(k, None)
         return d
 
@@ -233,6 +277,7 @@ class MujocoBatch:
         self._renderer = None
         self._render_index = None
         self.sims = [self._make(p) for p in self._params]
+        self._init_readout()
         for s, fields, phi in zip(self.sims, data, phis):
             for k, val in fields.items():
                 if k == "time":

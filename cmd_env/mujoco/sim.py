@@ -188,7 +188,9 @@ class MujocoCMD:
         ``data.ctrl``, then the heading update; no checks (:meth:`step` checks). What
         :meth:`step` and the batched backend's threads run."""
         m, d = self.model, self.data
-        if self._flags and self._current:
+        if self._flags and self._current and self._compiled:
+            self._advance_compiled(n_substeps)
+        elif self._flags and self._current:
             # roller_contacts="current": mj_step split at the position stage (mj_step is
             # checkPos, checkVel, forward, checkAcc, integrator), the per-step work in between
             self._check_contacts()
@@ -219,6 +221,28 @@ class MujocoCMD:
                 mujoco.mj_step(m, d)
         self._track_heading()
 
+    def _advance_compiled(self, n_substeps: int) -> None:
+        """:meth:`advance`'s ``roller_contacts="current"`` loop as one compiled, GIL-free call
+        (:func:`cmd_env.mujoco._fast.advance_current`: the same MuJoCo functions in the same
+        order, called from numba). When a physics step finds contacts that the contact views do
+        not cover (the first contact of a model, or MuJoCo moved its contact array) the call
+        returns after that step's position stage; the step is finished here and the loop
+        resumed."""
+        m, d = self.model, self.data
+        kern, args, integrate = _fast.advance_current, self._args, self._integrate
+        left = n_substeps  # (the views' address is checked by the kernel, at every step)
+        while left:
+            k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._ncon_ref,
+                     self._cptr_ref, self._cview or 0, self._cgeom, self._cpos, *args)
+            if k >= 0:
+                return
+            self._check_contacts()  # (rebinds: the step's contacts are there)
+            _fast.pre_step(d.ncon, self._cgeom, self._cpos, *args)
+            mujoco.mj_forwardSkip(m, d, _STAGE_POS, 0)
+            mujoco.mj_checkAcc(m, d)
+            integrate(m, d)
+            left -= -k  # the -1 - k steps before it and this one
+
     def finish_period(self) -> None:
         """Accelerations and contact forces at the end of a control period: ``mj_forward`` at
         the final state under the period's torques (with the rolling-friction torque of that
@@ -230,18 +254,19 @@ class MujocoCMD:
             self._apply_rolling_friction()
         mujoco.mj_forward(self.model, self.data)
 
-    def body_acceleration(self) -> np.ndarray:
+    def body_acceleration(self, state=None) -> np.ndarray:
         """``(v_x_dot, v_y_dot, phi_ddot, theta_p_ddot)`` (4,) from MuJoCo's ``qacc`` of the
         free joint (after :meth:`finish_period`: at the end of the period), in the body frame:
         with ``(x_ddot, y_ddot)`` the world linear acceleration of B, ``alpha`` the angular
         acceleration (local frame; world ``R alpha``), ``c, s = cos, sin phi``:
         ``v_x_dot = c x_ddot + s y_ddot + phi_dot v_y``, ``v_y_dot = -s x_ddot + c y_ddot -
         phi_dot v_x``, ``phi_ddot = (R alpha)_z``, ``theta_p_ddot = alpha_x`` (about the axle).
-        Exact for zero roll, like :func:`cmd_env.mujoco.bridge.qpos_qvel_to_state`."""
+        Exact for zero roll, like :func:`cmd_env.mujoco.bridge.qpos_qvel_to_state`.
+        ``state``: ``get_state()`` of the current data if the caller has it (not recomputed)."""
         d = self.data
         r = self.index.root_dof
         R = d.xmat[self.index.pendulum_body].reshape(3, 3)
-        p, v = self.get_state()
+        p, v = self.get_state() if state is None else state
         c, s = np.cos(p[2]), np.sin(p[2])
         xdd, ydd = float(d.qacc[r]), float(d.qacc[r + 1])
         alpha = np.asarray(d.qacc[r + 3:r + 6], dtype=float)
@@ -252,6 +277,9 @@ class MujocoCMD:
     def warning_count(self) -> int:
         """How many times MuJoCo has flagged a numerical blow-up (bad qpos/qvel/qacc: it then
         resets the data) since the last reset; compare before and after a step."""
+        if self._compiled:  # (the same counters, through a view: no Python wrappers)
+            w = self._warn_ref
+            return int(w[_BAD_WARNINGS[0]]) + int(w[_BAD_WARNINGS[1]]) + int(w[_BAD_WARNINGS[2]])
         w = self.data.warning
         return sum(int(w[k].number) for k in _BAD_WARNINGS)
 
@@ -315,6 +343,14 @@ class MujocoCMD:
         self._cgeom = np.lib.stride_tricks.as_strided(np.zeros(2, np.int32), (1, 2), (8, 4))
         self._cpos = np.lib.stride_tricks.as_strided(np.zeros(3), (1, 3), (24, 8))
         self._cview = None
+        # the compiled period loop (MujocoOptions.compiled_period; _fast.advance_current)
+        self._compiled = self.options.compiled_period and _fast.c_api() is None
+        if self._compiled:
+            self._m_addr, self._d_addr = m._address, d._address
+            self._ncon_ref, self._cptr_ref = _fast.data_scalars(d)
+            self._warn_ref = _fast.warning_numbers(d)
+            self._f6 = np.zeros(6)
+            self._icode = _fast.INTEGRATOR_CODE[self.options.integrator]
 
     def _check_contacts(self) -> None:
         """(Re)bind the contact views if there are contacts and they are unbound or moved."""
@@ -368,7 +404,11 @@ class MujocoCMD:
         d, m = self.data, self.model
         out = np.zeros(self.n_w)
         n = d.ncon
-        if n:
+        if n and self._compiled and self._cview is not None and int(self._cptr_ref[0]) == self._cview:
+            # compiled (_fast.wheel_normal_forces): the same contacts, forces and sums
+            _fast.wheel_normal_forces(self._m_addr, self._d_addr, n, self._cgeom, self._geom_roller,
+                                      self.index.n_rollers, out, self._f6)
+        elif n:
             r = self._geom_roller[d.contact.geom[:n]].max(axis=1)
             f6 = np.zeros(6)
             nr = self.index.n_rollers
