@@ -262,16 +262,13 @@ class MujocoBackend:
                                                     mujoco.mjtWarning.mjWARN_BADQPOS))
 
     def step(self, tau):
-        import mujoco
-
         before = self._bad_count()
         self.sim.step(np.asarray(tau, float).reshape(self.n_w), self.n_sub)
         # accelerations and contact forces at the end of the period (mj_step leaves those of
         # the start of its last physics step): mj_forward at the final state and torques. It
         # integrates nothing and leaves qacc_warmstart alone, so the trajectory is unchanged.
-        if self.sim._torque_rf:
-            self.sim._apply_rolling_friction()
-        mujoco.mj_forward(self.sim.model, self.sim.data)
+        # (MujocoCMD.finish_period: with the model's contact selection, as MujocoBatch)
+        self.sim.finish_period()
         p, v = self.get_state()
         self._bad = self._bad_count() > before
         if self._bad:
@@ -333,8 +330,6 @@ class MujocoBackend:
         return d
 
     def __setstate__(self, d):
-        import mujoco
-
         from cmd_env.mujoco.sim import MujocoCMD
 
         data = d.pop("_data")
@@ -347,7 +342,7 @@ class MujocoBackend:
                 self.sim.data.time = float(val)
             else:
                 getattr(self.sim.data, k)[...] = val
-        mujoco.mj_forward(self.sim.model, self.sim.data)
+        self.sim.forward()
 
     def tipped(self):
         """(1,) bool: the robot rolled over about b_y (|roll| > 0.2 rad, ``MujocoCMD.tipped``)."""

@@ -114,3 +114,45 @@ def pre_step(ncon, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller
             if free[j]:
                 qvel[roller_dofs[j]] = v_x * spin_per_vx[j]
             dof_damping[roller_dofs[j]] = damp[j]
+
+
+def contact_records(data):
+    """``(address, raw (n * stride,) uint8, stride, dist (n,) float64)``: the bytes of ``data``'s
+    contact array (as many records as its arena can hold) and a view of each record's ``dist``,
+    or ``None`` while it has no contact. Same validity rules as :func:`contact_views`."""
+    c = data.contact
+    if len(c.dist) == 0:
+        return None
+    base = c.dist.__array_interface__["data"][0]
+    stride = c.geom.strides[0]
+    n_max = max(1, int(data.narena) // stride)
+    raw = np.ctypeslib.as_array((ctypes.c_uint8 * (stride * n_max)).from_address(base))
+    dist = np.lib.stride_tricks.as_strided(raw.view(np.float64), (n_max,), (stride,))
+    return base, raw, stride, dist
+
+
+@jit
+def one_contact_per_wheel(ncon, cgeom, cdist, raw, stride, geom_roller, n_rollers, best):
+    """Keep one roller contact per wheel, the deepest (smallest ``dist``; the first on a tie),
+    and every non-roller contact, in their order: the dropped records are squeezed out of the
+    contact array in place (``raw``: its bytes). ``best``: scratch (n_w,) int64. Returns the new
+    contact count (the caller sets ``data.ncon`` and rebuilds the constraints if it changed)."""
+    for w in range(best.shape[0]):
+        best[w] = -1
+    for c in range(ncon):
+        r = max(geom_roller[cgeom[c, 0]], geom_roller[cgeom[c, 1]])
+        if r < 0:
+            continue
+        w = r // n_rollers
+        if best[w] < 0 or cdist[c] < cdist[best[w]]:
+            best[w] = c
+    j = 0
+    for c in range(ncon):
+        r = max(geom_roller[cgeom[c, 0]], geom_roller[cgeom[c, 1]])
+        if r >= 0 and best[r // n_rollers] != c:
+            continue
+        if j != c:  # records before c are already final, so the copy never reads a moved one
+            for k in range(stride):
+                raw[j * stride + k] = raw[c * stride + k]
+        j += 1
+    return j

@@ -226,8 +226,6 @@ class MujocoBatch:
         return d
 
     def __setstate__(self, d):
-        import mujoco
-
         data, phis = d.pop("_data"), d.pop("_phi")
         self.__dict__.update(d)
         self._renderer = None
@@ -240,7 +238,7 @@ class MujocoBatch:
                 else:
                     getattr(s.data, k)[...] = val
             s._phi = phi
-            mujoco.mj_forward(s.model, s.data)
+            s.forward()
         self._start_pool()
 
     # -------------------------------------------------------------- rendering / closing

@@ -66,6 +66,7 @@ JACOBIANS = {
 ROLLING_FRICTION = ("torque", "damping")
 ROLLER_SPIN = ("massless", "physical")
 ROLLER_CONTACTS = ("previous", "current")
+WHEEL_CONTACTS = ("deepest", "all")
 
 #: CMDParams.friction models the MuJoCo model reproduces (joint damping = Rayleigh dissipation)
 SUPPORTED_FRICTION = ("rayleigh",)
@@ -167,6 +168,16 @@ class MujocoOptions:
             position stage -- one physics step stale, so a roller that has just touched the
             floor is still spun freely and undamped for one step, which tipped Figs 5-7 over
             (docs/mujoco.md "Stale contacts").
+        wheel_contacts: which roller--floor contacts of a wheel carry load: ``"deepest"``
+            (default): one per wheel, the deepest (smallest distance), as on a real Mecanum
+            wheel whose rollers are truncated at the hand-over so that one roller carries the
+            wheel; :class:`MujocoCMD` drops the others after the collision stage of every
+            physics step and rebuilds the constraints. ``"all"`` (the model before issue #10's
+            turning-drag fix): every contact -- the overlapping barrels of two neighbouring
+            rollers then touch together around each hand-over, ~``2 dx`` apart along the axle;
+            turning makes their floor velocities differ by ``phi_dot * 2 dx``, mostly along the
+            roller axis, so one of them scrubs at ``mu N``: turning drag 1.8-2.9x the analytic
+            model's at mu = 3 (docs/mujoco.md "Turning drag").
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
@@ -194,6 +205,7 @@ class MujocoOptions:
     suspension_damping_ratio: float = 0.7
     roller_spin: str = "massless"
     roller_contacts: str = "current"
+    wheel_contacts: str = "deepest"
 
     def __post_init__(self):
         def chk(name, ok, allowed):
@@ -247,6 +259,7 @@ class MujocoOptions:
                 "None (rigid axle) or a spring rate > 0 N/m")
         chk("roller_spin", _choice(self.roller_spin, ROLLER_SPIN), f"one of {ROLLER_SPIN}")
         chk("roller_contacts", _choice(self.roller_contacts, ROLLER_CONTACTS), f"one of {ROLLER_CONTACTS}")
+        chk("wheel_contacts", _choice(self.wheel_contacts, WHEEL_CONTACTS), f"one of {WHEEL_CONTACTS}")
         chk("suspension_damping_ratio", _finite(self.suspension_damping_ratio) and self.suspension_damping_ratio >= 0,
             ">= 0")
         # store plain Python types (numpy scalars are accepted on input)

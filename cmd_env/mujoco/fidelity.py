@@ -49,6 +49,9 @@ STEADY_GRID = (
 TOL_POWER = 0.10  # |P_mujoco / P_analytic - 1| (steady velocity per torque)
 TOL_KIN = 0.03  # |v - v_cmd| / |v_cmd| (weighted)
 L_SCALE = 0.105  # m: phi_dot -> speed scale in combined errors (max |l_i| of the paper robot)
+#: open-loop yaw rows of the envelope study (cmd_env.mujoco.drag.open_loop_yaw)
+YAW_RATES = (2.0, 4.0, 6.0)
+YAW_SECONDS = 15.0
 
 
 def analytic_dissipation(body_vel, params: CMDParams) -> float:
@@ -146,6 +149,19 @@ def envelope_report(params: CMDParams, quick: bool = False, progress=print) -> s
                              f"{r.normal_force_min:.1f} |")
                 progress(f"  steady {label} {s:g} mu={mu:g}: kin {100 * r.kin_error:.1f} %, P ratio {r.power_ratio:.2f}")
         lines.append("")
+    from cmd_env.mujoco.drag import open_loop_yaw
+
+    lines += ["## Open-loop yaw: steady turning rate per torque (default friction)", "",
+              "From pure yaw at phi_dot_0, held upright, the wheels get the analytic model's steady "
+              f"torques `(k_vw + k_rw) J (0, 0, phi_dot_0)` for {YAW_SECONDS:g} s (~3 yaw time constants): "
+              "in the analytic model phi_dot stays phi_dot_0 (closed form; no roller spins in pure yaw). "
+              "`ratio` = MuJoCo's phi_dot (mean over the last quarter) / phi_dot_0.", "",
+              "| phi_dot_0 [rad/s] | torques [mN m] | phi_dot MuJoCo [rad/s] | ratio |", "|---|---|---|---|"]
+    for w0 in (YAW_RATES[:1] if quick else YAW_RATES):
+        r = open_loop_yaw(params, w0, t_end=3.0 if quick else YAW_SECONDS)
+        lines.append(f"| {w0:g} | {_v(1e3 * r['tau'])} | {r['phi_dot_end']:.3f} | {r['rate_per_torque_ratio']:.3f} |")
+        progress(f"  open-loop yaw {w0:g}: ratio {r['rate_per_torque_ratio']:.3f}")
+    lines.append("")
     lines += ["## 1 s transients: the LQR baseline, velocity-reference step from rest", "",
               "| reference (v_x, v_y, phi_dot) | fell | max abs dv (v_x, v_y, phi_dot, theta_p_dot) | max abs d theta_p [rad] | v at 1 s analytic | v at 1 s MuJoCo |",
               "|---|---|---|---|---|---|"]

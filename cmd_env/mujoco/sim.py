@@ -61,6 +61,10 @@ class MujocoCMD:
         self._torque_rf = self.options.rolling_friction == "torque" and params.k_rw > 0
         self._massless = self.options.roller_spin == "massless" and params.k_vr > 0
         self._current = self.options.roller_contacts == "current"
+        # wheel_contacts="deepest": one load-carrying contact per wheel (_select_contacts)
+        self._one = self.options.wheel_contacts == "deepest"
+        self._island = not (self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_ISLAND))
+        self._best = np.zeros(params.n_w, dtype=np.int64)
         self._integrate = {"euler": mujoco.mj_Euler, "implicit": mujoco.mj_implicit,
                            "implicitfast": mujoco.mj_implicit,
                            "rk4": lambda m, d: mujoco.mj_RungeKutta(m, d, 4)}[self.options.integrator]
@@ -131,7 +135,7 @@ class MujocoCMD:
             roll_int += roll * self.dt
             self.data.xfrc_applied[b, 3:6] = ((-60.0 * th - 3.0 * thd) * axle
                                               - (60.0 * roll + 3.0 * roll_rate + 1200.0 * roll_int) * n)
-            mujoco.mj_step(self.model, self.data)
+            self._plain_step()
         z = self.sensors.base_height()
         self.data.xfrc_applied[:] = 0
         return float(z - env)
@@ -146,7 +150,7 @@ class MujocoCMD:
         state_to_qpos_qvel(self.built, self.data.qpos, self.data.qvel, p, v, self.geometries,
                            self.z_offset)
         self.data.qacc_warmstart[:] = 0
-        mujoco.mj_forward(self.model, self.data)
+        self.forward()
 
     def get_state(self, unwrap: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """``(p (4,), v (4,))`` in analytic coordinates.
@@ -188,7 +192,9 @@ class MujocoCMD:
         ``data.ctrl``, then the heading update; no checks (:meth:`step` checks). What
         :meth:`step` and the batched backend's threads run."""
         m, d = self.model, self.data
-        if self._flags and self._current:
+        if self._one:
+            self._advance_one_contact(n_substeps)
+        elif self._flags and self._current:
             # roller_contacts="current": mj_step split at the position stage (mj_step is
             # checkPos, checkVel, forward, checkAcc, integrator), the per-step work in between
             self._check_contacts()
@@ -219,6 +225,84 @@ class MujocoCMD:
                 mujoco.mj_step(m, d)
         self._track_heading()
 
+    def _advance_one_contact(self, n_substeps: int) -> None:
+        """:meth:`advance` with ``wheel_contacts="deepest"``: every physics step is ``mj_step``
+        split after the position stage, where :meth:`_select_contacts` keeps one contact per
+        wheel; the per-step work (:meth:`pre_step`) runs before the step on the last step's
+        contacts (``roller_contacts="previous"``) or after the selection on the current ones."""
+        m, d = self.model, self.data
+        self._check_contacts()
+        kern, args, skip, integrate = _fast.pre_step, self._args, _STAGE_POS, self._integrate
+        pre, current = self._flags, self._current
+        for _ in range(n_substeps):
+            if pre and not current:
+                n = d.ncon
+                if n and self._cview is None:
+                    self._check_contacts()
+                kern(n, self._cgeom, self._cpos, *args)
+            mujoco.mj_checkPos(m, d)
+            mujoco.mj_checkVel(m, d)
+            mujoco.mj_fwdPosition(m, d)
+            self._select_contacts()
+            mujoco.mj_sensorPos(m, d)
+            if pre and current:
+                kern(d.ncon, self._cgeom, self._cpos, *args)
+            mujoco.mj_forwardSkip(m, d, skip, 0)
+            mujoco.mj_checkAcc(m, d)
+            integrate(m, d)
+
+    def _select_contacts(self) -> None:
+        """``wheel_contacts="deepest"``: after the collision stage, keep one roller contact per
+        wheel -- the deepest -- and rebuild the constraints from the remaining contacts
+        (``mj_makeConstraint``, ``mj_island``, ``mj_projectConstraint``: what ``mj_fwdPosition``
+        runs after ``mj_collision``; the transmission does not depend on contacts). Nothing is
+        rebuilt on the (most) steps where no wheel has two contacts."""
+        d = self.data
+        n = d.ncon
+        if n < 2:
+            return
+        if self._cview is None or _fast.contact_address(d) != self._cview:
+            self._check_contacts()
+        k = _fast.one_contact_per_wheel(n, self._cgeom, self._cdist, self._craw, self._cstride,
+                                        self._geom_roller, self.index.n_rollers, self._best)
+        if k != n:
+            m = self.model
+            d.ncon = k
+            mujoco.mj_makeConstraint(m, d)
+            if self._island:
+                mujoco.mj_island(m, d)
+            mujoco.mj_projectConstraint(m, d)
+
+    def _plain_step(self) -> None:
+        """One physics step without the per-step work: ``mj_step``, with the contact selection
+        of ``wheel_contacts="deepest"`` (the same split as :meth:`_advance_one_contact`)."""
+        m, d = self.model, self.data
+        if not self._one:
+            mujoco.mj_step(m, d)
+            return
+        mujoco.mj_checkPos(m, d)
+        mujoco.mj_checkVel(m, d)
+        mujoco.mj_fwdPosition(m, d)
+        self._select_contacts()
+        mujoco.mj_sensorPos(m, d)
+        mujoco.mj_forwardSkip(m, d, _STAGE_POS, 0)
+        mujoco.mj_checkAcc(m, d)
+        self._integrate(m, d)
+
+    def forward(self) -> None:
+        """``mj_forward`` of this model: with ``wheel_contacts="deepest"`` split after the
+        position stage for :meth:`_select_contacts` (``mj_fwdPosition``, selection,
+        ``mj_sensorPos``, ``mj_forwardSkip(mjSTAGE_POS)``), so that the contact forces and
+        accelerations it leaves are those of the model that :meth:`advance` steps."""
+        m, d = self.model, self.data
+        if not self._one:
+            mujoco.mj_forward(m, d)
+            return
+        mujoco.mj_fwdPosition(m, d)
+        self._select_contacts()
+        mujoco.mj_sensorPos(m, d)
+        mujoco.mj_forwardSkip(m, d, _STAGE_POS, 0)
+
     def finish_period(self) -> None:
         """Accelerations and contact forces at the end of a control period: ``mj_forward`` at
         the final state under the period's torques (with the rolling-friction torque of that
@@ -228,7 +312,7 @@ class MujocoCMD:
         :meth:`step` loop differ after the first period (both deterministic)."""
         if self._torque_rf:
             self._apply_rolling_friction()
-        mujoco.mj_forward(self.model, self.data)
+        self.forward()
 
     def body_acceleration(self) -> np.ndarray:
         """``(v_x_dot, v_y_dot, phi_ddot, theta_p_ddot)`` (4,) from MuJoCo's ``qacc`` of the
@@ -325,6 +409,8 @@ class MujocoCMD:
             return
         v = _fast.contact_views(d)
         self._cview, self._cgeom, self._cpos = v
+        if self._one:
+            _, self._craw, self._cstride, self._cdist = _fast.contact_records(d)
 
     def applied_torque(self) -> np.ndarray:
         """The wheel torques actually applied in the last physics step [N m], (n_w,).

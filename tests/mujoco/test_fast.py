@@ -3,7 +3,9 @@
 ``_numpy_pre_step`` below is the numpy version that ``MujocoCMD`` ran before the kernel (main at
 6899c7f, ``MujocoCMD._apply_rolling_friction`` and ``_massless_rollers``), kept here as the
 reference: a model stepped with it and one stepped by ``MujocoCMD.step`` must follow the same
-trajectory bit for bit.
+trajectory bit for bit. These comparisons run ``wheel_contacts="all"`` (every roller contact,
+as ``mj_step`` has them); the contact selection of the default ``"deepest"`` is tested in
+``test_turning_drag.py``.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ def _reference_steps(s, tau, n):
 
 
 def test_compiled_pre_step_follows_the_numpy_trajectory_bit_for_bit():
-    fast, ref = _pair(roller_contacts="previous")
+    fast, ref = _pair(roller_contacts="previous", wheel_contacts="all")
     rng = np.random.default_rng(5)
     for _ in range(40):  # 0.4 s of random torques, 10 physics steps each
         tau = rng.uniform(-1, 1, P.n_w)
@@ -81,7 +83,7 @@ def test_compiled_pre_step_follows_the_numpy_trajectory_bit_for_bit():
 def test_compiled_pre_step_binds_contacts_that_appear_mid_period():
     """Dropped from 5 mm above the floor: no contact at the first physics steps, then landing
     within the period (the contact views are bound lazily)."""
-    fast, ref = _pair(roller_contacts="previous")
+    fast, ref = _pair(roller_contacts="previous", wheel_contacts="all")
     for s in (fast, ref):
         s.data.qpos[s.index.root_qpos + 2] += 0.005
         mujoco.mj_forward(s.model, s.data)
@@ -112,7 +114,7 @@ def test_accelerometer_off_changes_no_trajectory():
 def test_current_contacts_equal_forward_then_pre_step_then_mj_step():
     """``roller_contacts="current"`` (mj_step split at the position stage) against the plain
     way to give the pre-step the current contacts: ``mj_forward``, pre-step, ``mj_step``."""
-    fast, ref = _pair(roller_contacts="current")
+    fast, ref = _pair(roller_contacts="current", wheel_contacts="all")
     rng = np.random.default_rng(9)
     for _ in range(30):
         tau = rng.uniform(-1, 1, P.n_w)
@@ -125,7 +127,7 @@ def test_current_contacts_equal_forward_then_pre_step_then_mj_step():
     np.testing.assert_array_equal(fast.data.qpos, ref.data.qpos)
     np.testing.assert_array_equal(fast.data.qvel, ref.data.qvel)
     # and it is a different model from "previous" (stale contacts), not a relabelling
-    prev, _ = _pair(roller_contacts="previous")
+    prev, _ = _pair(roller_contacts="previous", wheel_contacts="all")
     rng = np.random.default_rng(9)
     for _ in range(30):
         prev.step(rng.uniform(-1, 1, P.n_w), 10)
