@@ -168,16 +168,18 @@ class MujocoOptions:
             position stage -- one physics step stale, so a roller that has just touched the
             floor is still spun freely and undamped for one step, which tipped Figs 5-7 over
             (docs/mujoco.md "Stale contacts").
-        wheel_contacts: which roller--floor contacts of a wheel carry load: ``"deepest"``
-            (default): one per wheel, the deepest (smallest distance), as on a real Mecanum
-            wheel whose rollers are truncated at the hand-over so that one roller carries the
-            wheel; :class:`MujocoCMD` drops the others after the collision stage of every
-            physics step and rebuilds the constraints. ``"all"`` (the model before issue #10's
-            turning-drag fix): every contact -- the overlapping barrels of two neighbouring
-            rollers then touch together around each hand-over, ~``2 dx`` apart along the axle;
-            turning makes their floor velocities differ by ``phi_dot * 2 dx``, mostly along the
-            roller axis, so one of them scrubs at ``mu N``: turning drag 1.8-2.9x the analytic
-            model's at mu = 3 (docs/mujoco.md "Turning drag").
+        wheel_contacts: which roller--floor contacts of a wheel carry load. ``"all"``
+            (default): every contact -- the overlapping barrels of two neighbouring rollers
+            touch together around each hand-over, ~12 mm apart along the axle; turning makes
+            their floor velocities differ by ``phi_dot * 12 mm``, mostly along the roller
+            axis, so one of them scrubs at ``mu N``: turning drag 1.8-2.9x the analytic model's
+            at mu = 3 (docs/mujoco.md "Turning drag"). ``"deepest"``: one contact per wheel,
+            the deepest (smallest distance), as on a real Mecanum wheel whose rollers are
+            truncated at the hand-over; :class:`MujocoCMD` drops the others after the collision
+            stage of every physics step and rebuilds the constraints. It removes the scrub
+            (turning drag within 7 % of the analytic one) and improves every closed-loop
+            scenario but one: Fig 5 then tips over at 6.5 s (its yaw rate runs away past the
+            reference, docs/mujoco.md), so it is not the default yet.
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
@@ -205,7 +207,7 @@ class MujocoOptions:
     suspension_damping_ratio: float = 0.7
     roller_spin: str = "massless"
     roller_contacts: str = "current"
-    wheel_contacts: str = "deepest"
+    wheel_contacts: str = "all"
 
     def __post_init__(self):
         def chk(name, ok, allowed):

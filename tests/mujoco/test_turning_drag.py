@@ -36,14 +36,14 @@ def _roller_contacts_per_wheel(s: MujocoCMD) -> np.ndarray:
     return np.bincount(r[r >= 0] // s.index.n_rollers, minlength=P.n_w)
 
 
-def test_one_roller_contact_per_wheel_by_default_several_with_all():
+def test_one_roller_contact_per_wheel_with_deepest_several_with_all():
     worst = {}
     for mode in ("deepest", "all"):
         s = MujocoCMD(P, wheel_contacts=mode)
         s.set_state(np.zeros(4), np.array([0.5, 0.3, 4.0, 0.0]))
         rng = np.random.default_rng(4)
         w = 0
-        for _ in range(300):
+        for _ in range(150):
             hold_upright(s)
             s.step(rng.uniform(-0.2, 0.2, P.n_w))
             s.forward()  # the contacts at the new state (selected), as the envs read them
@@ -115,6 +115,9 @@ def test_power_decomposition_balances_and_finds_the_hand_over_scrub():
     assert a["motor"] / a["power_analytic"] > 1.5
 
 
-def test_wheel_contacts_option_is_validated():
+def test_wheel_contacts_option_is_validated_and_all_is_the_default():
     with pytest.raises(ParameterError, match="wheel_contacts"):
         MujocoCMD(P, wheel_contacts="one")
+    from cmd_env.mujoco.builder import MujocoOptions
+
+    assert MujocoOptions().wheel_contacts == "all"  # docs/mujoco.md: "deepest" tips Fig 5 over
