@@ -125,7 +125,9 @@ def lqr_transient(params: CMDParams, reference, t_end: float = 1.0, **options) -
                 v_end_analytic=a["v"][n - 1], v_end_mujoco=m["v"][n - 1])
 
 
-def envelope_report(params: CMDParams, quick: bool = False, progress=print) -> str:
+def envelope_report(params: CMDParams, quick: bool = False, progress=print, options=None) -> str:
+    """``options``: :class:`MujocoOptions` fields overriding the defaults in every MuJoCo run."""
+    opts = dict(options or {})
     from cmd_env.mujoco.checks import steady_lean
 
     lines = ["# MuJoCo vs analytic model across the envelope (paper preset, 12 rollers)", "",
@@ -143,7 +145,7 @@ def envelope_report(params: CMDParams, quick: bool = False, progress=print) -> s
         for label, d, speeds in STEADY_GRID:
             for s in (speeds[:2] if quick else speeds):
                 cmd = np.array(d) * s
-                r = steady_motion(params, cmd, friction=mu)
+                r = steady_motion(params, cmd, **{**opts, "friction": mu})
                 lines.append(f"| {label} | {_v(cmd)} | {_v(r.measured)} | {100 * r.kin_error:.1f} % | "
                              f"{r.power_analytic:.2f} | {r.power_ratio:.2f} | {r.power_mujoco - r.power_analytic:+.2f} | {r.contact_fraction:.2f} | "
                              f"{r.normal_force_min:.1f} |")
@@ -158,7 +160,7 @@ def envelope_report(params: CMDParams, quick: bool = False, progress=print) -> s
               "`ratio` = MuJoCo's phi_dot (mean over the last quarter) / phi_dot_0.", "",
               "| phi_dot_0 [rad/s] | torques [mN m] | phi_dot MuJoCo [rad/s] | ratio |", "|---|---|---|---|"]
     for w0 in (YAW_RATES[:1] if quick else YAW_RATES):
-        r = open_loop_yaw(params, w0, t_end=3.0 if quick else YAW_SECONDS)
+        r = open_loop_yaw(params, w0, t_end=3.0 if quick else YAW_SECONDS, **opts)
         lines.append(f"| {w0:g} | {_v(1e3 * r['tau'])} | {r['phi_dot_end']:.3f} | {r['rate_per_torque_ratio']:.3f} |")
         progress(f"  open-loop yaw {w0:g}: ratio {r['rate_per_torque_ratio']:.3f}")
     lines.append("")
@@ -166,7 +168,7 @@ def envelope_report(params: CMDParams, quick: bool = False, progress=print) -> s
               "| reference (v_x, v_y, phi_dot) | fell | max abs dv (v_x, v_y, phi_dot, theta_p_dot) | max abs d theta_p [rad] | v at 1 s analytic | v at 1 s MuJoCo |",
               "|---|---|---|---|---|---|"]
     for ref in ((0.5, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 3.0), (0.5, 0.5, 1.0)):
-        r = lqr_transient(params, ref)
+        r = lqr_transient(params, ref, **opts)
         lines.append(f"| {_v(ref)} | {'yes' if r['fell'] else 'no'} | {_v(r['dv_max'])} | {r['dtheta_max']:.3f} | "
                      f"{_v(r['v_end_analytic'][:3])} | {_v(r['v_end_mujoco'][:3])} |")
         progress(f"  transient {ref}: dv_max {np.round(r['dv_max'], 3)}")
@@ -176,7 +178,7 @@ def envelope_report(params: CMDParams, quick: bool = False, progress=print) -> s
     cases = (("a_y = +0.5", dict(a_y=0.5)), ("turn (0.3, 1.5)", dict(v_x=0.3, phi_dot=1.5)),
              ("turn (0.8, 3.0)", dict(v_x=0.8, phi_dot=3.0)))
     for name, kw in (cases[:1] if quick else cases):
-        r = steady_lean(MujocoCMD(params), name, **kw)
+        r = steady_lean(MujocoCMD(params, **opts), name, **kw)
         lines.append(f"| {name} | {r.theta_mujoco:.4f} | {r.theta_analytic_closed_loop:.4f} | "
                      f"{r.theta_f_vy_ss:.4f} | {100 * r.rel_error:.1f} % |")
         progress(f"  lean {name}: {100 * r.rel_error:.1f} %")
@@ -222,7 +224,8 @@ def run_both(controller_factory, params, reference, t_end, kind, x0=None, window
     return rows
 
 
-def scenario_rows(params, names=("fig5", "fig6", "fig7", "fig8", "fig11"), t_end=None, progress=print):
+def scenario_rows(params, names=("fig5", "fig6", "fig7", "fig8", "fig11"), t_end=None, progress=print,
+                  options=None):
     from baselines import scenarios
 
     out = []
@@ -231,18 +234,19 @@ def scenario_rows(params, names=("fig5", "fig6", "fig7", "fig8", "fig11"), t_end
         T = float(s["t_end"]) if t_end is None else min(t_end, float(s["t_end"]))
         win = s.get("rms_window") if t_end is None else None
         rows = run_both(lambda: scenarios.build(name, params)[0], params, s["reference"], T,
-                        s["controller"], window=win)
+                        s["controller"], window=win, **(options or {}))
         out.append((f"{name} ({s['controller']}, {tuple(s['reference'])}, {T:g} s)", rows))
         progress(f"  {name}: analytic {rows['analytic']['rms']:.4f}, MuJoCo {rows['mujoco']['rms']:.4f}, fell {rows['mujoco']['fell']}")
     return out
 
 
-def lqr_balance_row(params, theta0=0.1, t_end=5.0):
+def lqr_balance_row(params, theta0=0.1, t_end=5.0, options=None):
     from baselines.lqr import LQRController
 
     x0 = np.zeros(8)
     x0[3] = theta0
-    rows = run_both(lambda: LQRController(params), params, (0.0, 0.0, 0.0), t_end, "balance", x0=x0)
+    rows = run_both(lambda: LQRController(params), params, (0.0, 0.0, 0.0), t_end, "balance", x0=x0,
+                    **(options or {}))
     return (f"LQR balancing (theta_p0 = {theta0:g} rad, {t_end:g} s)", rows)
 
 
@@ -275,7 +279,7 @@ def random_references(params, n=20, seed=0, bound_frac=0.95, gains=None):
     return refs
 
 
-def random_rows(params, n=20, seed=0, t_end=5.0, gains=None, progress=print):
+def random_rows(params, n=20, seed=0, t_end=5.0, gains=None, progress=print, options=None):
     from baselines.backstepping import BodyVelocityController
     from baselines.config import load_gains
 
@@ -283,18 +287,20 @@ def random_rows(params, n=20, seed=0, t_end=5.0, gains=None, progress=print):
     out = []
     for k, ref in enumerate(random_references(params, n, seed, gains=g)):
         rows = run_both(lambda: BodyVelocityController(params, load_gains("body_velocity", g), ref),
-                        params, ref, t_end, "body_velocity")
+                        params, ref, t_end, "body_velocity", **(options or {}))
         out.append((f"random {k} {ref}", rows))
         progress(f"  random {k} {ref}: ratio {rows['mujoco']['rms'] / rows['analytic']['rms']:.2f}, fell {rows['mujoco']['fell']}")
     return out
 
 
-def controllers_report(params, quick=False, n_random=20, progress=print) -> str:
-    rows = scenario_rows(params, t_end=3.0 if quick else None, progress=progress)
-    rows.append(lqr_balance_row(params))
-    rand = random_rows(params, n=4 if quick else n_random, t_end=3.0 if quick else 5.0, progress=progress)
+def controllers_report(params, quick=False, n_random=20, progress=print, options=None) -> str:
+    rows = scenario_rows(params, t_end=3.0 if quick else None, progress=progress, options=options)
+    rows.append(lqr_balance_row(params, options=options))
+    rand = random_rows(params, n=4 if quick else n_random, t_end=3.0 if quick else 5.0, progress=progress,
+                       options=options)
     # the same references with the body-velocity YAML's own (harder) bounds, w_bar_1 = 3, w_bar_2 = 15
-    hard = random_rows(params, n=2 if quick else 5, t_end=3.0 if quick else 5.0, gains={}, progress=progress)
+    hard = random_rows(params, n=2 if quick else 5, t_end=3.0 if quick else 5.0, gains={}, progress=progress,
+                       options=options)
     hard = [(name.replace("random", "random (YAML gains)"), r) for name, r in hard]
     lines = ["# The baselines on both backends (paper preset; MuJoCo defaults, 12 rollers)", "",
              "Same loop (`baselines.simulate.simulate`, controller period 1 ms); RMS as in "
@@ -335,19 +341,24 @@ def main(argv=None) -> int:
     import mujoco
 
     from cmd_env import results_dir
-    from cmd_env.mujoco.builder import MujocoOptions
+    from cmd_env.mujoco.builder import WHEEL_CONTACTS, MujocoOptions
 
     ap = argparse.ArgumentParser(prog="cmd-bench mujoco-study",
                                  description="MuJoCo vs analytic model: envelope and controllers")
     ap.add_argument("--only", choices=["envelope", "controllers"], nargs="*")
     ap.add_argument("--quick", action="store_true", help="a few grid points and short runs (not the tables)")
     ap.add_argument("--out", default=None, help="output folder (default results/mujoco)")
+    ap.add_argument("--wheel-contacts", choices=WHEEL_CONTACTS, default=None,
+                    help="MujocoOptions.wheel_contacts for every MuJoCo run (default: the model's default)")
     args = ap.parse_args(argv)
     out = Path(args.out) if args.out else results_dir() / "mujoco"
     params = CMDParams.paper()
     only = set(args.only or ["envelope", "controllers"])
-    header = (f"<!-- generated by `cmd-bench mujoco-study{' --quick' if args.quick else ''}`, MuJoCo "
-              f"{mujoco.__version__}, defaults {MujocoOptions()} -->\n\n")
+    options = {} if args.wheel_contacts is None else {"wheel_contacts": args.wheel_contacts}
+    flags = (" --quick" if args.quick else "") + (f" --wheel-contacts {args.wheel_contacts}" if options else "")
+    header = (f"<!-- generated by `cmd-bench mujoco-study{flags}`, MuJoCo "
+              f"{mujoco.__version__}, defaults {MujocoOptions()}"
+              + (f", overridden in every MuJoCo run: {options}" if options else "") + " -->\n\n")
     t0 = time.time()
 
     def progress(msg):
@@ -355,10 +366,11 @@ def main(argv=None) -> int:
 
     if "envelope" in only:
         progress("envelope ...")
-        _write(out / "envelope.md", header + envelope_report(params, args.quick, progress))
+        _write(out / "envelope.md", header + envelope_report(params, args.quick, progress, options))
     if "controllers" in only:
         progress("controllers ...")
-        _write(out / "controllers.md", header + controllers_report(params, args.quick, progress=progress))
+        _write(out / "controllers.md", header + controllers_report(params, args.quick, progress=progress,
+                                                                   options=options))
     progress(f"wrote {out}")
     return 0
 

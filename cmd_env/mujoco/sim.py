@@ -233,7 +233,7 @@ class MujocoCMD:
         m, d = self.model, self.data
         self._check_contacts()
         kern, args, skip, integrate = _fast.pre_step, self._args, _STAGE_POS, self._integrate
-        pre, current = self._flags, self._current
+        pre, current, select = self._flags, self._current, self._select_contacts
         for _ in range(n_substeps):
             if pre and not current:
                 n = d.ncon
@@ -243,7 +243,7 @@ class MujocoCMD:
             mujoco.mj_checkPos(m, d)
             mujoco.mj_checkVel(m, d)
             mujoco.mj_fwdPosition(m, d)
-            self._select_contacts()
+            select(False)
             mujoco.mj_sensorPos(m, d)
             if pre and current:
                 kern(d.ncon, self._cgeom, self._cpos, *args)
@@ -251,17 +251,18 @@ class MujocoCMD:
             mujoco.mj_checkAcc(m, d)
             integrate(m, d)
 
-    def _select_contacts(self) -> None:
+    def _select_contacts(self, check: bool = True) -> None:
         """``wheel_contacts="deepest"``: after the collision stage, keep one roller contact per
         wheel -- the deepest -- and rebuild the constraints from the remaining contacts
         (``mj_makeConstraint``, ``mj_island``, ``mj_projectConstraint``: what ``mj_fwdPosition``
         runs after ``mj_collision``; the transmission does not depend on contacts). Nothing is
-        rebuilt on the (most) steps where no wheel has two contacts."""
+        rebuilt on the (most) steps where no wheel has two contacts. ``check=False``: the
+        contact views' address was checked at the start of the control period (``advance``)."""
         d = self.data
         n = d.ncon
         if n < 2:
             return
-        if self._cview is None or _fast.contact_address(d) != self._cview:
+        if self._cview is None or (check and _fast.contact_address(d) != self._cview):
             self._check_contacts()
         k = _fast.one_contact_per_wheel(n, self._cgeom, self._cdist, self._craw, self._cstride,
                                         self._geom_roller, self.index.n_rollers, self._best)
