@@ -35,7 +35,7 @@ import mujoco
 
 from cmd_env.errors import ParameterError
 from cmd_env.model import CMDParams
-from cmd_env.model.kinematics import inverse_kinematics
+from cmd_env.model.kinematics import inverse_kinematics, roller_rates
 from cmd_env.mujoco import _fast
 from cmd_env.mujoco.checks import hold_upright
 from cmd_env.mujoco.sim import _STAGE_POS, MujocoCMD
@@ -179,3 +179,32 @@ def power_decomposition(params: CMDParams, body_vel, t_end: float = 0.8, t_skip:
     out["share_multi"] = float(np.mean(c >= 2))
     out["measured"] = np.mean(vel, axis=0)
     return out
+
+
+def yaw_torque_at_wheel_phase(params: CMDParams, body_vel, phase: float, t_end: float = 0.8,
+                              t_skip: float = 0.3, **options) -> dict:
+    """Mean generalised forces ``J^T tau`` (x, y, phi) [N, N, N m] that hold ``body_vel`` with
+    the wheels servoed (pendulum held upright), starting with every wheel at angle ``phase``
+    [rad], and the analytic model's closed form at that steady velocity, the gradient of eq
+    (7)/(8)'s Rayleigh dissipation: ``(k_vw + k_rw) J^T J v + k_vr R^T R v`` (``theta_dot = J v``,
+    ``Omega = R v``). With a wheel standing still (e.g. ``(1, 1, 0)``: the
+    ``alpha = -45 deg`` pair) its contact stays where ``phase`` put it on the roller, so the
+    yaw component shows the off-centre contact's moment (docs/mujoco.md "Turning drag")."""
+    sim = MujocoCMD(params, **options)
+    cmd = np.asarray(body_vel, dtype=float)
+    J = np.array([inverse_kinematics(e, params) for e in np.eye(3)]).T
+    wf = J @ cmd
+    sim.data.qpos[sim.index.wheel_qpos] = float(phase)
+    sim.set_state(np.zeros(4), np.r_[cmd, 0.0])  # keeps the wheel angles
+    integ = np.zeros(params.n_w)
+    q = []
+    for k in range(int(round(t_end / sim.dt))):
+        err = wf - sim.sensors.wheel_rates_absolute()
+        integ += err * sim.dt
+        hold_upright(sim)
+        sim.step(np.clip(0.05 * err + 2.5 * integ, -params.tau_max, params.tau_max))
+        if k * sim.dt >= t_skip:
+            q.append(J.T @ sim.applied_torque())
+    R = np.array([roller_rates(e, params) for e in np.eye(3)]).T
+    q_an = (params.k_vw + params.k_rw) * (J.T @ wf) + params.k_vr * (R.T @ (R @ cmd))
+    return dict(Q=np.mean(q, axis=0), Q_analytic=q_an)
