@@ -66,6 +66,7 @@ JACOBIANS = {
 ROLLING_FRICTION = ("torque", "damping")
 ROLLER_SPIN = ("massless", "physical")
 ROLLER_CONTACTS = ("previous", "current")
+WHEEL_CONTACTS = ("deepest", "all")
 
 #: CMDParams.friction models the MuJoCo model reproduces (joint damping = Rayleigh dissipation)
 SUPPORTED_FRICTION = ("rayleigh",)
@@ -174,6 +175,18 @@ class MujocoOptions:
             ``False``: the Python loop over the same MuJoCo functions. Bit-identical
             trajectories either way (tested); a ``bool``. Not part of the options' repr or
             equality (it changes how, not what, is simulated).
+        wheel_contacts: which roller--floor contacts of a wheel carry load. ``"all"``
+            (default): every contact -- the overlapping barrels of two neighbouring rollers
+            touch together around each hand-over, ~12 mm apart along the axle; turning makes
+            their floor velocities differ by ``phi_dot * 12 mm``, mostly along the roller
+            axis, so one of them scrubs at ``mu N``: turning drag 1.8-2.9x the analytic model's
+            at mu = 3 (docs/mujoco.md "Turning drag"). ``"deepest"``: one contact per wheel,
+            the deepest (smallest distance), as on a real Mecanum wheel whose rollers are
+            truncated at the hand-over; :class:`MujocoCMD` drops the others after the collision
+            stage of every physics step and rebuilds the constraints. It removes the scrub
+            (turning drag within 7 % of the analytic one) and improves every closed-loop
+            scenario but one: Fig 5 then tips over at 6.5 s (its yaw rate runs away past the
+            reference, docs/mujoco.md), so it is not the default yet.
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
@@ -204,6 +217,7 @@ class MujocoOptions:
     # (how, not what, is simulated: left out of repr, equality and hash, so reports headed by the
     # options' repr and the per-model caches keyed by them do not change with it)
     compiled_period: bool = field(default=True, repr=False, compare=False)
+    wheel_contacts: str = "all"
 
     def __post_init__(self):
         def chk(name, ok, allowed):
@@ -258,6 +272,7 @@ class MujocoOptions:
         chk("roller_spin", _choice(self.roller_spin, ROLLER_SPIN), f"one of {ROLLER_SPIN}")
         chk("roller_contacts", _choice(self.roller_contacts, ROLLER_CONTACTS), f"one of {ROLLER_CONTACTS}")
         chk("compiled_period", _bool(self.compiled_period), "True or False")
+        chk("wheel_contacts", _choice(self.wheel_contacts, WHEEL_CONTACTS), f"one of {WHEEL_CONTACTS}")
         chk("suspension_damping_ratio", _finite(self.suspension_damping_ratio) and self.suspension_damping_ratio >= 0,
             ">= 0")
         # store plain Python types (numpy scalars are accepted on input)
