@@ -3,8 +3,9 @@
 * :class:`SB3Policy` -- an SB3 model plus its ``VecNormalize`` observation statistics:
   ``predict(obs)`` normalises ``obs`` exactly as during training (statistics frozen) and calls
   ``model.predict``; the action is the env's action (the SB3 model's action space is the env's).
-* :class:`ResidualPolicy` -- ``clip(base(o) + scale * agent(o), low, high)``, the evaluation
-  twin of :class:`agents.residual.ResidualVecEnv` (same formula, same clip).
+* :class:`ResidualPolicy` -- ``clip(base(o) + scale * agent(o_held), low, high)``, the
+  evaluation twin of :class:`agents.residual.ResidualVecEnv` (same formula, same clip, the
+  agent's correction held for ``hold`` base periods).
 * :func:`load_policy` -- the policy of a ``cmd-bench train`` run directory (final model, or
   the latest checkpoint), with its normaliser and, for a residual run, its base.
 
@@ -50,25 +51,55 @@ class SB3Policy:
 
 
 class ResidualPolicy:
-    """``a = clip(base(o) + scale * agent(o), low, high)`` -- base and agent are ``Policy`` s."""
+    """``a = clip(base(o) + scale * agent(o_held), low, high)`` -- base and agent are ``Policy`` s.
 
-    def __init__(self, base, agent, scale: float, low=-1.0, high=1.0):
+    The evaluation twin of :class:`agents.residual.ResidualVecEnv`: ``predict`` is called at the
+    base's period (the env's ``dt``); the base acts on every call, the agent on the calls
+    ``0, hold, 2 hold, ...`` of each episode (counted from ``reset()`` / ``episode_start``, per
+    row of a batched observation), its correction held in between -- the training env's inner
+    steps, so an entry is evaluated exactly as it was trained. ``hold = 1``: both every call."""
+
+    def __init__(self, base, agent, scale: float, low=-1.0, high=1.0, hold: int = 1):
         if not (np.isfinite(scale) and scale > 0):
             raise ParameterError("scale", scale, "a finite number > 0")
+        if isinstance(hold, bool) or int(hold) != hold or hold < 1:
+            raise ParameterError("hold", hold, "an integer >= 1 (base periods per agent period)")
         self.base, self.agent, self.scale = base, agent, float(scale)
         self.low, self.high = low, high
-        self.dt = getattr(agent, "dt", None) or getattr(base, "dt", None)
+        self.hold = int(hold)
+        self.dt = getattr(base, "dt", None) if self.hold > 1 else (getattr(agent, "dt", None) or getattr(base, "dt", None))
+        self._count = None  # per row: calls since the episode start
+        self._held = None  # per row: the agent's held action
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = np.asarray(observation)
+        rows = 1 if obs.ndim == 1 else obs.shape[0]
+        if self._count is None or len(self._count) != rows:
+            self._count = np.zeros(rows, dtype=np.int64)
+            self._held = None
+        if episode_start is not None:
+            es = np.asarray(episode_start, dtype=bool).reshape(-1)
+            self._count[es if es.size == rows else slice(None)] = 0
         a_base, _ = self.base.predict(observation, episode_start=episode_start, deterministic=True)
-        a_res, state = self.agent.predict(observation, state=state, episode_start=episode_start,
-                                          deterministic=deterministic)
-        a = np.asarray(a_base, dtype=np.float64) + self.scale * np.asarray(a_res, dtype=np.float64)
+        due = self._count % self.hold == 0
+        if self._held is None or due.any():
+            a_res, state = self.agent.predict(observation, state=state, episode_start=episode_start,
+                                              deterministic=deterministic)
+            a_res = np.asarray(a_res, dtype=np.float64).reshape(rows, -1)
+            if self._held is None:
+                self._held = a_res.copy()
+            else:
+                self._held[due] = a_res[due]
+        self._count += 1
+        held = self._held[0] if obs.ndim == 1 else self._held
+        a = np.asarray(a_base, dtype=np.float64) + self.scale * held
         return np.clip(a, self.low, self.high), state
 
     def reset(self) -> None:
         self.base.reset()
         self.agent.reset()
+        self._count = None
+        self._held = None
 
 
 def load_vec_normalize(path: str | Path):
@@ -109,4 +140,8 @@ def load_policy(run_dir: str | Path, which: str = "final", base=None):
         from agents.train import make_base_policy
 
         base = make_base_policy(cfg["residual"], cfg["env_id"], cfg.get("env_kwargs") or {})
-    return ResidualPolicy(base, agent, cfg["residual_scale"])
+    from agents.residual import inner_steps
+
+    # (runs before the 1 ms-in-10 ms design have no residual_agent_dt: base and agent at dt)
+    hold = inner_steps(cfg.get("residual_agent_dt"), cfg.get("dt"))
+    return ResidualPolicy(base, agent, cfg["residual_scale"], hold=hold)

@@ -152,6 +152,7 @@ class _Training:
             cfg.algo, cfg.env_id, max(cfg.seed, 0), cfg.residual, cfg.cost_budget is not None)
         self.run_dir = run_dir
         self.base_policy = base_policy
+        self.custom_base = base_policy is not None
         self.resumed_from = None
         self.final_done = False
         if cfg.resume:
@@ -185,6 +186,11 @@ class _Training:
         self.cfg = cfg
         self.on_policy = cfg.algo in ON_POLICY
         self.dt = env_dt(cfg.env_id, self.hp.env_kwargs)
+        # a residual's agent acts at the task's default period (the plain agents'), the base at
+        # the env's dt (agents/residual.py); runs made before that design: both at dt
+        self.agent_dt = None
+        if cfg.residual is not None:
+            self.agent_dt = self.saved.get("residual_agent_dt") if cfg.resume else env_dt(cfg.env_id)
         if cfg.resume:
             self.run_config = dict(self.saved)
             self.run_config["timesteps"] = cfg.timesteps
@@ -195,7 +201,7 @@ class _Training:
                 "algo": cfg.algo, "env_id": cfg.env_id, "seed": cfg.seed, "timesteps": cfg.timesteps,
                 "n_envs": cfg.n_envs, "dt": self.dt, "conf_file": str(cfg.conf_file or "default"),
                 "hyperparams": raw, "env_kwargs": self.hp.env_kwargs, "residual": cfg.residual,
-                "residual_scale": cfg.residual_scale, "cost_budget": cfg.cost_budget,
+                "residual_scale": cfg.residual_scale, "residual_agent_dt": self.agent_dt, "cost_budget": cfg.cost_budget,
                 "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init, "lambda_max": cfg.lambda_max,
                 "checkpoint_freq": cfg.checkpoint_freq, "keep_checkpoints": cfg.keep_checkpoints,
                 "eval_episodes": cfg.eval_episodes, "eval_seed": cfg.eval_seed,
@@ -219,7 +225,10 @@ class _Training:
         cfg, hp = self.cfg, self.hp
         if cfg.residual is not None:
             vec = make_gym_vector_env(cfg.env_id, cfg.n_envs, hp.env_kwargs)
-            venv = ResidualVecEnv(vec, base=self.base(), scale=cfg.residual_scale, env_dt=self.dt)
+            # one base per env (an error ends that env's episode only), unless a custom batched base
+            one = {"base": self.base()} if self.custom_base else {
+                "base_factory": lambda: make_base_policy(cfg.residual, cfg.env_id, hp.env_kwargs)}
+            venv = ResidualVecEnv(vec, **one, scale=cfg.residual_scale, env_dt=self.dt, agent_dt=self.agent_dt)
             venv.seed(seed)
         else:
             venv = make_base_venv(cfg.env_id, cfg.n_envs, seed, hp.env_kwargs)
@@ -334,7 +343,9 @@ class _Training:
         agent = SB3Policy(model, vn, dt=self.dt)
         if self.cfg.residual is None:
             return agent
-        return ResidualPolicy(self.base(), agent, self.cfg.residual_scale)
+        from agents.residual import inner_steps
+
+        return ResidualPolicy(self.base(), agent, self.cfg.residual_scale, hold=inner_steps(self.agent_dt, self.dt))
 
 
 def _callback_base():

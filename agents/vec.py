@@ -9,6 +9,11 @@
   built from Gymnasium's masked vector info. Unlike the SB3 ``VecEnv`` API, the Gymnasium one
   can reset a subset of envs (``options={"reset_mask": m}``), which the residual wrapper needs
   to end one env's episode when its base controller fails (:mod:`agents.residual`).
+* :func:`episode_counters` / :func:`restart_episodes` -- the minimal hook for stepping a batched
+  env in inner steps where one env's episode may end at an inner step (:mod:`agents.residual`):
+  the batched env steps all its envs in one compiled call and cannot step a subset, so an env
+  that finished keeps being stepped (its results discarded) and is then put back at the start
+  of its next episode, exactly as the env's own autoreset would have left it.
 """
 
 from __future__ import annotations
@@ -79,6 +84,45 @@ def _row(info: dict, i: int, out: dict) -> dict:
         elif mask is None or bool(mask[i]):
             out[k] = v[i] if isinstance(v, np.ndarray) and v.ndim >= 1 and len(v) > i else v
     return out
+
+
+def _core_and_seeder(vector_env):
+    u = getattr(vector_env, "unwrapped", vector_env)
+    core, seeder = getattr(u, "core", None), getattr(u, "_seeder", None)
+    if core is None or seeder is None or not hasattr(core, "key"):
+        raise ParameterError("vector_env", type(u).__name__, "the batched analytic env (cmd_env.envs CMDVectorEnv: "
+                             "make_gym_vector_env on an analytic ID) -- inner steps need its per-env episode restart")
+    return core, seeder
+
+
+def episode_counters(vector_env) -> np.ndarray:
+    """A copy of the episode number of every env of a batched analytic ``CMDVectorEnv``."""
+    return _core_and_seeder(vector_env)[1].episode.copy()
+
+
+def restart_episodes(vector_env, idx: np.ndarray, episodes: np.ndarray) -> np.ndarray:
+    """Put envs ``idx`` of a batched analytic ``CMDVectorEnv`` at the start of episode
+    ``episodes[j]`` of their seed sequence (whatever was stepped since); returns their
+    observations (len(idx), obs_dim).
+
+    An episode's start is a function of its key alone (the env's ``core.reset(idx, keys)``,
+    the same call as the env's own autoreset, which resets every per-env state: plant, time,
+    step counter, delay and lag buffers, sensor bias and noise counter, pushes, the task's
+    reference schedule), so an env restarted here continues exactly as one that autoreset into
+    that episode and was never stepped since (tested, tests/agents/test_residual_inner.py).
+    The env's episode counter is set to ``episodes`` (its next unseeded episode follows on).
+    Reads the env's private ``core`` and ``_seeder``: the envs API has no subset step yet."""
+    from cmd_env.envs.env import episode_key
+
+    core, seeder = _core_and_seeder(vector_env)
+    idx = np.asarray(idx, dtype=np.int64)
+    episodes = np.asarray(episodes, dtype=np.int64)
+    seeder.episode[idx] = episodes
+    obs = core.reset(idx, episode_key(seeder.base[idx], seeder.episode[idx]))
+    u = getattr(vector_env, "unwrapped", vector_env)
+    if hasattr(u, "_obs"):
+        u._obs[idx] = obs
+    return obs
 
 
 class GymnasiumVecEnv(VecEnv):

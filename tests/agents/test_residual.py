@@ -47,7 +47,7 @@ def test_zero_initialised_residual_is_exactly_the_base(algo, linear_base):
         a_eval, _ = eval_policy.predict(obs)
         np.testing.assert_allclose(a_eval, a_ref, rtol=0, atol=1e-9)
         obs, rew, done, infos = venv.step(action)
-        obs_ref, rew_ref, term, trunc, _ = ref.step(a_ref.astype(np.float32))
+        obs_ref, rew_ref, term, trunc, _ = ref.step(a_ref)  # (float64: the residual env passes its own)
         np.testing.assert_allclose(obs, obs_ref, rtol=0, atol=1e-9)
         np.testing.assert_array_equal(rew, rew_ref.astype(np.float32))  # SB3 rewards are float32
         np.testing.assert_array_equal(done, term | trunc)
