@@ -69,6 +69,7 @@ from baselines.config import BodyVelocityGains, InertialVelocityGains, PositionG
 from cmd_env.allocation import allocate_qp
 from cmd_env.analysis.steady_state import newton_theta_ss
 from cmd_env.errors import ConvergenceError, InfeasibleError, ParameterError, StateShapeError
+from cmd_env.model import _fast
 from cmd_env.model.kinematics import body_to_inertial, inertial_to_body
 from cmd_env.model.params import CMDParams
 from cmd_env.pfl.core import SingularityError
@@ -156,14 +157,25 @@ def _barrier_ode(x, bar, K, drive, ff, dt, diag, what="w"):
     """
     b2 = bar * bar
     n = _substeps(dt, K + 1.54 * abs(drive) * b2 * bar, what)
+    x, proj = _barrier_euler(float(x), float(bar), float(K), float(drive), float(ff), float(dt), n)
+    if proj:
+        diag["barrier_projections"] += proj
+    return x
+
+
+@_fast.jit
+def _barrier_euler(x, bar, K, drive, ff, dt, n):
+    """The ``n`` explicit-Euler substeps of :func:`_barrier_ode` (compiled): ``(x, projections)``."""
+    b2 = bar * bar
     h = dt / n
+    proj = 0
     for _ in range(n):
         W = b2 - x * x
         x = x + h * (ff - K * x + drive * W * W)
         if not abs(x) < bar:
-            diag["barrier_projections"] += 1
+            proj += 1
             x = math.copysign(_PROJ * bar, x)
-    return x
+    return x, proj
 
 
 class _ReferenceTracking:

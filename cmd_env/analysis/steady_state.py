@@ -33,7 +33,8 @@ import numpy as np
 from cmd_env.errors import ConvergenceError, InfeasibleError, ParameterError
 from cmd_env.model.params import CMDParams
 from cmd_env.pfl.core import f_vy
-from cmd_env.pfl.scalar import ScalarPFL, scalar_pfl
+from cmd_env.model import _fast
+from cmd_env.pfl.scalar import ScalarPFL, f_vy_complex, scalar_pfl
 
 _H = 1e-30
 
@@ -172,28 +173,19 @@ def solve_theta_ss(target, v_x, v_y, phi_dot, params: CMDParams, bound: float = 
     return _out(theta.reshape(shape))
 
 
-def newton_theta_ss(target: float, vx: float, vy: float, dphi: float, sp: ScalarPFL,
-                    bound: float = math.pi / 2, theta0: float = 0.0, tol: float = 1e-12,
-                    max_iter: int = 8, xtol: float = 1e-8):
-    """Scalar fast path: ``(theta_ss, d f_vy,ss/d theta at theta_ss, iterations)``.
-
-    Plain Newton from ``theta0`` (a warm start, e.g. the previous control step's solution),
-    each iteration one complex-step evaluation (value and derivative). It stops when
-    ``|f - target| <= tol * g`` or when a Newton step is below ``xtol`` (the step's own error is
-    then O(xtol^2)). When a step leaves
-    ``[-bound, bound]``, the derivative vanishes or ``max_iter`` is reached, the safeguarded
-    batched solver takes over (it raises InfeasibleError / ConvergenceError as documented).
-    """
-    th = float(theta0)
-    if not -bound <= th <= bound:
-        th = 0.0
-    ftol = tol * max(1.0, sp.params.g)
+@_fast.jit
+def _newton(target, vx, vy, dphi, bound, th, ftol, max_iter, xtol, k, n, thr):
+    """The plain-Newton loop of :func:`newton_theta_ss` (compiled): ``(theta, dF, iterations,
+    status)``, status 0 converged, 1 hand over to the safeguarded solver, 2 singular PFL."""
+    zero = complex(0.0, 0.0)
     for it in range(1, max_iter + 1):
-        z = sp.f_vy(complex(th, _H), vx, vy, dphi, 0.0)
+        z, ok = f_vy_complex(complex(th, _H), vx, vy, dphi, zero, zero, zero, zero, k, n, thr)
+        if not ok:
+            return th, 0.0, it, 2
         F = z.real - target
         dF = z.imag / _H
         if abs(F) <= ftol:
-            return th, dF, it
+            return th, dF, it, 0
         if dF == 0.0:
             break
         new = th - F / dF
@@ -202,8 +194,34 @@ def newton_theta_ss(target: float, vx: float, vy: float, dphi: float, sp: Scalar
         if abs(new - th) <= xtol:
             # quadratic convergence: the error of ``new`` is O(step^2) ~ 1e-16 rad; the slope
             # returned is the one at the previous iterate (differs by O(step))
-            return new, dF, it
+            return new, dF, it, 0
         th = new
+    return th, 0.0, max_iter + 1, 1
+
+
+def newton_theta_ss(target: float, vx: float, vy: float, dphi: float, sp: ScalarPFL,
+                    bound: float = math.pi / 2, theta0: float = 0.0, tol: float = 1e-12,
+                    max_iter: int = 8, xtol: float = 1e-8):
+    """Scalar fast path: ``(theta_ss, d f_vy,ss/d theta at theta_ss, iterations)``.
+
+    Plain Newton from ``theta0`` (a warm start, e.g. the previous control step's solution),
+    each iteration one complex-step evaluation (value and derivative). It stops when
+    ``|f - target| <= tol * g`` or when a Newton step is below ``xtol`` (the step's own error is
+    then O(xtol^2)). The loop is compiled (:func:`_newton`, over the compiled
+    :func:`cmd_env.pfl.scalar.f_vy_complex`). When a step leaves
+    ``[-bound, bound]``, the derivative vanishes or ``max_iter`` is reached, the safeguarded
+    batched solver takes over (it raises InfeasibleError / ConvergenceError as documented).
+    """
+    th = float(theta0)
+    if not -bound <= th <= bound:
+        th = 0.0
+    ftol = tol * max(1.0, sp.params.g)
+    th_n, dF, it, status = _newton(float(target), complex(vx), complex(vy), complex(dphi), float(bound), th, ftol,
+                                   int(max_iter), float(xtol), sp.k, sp.n, sp.thr)
+    if status == 0:
+        return th_n, dF, it
+    if status == 2:
+        sp._singular()
     th = solve_theta_ss(target, vx, vy, dphi, sp.params, bound=bound, tol=tol)
     z = sp.f_vy(complex(th, _H), vx, vy, dphi, 0.0)
     return th, z.imag / _H, max_iter + 1

@@ -17,19 +17,107 @@ this path against the ``P^-1`` route of :mod:`cmd_env.pfl.core` to ~1e-12.
 
 Complex arguments are accepted (the kernels are instantiated with ``cmath``), so
 ``imag(f(x + i h)) / h`` is an exact derivative (complex step).
+
+Compiled: the arithmetic of :meth:`ScalarPFL.f_vy` and :meth:`ScalarPFL.u` is the module-level
+functions :func:`f_vy_real`, :func:`f_vy_complex`, :func:`u_real` over the generated kernels
+(numba-compiled with :func:`cmd_env.model._fast.jit`, plain Python without numba); the methods
+call them (one implementation; the controllers and :func:`cmd_env.analysis.steady_state.
+newton_theta_ss` call them from compiled code too). A complex evaluation promotes every argument
+to complex, which leaves the real parts bit-identical to mixed float/complex arithmetic (a zero
+imaginary part adds exact zeros) and the complex-step derivatives equal.
 """
 
 from __future__ import annotations
 
 import cmath
+import types
 
 import numpy as np
 
+from cmd_env.model import _fast
 from cmd_env.model import _generated as gen
 from cmd_env.model.params import CMDParams
 
 _REAL = gen.SCALAR
 _CPLX = gen.instantiate(cmath.sin, cmath.cos)
+
+
+def _renamed(f, name):
+    """``f`` under another name (numba's cache is keyed by the qualified name and line: the
+    cmath instantiation of a kernel must not share the real one's cache entries)."""
+    g = types.FunctionType(f.__code__.replace(co_name=name), f.__globals__, name)
+    g.__qualname__ = name
+    return g
+
+
+_mass_r = _fast.jit(_REAL["mass_matrix"])
+_bias_r = _fast.jit(_REAL["bias"])
+_mass_c = _fast.jit(_renamed(_CPLX["mass_matrix"], "mass_matrix_cmath"))
+_bias_c = _fast.jit(_renamed(_CPLX["bias"], "bias_cmath"))
+
+
+@_fast.jit(inline=True)
+def _f_vy_sum(M, b, n, w1, w2, w3, thr):
+    """``(n.(r - M e_w) / n.M e_1, ok)`` over the rows with ``n_i != 0`` (in order); ``ok`` is
+    False where the PFL is singular (``|n.M e_1| <= thr``)."""
+    num = 0.0 * b[0]
+    den = 0.0 * M[1]
+    if n[0] != 0.0:
+        num -= n[0] * (b[0] + M[0] * w1 + M[2] * w2 + M[3] * w3)
+        den += n[0] * M[1]
+    if n[1] != 0.0:
+        num -= n[1] * (b[1] + M[4] * w1 + M[6] * w2 + M[7] * w3)
+        den += n[1] * M[5]
+    if n[2] != 0.0:
+        num -= n[2] * (b[2] + M[8] * w1 + M[10] * w2 + M[11] * w3)
+        den += n[2] * M[9]
+    if n[3] != 0.0:
+        num -= n[3] * (b[3] + M[12] * w1 + M[14] * w2 + M[15] * w3)
+        den += n[3] * M[13]
+    if not abs(den.real) > thr:
+        return num, False
+    return num / den, True
+
+
+@_fast.jit
+def f_vy_real(theta, vx, vy, dphi, dth, w1, w2, w3, k, n, thr):
+    """v_y acceleration under the PFL (eq 77) at real arguments: ``(value, ok)``."""
+    return _f_vy_sum(_mass_r(theta, k), _bias_r(theta, vx, vy, dphi, dth, k), n, w1, w2, w3, thr)
+
+
+@_fast.jit
+def f_vy_complex(theta, vx, vy, dphi, dth, w1, w2, w3, k, n, thr):
+    """:func:`f_vy_real` at complex arguments (all complex128; complex-step derivatives)."""
+    return _f_vy_sum(_mass_c(theta, k), _bias_c(theta, vx, vy, dphi, dth, k), n, w1, w2, w3, thr)
+
+
+@_fast.jit
+def u_real(theta, vx, vy, dphi, dth, w1, w2, w3, k, n, Bp, thr):
+    """PFL feedback ``u = B_hat^+ (M v_dot - r)`` and the v_y acceleration ``a`` (eq 77) at
+    real arguments: ``(u0, u1, u2, a, ok)``; ``ok`` False where the PFL is singular."""
+    M = _mass_r(theta, k)
+    b = _bias_r(theta, vx, vy, dphi, dth, k)
+    r0, r1, r2, r3 = -b[0], -b[1], -b[2], -b[3]
+    den = n[0] * M[1] + n[1] * M[5] + n[2] * M[9] + n[3] * M[13]
+    if not abs(den) > thr:
+        return 0.0, 0.0, 0.0, 0.0, False
+    num = n[0] * r0 + n[1] * r1 + n[2] * r2 + n[3] * r3
+    # n . M (w1 e0 + w2 e2 + w3 e3)
+    if w1:
+        num -= w1 * (n[0] * M[0] + n[1] * M[4] + n[2] * M[8] + n[3] * M[12])
+    if w2:
+        num -= w2 * (n[0] * M[2] + n[1] * M[6] + n[2] * M[10] + n[3] * M[14])
+    if w3:
+        num -= w3 * (n[0] * M[3] + n[1] * M[7] + n[2] * M[11] + n[3] * M[15])
+    a = num / den
+    e0 = M[0] * w1 + M[1] * a + M[2] * w2 + M[3] * w3 - r0
+    e1 = M[4] * w1 + M[5] * a + M[6] * w2 + M[7] * w3 - r1
+    e2 = M[8] * w1 + M[9] * a + M[10] * w2 + M[11] * w3 - r2
+    e3 = M[12] * w1 + M[13] * a + M[14] * w2 + M[15] * w3 - r3
+    B0, B1, B2 = Bp
+    return (B0[0] * e0 + B0[1] * e1 + B0[2] * e2 + B0[3] * e3,
+            B1[0] * e0 + B1[1] * e1 + B1[2] * e2 + B1[3] * e3,
+            B2[0] * e0 + B2[1] * e1 + B2[2] * e2 + B2[3] * e3, a, True)
 
 
 class ScalarPFL:
@@ -49,45 +137,28 @@ class ScalarPFL:
         n = n / n[np.argmax(np.abs(n))]
         n[np.abs(n) < 1e-15] = 0.0
         self.n = tuple(float(x) for x in n)
-        self._nz = tuple(i for i in range(4) if self.n[i] != 0.0)  # rows that f_vy needs
         self.Bp = tuple(tuple(float(x) for x in row) for row in np.linalg.pinv(Bh))
         self.rcond = rcond
         # scale of the denominator n.M e_1 at the upright pose, for the singularity test
         M0 = _REAL["mass_matrix"](0.0, self.k)
         self.den_scale = abs(sum(self.n[i] * M0[4 * i + 1] for i in range(4)))
+        self.thr = self.rcond * self.den_scale  # |n.M e_1| <= thr: singular
 
-    # ---------------------------------------------------------------- building blocks
-    def _Mb(self, theta, vx, vy, dphi, dth):
-        """``M`` (16 entries) and ``b = C v + G - F v`` (4) from the generated kernels; the
-        complex instantiation when any argument is complex (complex-step derivatives)."""
-        C_ = complex
-        kern = _CPLX if (type(theta) is C_ or type(vx) is C_ or type(vy) is C_
-                         or type(dphi) is C_ or type(dth) is C_) else _REAL
-        return kern["mass_matrix"](theta, self.k), kern["bias"](theta, vx, vy, dphi, dth, self.k)
-
-    def _Mr(self, theta, vx, vy, dphi, dth):
-        M, b = self._Mb(theta, vx, vy, dphi, dth)
-        return M, [-b[0], -b[1], -b[2], -b[3]]
-
-    def _den(self, M):
-        n = self.n
-        return n[0] * M[1] + n[1] * M[5] + n[2] * M[9] + n[3] * M[13]
-
+    # ---------------------------------------------------------------- evaluations
     def f_vy(self, theta, vx, vy, dphi, dth, w1=0.0, w2=0.0, w3=0.0):
-        """v_y acceleration under the PFL (eq 77): ``n.(r - M e_w) / n.M e_1``, inlined."""
+        """v_y acceleration under the PFL (eq 77): ``n.(r - M e_w) / n.M e_1`` -- compiled
+        (:func:`f_vy_real`, or :func:`f_vy_complex` when any argument is complex)."""
         C_ = complex
-        M, b = self._Mb(theta, vx, vy, dphi, dth)
-        num = 0.0
-        den = 0.0
-        n = self.n
-        for i in self._nz:
-            ni = n[i]
-            c = 4 * i
-            num -= ni * (b[i] + M[c] * w1 + M[c + 2] * w2 + M[c + 3] * w3)
-            den += ni * M[c + 1]
-        if not abs(den.real if type(den) is C_ else den) > self.rcond * self.den_scale:
+        if (type(theta) is C_ or type(vx) is C_ or type(vy) is C_ or type(dphi) is C_ or type(dth) is C_
+                or type(w1) is C_ or type(w2) is C_ or type(w3) is C_):
+            z, ok = f_vy_complex(C_(theta), C_(vx), C_(vy), C_(dphi), C_(dth), C_(w1), C_(w2), C_(w3), self.k,
+                                 self.n, self.thr)
+        else:
+            z, ok = f_vy_real(float(theta), float(vx), float(vy), float(dphi), float(dth), float(w1), float(w2),
+                              float(w3), self.k, self.n, self.thr)
+        if not ok:
             self._singular()
-        return num / den
+        return z
 
     def _singular(self):
         from cmd_env.pfl.core import SingularityError, singular_pitch
@@ -98,32 +169,16 @@ class ScalarPFL:
             singular_pitch_value=singular_pitch(self.params),
         )
 
-    def _a(self, M, r, w1, w2, w3):
-        n = self.n
-        den = self._den(M)
-        if not abs(den.real if isinstance(den, complex) else den) > self.rcond * self.den_scale:
-            self._singular()
-        num = n[0] * r[0] + n[1] * r[1] + n[2] * r[2] + n[3] * r[3]
-        # n . M (w1 e0 + w2 e2 + w3 e3)
-        for j, wj in ((0, w1), (2, w2), (3, w3)):
-            if wj:
-                num -= wj * (n[0] * M[j] + n[1] * M[4 + j] + n[2] * M[8 + j] + n[3] * M[12 + j])
-        return num / den
-
     def u(self, theta, vx, vy, dphi, dth, w1, w2, w3):
         """PFL feedback ``u`` (3-tuple) and the resulting v_y acceleration: ``(u, a)``.
 
-        ``u = B_hat^+ (M v_dot - r)`` with ``v_dot = (w1, a, w2, w3)``, ``a`` from eq (77).
-        """
-        M, r = self._Mr(theta, vx, vy, dphi, dth)
-        a = self._a(M, r, w1, w2, w3)
-        res = [M[c] * w1 + M[c + 1] * a + M[c + 2] * w2 + M[c + 3] * w3 - r[i]
-               for i, c in ((0, 0), (1, 4), (2, 8), (3, 12))]
-        B0, B1, B2 = self.Bp
-        u = (B0[0] * res[0] + B0[1] * res[1] + B0[2] * res[2] + B0[3] * res[3],
-             B1[0] * res[0] + B1[1] * res[1] + B1[2] * res[2] + B1[3] * res[3],
-             B2[0] * res[0] + B2[1] * res[1] + B2[2] * res[2] + B2[3] * res[3])
-        return u, a
+        ``u = B_hat^+ (M v_dot - r)`` with ``v_dot = (w1, a, w2, w3)``, ``a`` from eq (77);
+        real arguments (compiled: :func:`u_real`)."""
+        u0, u1, u2, a, ok = u_real(float(theta), float(vx), float(vy), float(dphi), float(dth), float(w1), float(w2),
+                                   float(w3), self.k, self.n, self.Bp, self.thr)
+        if not ok:
+            self._singular()
+        return (u0, u1, u2), a
 
     def tau(self, u):
         """Minimum-norm torques ``Lambda^+ u`` as a list of floats."""
