@@ -57,6 +57,13 @@ its closed form in tests/baselines/test_backstepping.py):
    :data:`MAX_SUBSTEPS` substeps raise :class:`cmd_env.errors.ConvergenceError`. A step that
    would still cross a barrier is projected back to ``(1 - 1e-9)`` of the bound and counted in
    ``diagnostics["barrier_projections"]`` (0 in all the paper scenarios, tested).
+
+Compiled (numba, :func:`cmd_env.model._fast.jit`; plain Python without numba): the step after
+the theta* solve is :func:`_law_tail` (``f_ss(theta_pr)``, the theta_pr law :func:`_rate_law`,
+both ``w`` laws through :func:`_barrier_euler`), over the compiled PFL of
+:mod:`cmd_env.pfl.scalar` and Newton loop of :func:`cmd_env.analysis.steady_state.newton_theta_ss`;
+the classes call them (one implementation; the paper scenarios are bit-identical to the
+pure-Python laws they replaced, tests/baselines/test_backstepping_compiled.py).
 """
 
 from __future__ import annotations
@@ -73,7 +80,7 @@ from cmd_env.model import _fast
 from cmd_env.model.kinematics import body_to_inertial, inertial_to_body
 from cmd_env.model.params import CMDParams
 from cmd_env.pfl.core import SingularityError
-from cmd_env.pfl.scalar import scalar_pfl
+from cmd_env.pfl.scalar import f_vy_complex, f_vy_real, scalar_pfl
 
 _H = 1e-30
 _LHOPITAL_EPS = 1e-6
@@ -129,13 +136,6 @@ def _barrier_check(name, value, bar):
         )
 
 
-def _project(x, bar, diag):
-    if abs(x) >= bar:
-        diag["barrier_projections"] += 1
-        return math.copysign(_PROJ * bar, x)
-    return x
-
-
 def _substeps(dt, L, what):
     """Explicit-Euler substeps keeping ``h L <= 0.5``; ConvergenceError above MAX_SUBSTEPS."""
     n = int(dt * L / 0.5) + 1
@@ -176,6 +176,85 @@ def _barrier_euler(x, bar, K, drive, ff, dt, n):
             proj += 1
             x = math.copysign(_PROJ * bar, x)
     return x, proj
+
+
+@_fast.jit
+def _rate_law(th, th_r, vx, vy, dphi, w1, a, w2, vyr, target_rate, th_s, dF, f_star, sat, f_r, slow_ff,
+              theta_bar_p, K_slow, K_r, K_v, k, n, thr):
+    """``(theta_pr_dot, slow factor k, theta*_dot, ok)`` of (82)/(96) with (87) (compiled; see
+    :meth:`_PFLController._theta_pr_rate`); ``ok`` False where the PFL is singular."""
+    if sat:
+        th_s_dot = 0.0
+    else:
+        # d/dt F(theta*, q) = 0 with F = f_ss - target, along q_dot = (w1, a, w2)
+        zero = complex(0.0, 0.0)
+        z, ok = f_vy_complex(complex(th_s, 0.0), complex(vx, _H * w1), complex(vy, _H * a), complex(dphi, _H * w2),
+                             zero, zero, zero, zero, k, n, thr)
+        if not ok:
+            return 0.0, 0.0, 0.0, False
+        dq = z.imag / _H
+        th_s_dot = -(dq - target_rate) / dF
+    # (86): (f(theta_pr) - f(theta*)) / (theta_pr - theta*), its limit f'(theta*) when close
+    d = th_r - th_s
+    R = dF if abs(d) < _LHOPITAL_EPS else (f_r - f_star) / d
+    tb2 = theta_bar_p * theta_bar_p
+    S = tb2 - th_r * th_r
+    D = th_s * th_r - tb2
+    ks = math.exp(-K_slow * abs(th - th_r))
+    ff = -th_s_dot * S / D
+    fb = K_r * (th_r - th_s) * D - S * S * K_v * R * (vyr - vy) / D
+    rate = ks * (ff + fb) if slow_ff else ff + ks * fb
+    return rate, ks, th_s_dot, True
+
+
+@_fast.jit
+def _stiff(dt, L):
+    """True when a barrier law needs more than MAX_SUBSTEPS substeps (:func:`_substeps`)."""
+    return not dt * L / 0.5 < MAX_SUBSTEPS
+
+
+@_fast.jit
+def _law_tail(inertial, th, th_r, vx, vy, dphi, w1, a, w2, vxr, vyr, dphir, target_rate, th_s, dF, f_star, sat,
+              theta_bar_p, K_slow, K_r, K_v, K_w1, K_w2, K_phidot, bar_1, w_bar_2, dt, k, n, thr):
+    """The control step after the theta* solve (compiled): ``f_ss(theta_pr)``, the theta_pr
+    law and its projection, the w_1 law ((83) body / (97) inertial, ``bar_1`` = w_bar_1 /
+    v_bar_xf) and the w_2 law (84)/(98), substepped. Returns ``(theta_pr, w_1, w_2, slow
+    factor, projections, status, L)``: status 0 done, 1 singular PFL, 2 the w_1 law and 3 the
+    w_2 law too stiff (``L`` its Lipschitz bound; the states before it are updated)."""
+    f_r, ok = f_vy_real(th_r, vx, vy, dphi, 0.0, 0.0, 0.0, 0.0, k, n, thr)
+    if not ok:
+        return th_r, w1, w2, 0.0, 0, 1, 0.0
+    rate, ks, _, ok = _rate_law(th, th_r, vx, vy, dphi, w1, a, w2, vyr, target_rate, th_s, dF, f_star, sat, f_r,
+                                not inertial, theta_bar_p, K_slow, K_r, K_v, k, n, thr)
+    if not ok:
+        return th_r, w1, w2, 0.0, 0, 1, 0.0
+    proj = 0
+    th_new = th_r + dt * rate
+    if abs(th_new) >= theta_bar_p:
+        proj += 1
+        th_new = math.copysign(_PROJ * theta_bar_p, th_new)
+    if inertial:
+        # (97) for q = w_1 - phi_dot v_y (phi_dot, v_y held over the period, so q_dot = w_1_dot)
+        q = w1 - dphi * vy
+        vb2 = bar_1 * bar_1
+        K1, drive, ff = K_w1 / vb2, K_v * (vxr - vx) / vb2, dphi * f_r + vy * w2
+        x1 = q
+    else:
+        K1, drive, ff = K_w1, K_v * (vxr - vx), 0.0  # (83)
+        x1 = w1
+    L = K1 + 1.54 * abs(drive) * (bar_1 * bar_1) * bar_1
+    if _stiff(dt, L):
+        return th_new, w1, w2, ks, proj, 2, L
+    x1, p1 = _barrier_euler(x1, bar_1, K1, drive, ff, dt, int(dt * L / 0.5) + 1)
+    proj += p1
+    w1_new = x1 + dphi * vy if inertial else x1
+    # (84) / (98) with the square (module docstring, item 4)
+    drive2 = K_phidot * (dphir - dphi)
+    L = K_w2 + 1.54 * abs(drive2) * (w_bar_2 * w_bar_2) * w_bar_2
+    if _stiff(dt, L):
+        return th_new, w1_new, w2, ks, proj, 3, L
+    w2_new, p2 = _barrier_euler(w2, w_bar_2, K_w2, drive2, 0.0, dt, int(dt * L / 0.5) + 1)
+    return th_new, w1_new, w2_new, ks, proj + p2, 0, 0.0
 
 
 class _ReferenceTracking:
@@ -228,7 +307,9 @@ class _PFLController(_ReferenceTracking):
     (82)/(96), the ``w_2`` law (84)/(98), reset and the control step.
 
     Subclasses define the reference frame (:meth:`_body_reference`), the steady-state target
-    (:meth:`_target`), where (87) applies (:attr:`slow_feedforward`) and the ``w_1`` law.
+    (:meth:`_target`) and where (87) applies (:attr:`slow_feedforward`: True for the body law
+    (82), False for the inertial law (96)); the ``w_1`` law follows it ((83) body, (97)
+    inertial, in the compiled :func:`_law_tail`).
     """
 
     #: (87) multiplies the feed-forward (first) term of the theta_pr law as well (body (82):
@@ -285,13 +366,6 @@ class _PFLController(_ReferenceTracking):
         self._theta_star = th
         return th, dF, target, False
 
-    def _ratio(self, f_r, f_star, th_r, th_star, dF_star):
-        """(f(theta_pr) - f(theta*)) / (theta_pr - theta*), its limit f'(theta*) when close (86)."""
-        d = th_r - th_star
-        if abs(d) < _LHOPITAL_EPS:
-            return dF_star
-        return (f_r - f_star) / d
-
     def _theta_pr_rate(self, th, th_r, vx, vy, dphi, w1, a, w2, vyr, target_rate, solve, f_r,
                        slow_feedforward: bool):
         """``theta_pr_dot`` of (82) (body) / (96) (inertial) with the slow-down (87).
@@ -311,20 +385,11 @@ class _PFLController(_ReferenceTracking):
         """
         g = self.gains
         th_s, dF, f_star, sat = solve
-        if sat:
-            th_s_dot = 0.0
-        else:
-            # d/dt F(theta*, q) = 0 with F = f_ss - target, along q_dot = (w1, a, w2)
-            dq = self.sp.f_vy(th_s, complex(vx, _H * w1), complex(vy, _H * a), complex(dphi, _H * w2), 0.0).imag / _H
-            th_s_dot = -(dq - target_rate) / dF
-        R = self._ratio(f_r, f_star, th_r, th_s, dF)
-        tb2 = g.theta_bar_p * g.theta_bar_p
-        S = tb2 - th_r * th_r
-        D = th_s * th_r - tb2
-        k = math.exp(-g.K_slow * abs(th - th_r))
-        ff = -th_s_dot * S / D
-        fb = g.K_r * (th_r - th_s) * D - S * S * g.K_v * R * (vyr - vy) / D
-        rate = k * (ff + fb) if slow_feedforward else ff + k * fb
+        rate, k, th_s_dot, ok = _rate_law(th, th_r, vx, vy, dphi, w1, a, w2, vyr, target_rate, th_s, dF, f_star,
+                                          sat, f_r, slow_feedforward, g.theta_bar_p, g.K_slow, g.K_r, g.K_v,
+                                          self.sp.k, self.sp.n, self.sp.thr)
+        if not ok:
+            self.sp._singular()
         return rate, k, th_s_dot
 
     def _torque(self, th, vx, vy, dphi, dth, w1, w2, w3):
@@ -360,9 +425,6 @@ class _PFLController(_ReferenceTracking):
         """``(w_1, barrier name, barrier value, bound)`` at reset."""
         raise NotImplementedError
 
-    def _w1_update(self, w1, w2, vx, vy, dphi, vxr, f_r, diag):  # pragma: no cover - overridden
-        raise NotImplementedError
-
     # --------------------------------------------------------------- reset and step
     def reset(self, state=None, theta_pr0=None, w1_0=None, w2_0=0.0):
         """Reset the internal states; ``theta_pr`` starts at the measured ``theta_p`` by default
@@ -391,15 +453,25 @@ class _PFLController(_ReferenceTracking):
         u, a, tau = self._torque(th, vx, vy, dphi, dth, w1, w2, w3)
         target, target_rate = self._target(vx, dphi, w1, w2)
         solve = self._theta_star_solve(target, vx, vy, dphi)
-        f_r = self.sp.f_vy(th_r, vx, vy, dphi, 0.0)
-        th_r_dot, k, _ = self._theta_pr_rate(th, th_r, vx, vy, dphi, w1, a, w2, vyr, target_rate, solve,
-                                             f_r, self.slow_feedforward)
-        dt = self.dt
-        diag = self.diagnostics
-        self.theta_pr = _project(th_r + dt * th_r_dot, g.theta_bar_p, diag)
-        self.w1 = self._w1_update(w1, w2, vx, vy, dphi, vxr, f_r, diag)
-        # (84) / (98) with the square (module docstring, item 4), substepped (stiff)
-        self.w2 = _barrier_ode(w2, g.w_bar_2, g.K_w2, g.K_phidot * (dphir - dphi), 0.0, dt, diag, "w_2")
+        # f_ss(theta_pr), the theta_pr law (82)/(96), the w_1 law (83)/(97) and the w_2 law
+        # (84)/(98) with the square (module docstring, item 4), substepped (stiff): compiled
+        sp, dt, diag = self.sp, self.dt, self.diagnostics
+        inertial = not self.slow_feedforward
+        bar_1 = g.v_bar_xf if inertial else g.w_bar_1
+        th_n, w1_n, w2_n, k, proj, status, L = _law_tail(
+            inertial, th, th_r, vx, vy, dphi, w1, a, w2, vxr, vyr, dphir, target_rate, solve[0], solve[1], solve[2],
+            solve[3], g.theta_bar_p, g.K_slow, g.K_r, g.K_v, g.K_w1, g.K_w2, g.K_phidot, bar_1, g.w_bar_2, dt, sp.k,
+            sp.n, sp.thr)
+        if proj:
+            diag["barrier_projections"] += proj
+        if status == 1:
+            sp._singular()
+        if status >= 2:
+            self.theta_pr = th_n
+            if status == 3:
+                self.w1 = w1_n
+            _substeps(dt, L, ("w_1 - phi_dot v_y" if inertial else "w_1") if status == 2 else "w_2")  # raises
+        self.theta_pr, self.w1, self.w2 = th_n, w1_n, w2_n
         diag["steps"] += 1
         self.last = dict(theta_pr=th_r, w1=w1, w2=w2, w3=w3, theta_star=solve[0], slow=k, u=u,
                          vy_dot=a, saturated=solve[3], vxr=vxr, vyr=vyr)
@@ -449,11 +521,6 @@ class BodyVelocityController(_PFLController):
     def _w1_initial(self, s, w1_0):
         w1 = 0.0 if w1_0 is None else float(w1_0)
         return w1, "w_1", w1, self.gains.w_bar_1
-
-    def _w1_update(self, w1, w2, vx, vy, dphi, vxr, f_r, diag):
-        g = self.gains
-        # (83), substepped (stiff)
-        return _barrier_ode(w1, g.w_bar_1, g.K_w1, g.K_v * (vxr - vx), 0.0, self.dt, diag, "w_1")
 
 
 class InertialVelocityController(_PFLController):
@@ -510,16 +577,6 @@ class InertialVelocityController(_PFLController):
     def _w1_initial(self, s, w1_0):
         w1 = float(s[6] * s[5] if w1_0 is None else w1_0)
         return w1, "w_1 - phi_dot v_y", w1 - s[6] * s[5], self.gains.v_bar_xf
-
-    def _w1_update(self, w1, w2, vx, vy, dphi, vxr, f_r, diag):
-        g = self.gains
-        # (97) for q = w_1 - phi_dot v_y (phi_dot, v_y held over the period, so q_dot = w_1_dot):
-        # q_dot = phi_dot f_ss(theta_pr) + v_y w_2 + (-K_w1 q + K_v (v_xr - v_x)(v_bar^2 - q^2)^2) / v_bar^2
-        q = w1 - dphi * vy
-        vb2 = g.v_bar_xf * g.v_bar_xf
-        qn = _barrier_ode(q, g.v_bar_xf, g.K_w1 / vb2, g.K_v * (vxr - vx) / vb2, dphi * f_r + vy * w2, self.dt,
-                          diag, "w_1 - phi_dot v_y")
-        return qn + dphi * vy
 
     def _step(self, s, ref):
         tau = super()._step(s, ref)

@@ -34,16 +34,17 @@ def test_compiled_laws_reproduce_the_python_laws_long(name):
     _check(name)
 
 
-def test_the_pfl_pieces_are_compiled():
+def test_the_laws_are_compiled():
     from cmd_env.model import _fast
     from cmd_env.pfl import scalar
 
     if not _fast.AVAILABLE:
         pytest.skip("numba disabled (CMD_BENCH_NO_NUMBA): the same functions run interpreted")
-    from cmd_env.analysis import steady_state
+    from numba.core.dispatcher import Dispatcher
 
     from baselines import backstepping
+    from cmd_env.analysis import steady_state
 
     for f in (scalar.f_vy_real, scalar.f_vy_complex, scalar.u_real, steady_state._newton,
-              backstepping._barrier_euler):
-        assert hasattr(f, "signatures") and f.signatures, f  # numba dispatchers that have compiled
+              backstepping._barrier_euler, backstepping._rate_law, backstepping._law_tail):
+        assert isinstance(f, Dispatcher), f
