@@ -8,7 +8,8 @@
                     [--residual backstepping|lqr] [--cost-budget D] [--export results/agents]
 
 Each job is one :func:`agents.train.train` run in its own directory
-``<out>/<run tag>/<Task-vN>/seed<N>`` (tag: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``). A
+``<out>/<run tag>/<Task-vN>/seed<N>`` (tag: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``;
+``ppo-w`` when the config's ``env_kwargs`` select ``action_mode: w``). A
 job whose run is finished is skipped; one with a run directory but no final model is resumed (``--resume``), so re-running an interrupted sweep
 finishes it. A failing job is recorded with its error and does not stop the others. The sweep
 writes ``<out>/sweep.json`` (one row per job: status, timesteps, quick-evaluation figures) when
@@ -37,16 +38,18 @@ def make_jobs(algos, env_ids, seeds, out, timesteps=None, n_envs=None, config_di
     ``<out>/<run tag>/<Task-vN>/seed<N>`` (the tag names the residual base and the Lagrangian
     penalty from ``extra``, :func:`agents.train.run_tag`); with ``export``, each job's artifact
     goes to ``<export>/<run tag>/<Task-vN>/seed<N>``."""
+    from agents.hyperparams import load_hyperparams
     from agents.train import env_dir_name, run_tag
 
     extra = dict(extra or {})
     jobs = []
     for algo, env_id, seed in itertools.product(algos, env_ids, seeds):
-        rel = Path(run_tag(algo, extra.get("residual"), extra.get("cost_budget") is not None)) / env_dir_name(
+        conf = None if config_dir is None else str(Path(config_dir) / f"{algo}.yml")
+        mode = (load_hyperparams(algo, env_id, conf).get("env_kwargs") or {}).get("action_mode")
+        rel = Path(run_tag(algo, extra.get("residual"), extra.get("cost_budget") is not None, mode)) / env_dir_name(
             env_id) / f"seed{int(seed)}"
         job = {"algo": algo, "env_id": env_id, "seed": int(seed), "timesteps": timesteps, "n_envs": n_envs,
-               "run_dir": str(Path(out) / rel),
-               "conf_file": None if config_dir is None else str(Path(config_dir) / f"{algo}.yml")}
+               "run_dir": str(Path(out) / rel), "conf_file": conf}
         job.update(extra)
         if export is not None:
             job["export"] = str(Path(export) / rel)

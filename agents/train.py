@@ -67,11 +67,13 @@ class TrainConfig:
     verbose: int = 0
 
 
-def run_tag(algo: str, residual: str | None = None, constrained: bool = False) -> str:
+def run_tag(algo: str, residual: str | None = None, constrained: bool = False, action_mode: str | None = None) -> str:
     """The name of a training configuration: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``,
-    ``ppo-res-lqr-lag``: the run directory's first level and the leaderboard entry name of its
-    seeds (:func:`cmd_env.evaluation.entries.agent_entry`)."""
-    return algo + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
+    ``ppo-res-lqr-lag``, ``ppo-w`` (env ``action_mode: w``, the PFL inputs; ``-u`` for the body
+    forces; the default torque mode adds nothing): the run directory's first level and the
+    leaderboard entry name of its seeds (:func:`cmd_env.evaluation.entries.agent_entry`)."""
+    mode = f"-{action_mode}" if action_mode not in (None, "torque") else ""
+    return algo + mode + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
 
 
 def env_dir_name(env_id: str) -> str:
@@ -79,10 +81,10 @@ def env_dir_name(env_id: str) -> str:
 
 
 def default_run_dir(algo: str, env_id: str, seed: int, residual: str | None = None,
-                    constrained: bool = False) -> Path:
+                    constrained: bool = False, action_mode: str | None = None) -> Path:
     from cmd_env import repo_root
 
-    return repo_root() / "runs" / run_tag(algo, residual, constrained) / env_dir_name(env_id) / f"seed{seed}"
+    return repo_root() / "runs" / run_tag(algo, residual, constrained, action_mode) / env_dir_name(env_id) / f"seed{seed}"
 
 
 def make_base_policy(kind: str, env_id: str, env_kwargs: dict):
@@ -148,8 +150,12 @@ class _Training:
         from cmd_env.provenance import git_commit
 
         self.ck = ck
-        run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(
-            cfg.algo, cfg.env_id, max(cfg.seed, 0), cfg.residual, cfg.cost_budget is not None)
+        if cfg.run_dir:
+            run_dir = Path(cfg.run_dir)
+        else:
+            mode = (load_hyperparams(cfg.algo, cfg.env_id, cfg.conf_file).get("env_kwargs") or {}).get("action_mode")
+            run_dir = default_run_dir(cfg.algo, cfg.env_id, max(cfg.seed, 0), cfg.residual,
+                                      cfg.cost_budget is not None, mode)
         self.run_dir = run_dir
         self.base_policy = base_policy
         self.resumed_from = None

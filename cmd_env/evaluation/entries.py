@@ -355,9 +355,33 @@ def agent_policy(env, run_dir: str, which: str = "final", task: str | None = Non
         raise ParameterError("task", task_name(env), f"{task} (the task {run_dir} was trained on)")
     base = None
     cfg = read_run_config(run_dir)
+    want = agent_env_kwargs(cfg)
+    got = env.unwrapped.config
+    want.setdefault("action_mode", "torque")
+    for key, ref in want.items():  # the env must speak the run's action / observation interface
+        if _norm(getattr(got, key)) != _norm(ref):
+            raise ParameterError(f"env {key}", getattr(got, key), f"{ref!r} (the {key} {run_dir} was trained with)")
     if cfg.get("residual"):
         base = baseline_policy(env, cfg["residual"])
     return load_policy(run_dir, which, base=base)
+
+
+#: env keyword arguments of a run that define its policy's interface (what its actions and
+#: observations mean); the harness builds the scenario envs with them (``Entry.env``). The
+#: run's other env kwargs (reward weights, ...) are training choices and are not carried: the
+#: constraint spec, the reward and the task are the suite's, the same for every entry.
+AGENT_ENV_KEYS = ("action_mode", "w_scale", "u_scale", "privileged")
+
+
+def agent_env_kwargs(cfg: dict) -> dict:
+    """The interface keys (:data:`AGENT_ENV_KEYS`) of a run's ``env_kwargs`` (its ``config.yml``)."""
+    kw = cfg.get("env_kwargs") or {}
+    return {k: (list(kw[k]) if isinstance(kw[k], (list, tuple)) else kw[k]) for k in AGENT_ENV_KEYS
+            if k in kw and kw[k] is not None}
+
+
+def _norm(v):
+    return [float(x) for x in v] if isinstance(v, (list, tuple)) else v
 
 
 #: run settings that every run of one multi-run agent entry must share
@@ -417,14 +441,16 @@ def agent_entry(run_dir: str, dt: float | None = None, which: str = "final", nam
                 raise ParameterError(f"{d}/config.yml: {key}", c.get(key),
                                      f"{first.get(key)!r} (as in {dirs[0]}: the runs of one entry differ only in seed)")
     period = dt or first.get("dt") or (first.get("env_kwargs") or {}).get("dt") or 0.01
-    tag = name or run_tag(first.get("algo", "agent"), first.get("residual"), first.get("cost_budget") is not None)
+    env_kw = agent_env_kwargs(first)
+    tag = name or run_tag(first.get("algo", "agent"), first.get("residual"), first.get("cost_budget") is not None,
+                          env_kw.get("action_mode"))
     task = str(first["env_id"]).split("/")[-1].split("-")[0]
     args = {"which": which, "task": task}
     runs = tuple({"run_dir": _rel(d)} for d in dirs)
     if len(runs) == 1:
         args["run_dir"], runs = runs[0]["run_dir"], ()
     return Entry(name=tag, kind="residual" if first.get("residual") else "agent", dt=float(period),
-                 builder="cmd_env.evaluation.entries:agent_policy", args=args, runs=runs)
+                 builder="cmd_env.evaluation.entries:agent_policy", args=args, runs=runs, env=env_kw)
 
 
 def bundle_policy(env, path: str, runtime: str = "numpy"):

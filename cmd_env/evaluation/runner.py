@@ -50,7 +50,12 @@ class Entry:
     ``runs``: an entry with several independent runs (training seeds of one learned entry) lists
     one ``args`` dict per run, each merged over ``args``; the runner scores every scenario once
     per run and records it with ``"run": r`` (the leaderboard's runs axis: IQM and CIs over
-    runs x scenarios). Empty (the default): one run, ``args`` as they are."""
+    runs x scenarios). Empty (the default): one run, ``args`` as they are.
+
+    ``env``: env keyword arguments that are part of the entry's interface (a trained agent's
+    ``action_mode`` / ``w_scale`` / ``u_scale`` / ``privileged``: what its actions and
+    observations mean), merged over each scenario's env options. Never the constraint spec, the
+    reward or the task: every entry is scored against the same ones. Empty for the baselines."""
 
     name: str
     kind: str
@@ -58,6 +63,7 @@ class Entry:
     builder: str
     args: dict = field(default_factory=dict, hash=False, compare=False)
     runs: tuple = field(default=(), hash=False, compare=False)
+    env: dict = field(default_factory=dict, hash=False, compare=False)
 
     @property
     def n_runs(self) -> int:
@@ -80,6 +86,8 @@ class Entry:
         out = {"name": self.name, "kind": self.kind, "dt": self.dt, "config": _jsonable(self.args)}
         if self.runs:
             out["runs"] = _jsonable(list(self.runs))
+        if self.env:
+            out["env"] = _jsonable(dict(self.env))
         return out
 
 
@@ -150,7 +158,7 @@ def _stride(grid_dt: float, dt: float) -> int:
 
 def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: float, backend: str, run: int = 0):
     """Run and score one scenario with run ``run`` of the entry; returns ``(record dict, timing dict)``."""
-    env = make_env(scenario.task, backend, entry.dt, scenario.duration, scenario.env)
+    env = make_env(scenario.task, backend, entry.dt, scenario.duration, {**(scenario.env or {}), **entry.env})
     policy = None
     try:
         policy = entry.build(env, run)
