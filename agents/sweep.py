@@ -45,7 +45,10 @@ def make_jobs(algos, env_ids, seeds, out, timesteps=None, n_envs=None, config_di
     jobs = []
     for algo, env_id, seed in itertools.product(algos, env_ids, seeds):
         conf = None if config_dir is None else str(Path(config_dir) / f"{algo}.yml")
-        mode = (load_hyperparams(algo, env_id, conf).get("env_kwargs") or {}).get("action_mode")
+        try:
+            mode = (load_hyperparams(algo, env_id, conf).get("env_kwargs") or {}).get("action_mode")
+        except ParameterError:  # an unreadable config: the job fails with this error when it runs (run_job)
+            mode = None
         rel = Path(run_tag(algo, extra.get("residual"), extra.get("cost_budget") is not None, mode)) / env_dir_name(
             env_id) / f"seed{int(seed)}"
         job = {"algo": algo, "env_id": env_id, "seed": int(seed), "timesteps": timesteps, "n_envs": n_envs,
