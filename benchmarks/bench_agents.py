@@ -18,6 +18,19 @@ scale. Target (issue): >= 20 k env steps/s for PPO on the batched env on 2 cores
 
 The machine may be shared: run it on an idle machine for figures to quote, and quote the load
 average it prints. Usage: python benchmarks/bench_agents.py [--quick] [--threads 1]
+
+``--time-to-lqr [--config configs/agents/w/ppo.yml]`` (not in the default run; minutes): the
+issue's "wall time for PPO to reach LQR's tracking error on BodyVelocity" (target <= 10 min).
+The named baseline, LQR (the leaderboard's entry: 1 ms, the YAML gains), is scored first in
+this process by the evaluation harness on the standard suite's BodyVelocity scenarios (or
+``--scenarios``); then PPO trains with the given zoo config through ``cmd-bench train``'s own
+env / model construction (:class:`agents.train._Training`), and every ``--eval-every`` env
+steps the current policy (deterministic, frozen normaliser) is scored by the same harness code
+(:func:`cmd_env.evaluation.runner.evaluate`, the same scenarios, the IQM of
+:func:`cmd_env.evaluation.aggregate.iqm`). It prints one line per evaluation and the training
+wall time (evaluations excluded; also the total) and env steps at which the IQM first reaches
+LQR's, or that it did not within ``--max-steps`` / ``--max-minutes``. IQM only: the constraint
+figures are printed beside it, not part of the criterion.
 """
 
 from __future__ import annotations
@@ -143,14 +156,111 @@ def time_env(n, steps):
     return n * steps / (time.perf_counter() - t0)
 
 
+#: the policy being trained, for the harness's builder (``__main__:_live_policy``; in process)
+_LIVE = {}
+
+
+def _live_policy(env):
+    return _LIVE["policy"]
+
+
+def _harness_iqm(entry, suite, scenario_ids):
+    from cmd_env.evaluation.aggregate import iqm
+    from cmd_env.evaluation.runner import evaluate
+
+    res = evaluate(entry, suite, "BodyVelocity", progress=False, scenario_ids=scenario_ids)
+    m = [r["metrics"] for r in res["scenarios"]]
+    return (iqm(np.array([[x["tracking_score"] for x in m]])), float(np.mean([x["within_bounds_frac"] for x in m])),
+            float(max(x["worst_violation"] for x in m)), sum(bool(x["fell"]) for x in m), len(m))
+
+
+def time_to_lqr(args) -> int:
+    """Train PPO on BodyVelocity with harness evaluations until its IQM reaches LQR's."""
+    import tempfile
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from agents.train import TrainConfig, _Training
+    from cmd_env.evaluation.entries import agent_env_kwargs
+    from cmd_env.evaluation.runner import Entry, baseline
+    from cmd_env.evaluation.suites import load
+
+    suite = load("standard")
+    ids = args.scenarios or [s.id for s in suite.task("BodyVelocity").scenarios]
+    t0 = time.perf_counter()
+    lqr = _harness_iqm(baseline("lqr"), suite, ids)
+    print(f"LQR (named baseline, harness, {lqr[4]} scenarios {', '.join(ids)}): IQM {lqr[0]:.4f}, within bounds "
+          f"{lqr[1]:.3f}, worst {lqr[2]:.2f}x, falls {lqr[3]} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    target = lqr[0]
+    tmp = tempfile.mkdtemp(prefix="bench-ttl-")
+    tr = _Training(TrainConfig(algo="ppo", env_id="cmd_env/BodyVelocity-v0", seed=args.seed, conf_file=args.config,
+                               timesteps=args.max_steps, run_dir=tmp, progress=False, tensorboard=False))
+    entry = Entry(name="ppo-live", kind="agent", dt=tr.dt, builder="__main__:_live_policy",
+                  env=agent_env_kwargs({"env_kwargs": tr.hp.env_kwargs}))
+    venv = tr.build_env(args.seed)
+    model = tr.build_model(venv)
+    state = {"train_s": 0.0, "eval_s": 0.0, "hit": None, "next": args.eval_every, "mark": None}
+
+    class Evaluate(BaseCallback):
+        def _on_training_start(self):
+            state["mark"] = time.perf_counter()
+
+        def _on_step(self):
+            if self.num_timesteps < state["next"]:
+                return state["train_s"] + time.perf_counter() - state["mark"] < args.max_minutes * 60
+            now = time.perf_counter()
+            state["train_s"] += now - state["mark"]
+            state["next"] += args.eval_every
+            _LIVE["policy"] = tr.policy(self.model)
+            q, wb, worst, falls, n = _harness_iqm(entry, suite, ids)
+            state["eval_s"] += time.perf_counter() - now
+            print(f"  {self.num_timesteps:>9,d} steps  train {state['train_s']:7.1f} s  IQM {q:.4f}  "
+                  f"(LQR {target:.4f})  within bounds {wb:.3f}  worst {worst:.2f}x  falls {falls}/{n}", flush=True)
+            state["mark"] = time.perf_counter()
+            if q <= target:
+                state["hit"] = (self.num_timesteps, state["train_s"], state["train_s"] + state["eval_s"], q)
+                return False
+            return state["train_s"] < args.max_minutes * 60
+
+    print(f"PPO ({args.config or 'configs/agents/ppo.yml'}, env kwargs {tr.hp.env_kwargs or {}}, {tr.hp.n_envs} "
+          f"envs, seed {args.seed}): a harness evaluation every {args.eval_every:,d} env steps", flush=True)
+    try:
+        model.learn(total_timesteps=args.max_steps, callback=Evaluate(), progress_bar=False)
+    finally:
+        venv.close()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    if state["hit"]:
+        steps, train_s, total_s, q = state["hit"]
+        print(f"\nreached LQR's IQM ({q:.4f} <= {target:.4f}) after {steps:,d} env steps: {train_s / 60:.2f} min of "
+              f"training ({total_s / 60:.2f} min with the evaluations); target <= 10 min -> "
+              f"{'met' if train_s <= 600 else 'NOT met'}; load average {load:.1f} at end")
+    else:
+        print(f"\nLQR's IQM {target:.4f} NOT reached within {model.num_timesteps:,d} env steps / "
+              f"{state['train_s'] / 60:.2f} min of training; load average {load:.1f} at end")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer rollouts (noisier)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    ap.add_argument("--time-to-lqr", action="store_true",
+                    help="wall time for PPO to reach LQR's BodyVelocity IQM (harness evaluations; minutes)")
+    ap.add_argument("--config", default=None, help="--time-to-lqr: the zoo config (default configs/agents/ppo.yml)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--eval-every", type=int, default=50_000, help="--time-to-lqr: env steps between evaluations")
+    ap.add_argument("--max-steps", type=int, default=2_000_000)
+    ap.add_argument("--max-minutes", type=float, default=15.0, help="--time-to-lqr: training wall-time cap")
+    ap.add_argument("--scenarios", nargs="+", default=None, help="--time-to-lqr: standard-suite BodyVelocity ids")
     args = ap.parse_args(argv)
     import torch
 
     torch.set_num_threads(args.threads)
+    if args.time_to_lqr:
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        print(f"bench_agents --time-to-lqr: torch threads {args.threads}, {os.cpu_count()} CPUs, load average "
+              f"{load:.1f} at start", flush=True)
+        return time_to_lqr(args)
     rollouts = {"zoo": 2 if args.quick else 6, "throughput": 3 if args.quick else 10}
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bench_agents: torch threads {args.threads}, {os.cpu_count()} CPUs, load average {load:.1f} at start")
