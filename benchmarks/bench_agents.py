@@ -207,7 +207,10 @@ def time_to_lqr(args) -> int:
 
         def _on_step(self):
             if self.num_timesteps < state["next"]:
-                return state["train_s"] + time.perf_counter() - state["mark"] < args.max_minutes * 60
+                if state["train_s"] + time.perf_counter() - state["mark"] < args.max_minutes * 60:
+                    return True
+                state["train_s"] += time.perf_counter() - state["mark"]  # the cap: stop here
+                return False
             now = time.perf_counter()
             state["train_s"] += now - state["mark"]
             state["next"] += args.eval_every
