@@ -80,11 +80,13 @@ def load_vec_normalize(path: str | Path):
     return vn
 
 
-def load_policy(run_dir: str | Path, which: str = "final", base=None):
+def load_policy(run_dir: str | Path, which: str = "final", base=None, env=None):
     """The ``Policy`` of a ``cmd-bench train`` run: ``which="final"`` (the finished model) or
     ``"latest"`` (the newest checkpoint). A residual run needs its base: pass ``base`` (a
     ``Policy``) or leave it None to build it with ``cmd_env.evaluation.entries.baseline_policy``
-    from the run's env ID and ``residual`` kind."""
+    from the run's env ID and ``residual`` kind. A run trained with a safety layer (``safety``
+    in its config) gets the same layer (:class:`agents.safety.SafePolicy`), configured from
+    ``env`` (the env it will act on; default: the run's env ID and env kwargs)."""
     from agents.checkpoint import latest_checkpoint, read_run_config
     from agents.hyperparams import algo_class
 
@@ -103,6 +105,20 @@ def load_policy(run_dir: str | Path, which: str = "final", base=None):
     model = algo_class(cfg["algo"]).load(ckpt / "model.zip", device="cpu")
     vn_path = ckpt / "vecnormalize.pkl"
     agent = SB3Policy(model, load_vec_normalize(vn_path) if vn_path.is_file() else None, dt=cfg.get("dt"))
+    if cfg.get("safety"):
+        from agents.safety import SafePolicy, make_layer
+
+        if env is None:
+            import gymnasium
+
+            import cmd_env.envs  # noqa: F401
+
+            env = gymnasium.make(cfg["env_id"], **(cfg.get("env_kwargs") or {}))
+        layer = make_layer(env, cfg["safety"], barrier_rate=cfg.get("safety_rate", 10.0),
+                           margin=cfg.get("safety_margin", 0.999))
+        if cfg.get("dt") is not None and abs(layer.dt - float(cfg["dt"])) > 1e-12:
+            raise ParameterError("env.dt", layer.dt, f"the run's control period {cfg['dt']} s")
+        return SafePolicy(agent, layer)
     if not cfg.get("residual"):
         return agent
     if base is None:

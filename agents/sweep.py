@@ -5,7 +5,7 @@
     cmd-bench sweep --algos ppo sac --envs cmd_env/BodyVelocity-v0 cmd_env/Position-v0 \\
                     --seeds 0 1 2 [--timesteps N] [--n-envs N] [--config-dir configs/agents] \\
                     [--out runs/sweep] [--workers 2] [--backend local|ray] [--ray-address ADDR] \\
-                    [--residual backstepping|lqr] [--cost-budget D] [--export results/agents]
+                    [--residual backstepping|lqr] [--cost-budget D] [--safety project] [--export results/agents]
 
 Each job is one :func:`agents.train.train` run in its own directory
 ``<out>/<run tag>/<Task-vN>/seed<N>`` (tag: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``). A
@@ -42,7 +42,8 @@ def make_jobs(algos, env_ids, seeds, out, timesteps=None, n_envs=None, config_di
     extra = dict(extra or {})
     jobs = []
     for algo, env_id, seed in itertools.product(algos, env_ids, seeds):
-        rel = Path(run_tag(algo, extra.get("residual"), extra.get("cost_budget") is not None)) / env_dir_name(
+        rel = Path(run_tag(algo, extra.get("residual"), extra.get("cost_budget") is not None,
+                           extra.get("safety"))) / env_dir_name(
             env_id) / f"seed{int(seed)}"
         job = {"algo": algo, "env_id": env_id, "seed": int(seed), "timesteps": timesteps, "n_envs": n_envs,
                "run_dir": str(Path(out) / rel),
@@ -180,6 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cost-budget", type=float, default=None, help="Lagrangian penalty with this episode cost budget")
     p.add_argument("--lagrangian-lr", type=float, default=0.05)
     p.add_argument("--lambda-max", type=float, default=None)
+    p.add_argument("--safety", choices=("project",), default=None,
+                   help="train with the projection safety layer in the loop (every job; tag -proj)")
     p.add_argument("--export", default=None, metavar="ROOT",
                    help="copy each finished job's artifact to ROOT/<run tag>/<Task-vN>/seed<N> (e.g. results/agents)")
     return p
@@ -202,6 +205,8 @@ def main(argv=None) -> int:
         extra = {"eval_episodes": args.eval_episodes, "checkpoint_freq": args.checkpoint_freq}
         if args.residual is not None:
             extra.update(residual=args.residual, residual_scale=args.residual_scale)
+        if args.safety is not None:
+            extra.update(safety=args.safety)
         if args.cost_budget is not None:
             extra.update(cost_budget=args.cost_budget, lagrangian_lr=args.lagrangian_lr, lambda_max=args.lambda_max)
         jobs = make_jobs(args.algos, args.envs, args.seeds, out, args.timesteps, args.n_envs, args.config_dir,

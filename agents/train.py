@@ -7,6 +7,7 @@
                     [--checkpoint-freq STEPS] [--resume]
                     [--residual backstepping|lqr [--residual-scale 0.3]]
                     [--cost-budget D [--lagrangian-lr 0.05] [--lambda-init 0] [--lambda-max L]]
+                    [--safety project [--safety-rate 10] [--safety-margin 0.999]]
                     [--export DIR]
 
 Hyperparameters come from the rl-baselines3-zoo YAML file of the algorithm, keyed by env ID
@@ -14,7 +15,8 @@ Hyperparameters come from the rl-baselines3-zoo YAML file of the algorithm, keye
 ``n_envs``. The env is the batched analytic SB3 ``VecEnv`` where the ID allows (every analytic
 ID; every SB3 algorithm takes a ``VecEnv``), else a ``DummyVecEnv`` of single envs (MuJoCo).
 ``--residual`` trains a correction on top of a base controller (:mod:`agents.residual`);
-``--cost-budget`` turns on the Lagrangian penalty (:mod:`agents.lagrangian`). The run directory
+``--cost-budget`` turns on the Lagrangian penalty (:mod:`agents.lagrangian`); ``--safety project``
+trains with the projection safety layer in the loop (:mod:`agents.safety`). The run directory
 layout, checkpoint contents and resume semantics are in :mod:`agents.checkpoint`.
 
 Seeding: ``stable_baselines3.common.utils.set_random_seed(seed)`` (python, numpy, torch), the
@@ -63,15 +65,19 @@ class TrainConfig:
     lagrangian_lr: float = 0.05
     lambda_init: float = 0.0
     lambda_max: float | None = None
+    safety: str | None = None
+    safety_rate: float = 10.0
+    safety_margin: float = 0.999
     export: str | None = None
     verbose: int = 0
 
 
-def run_tag(algo: str, residual: str | None = None, constrained: bool = False) -> str:
+def run_tag(algo: str, residual: str | None = None, constrained: bool = False, safety: str | None = None) -> str:
     """The name of a training configuration: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``,
-    ``ppo-res-lqr-lag``: the run directory's first level and the leaderboard entry name of its
-    seeds (:func:`cmd_env.evaluation.entries.agent_entry`)."""
-    return algo + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
+    ``ppo-res-lqr-lag``, ``ppo-proj`` (safety layer ``project``): the run directory's first level
+    and the leaderboard entry name of its seeds (:func:`cmd_env.evaluation.entries.agent_entry`)."""
+    tag = algo + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
+    return tag + ("-proj" if safety == "project" else f"-{safety}" if safety else "")
 
 
 def env_dir_name(env_id: str) -> str:
@@ -79,10 +85,10 @@ def env_dir_name(env_id: str) -> str:
 
 
 def default_run_dir(algo: str, env_id: str, seed: int, residual: str | None = None,
-                    constrained: bool = False) -> Path:
+                    constrained: bool = False, safety: str | None = None) -> Path:
     from cmd_env import repo_root
 
-    return repo_root() / "runs" / run_tag(algo, residual, constrained) / env_dir_name(env_id) / f"seed{seed}"
+    return repo_root() / "runs" / run_tag(algo, residual, constrained, safety) / env_dir_name(env_id) / f"seed{seed}"
 
 
 def make_base_policy(kind: str, env_id: str, env_kwargs: dict):
@@ -119,6 +125,14 @@ def _check(cfg: TrainConfig, custom_base: bool = False) -> None:
         raise ParameterError("eval_episodes", cfg.eval_episodes, "an integer >= 0")
     if cfg.residual is not None and cfg.residual not in RESIDUAL_KINDS + (("custom",) if custom_base else ()):
         raise ParameterError("residual", cfg.residual, f"one of {RESIDUAL_KINDS}")
+    if cfg.safety is not None:
+        from agents.safety import KINDS
+
+        if cfg.safety not in KINDS:
+            raise ParameterError("safety", cfg.safety, f"one of {KINDS}")
+        if cfg.residual is not None:
+            raise ParameterError("safety", cfg.safety, "no --residual (the layer would project the residual's "
+                                 "correction; wrap a ResidualPolicy in agents.safety.SafePolicy in Python)")
 
 
 def _versions() -> dict:
@@ -149,7 +163,7 @@ class _Training:
 
         self.ck = ck
         run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(
-            cfg.algo, cfg.env_id, max(cfg.seed, 0), cfg.residual, cfg.cost_budget is not None)
+            cfg.algo, cfg.env_id, max(cfg.seed, 0), cfg.residual, cfg.cost_budget is not None, cfg.safety)
         self.run_dir = run_dir
         self.base_policy = base_policy
         self.resumed_from = None
@@ -165,7 +179,7 @@ class _Training:
             target = cfg.timesteps if cfg.timesteps is not None else saved["timesteps"]
             cfg = dataclasses.replace(cfg, **{k: saved.get(k, getattr(cfg, k)) for k in (
                 "n_envs", "residual", "residual_scale", "cost_budget", "lagrangian_lr", "lambda_init", "lambda_max",
-                "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
+                "safety", "safety_rate", "safety_margin", "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
             cfg.timesteps = target
             raw = saved["hyperparams"]
             self.hp = resolve(cfg.algo, raw, n_timesteps=target, n_envs=saved["n_envs"])
@@ -197,6 +211,7 @@ class _Training:
                 "hyperparams": raw, "env_kwargs": self.hp.env_kwargs, "residual": cfg.residual,
                 "residual_scale": cfg.residual_scale, "cost_budget": cfg.cost_budget,
                 "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init, "lambda_max": cfg.lambda_max,
+                "safety": cfg.safety, "safety_rate": cfg.safety_rate, "safety_margin": cfg.safety_margin,
                 "checkpoint_freq": cfg.checkpoint_freq, "keep_checkpoints": cfg.keep_checkpoints,
                 "eval_episodes": cfg.eval_episodes, "eval_seed": cfg.eval_seed,
                 "commit": git_commit(), "versions": _versions(), "resumes": [],
@@ -223,6 +238,12 @@ class _Training:
             venv.seed(seed)
         else:
             venv = make_base_venv(cfg.env_id, cfg.n_envs, seed, hp.env_kwargs)
+        self.safety_layer = None
+        if cfg.safety is not None:
+            from agents.safety import SafetyVecEnv, make_layer
+
+            self.safety_layer = make_layer(venv, cfg.safety, barrier_rate=cfg.safety_rate, margin=cfg.safety_margin)
+            venv = SafetyVecEnv(venv, self.safety_layer)
         if not venv.env_is_wrapped(Monitor)[0]:
             venv = VecMonitor(venv)
         self.penalty = None
@@ -305,6 +326,8 @@ class _Training:
                        "resumed_from_timesteps": done if self.resumed_from is not None else None}
             if self.penalty is not None:
                 summary["lambda"] = self.penalty.lam
+            if self.safety_layer is not None:
+                summary["safety_stages"] = self.safety_layer.stage_fractions()  # this session's training steps
             if cfg.eval_episodes > 0:
                 from agents.evaluate import quick_evaluate
 
@@ -332,6 +355,12 @@ class _Training:
             vn = copy.copy(self.vec_normalize)
             vn.training = False
         agent = SB3Policy(model, vn, dt=self.dt)
+        if self.safety_layer is not None:
+            import copy as _copy
+
+            from agents.safety import SafePolicy
+
+            return SafePolicy(agent, _copy.deepcopy(self.safety_layer))
         if self.cfg.residual is None:
             return agent
         return ResidualPolicy(self.base(), agent, self.cfg.residual_scale)
@@ -408,6 +437,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lambda-init", type=float, default=0.0)
     p.add_argument("--lambda-max", type=float, default=None,
                    help="cap of the multiplier (0.25 = w_alive / 4 constraints: falling never pays; default none)")
+    p.add_argument("--safety", choices=("project",), default=None,
+                   help="train with the projection safety layer in the loop (agents/safety.py; entry tag -proj)")
+    p.add_argument("--safety-rate", type=float, default=10.0, help="the layer's tilt-barrier rate p [1/s]")
+    p.add_argument("--safety-margin", type=float, default=0.999, help="the layer's bounds are margin x the spec's")
     p.add_argument("--export", default=None, metavar="DIR",
                    help="when done, copy the run's artifact (config, final model, normaliser; <= 1 MB) to DIR")
     p.add_argument("-v", "--verbose", type=int, default=0)

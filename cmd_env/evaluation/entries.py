@@ -357,11 +357,12 @@ def agent_policy(env, run_dir: str, which: str = "final", task: str | None = Non
     cfg = read_run_config(run_dir)
     if cfg.get("residual"):
         base = baseline_policy(env, cfg["residual"])
-    return load_policy(run_dir, which, base=base)
+    return load_policy(run_dir, which, base=base, env=env)
 
 
 #: run settings that every run of one multi-run agent entry must share
-_SHARED = ("algo", "env_id", "dt", "residual", "residual_scale", "cost_budget", "env_kwargs")
+_SHARED = ("algo", "env_id", "dt", "residual", "residual_scale", "cost_budget", "env_kwargs", "safety",
+           "safety_rate", "safety_margin")
 
 
 def _rel(path) -> str:
@@ -417,7 +418,8 @@ def agent_entry(run_dir: str, dt: float | None = None, which: str = "final", nam
                 raise ParameterError(f"{d}/config.yml: {key}", c.get(key),
                                      f"{first.get(key)!r} (as in {dirs[0]}: the runs of one entry differ only in seed)")
     period = dt or first.get("dt") or (first.get("env_kwargs") or {}).get("dt") or 0.01
-    tag = name or run_tag(first.get("algo", "agent"), first.get("residual"), first.get("cost_budget") is not None)
+    tag = name or run_tag(first.get("algo", "agent"), first.get("residual"), first.get("cost_budget") is not None,
+                          first.get("safety"))
     task = str(first["env_id"]).split("/")[-1].split("-")[0]
     args = {"which": which, "task": task}
     runs = tuple({"run_dir": _rel(d)} for d in dirs)
