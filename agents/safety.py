@@ -184,6 +184,19 @@ class SafetyLayer:
         kwargs.setdefault("substeps", int(core.cfg.substeps))
         return cls(P, core.constraint_spec, core.cfg.dt, tuple(s[0] for s in core.obs_spec), **kwargs)
 
+    def __getstate__(self):  # picklable / deep-copyable: the solver workspace is rebuilt on use
+        state = dict(self.__dict__)
+        state["_ws"] = None
+        return state
+
+    def fresh(self) -> "SafetyLayer":
+        """A copy with its stage counts at zero (e.g. the evaluation twin of a training layer)."""
+        import copy
+
+        out = copy.deepcopy(self)
+        out.counts[:] = 0
+        return out
+
     @property
     def config(self) -> dict:
         return {"kind": "project", "barrier_rate": self.barrier_rate, "margin": self.margin,

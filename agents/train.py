@@ -356,11 +356,9 @@ class _Training:
             vn.training = False
         agent = SB3Policy(model, vn, dt=self.dt)
         if self.safety_layer is not None:
-            import copy as _copy
-
             from agents.safety import SafePolicy
 
-            return SafePolicy(agent, _copy.deepcopy(self.safety_layer))
+            return SafePolicy(agent, self.safety_layer.fresh())
         if self.cfg.residual is None:
             return agent
         return ResidualPolicy(self.base(), agent, self.cfg.residual_scale)
