@@ -143,6 +143,33 @@ def time_env(n, steps):
     return n * steps / (time.perf_counter() - t0)
 
 
+# --- projection safety layer (agents/safety.py): its cost per env step, batched N = 16 ---------------
+def time_safety_layer(n=16, steps=300):
+    """us per env step of the BodyVelocity batched env alone (the named baseline) and of the same
+    env under :class:`agents.safety.SafetyVecEnv` (projection in the loop), on PPO-like exploration
+    actions (``N(0, 0.37^2)``: ``log_std_init = -1``) -- most of them get projected -- and the
+    fraction per stage."""
+    from agents.safety import SafetyVecEnv
+    from cmd_env.envs import make_sb3_vec_env
+
+    a = np.clip(0.37 * np.random.default_rng(0).standard_normal((steps + 10, n, 4)), -1, 1).astype(np.float32)
+    out = {}
+    for kind in ("env", "safety"):
+        venv = make_sb3_vec_env("cmd_env/BodyVelocity-v0", n, seed=0)
+        if kind == "safety":
+            venv = SafetyVecEnv(venv)
+        venv.reset()
+        for k in range(10):
+            venv.step(a[k])
+        t0 = time.perf_counter()
+        for k in range(10, steps + 10):
+            venv.step(a[k])
+        out[kind] = (time.perf_counter() - t0) / (steps * n) * 1e6
+        if kind == "safety":
+            out["stages"] = venv.layer.stage_fractions()
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer rollouts (noisier)")
@@ -175,6 +202,13 @@ def main(argv=None) -> int:
         label = f"{setting} ({s['n_envs']} envs x {s['n_steps']}, batch {s['batch_size']}, {s['n_epochs']} epochs)"
         print(f"| {label} | {names[kind]} | {sps:,.0f} | {ratio:.2f} |")
     print(f"| - | BodyVelocity batched env alone, 256 envs, random actions | {env_sps:,.0f} | - |")
+    sl = time_safety_layer(16, 100 if args.quick else 300)  # the projection safety layer's cost
+    st = sl["stages"]
+    print(f"\n| safety layer (N = 16, BodyVelocity) | us per env step | ratio vs env step |\n|---|---:|---:|\n"
+          f"| batched env step alone (baseline) | {sl['env']:.1f} | 1.00 |\n"
+          f"| env step + SafetyVecEnv projection ({st['projected'] + st['tilt_dropped'] + st['least_violation']:.0%} "
+          f"projected, {st['tilt_dropped'] + st['least_violation']:.1%} fallback) | {sl['safety']:.1f} | "
+          f"{sl['safety'] / sl['env']:.1f} |")
     print(f"\nload average {load:.1f} at start, {end_load:.1f} at end (on a shared machine the figures "
           "are lower bounds)")
     best = max(sps for setting, kind, sps, _ in rows if kind == "cmd")
