@@ -417,11 +417,23 @@ class SafetyVecEnv(VecEnvWrapper):
     """Training with the layer in the loop: the agent's action ``a`` is projected on the
     observation the agent acted on, the env receives the projection. ``info["safety_stage"]``
     (module doc), ``info["safety_action"]`` (the applied action); the rollout stores the agent's
-    own action (the layer is part of the environment for the learner)."""
+    own action (the layer is part of the environment for the learner).
 
-    def __init__(self, venv, layer: SafetyLayer | None = None, **kwargs):
+    ``penalty`` (default 0): the reward becomes ``r - penalty * min(1, mean_i (a_i - a_safe_i)^2)``
+    (``info["safety_penalty"]``), the agent's incentive to act inside the safe set itself. Why:
+    without it, a policy that leans on the tilt barrier never falls, so it loses no alive reward
+    while its velocity runs away -- measured: PPO 200 k steps on BodyVelocity, standard suite,
+    ``v_y`` RMS error 13-30 m/s at ``|theta_p| = 0.6`` in 8 of 9 scenarios; the tracking
+    reward ``exp(-(e/s)^2)`` is flat there and gives no gradient back. The cap keeps
+    ``w_alive - penalty - w_effort - w_constraint >= 0`` for ``penalty <= 0.45`` (the envs' rule
+    that staying up never pays less than falling)."""
+
+    def __init__(self, venv, layer: SafetyLayer | None = None, penalty: float = 0.0, **kwargs):
         super().__init__(venv)
         self.layer = layer if layer is not None else SafetyLayer.from_env(venv, **kwargs)
+        if not (np.isfinite(penalty) and penalty >= 0):
+            raise ParameterError("safety_penalty", penalty, "a finite weight >= 0")
+        self.penalty = float(penalty)
         if self.action_space.shape != (self.layer.n_w,):
             raise ParameterError("action_space", self.action_space.shape, f"({self.layer.n_w},) torque-mode actions")
         self._obs = None
@@ -433,16 +445,20 @@ class SafetyVecEnv(VecEnvWrapper):
     def step_async(self, actions):
         if self._obs is None:
             raise ParameterError("step", "before reset", "reset() first (the layer needs the current observation)")
-        a, self._stage = self.layer.project(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1),
-                                            self._obs)
+        a_in = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1), -1.0, 1.0)
+        a, self._stage = self.layer.project(a_in, self._obs)
         self._applied = a
+        self._pen = self.penalty * np.minimum(1.0, np.mean((a_in - a) ** 2, axis=1))
         self.venv.step_async(a.astype(np.float32))
 
     def step_wait(self):
         obs, rew, done, infos = self.venv.step_wait()
+        if self.penalty > 0:
+            rew = (rew.astype(np.float64) - self._pen).astype(np.float32)
         for i in range(self.num_envs):
             infos[i]["safety_stage"] = int(self._stage[i])
             infos[i]["safety_action"] = self._applied[i]
+            infos[i]["safety_penalty"] = float(self._pen[i])
         self._obs = obs
         return obs, rew, done, infos
 

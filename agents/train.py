@@ -7,7 +7,7 @@
                     [--checkpoint-freq STEPS] [--resume]
                     [--residual backstepping|lqr [--residual-scale 0.3]]
                     [--cost-budget D [--lagrangian-lr 0.05] [--lambda-init 0] [--lambda-max L]]
-                    [--safety project [--safety-rate 10] [--safety-margin 0.999]]
+                    [--safety project [--safety-rate 10] [--safety-margin 0.999] [--safety-penalty 0.4]]
                     [--export DIR]
 
 Hyperparameters come from the rl-baselines3-zoo YAML file of the algorithm, keyed by env ID
@@ -68,6 +68,7 @@ class TrainConfig:
     safety: str | None = None
     safety_rate: float = 10.0
     safety_margin: float = 0.999
+    safety_penalty: float = 0.4
     export: str | None = None
     verbose: int = 0
 
@@ -179,7 +180,7 @@ class _Training:
             target = cfg.timesteps if cfg.timesteps is not None else saved["timesteps"]
             cfg = dataclasses.replace(cfg, **{k: saved.get(k, getattr(cfg, k)) for k in (
                 "n_envs", "residual", "residual_scale", "cost_budget", "lagrangian_lr", "lambda_init", "lambda_max",
-                "safety", "safety_rate", "safety_margin", "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
+                "safety", "safety_rate", "safety_margin", "safety_penalty", "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
             cfg.timesteps = target
             raw = saved["hyperparams"]
             self.hp = resolve(cfg.algo, raw, n_timesteps=target, n_envs=saved["n_envs"])
@@ -212,6 +213,7 @@ class _Training:
                 "residual_scale": cfg.residual_scale, "cost_budget": cfg.cost_budget,
                 "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init, "lambda_max": cfg.lambda_max,
                 "safety": cfg.safety, "safety_rate": cfg.safety_rate, "safety_margin": cfg.safety_margin,
+                "safety_penalty": cfg.safety_penalty,
                 "checkpoint_freq": cfg.checkpoint_freq, "keep_checkpoints": cfg.keep_checkpoints,
                 "eval_episodes": cfg.eval_episodes, "eval_seed": cfg.eval_seed,
                 "commit": git_commit(), "versions": _versions(), "resumes": [],
@@ -243,7 +245,7 @@ class _Training:
             from agents.safety import SafetyVecEnv, make_layer
 
             self.safety_layer = make_layer(venv, cfg.safety, barrier_rate=cfg.safety_rate, margin=cfg.safety_margin)
-            venv = SafetyVecEnv(venv, self.safety_layer)
+            venv = SafetyVecEnv(venv, self.safety_layer, penalty=cfg.safety_penalty)
         if not venv.env_is_wrapped(Monitor)[0]:
             venv = VecMonitor(venv)
         self.penalty = None
@@ -439,6 +441,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="train with the projection safety layer in the loop (agents/safety.py; entry tag -proj)")
     p.add_argument("--safety-rate", type=float, default=10.0, help="the layer's tilt-barrier rate p [1/s]")
     p.add_argument("--safety-margin", type=float, default=0.999, help="the layer's bounds are margin x the spec's")
+    p.add_argument("--safety-penalty", type=float, default=0.4,
+                   help="training reward r - W min(1, mean (a - a_safe)^2): the incentive to act inside the safe set")
     p.add_argument("--export", default=None, metavar="DIR",
                    help="when done, copy the run's artifact (config, final model, normaliser; <= 1 MB) to DIR")
     p.add_argument("-v", "--verbose", type=int, default=0)

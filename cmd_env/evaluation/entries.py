@@ -362,7 +362,7 @@ def agent_policy(env, run_dir: str, which: str = "final", task: str | None = Non
 
 #: run settings that every run of one multi-run agent entry must share
 _SHARED = ("algo", "env_id", "dt", "residual", "residual_scale", "cost_budget", "env_kwargs", "safety",
-           "safety_rate", "safety_margin")
+           "safety_rate", "safety_margin", "safety_penalty")
 
 
 def _rel(path) -> str:
