@@ -480,3 +480,23 @@ class SafePolicy:
 
     def reset(self) -> None:
         self.inner.reset()
+
+
+def projected_baseline(env, kind: str = "lqr", **layer_kwargs) -> SafePolicy:
+    """Builder of a baseline behind the layer (``cmd-bench eval --builder
+    agents.safety:projected_baseline --dt 0.001 --name lqr-proj``; ``kind`` as in
+    :func:`cmd_env.evaluation.entries.baseline_policy`): the controller's torques projected on
+    the constraint spec at the controller's own period."""
+    from cmd_env.evaluation.entries import baseline_policy
+
+    return SafePolicy(baseline_policy(env, kind), SafetyLayer.from_env(env, **layer_kwargs))
+
+
+def projected_lqr(env) -> SafePolicy:
+    """``--builder agents.safety:projected_lqr --dt 0.001 --name lqr-proj``: LQR behind the layer."""
+    return projected_baseline(env, "lqr")
+
+
+def projected_backstepping(env) -> SafePolicy:
+    """``--builder agents.safety:projected_backstepping --dt 0.001 --name backstepping-proj``."""
+    return projected_baseline(env, "backstepping")

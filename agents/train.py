@@ -69,6 +69,7 @@ class TrainConfig:
     safety_rate: float = 10.0
     safety_margin: float = 0.999
     safety_penalty: float = 0.4
+    init_from: str | None = None
     export: str | None = None
     verbose: int = 0
 
@@ -153,6 +154,12 @@ def _versions() -> dict:
     return out
 
 
+def ck_read(run_dir):
+    from agents.checkpoint import read_run_config
+
+    return read_run_config(run_dir)
+
+
 class _Training:
     """One training run (built by :func:`train`)."""
 
@@ -180,7 +187,7 @@ class _Training:
             target = cfg.timesteps if cfg.timesteps is not None else saved["timesteps"]
             cfg = dataclasses.replace(cfg, **{k: saved.get(k, getattr(cfg, k)) for k in (
                 "n_envs", "residual", "residual_scale", "cost_budget", "lagrangian_lr", "lambda_init", "lambda_max",
-                "safety", "safety_rate", "safety_margin", "safety_penalty", "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
+                "safety", "safety_rate", "safety_margin", "safety_penalty", "init_from", "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
             cfg.timesteps = target
             raw = saved["hyperparams"]
             self.hp = resolve(cfg.algo, raw, n_timesteps=target, n_envs=saved["n_envs"])
@@ -214,10 +221,29 @@ class _Training:
                 "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init, "lambda_max": cfg.lambda_max,
                 "safety": cfg.safety, "safety_rate": cfg.safety_rate, "safety_margin": cfg.safety_margin,
                 "safety_penalty": cfg.safety_penalty,
+                "init_from": self._init_source(cfg),
                 "checkpoint_freq": cfg.checkpoint_freq, "keep_checkpoints": cfg.keep_checkpoints,
                 "eval_episodes": cfg.eval_episodes, "eval_seed": cfg.eval_seed,
                 "commit": git_commit(), "versions": _versions(), "resumes": [],
             }
+
+    @staticmethod
+    def _init_source(cfg):
+        """``--init-from DIR``: the finished run / artifact whose final model (weights, optimizer
+        state) and normaliser statistics the run starts from; same algo and env ID."""
+        if cfg.init_from is None:
+            return None
+        src = Path(cfg.init_from)
+        if not (src / "final" / "model.zip").is_file():
+            raise ParameterError("init_from", str(src), "a finished run or artifact (final/model.zip)")
+        sc = ck_read(src)
+        for key in ("algo", "env_id"):
+            if sc.get(key) != getattr(cfg, key):
+                raise ParameterError(f"init_from {key}", sc.get(key), f"{getattr(cfg, key)!r} (this run's)")
+        from cmd_env.evaluation.entries import _rel
+
+        return {"path": _rel(src), "timesteps": sc.get("timesteps"), "commit": sc.get("commit"),
+                "safety": sc.get("safety"), "residual": sc.get("residual"), "cost_budget": sc.get("cost_budget")}
 
     # ------------------------------------------------------------------------------------------
     def base(self):
@@ -259,6 +285,11 @@ class _Training:
                 venv.training = True
             else:
                 venv = VecNormalize(venv, **hp.normalize_kwargs)
+                if cfg.init_from is not None and (Path(cfg.init_from) / "final" / "vecnormalize.pkl").is_file():
+                    from agents.policy import load_vec_normalize
+
+                    src = load_vec_normalize(Path(cfg.init_from) / "final" / "vecnormalize.pkl")
+                    venv.obs_rms, venv.ret_rms = src.obs_rms, src.ret_rms  # continue its statistics
             self.vec_normalize = venv
         return venv
 
@@ -287,6 +318,8 @@ class _Training:
         if noise is not None:
             kwargs["action_noise"] = noise
         model = cls(env=venv, seed=cfg.seed, device="cpu", tensorboard_log=tb, verbose=cfg.verbose, **kwargs)
+        if cfg.init_from is not None:  # weights and optimizer state of the source's final model
+            model.set_parameters(str(Path(cfg.init_from) / "final" / "model.zip"), exact_match=True, device="cpu")
         if cfg.residual is not None:
             zero_init_last_layer(model)
         return model
@@ -443,6 +476,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--safety-margin", type=float, default=0.999, help="the layer's bounds are margin x the spec's")
     p.add_argument("--safety-penalty", type=float, default=0.4,
                    help="training reward r - W min(1, mean (a - a_safe)^2): the incentive to act inside the safe set")
+    p.add_argument("--init-from", default=None, metavar="DIR",
+                   help="start from the final model and normaliser of this finished run / artifact (same algo, env)")
     p.add_argument("--export", default=None, metavar="DIR",
                    help="when done, copy the run's artifact (config, final model, normaliser; <= 1 MB) to DIR")
     p.add_argument("-v", "--verbose", type=int, default=0)
