@@ -355,3 +355,29 @@ def test_the_entry_tag_names_the_layer():
     assert jobs[0]["export"].endswith("results/agents/ppo-proj/BodyVelocity-v0/seed1")
     args = build_parser().parse_args(["--algo", "ppo", "--env", ENV_ID, "--safety", "project", "--safety-rate", "5"])
     assert args.safety == "project" and args.safety_rate == 5.0
+
+
+def test_init_from_starts_from_the_source_models_weights_and_normaliser(tmp_path, tiny_conf):
+    import torch as th
+
+    from agents.policy import load_policy
+    from agents.train import TrainConfig, _Training, train
+
+    conf = tiny_conf("ppo", n_timesteps=128, n_envs=2, n_steps=64, batch_size=64)
+    src = tmp_path / "src"
+    train(TrainConfig(algo="ppo", env_id=ENV_ID, seed=0, conf_file=conf, run_dir=str(src), progress=False,
+                      tensorboard=False, eval_episodes=0))
+    cfg = TrainConfig(algo="ppo", env_id=ENV_ID, seed=1, conf_file=conf, run_dir=str(tmp_path / "ft"), progress=False,
+                      tensorboard=False, eval_episodes=0, safety="project", init_from=str(src))
+    t = _Training(cfg)
+    venv = t.build_env(1)
+    model = t.build_model(venv)
+    ref = load_policy(src).model
+    for (k, a), (_, b) in zip(model.policy.state_dict().items(), ref.policy.state_dict().items()):
+        assert th.equal(a, b), k
+    np.testing.assert_array_equal(t.vec_normalize.obs_rms.mean, load_policy(src).vec_normalize.obs_rms.mean)
+    assert t.run_config["init_from"]["timesteps"] == 128
+    venv.close()
+    with pytest.raises(ParameterError, match="init_from"):
+        train(TrainConfig(algo="ppo", env_id="cmd_env/Position-v0", conf_file=conf, run_dir=str(tmp_path / "x"),
+                          init_from=str(src)))
