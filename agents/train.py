@@ -7,6 +7,7 @@
                     [--checkpoint-freq STEPS] [--resume]
                     [--residual backstepping|lqr [--residual-scale 0.3]]
                     [--cost-budget D [--lagrangian-lr 0.05] [--lambda-init 0] [--lambda-max L]]
+                    [--safety project [--safety-rate 10] [--safety-margin 0.999] [--safety-penalty 0.4]]
                     [--export DIR]
 
 Hyperparameters come from the rl-baselines3-zoo YAML file of the algorithm, keyed by env ID
@@ -14,7 +15,8 @@ Hyperparameters come from the rl-baselines3-zoo YAML file of the algorithm, keye
 ``n_envs``. The env is the batched analytic SB3 ``VecEnv`` where the ID allows (every analytic
 ID; every SB3 algorithm takes a ``VecEnv``), else a ``DummyVecEnv`` of single envs (MuJoCo).
 ``--residual`` trains a correction on top of a base controller (:mod:`agents.residual`);
-``--cost-budget`` turns on the Lagrangian penalty (:mod:`agents.lagrangian`). The run directory
+``--cost-budget`` turns on the Lagrangian penalty (:mod:`agents.lagrangian`); ``--safety project``
+trains with the projection safety layer in the loop (:mod:`agents.safety`). The run directory
 layout, checkpoint contents and resume semantics are in :mod:`agents.checkpoint`.
 
 Seeding: ``stable_baselines3.common.utils.set_random_seed(seed)`` (python, numpy, torch), the
@@ -63,17 +65,25 @@ class TrainConfig:
     lagrangian_lr: float = 0.05
     lambda_init: float = 0.0
     lambda_max: float | None = None
+    safety: str | None = None
+    safety_rate: float = 10.0
+    safety_margin: float = 0.999
+    safety_penalty: float = 0.4
+    init_from: str | None = None
     export: str | None = None
     verbose: int = 0
 
 
-def run_tag(algo: str, residual: str | None = None, constrained: bool = False, action_mode: str | None = None) -> str:
+def run_tag(algo: str, residual: str | None = None, constrained: bool = False, action_mode: str | None = None,
+            safety: str | None = None) -> str:
     """The name of a training configuration: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``,
     ``ppo-res-lqr-lag``, ``ppo-w`` (env ``action_mode: w``, the PFL inputs; ``-u`` for the body
-    forces; the default torque mode adds nothing): the run directory's first level and the
-    leaderboard entry name of its seeds (:func:`cmd_env.evaluation.entries.agent_entry`)."""
+    forces; the default torque mode adds nothing), ``ppo-proj`` (safety layer ``project``): the run
+    directory's first level and the leaderboard entry name of its seeds
+    (:func:`cmd_env.evaluation.entries.agent_entry`)."""
     mode = f"-{action_mode}" if action_mode not in (None, "torque") else ""
-    return algo + mode + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
+    tag = algo + mode + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
+    return tag + ("-proj" if safety == "project" else f"-{safety}" if safety else "")
 
 
 def env_dir_name(env_id: str) -> str:
@@ -81,10 +91,11 @@ def env_dir_name(env_id: str) -> str:
 
 
 def default_run_dir(algo: str, env_id: str, seed: int, residual: str | None = None,
-                    constrained: bool = False, action_mode: str | None = None) -> Path:
+                    constrained: bool = False, action_mode: str | None = None, safety: str | None = None) -> Path:
     from cmd_env import repo_root
 
-    return repo_root() / "runs" / run_tag(algo, residual, constrained, action_mode) / env_dir_name(env_id) / f"seed{seed}"
+    return (repo_root() / "runs" / run_tag(algo, residual, constrained, action_mode, safety) / env_dir_name(env_id)
+            / f"seed{seed}")
 
 
 def make_base_policy(kind: str, env_id: str, env_kwargs: dict):
@@ -121,6 +132,14 @@ def _check(cfg: TrainConfig, custom_base: bool = False) -> None:
         raise ParameterError("eval_episodes", cfg.eval_episodes, "an integer >= 0")
     if cfg.residual is not None and cfg.residual not in RESIDUAL_KINDS + (("custom",) if custom_base else ()):
         raise ParameterError("residual", cfg.residual, f"one of {RESIDUAL_KINDS}")
+    if cfg.safety is not None:
+        from agents.safety import KINDS
+
+        if cfg.safety not in KINDS:
+            raise ParameterError("safety", cfg.safety, f"one of {KINDS}")
+        if cfg.residual is not None:
+            raise ParameterError("safety", cfg.safety, "no --residual (the layer would project the residual's "
+                                 "correction; wrap a ResidualPolicy in agents.safety.SafePolicy in Python)")
 
 
 def _versions() -> dict:
@@ -140,6 +159,12 @@ def _versions() -> dict:
     return out
 
 
+def ck_read(run_dir):
+    from agents.checkpoint import read_run_config
+
+    return read_run_config(run_dir)
+
+
 class _Training:
     """One training run (built by :func:`train`)."""
 
@@ -155,7 +180,7 @@ class _Training:
         else:
             mode = (load_hyperparams(cfg.algo, cfg.env_id, cfg.conf_file).get("env_kwargs") or {}).get("action_mode")
             run_dir = default_run_dir(cfg.algo, cfg.env_id, max(cfg.seed, 0), cfg.residual,
-                                      cfg.cost_budget is not None, mode)
+                                      cfg.cost_budget is not None, mode, cfg.safety)
         self.run_dir = run_dir
         self.base_policy = base_policy
         self.custom_base = base_policy is not None
@@ -172,7 +197,7 @@ class _Training:
             target = cfg.timesteps if cfg.timesteps is not None else saved["timesteps"]
             cfg = dataclasses.replace(cfg, **{k: saved.get(k, getattr(cfg, k)) for k in (
                 "n_envs", "residual", "residual_scale", "cost_budget", "lagrangian_lr", "lambda_init", "lambda_max",
-                "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
+                "safety", "safety_rate", "safety_margin", "safety_penalty", "init_from", "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
             cfg.timesteps = target
             raw = saved["hyperparams"]
             self.hp = resolve(cfg.algo, raw, n_timesteps=target, n_envs=saved["n_envs"])
@@ -209,10 +234,31 @@ class _Training:
                 "hyperparams": raw, "env_kwargs": self.hp.env_kwargs, "residual": cfg.residual,
                 "residual_scale": cfg.residual_scale, "residual_agent_dt": self.agent_dt, "cost_budget": cfg.cost_budget,
                 "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init, "lambda_max": cfg.lambda_max,
+                "safety": cfg.safety, "safety_rate": cfg.safety_rate, "safety_margin": cfg.safety_margin,
+                "safety_penalty": cfg.safety_penalty,
+                "init_from": self._init_source(cfg),
                 "checkpoint_freq": cfg.checkpoint_freq, "keep_checkpoints": cfg.keep_checkpoints,
                 "eval_episodes": cfg.eval_episodes, "eval_seed": cfg.eval_seed,
                 "commit": git_commit(), "versions": _versions(), "resumes": [],
             }
+
+    @staticmethod
+    def _init_source(cfg):
+        """``--init-from DIR``: the finished run / artifact whose final model (weights, optimizer
+        state) and normaliser statistics the run starts from; same algo and env ID."""
+        if cfg.init_from is None:
+            return None
+        src = Path(cfg.init_from)
+        if not (src / "final" / "model.zip").is_file():
+            raise ParameterError("init_from", str(src), "a finished run or artifact (final/model.zip)")
+        sc = ck_read(src)
+        for key in ("algo", "env_id"):
+            if sc.get(key) != getattr(cfg, key):
+                raise ParameterError(f"init_from {key}", sc.get(key), f"{getattr(cfg, key)!r} (this run's)")
+        from cmd_env.evaluation.entries import _rel
+
+        return {"path": _rel(src), "timesteps": sc.get("timesteps"), "commit": sc.get("commit"),
+                "safety": sc.get("safety"), "residual": sc.get("residual"), "cost_budget": sc.get("cost_budget")}
 
     # ------------------------------------------------------------------------------------------
     def base(self):
@@ -238,6 +284,12 @@ class _Training:
             venv.seed(seed)
         else:
             venv = make_base_venv(cfg.env_id, cfg.n_envs, seed, hp.env_kwargs)
+        self.safety_layer = None
+        if cfg.safety is not None:
+            from agents.safety import SafetyVecEnv, make_layer
+
+            self.safety_layer = make_layer(venv, cfg.safety, barrier_rate=cfg.safety_rate, margin=cfg.safety_margin)
+            venv = SafetyVecEnv(venv, self.safety_layer, penalty=cfg.safety_penalty)
         if not venv.env_is_wrapped(Monitor)[0]:
             venv = VecMonitor(venv)
         self.penalty = None
@@ -251,6 +303,11 @@ class _Training:
                 venv.training = True
             else:
                 venv = VecNormalize(venv, **hp.normalize_kwargs)
+                if cfg.init_from is not None and (Path(cfg.init_from) / "final" / "vecnormalize.pkl").is_file():
+                    from agents.policy import load_vec_normalize
+
+                    src = load_vec_normalize(Path(cfg.init_from) / "final" / "vecnormalize.pkl")
+                    venv.obs_rms, venv.ret_rms = src.obs_rms, src.ret_rms  # continue its statistics
             self.vec_normalize = venv
         return venv
 
@@ -279,6 +336,8 @@ class _Training:
         if noise is not None:
             kwargs["action_noise"] = noise
         model = cls(env=venv, seed=cfg.seed, device="cpu", tensorboard_log=tb, verbose=cfg.verbose, **kwargs)
+        if cfg.init_from is not None:  # weights and optimizer state of the source's final model
+            model.set_parameters(str(Path(cfg.init_from) / "final" / "model.zip"), exact_match=True, device="cpu")
         if cfg.residual is not None:
             zero_init_last_layer(model)
         return model
@@ -320,6 +379,8 @@ class _Training:
                        "resumed_from_timesteps": done if self.resumed_from is not None else None}
             if self.penalty is not None:
                 summary["lambda"] = self.penalty.lam
+            if self.safety_layer is not None:
+                summary["safety_stages"] = self.safety_layer.stage_fractions()  # this session's training steps
             if cfg.eval_episodes > 0:
                 from agents.evaluate import quick_evaluate
 
@@ -347,6 +408,10 @@ class _Training:
             vn = copy.copy(self.vec_normalize)
             vn.training = False
         agent = SB3Policy(model, vn, dt=self.dt)
+        if self.safety_layer is not None:
+            from agents.safety import SafePolicy
+
+            return SafePolicy(agent, self.safety_layer.fresh())
         if self.cfg.residual is None:
             return agent
         from agents.residual import inner_steps
@@ -425,6 +490,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lambda-init", type=float, default=0.0)
     p.add_argument("--lambda-max", type=float, default=None,
                    help="cap of the multiplier (0.25 = w_alive / 4 constraints: falling never pays; default none)")
+    p.add_argument("--safety", choices=("project",), default=None,
+                   help="train with the projection safety layer in the loop (agents/safety.py; entry tag -proj)")
+    p.add_argument("--safety-rate", type=float, default=10.0, help="the layer's tilt-barrier rate p [1/s]")
+    p.add_argument("--safety-margin", type=float, default=0.999, help="the layer's bounds are margin x the spec's")
+    p.add_argument("--safety-penalty", type=float, default=0.4,
+                   help="training reward r - W min(1, mean (a - a_safe)^2): the incentive to act inside the safe set")
+    p.add_argument("--init-from", default=None, metavar="DIR",
+                   help="start from the final model and normaliser of this finished run / artifact (same algo, env)")
     p.add_argument("--export", default=None, metavar="DIR",
                    help="when done, copy the run's artifact (config, final model, normaliser; <= 1 MB) to DIR")
     p.add_argument("-v", "--verbose", type=int, default=0)

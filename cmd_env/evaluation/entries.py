@@ -363,7 +363,7 @@ def agent_policy(env, run_dir: str, which: str = "final", task: str | None = Non
             raise ParameterError(f"env {key}", getattr(got, key), f"{ref!r} (the {key} {run_dir} was trained with)")
     if cfg.get("residual"):
         base = baseline_policy(env, cfg["residual"])
-    return load_policy(run_dir, which, base=base)
+    return load_policy(run_dir, which, base=base, env=env)
 
 
 #: env keyword arguments of a run that define its policy's interface (what its actions and
@@ -385,7 +385,8 @@ def _norm(v):
 
 
 #: run settings that every run of one multi-run agent entry must share
-_SHARED = ("algo", "env_id", "dt", "residual", "residual_scale", "cost_budget", "env_kwargs")
+_SHARED = ("algo", "env_id", "dt", "residual", "residual_scale", "cost_budget", "env_kwargs", "safety",
+           "safety_rate", "safety_margin", "safety_penalty")
 
 
 def _rel(path) -> str:
@@ -443,7 +444,7 @@ def agent_entry(run_dir: str, dt: float | None = None, which: str = "final", nam
     period = dt or first.get("dt") or (first.get("env_kwargs") or {}).get("dt") or 0.01
     env_kw = agent_env_kwargs(first)
     tag = name or run_tag(first.get("algo", "agent"), first.get("residual"), first.get("cost_budget") is not None,
-                          env_kw.get("action_mode"))
+                          env_kw.get("action_mode"), first.get("safety"))
     task = str(first["env_id"]).split("/")[-1].split("-")[0]
     args = {"which": which, "task": task}
     runs = tuple({"run_dir": _rel(d)} for d in dirs)
