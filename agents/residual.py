@@ -72,7 +72,7 @@ from typing import Callable
 
 import numpy as np
 
-from agents.vec import GymnasiumVecEnv, _row, episode_counters, restart_episodes
+from agents.vec import GymnasiumVecEnv, episode_counters, final_step_infos, restart_episodes
 from cmd_env.errors import ConvergenceError, InfeasibleError, ParameterError
 
 BASE_ERRORS = (InfeasibleError, ConvergenceError)
@@ -211,12 +211,7 @@ class ResidualVecEnv(GymnasiumVecEnv):
             taken[active] += 1
             fin = active & (te | tr)
             if fin.any():
-                final_info = info.get("final_info", {})
-                for i in np.nonzero(fin)[0]:
-                    d = _row(final_info, i, {})
-                    d["terminal_observation"] = info["final_obs"][i]
-                    d["TimeLimit.truncated"] = bool(tr[i] and not te[i])
-                    infos[i] = d
+                final_step_infos(info, np.nonzero(fin)[0], te, tr, infos)
                 term |= fin & te
                 trunc |= fin & tr & ~te
                 ended |= fin

@@ -73,6 +73,18 @@ def make_gym_vector_env(env_id: str, n_envs: int, env_kwargs: dict | None = None
     return gymnasium.make_vec(env_id, num_envs=n_envs, vectorization_mode=mode, **kw, **env_kwargs)
 
 
+def final_step_infos(info: dict, rows, term, trunc, infos: list) -> None:
+    """SB3's info of each env in ``rows`` whose episode ended at this step (in place in
+    ``infos``): its row of Gymnasium's ``final_info``, ``terminal_observation`` (Gymnasium's
+    ``final_obs``) and ``TimeLimit.truncated`` (truncated and not terminated)."""
+    final_info = info.get("final_info", {})
+    for i in rows:
+        d = _row(final_info, i, {})
+        d["terminal_observation"] = info["final_obs"][i]
+        d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+        infos[i] = d
+
+
 def _row(info: dict, i: int, out: dict) -> dict:
     """Env ``i``'s entries of a Gymnasium masked vector info (nested dicts kept)."""
     for k, v in info.items():
@@ -170,12 +182,7 @@ class GymnasiumVecEnv(VecEnv):
             cols = [(k, info[k].tolist()) for k in self.info_keys if k in info]
             infos = [{k: col[i] for k, col in cols} for i in range(self.num_envs)]
         if done.any():
-            final_info = info.get("final_info", {})
-            for i in np.nonzero(done)[0]:
-                d = _row(final_info, i, {})
-                d["terminal_observation"] = info["final_obs"][i]
-                d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-                infos[i] = d
+            final_step_infos(info, np.nonzero(done)[0], term, trunc, infos)
         return obs, np.asarray(rew, dtype=np.float32), done, infos
 
     def close(self):

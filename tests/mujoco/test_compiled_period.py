@@ -18,7 +18,6 @@ from cmd_env.model.params import CMDParams
 from cmd_env.mujoco import MujocoCMD, _fast
 from cmd_env.mujoco.builder import MujocoOptions
 
-from .test_fast import _numpy_pre_step
 
 P = CMDParams.paper()
 V0 = np.array([0.6, 0.3, 1.5, 0.0])
@@ -79,22 +78,6 @@ def test_compiled_period_equals_the_python_loop_bit_for_bit():
     assert in_contact >= 20 and spin > 10
     _assert_same(a, b)
     assert a.warning_count() == 0 and np.isfinite(a.data.qpos).all()
-
-
-def test_compiled_period_equals_forward_numpy_pre_step_mj_step():
-    """Against the independent reference: ``mj_forward``, the numpy pre-step, ``mj_step``."""
-    a, ref = _pair()
-    rng = np.random.default_rng(4)
-    for _ in range(20):
-        tau = rng.uniform(-1, 1, P.n_w)
-        a.step(tau, 10)
-        ref.data.ctrl[ref.index.actuators] = tau
-        for _ in range(10):
-            mujoco.mj_forward(ref.model, ref.data)
-            _numpy_pre_step(ref)
-            mujoco.mj_step(ref.model, ref.data)
-    np.testing.assert_array_equal(a.data.qpos, ref.data.qpos)
-    np.testing.assert_array_equal(a.data.qvel, ref.data.qvel)
 
 
 def test_contacts_appearing_mid_period_are_bound_and_the_period_resumed():

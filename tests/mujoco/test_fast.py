@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+import pytest
 
 from cmd_env.model.params import CMDParams
 from cmd_env.mujoco import MujocoCMD
@@ -111,10 +112,12 @@ def test_accelerometer_off_changes_no_trajectory():
     np.testing.assert_array_equal(a.data.qvel, b.data.qvel)
 
 
-def test_current_contacts_equal_forward_then_pre_step_then_mj_step():
-    """``roller_contacts="current"`` (mj_step split at the position stage) against the plain
-    way to give the pre-step the current contacts: ``mj_forward``, pre-step, ``mj_step``."""
-    fast, ref = _pair(roller_contacts="current", wheel_contacts="all")
+@pytest.mark.parametrize("compiled_period", [False, True], ids=["python-loop", "compiled-period"])
+def test_current_contacts_equal_forward_then_pre_step_then_mj_step(compiled_period):
+    """``roller_contacts="current"`` (mj_step split at the position stage; the Python loop or the
+    compiled control period) against the plain way to give the pre-step the current contacts:
+    ``mj_forward``, pre-step, ``mj_step``."""
+    fast, ref = _pair(roller_contacts="current", wheel_contacts="all", compiled_period=compiled_period)
     rng = np.random.default_rng(9)
     for _ in range(30):
         tau = rng.uniform(-1, 1, P.n_w)
