@@ -122,6 +122,15 @@ def _find_core(env):
     raise ParameterError("env", type(env).__name__, "a cmd_env env (single, Gymnasium vector or SB3 VecEnv)")
 
 
+def _model_state(s):
+    """The model's ``(p, v)`` (n, 4) of decoded sensor states ``s`` (n, 5) = (theta_p, theta_p_dot,
+    v_x, v_y, phi_dot): position and heading 0 (the dynamics do not depend on them)."""
+    p = np.zeros((s.shape[0], 4))
+    p[:, 3] = s[:, 0]
+    v = np.stack([s[:, 2], s[:, 3], s[:, 4], s[:, 1]], axis=1)  # (v_x, v_y, phi_dot, theta_p_dot)
+    return p, v
+
+
 def _positive(name, value, what):
     try:
         x = float(value)
@@ -222,11 +231,7 @@ class SafetyLayer:
     def _affine(self, s):
         from cmd_env.model import drift_and_input
 
-        n = s.shape[0]
-        p = np.zeros((n, 4))
-        p[:, 3] = s[:, 0]
-        v = np.stack([s[:, 2], s[:, 3], s[:, 4], s[:, 1]], axis=1)  # (v_x, v_y, phi_dot, theta_p_dot)
-        f, G = drift_and_input(p, v, self.params)
+        f, G = drift_and_input(*_model_state(s), self.params)
         sel = [0, 2, 3]
         A = G[:, sel, :] @ self.Lambda
         b = f[:, sel].copy()
@@ -296,10 +301,7 @@ class SafetyLayer:
         state ``s+ = RK4(s, tau)`` under the held ``tau`` (decoded sensor states ``s`` (n, 5))."""
         from cmd_env.model import rk4_step
 
-        n = s.shape[0]
-        p = np.zeros((n, 4))
-        p[:, 3] = s[:, 0]
-        v = np.stack([s[:, 2], s[:, 3], s[:, 4], s[:, 1]], axis=1)
+        p, v = _model_state(s)
         p1, v1 = rk4_step(p, v, tau, self.params, self.dt, self.substeps)
         s1 = np.stack([p1[:, 3], v1[:, 3], v1[:, 0], v1[:, 1], v1[:, 2]], axis=1)
         A1, b1 = self._affine(s1)

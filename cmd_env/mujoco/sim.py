@@ -307,10 +307,7 @@ class MujocoCMD:
             return
         mujoco.mj_checkPos(m, d)
         mujoco.mj_checkVel(m, d)
-        mujoco.mj_fwdPosition(m, d)
-        self._select_contacts()
-        mujoco.mj_sensorPos(m, d)
-        mujoco.mj_forwardSkip(m, d, _STAGE_POS, 0)
+        self.forward()  # (mj_fwdPosition, the selection, mj_sensorPos, mj_forwardSkip)
         mujoco.mj_checkAcc(m, d)
         self._integrate(m, d)
 
