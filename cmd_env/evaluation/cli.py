@@ -5,6 +5,7 @@ Examples::
     cmd-bench eval --entry backstepping --suite standard --task all --backend both
     cmd-bench eval --entry lqr --task BodyVelocity --suite smoke --workers 2
     cmd-bench eval --entry mpc --suite standard --task Position --backend mujoco
+    cmd-bench eval --entry mpc --set horizon=75 --set bound_margin=0.758 --name mpc-h75 --task BodyVelocity
     cmd-bench eval --builder mypkg.policies:make --dt 0.01 --name mine --task BodyVelocity
     cmd-bench eval --log robot_run.csv --suite standard
 """
@@ -12,6 +13,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -26,8 +28,12 @@ def _parser():
     ap.add_argument("--entry", default=None,
                     help="a baseline (backstepping, lqr, mpc), or agent:RUN_DIR / bundle:DIR when those packages exist")
     ap.add_argument("--builder", default=None, help="module:function(env, **args) -> Policy (a custom entry)")
-    ap.add_argument("--name", default=None, help="entry name for --builder (default: the function name) or "
+    ap.add_argument("--name", default=None, help="entry name for --builder (default: the function name), a baseline with --set, or "
                     "agent:DIR (default: the run tag, e.g. ppo, ppo-res-backstepping, ppo-lag)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a baseline's override, repeatable: a gain (backstepping, lqr: K_v=5) or a dotted key of "
+                    "configs/baselines/mpc.yaml (horizon=75, bound_margin=0.9, weights.body_velocity.q_vy=20); "
+                    "VALUE is read as YAML; give the variant its own --name")
     ap.add_argument("--dt", type=float, default=None, help="the entry's control period [s] (backstepping, lqr: 0.001; mpc: 0.02)")
     ap.add_argument("--suite", default="standard", help="suite name (configs/suites/) or path (default standard)")
     ap.add_argument("--task", nargs="+", default=["all"], help="task names, or 'all' (the suite's tasks the entry supports)")
@@ -41,6 +47,29 @@ def _parser():
     return ap
 
 
+def _overrides(items) -> dict:
+    """``--set KEY=VALUE`` items -> {KEY: value} (VALUE parsed as YAML: numbers, lists, true; a string
+    that reads as a float, e.g. ``2.5e1``, is that float)."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, eq, val = item.partition("=")
+        if not eq or not key.strip():
+            raise ParameterError("--set", item, "KEY=VALUE")
+        try:
+            v = yaml.safe_load(val)
+        except yaml.YAMLError:
+            raise ParameterError("--set", item, "KEY=VALUE with a YAML value") from None
+        if isinstance(v, str):  # YAML 1.1 reads 2.5e1 as a string
+            try:
+                v = float(v)
+            except ValueError:
+                pass
+        out[key.strip()] = v
+    return out
+
+
 def _entry(a):
     from cmd_env.evaluation.runner import Entry, baseline
 
@@ -50,8 +79,11 @@ def _entry(a):
         if ":" not in a.builder or a.dt is None:
             raise ParameterError("--builder", a.builder, "module:function together with --dt SECONDS")
         return Entry(name=a.name or a.builder.split(":")[1], kind="custom", dt=a.dt, builder=a.builder)
+    if a.set and a.entry not in ("backstepping", "lqr", "mpc"):
+        raise ParameterError("--set", a.set, "overrides of a baseline entry (backstepping, lqr, mpc)")
     if a.entry in ("backstepping", "lqr", "mpc"):
-        return baseline(a.entry, **({"dt": a.dt} if a.dt else {}))
+        e = baseline(a.entry, **({"dt": a.dt} if a.dt else {}), **_overrides(a.set))
+        return dataclasses.replace(e, name=a.name) if a.name else e
     kind, _, path = a.entry.partition(":")
     if kind in ("agent", "bundle") and path:
         from cmd_env.evaluation.entries import agent_entry, bundle_entry

@@ -252,3 +252,30 @@ def test_an_entry_that_cannot_act_is_scored_as_a_fall_not_raised(tmp_path):
     assert m["fell"] and m["fall_time"] == 0.0
     assert m["tracking_rms"] == pytest.approx([1.5, 0.0, 6.0])
     assert m["within_bounds_frac"] == 0.0
+
+
+def test_cli_set_overrides_reach_the_baseline_and_are_recorded(tmp_path):
+    """``cmd-bench eval --entry lqr --set KEY=VALUE --name N``: an override equal to the YAML's
+    value scores exactly as the plain entry (the override path builds the same controller), a
+    different one changes the run, and both are recorded in result.json under the given name."""
+    from cmd_env.evaluation import cli
+
+    assert cli._overrides(["q_vx=10", "weights.position.q_pos=2.5e1", "soft=[theta_p]", "x=true"]) == {
+        "q_vx": 10, "weights.position.q_pos": 25.0, "soft": ["theta_p"], "x": True}
+    s = str(tmp_path / "t.yaml")
+    _suite(tmp_path, BV)
+    common = ["--task", "BodyVelocity", "--suite", s, "--dt", "0.01", "--quiet", "--scenario", "a",
+              "--out", str(tmp_path / "runs")]
+    assert cli.main(["--entry", "lqr"] + common) == 0
+    assert cli.main(["--entry", "lqr", "--set", "q_vx=10.0", "--name", "lqr-same"] + common) == 0
+    assert cli.main(["--entry", "lqr", "--set", "q_vx=1000", "--name", "lqr-vx"] + common) == 0
+
+    def run(name):
+        return json.loads((tmp_path / "runs" / f"{name}--t--BodyVelocity--analytic" / "result.json").read_text())
+
+    plain, same, vx = run("lqr"), run("lqr-same"), run("lqr-vx")
+    assert same["entry"]["name"] == "lqr-same" and same["entry"]["config"]["q_vx"] == 10.0
+    assert same["scenarios"][0]["metrics"] == plain["scenarios"][0]["metrics"]
+    assert vx["entry"]["config"]["q_vx"] == 1000
+    e_plain, e_vx = plain["scenarios"][0]["metrics"]["tracking_rms"], vx["scenarios"][0]["metrics"]["tracking_rms"]
+    assert e_vx[0] < e_plain[0]  # a 100x heavier v_x weight tracks v_x more tightly
