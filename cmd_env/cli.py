@@ -50,6 +50,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "figures": ("cmd_env.reports.figures", "main", "regenerate the paper-figure reproductions"),
     "hw": ("cmd_env.hardware.cli", "main", "hardware adapter (hw run) and simulated robot (hw sim-robot) over UDP"),
     "leaderboard": ("cmd_env.evaluation.leaderboard", "main", "regenerate results/leaderboard.md from the result files"),
+    "limits": ("cmd_env.analysis.limits", "main", "performance limits of causal tracking on BodyVelocity under the bounds"),
     "mujoco-study": ("cmd_env.mujoco.fidelity", "main", "MuJoCo vs analytic model: envelope and controller study"),
     "render": ("cmd_env.mujoco.render", "main", "render a MuJoCo rollout to a video"),
     "sweep": ("agents.sweep", "main", "train algorithms x tasks x seeds (process pool or Ray)"),
