@@ -97,7 +97,8 @@ class ResidualVecEnv(GymnasiumVecEnv):
     (module docstring)."""
 
     def __init__(self, vector_env, base=None, *, base_factory: Callable | None = None, scale: float = 0.3,
-                 failure_reward: float = 0.0, env_dt: float | None = None, agent_dt: float | None = None):
+                 failure_reward: float = 0.0, env_dt: float | None = None, agent_dt: float | None = None,
+                 compiled_base: bool | None = None):
         super().__init__(vector_env)
         if (base is None) == (base_factory is None):
             raise ParameterError("base", base, "exactly one of base (batched Policy) or base_factory")
@@ -105,6 +106,16 @@ class ResidualVecEnv(GymnasiumVecEnv):
             raise ParameterError("scale", scale, "a finite number > 0")
         self.base = base
         self.bases = None if base_factory is None else [base_factory() for _ in range(self.num_envs)]
+        self.compiled = None  # the batched compiled base (agents.residual_fast), when the bases allow it
+        if compiled_base is not False and self.bases is not None:
+            from agents.residual_fast import CompiledBackstepping
+
+            self.compiled = CompiledBackstepping.from_policies(self.bases)
+        if compiled_base and self.compiled is None:
+            raise ParameterError("compiled_base", compiled_base, "False or None for these bases (compiled: per-env "
+                                 "BodyVelocity / InertialVelocity backstepping bases of baseline_policy, no QP "
+                                 "allocation, one model; agents.residual_fast)")
+        self.base_path = "compiled" if self.compiled is not None else ("per-env" if self.bases is not None else "batched")
         self.scale = float(scale)
         self.failure_reward = float(failure_reward)
         dt = env_dt if env_dt is not None else getattr(getattr(vector_env, "config", None), "dt", None)
@@ -132,6 +143,8 @@ class ResidualVecEnv(GymnasiumVecEnv):
         self._start[:] = True
         if self.base is not None:
             self.base.reset()
+        elif self.compiled is not None:
+            self.compiled.reset()
         else:
             for b in self.bases:
                 b.reset()
@@ -151,6 +164,8 @@ class ResidualVecEnv(GymnasiumVecEnv):
                 return np.asarray(a, dtype=np.float64).reshape(n, m), errors
             except BASE_ERRORS as exc:
                 return np.zeros((n, m)), [exc] * n
+        if self.compiled is not None:
+            return self.compiled.actions(obs, start, rows)
         out = np.zeros((n, m))
         for i in (range(n) if rows is None else np.nonzero(rows)[0]):
             b = self.bases[i]
