@@ -97,16 +97,19 @@ def test_restart_equals_the_envs_own_autoreset():
         assert ia["cost"][0] == ib["cost"][0]
 
 
-def test_zero_initialised_residual_is_backstepping_at_1ms_in_a_10ms_agent_step():
-    """ResidualVecEnv (k = 10, one backstepping per env) with a zero-initialised PPO == the
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled-base", "per-env-base"])
+def test_zero_initialised_residual_is_backstepping_at_1ms_in_a_10ms_agent_step(compiled):
+    """ResidualVecEnv (k = 10, one backstepping per env: the batched compiled base of
+    agents/residual_fast.py, and the per-env path) with a zero-initialised PPO == the
     base alone stepping single 1 ms envs: every agent-step observation is the base-alone run's
     inner observation 10 j of that episode, rewards / costs the inner averages, the episode
     ends where the base-alone episode ends (inner step 253: a 3-step last agent step),
     terminal observation included, and the next episode starts at the next agent step."""
     n = 2
     venv = ResidualVecEnv(make_gym_vector_env(ENV_ID, n, {"dt": DT, "max_episode_steps": EP}),
-                          base_factory=_backstepping, scale=0.3, agent_dt=0.01)
+                          base_factory=_backstepping, scale=0.3, agent_dt=0.01, compiled_base=compiled)
     assert venv.k == K and venv.agent_dt == pytest.approx(0.01)
+    assert venv.base_path == ("compiled" if compiled else "per-env")
     model = _ppo_zero(venv)
     venv.seed(11)
     obs = venv.reset()
