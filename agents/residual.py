@@ -197,10 +197,12 @@ class ResidualVecEnv(GymnasiumVecEnv):
         infos: list = [None] * n
         a_base = np.zeros((n, self.action_space.shape[0]))
         seen = obs  # the base's input: an env that finished keeps its last observation
+        low, high = self._low, self._high
+        all_on = True  # every env still in its episode (the common case: no masked updates)
         for j in range(k):
-            a_b, errors = self.base_actions(seen, start, active)
-            failed = np.array([e is not None for e in errors]) & active
-            if failed.any():
+            a_b, errors = self.base_actions(seen, start, None if all_on else active)
+            if errors.count(None) != n:
+                failed = np.array([e is not None for e in errors]) & active
                 self.n_base_failures += int(failed.sum())
                 for i in np.nonzero(failed)[0]:
                     exc = errors[i]
@@ -211,26 +213,45 @@ class ResidualVecEnv(GymnasiumVecEnv):
                 restart |= failed  # (not reset by the env: it needs its next episode)
                 active &= ~failed
                 rsum[failed] += k * self.failure_reward  # (the agent reward is rsum / k)
-            a_base[active] = a_b[active]
-            act = np.clip(a_b + res, self._low, self._high)
-            act[~active] = 0.0  # (finished envs: stepped on, results discarded, restarted below)
-            if k > 1 and not active.any():
-                break
-            restart |= ended  # envs that ended at an earlier inner step are stepped past it
+                if all_on:  # (both may be shared with the base / the env: copies from here on)
+                    a_base, seen = a_base.copy(), np.array(seen)
+                all_on = False
+            act = a_b + res
+            np.clip(act, low, high, out=act)
+            if all_on:
+                a_base = a_b
+            else:
+                a_base[active] = a_b[active]
+                act[~active] = 0.0  # (finished envs: stepped on, results discarded, restarted below)
+                if k > 1 and not active.any():
+                    break
+                restart |= ended  # envs that ended at an earlier inner step are stepped past it
             obs, rew, te, tr, info = venv.step(act)
-            seen = np.where(active[:, None], obs, seen)
-            self.n_inner_steps += int(active.sum())
-            rsum[active] += rew[active]
-            if "cost" in info:
-                csum[active] += np.asarray(info["cost"], dtype=np.float64)[active]
-            taken[active] += 1
-            fin = active & (te | tr)
+            fin = te | tr
+            if all_on:
+                seen = obs
+                self.n_inner_steps += n
+                rsum += rew
+                if "cost" in info:
+                    csum += np.asarray(info["cost"], dtype=np.float64)
+                taken += 1
+            else:
+                seen = np.where(active[:, None], obs, seen)
+                self.n_inner_steps += int(active.sum())
+                rsum[active] += rew[active]
+                if "cost" in info:
+                    csum[active] += np.asarray(info["cost"], dtype=np.float64)[active]
+                taken[active] += 1
+                fin &= active
             if fin.any():
                 final_step_infos(info, np.nonzero(fin)[0], te, tr, infos)
                 term |= fin & te
                 trunc |= fin & tr & ~te
                 ended |= fin
                 active &= ~fin
+                if all_on:
+                    a_base, seen = a_base.copy(), np.array(seen)
+                all_on = False
             start[:] = False
         if restart.any():
             idx = np.nonzero(restart)[0]
@@ -238,12 +259,14 @@ class ResidualVecEnv(GymnasiumVecEnv):
             obs[idx] = restart_episodes(venv, idx, ep0[idx] + 1) if k > 1 else self.reset_subset(restart)[idx]
         done = term | trunc
         rew_a = (rsum / k).astype(np.float32)
-        cost = csum / k
+        cost = (csum / k).tolist()
+        steps = taken.tolist()
+        a_base = a_base.copy() if a_base is a_b else a_base  # (rows handed out: not shared with the base)
         for i in range(n):
             d = infos[i] if infos[i] is not None else {}
-            d["cost"] = float(cost[i])
-            d["inner_steps"] = int(taken[i])
-            d["base_action"] = a_base[i].copy()
+            d["cost"] = cost[i]
+            d["inner_steps"] = steps[i]
+            d["base_action"] = a_base[i]
             infos[i] = d
         self._start = done.copy()
         self._obs = obs

@@ -12,8 +12,10 @@ Each setting trains on ``cmd_env/BodyVelocity-v0`` through ``make_sb3_vec_env`` 
 steps all envs), on the residual env (:class:`agents.residual.ResidualVecEnv` over the batched
 Gymnasium vector env at 1 ms, the agent at 10 ms: 10 inner steps of the base per agent step,
 the agent's correction held) with the paper's backstepping as the base (one controller per env,
-``cmd_env.evaluation.entries.baseline_policy``) and with a vectorised linear base (the
-wrapper's own cost, no controller), and, as the named baseline, on Gymnasium's
+``cmd_env.evaluation.entries.baseline_policy``: the batched compiled base of
+:mod:`agents.residual_fast`, one numba call per inner step for all envs, and, as the reference,
+the per-env Python path it replaces, ``compiled_base=False``) and with a vectorised linear base
+(the wrapper's own cost, no controller), and, as the named baseline, on Gymnasium's
 ``CartPoleVectorEnv`` (numpy-vectorised) through a small next-step adapter (one extra
 transition per episode, the reset step; harmless for timing). ``ratio`` = steps/s over the
 CartPole row of the same setting. Residual rows count agent steps (10 ms; the learner's
@@ -50,7 +52,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's agents / cmd_env
 
-KINDS = ("cartpole", "cmd", "residual", "residual-linear")
+KINDS = ("cartpole", "cmd", "residual", "residual-per-env", "residual-linear")
 SETTINGS = {
     "zoo": dict(n_envs=16, n_steps=256, batch_size=1024, n_epochs=10),
     "throughput": dict(n_envs=256, n_steps=32, batch_size=4096, n_epochs=4),
@@ -139,7 +141,9 @@ def _make(kind, n):
         from agents.vec import make_gym_vector_env
 
         base = {"base": _LinearBase()} if kind == "residual-linear" else {"base_factory": _backstepping}
-        venv = ResidualVecEnv(make_gym_vector_env("cmd_env/BodyVelocity-v0", n, RES_ENV), **base, agent_dt=0.01)
+        compiled = {"residual": True, "residual-per-env": False}.get(kind)  # (the linear base: batched)
+        venv = ResidualVecEnv(make_gym_vector_env("cmd_env/BodyVelocity-v0", n, RES_ENV), **base, agent_dt=0.01,
+                              compiled_base=compiled)
         venv.seed(0)
         return VecMonitor(venv)
     return VecMonitor(_cartpole_venv(n))
@@ -315,14 +319,14 @@ def main(argv=None) -> int:
               f"{load:.1f} at start", flush=True)
         return time_to_lqr(args)
     rollouts = {"zoo": 2 if args.quick else 6, "throughput": 3 if args.quick else 10}
-    res_rollouts = 1 if args.quick else 2  # (the Python backstepping: ~10x the time per rollout)
+    res_rollouts = 1 if args.quick else 2  # (the per-env Python backstepping: ~10x the time per rollout)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bench_agents: torch threads {args.threads}, {os.cpu_count()} CPUs, load average {load:.1f} at start")
     rows = []
     for setting in SETTINGS:
         base = None
         for kind in ("cartpole", *[k for k in KINDS if k in args.rows and k != "cartpole"]):
-            n_roll = rollouts[setting] if kind in ("cartpole", "cmd", "residual-linear") else res_rollouts
+            n_roll = res_rollouts if kind == "residual-per-env" else rollouts[setting]
             sps, inner = time_ppo(kind, setting, n_roll)
             base = sps if kind == "cartpole" else base
             rows.append((setting, kind, sps, sps / base, inner))
@@ -332,7 +336,10 @@ def main(argv=None) -> int:
     end_load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     names = {"cartpole": "SB3 PPO, gymnasium CartPoleVectorEnv (baseline)",
              "cmd": "SB3 PPO, make_sb3_vec_env BodyVelocity",
-             "residual": "SB3 PPO, residual on backstepping, base 1 ms in a 10 ms agent step (BodyVelocity)",
+             "residual": "SB3 PPO, residual on backstepping (batched compiled base), base 1 ms in a 10 ms agent step "
+                         "(BodyVelocity)",
+             "residual-per-env": "SB3 PPO, residual on backstepping (per-env Python base, the reference path), "
+                                 "1 ms in 10 ms (BodyVelocity)",
              "residual-linear": "SB3 PPO, residual on a vectorised linear base, 1 ms in 10 ms (BodyVelocity)"}
     print()
     print("| setting | run | env steps/s (agent) | inner 1 ms steps/s | ratio vs CartPole |")
