@@ -63,7 +63,10 @@ next episode at the next agent step. A batched call that raises cannot say which
 every env of that call ends its episode (a batched base also gets the envs that finished within
 the agent step, on their last observation: it acts for all rows). For per-env attribution pass ``base_factory`` (a
 callable returning a fresh single-env policy) instead of ``base``: the wrapper then keeps one
-base per env, calls each on its own row, and ends only the envs whose base raised.
+base per env, calls each on its own row, and ends only the envs whose base raised. When those
+bases are the paper's BodyVelocity / InertialVelocity backstepping (``baseline_policy``), all of
+them are stepped in one compiled call per inner step instead (:mod:`agents.residual_fast`,
+``compiled_base``; bit-identical to the per-env calls, rows it does not cover deferred to them).
 """
 
 from __future__ import annotations
@@ -94,7 +97,10 @@ def inner_steps(agent_dt: float | None, env_dt: float | None) -> int:
 class ResidualVecEnv(GymnasiumVecEnv):
     """The residual training env: ``a_env = clip(a_base(o) + scale * a_agent)`` with the base at
     the env's period and the agent's correction held for ``agent_dt / env dt`` inner steps
-    (module docstring)."""
+    (module docstring). ``compiled_base``: None (default) steps per-env backstepping bases in
+    one compiled call when they allow it (:class:`agents.residual_fast.CompiledBackstepping`),
+    False keeps the per-env calls, True requires the compiled path (ParameterError otherwise);
+    ``base_path`` says which: "compiled", "per-env" or "batched" (a ``base``)."""
 
     def __init__(self, vector_env, base=None, *, base_factory: Callable | None = None, scale: float = 0.3,
                  failure_reward: float = 0.0, env_dt: float | None = None, agent_dt: float | None = None,

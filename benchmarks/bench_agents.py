@@ -268,6 +268,57 @@ def time_to_lqr(args) -> int:
     return 0
 
 
+# --- residual env (agents/residual.py): where an inner 1 ms step's time goes, no learner -------------
+def time_residual_parts(n=256, steps=30):
+    """us per env and inner 1 ms step of the residual env on backstepping (agent actions
+    ``N(0, 0.3^2)``, 10 inner steps per agent step), no learner: the whole ``ResidualVecEnv.step``
+    on the batched compiled base and on the per-env Python base, and its two compiled parts --
+    the batched env step alone (the named baseline: zero actions, the same 1 ms env) and the
+    compiled base call (:meth:`agents.residual_fast.CompiledBackstepping.actions`)."""
+    from agents.residual import ResidualVecEnv
+    from agents.vec import make_gym_vector_env
+
+    a = 0.3 * np.random.default_rng(0).standard_normal((steps + 2, n, 4))
+    out = {}
+    for compiled in (True, False):
+        venv = ResidualVecEnv(make_gym_vector_env("cmd_env/BodyVelocity-v0", n, RES_ENV), base_factory=_backstepping,
+                              agent_dt=0.01, compiled_base=compiled)
+        venv.seed(0)
+        venv.reset()
+        venv.step(a[0])
+        m = steps if compiled else max(2, steps // 10)
+        t_base = [0.0]
+        if compiled:
+            inner = venv.compiled.actions
+
+            def timed(*args, _f=inner):
+                t0 = time.perf_counter()
+                r = _f(*args)
+                t_base[0] += time.perf_counter() - t0
+                return r
+
+            venv.compiled.actions = timed
+        i0 = venv.n_inner_steps
+        t0 = time.perf_counter()
+        for k in range(m):
+            venv.step(a[k + 1])
+        total = time.perf_counter() - t0
+        per = 1e6 / (venv.n_inner_steps - i0)
+        out["compiled" if compiled else "per-env"] = total * per
+        if compiled:
+            out["base"] = t_base[0] * per
+        venv.close()
+    venv = make_gym_vector_env("cmd_env/BodyVelocity-v0", n, RES_ENV)
+    venv.reset(seed=0)
+    z = np.zeros((n, 4))
+    venv.step(z)
+    t0 = time.perf_counter()
+    for _ in range(steps * 10):
+        venv.step(z)
+    out["env"] = (time.perf_counter() - t0) / (steps * 10 * n) * 1e6
+    return out
+
+
 # --- projection safety layer (agents/safety.py): its cost per env step, batched N = 16 ---------------
 def time_safety_layer(n=16, steps=300):
     """us per env step of the BodyVelocity batched env alone (the named baseline) and of the same
@@ -349,6 +400,14 @@ def main(argv=None) -> int:
         label = f"{setting} ({s['n_envs']} envs x {s['n_steps']}, batch {s['batch_size']}, {s['n_epochs']} epochs)"
         print(f"| {label} | {names[kind]} | {sps:,.0f} | {'-' if inner is None else f'{inner:,.0f}'} | {ratio:.2f} |")
     print(f"| - | BodyVelocity batched env alone, 256 envs, random actions | {env_sps:,.0f} | - | - |")
+    if "residual" in args.rows:  # where the residual env's inner step goes (no learner)
+        rp = time_residual_parts(256, 10 if args.quick else 30)
+        print(f"\n| residual env on backstepping, 256 envs, no learner | us per env and inner 1 ms step | ratio vs env "
+              f"step |\n|---|---:|---:|\n| batched env step alone, 1 ms (baseline) | {rp['env']:.2f} | 1.00 |\n"
+              f"| compiled base call (all envs, one numba call) | {rp['base']:.2f} | {rp['base'] / rp['env']:.2f} |\n"
+              f"| ResidualVecEnv.step, compiled base (all of it) | {rp['compiled']:.2f} | "
+              f"{rp['compiled'] / rp['env']:.2f} |\n| ResidualVecEnv.step, per-env Python base | {rp['per-env']:.2f} | "
+              f"{rp['per-env'] / rp['env']:.2f} |")
     sl = time_safety_layer(16, 100 if args.quick else 300)  # the projection safety layer's cost
     st = sl["stages"]
     print(f"\n| safety layer (N = 16, BodyVelocity) | us per env step | ratio vs env step |\n|---|---:|---:|\n"
