@@ -63,7 +63,10 @@ next episode at the next agent step. A batched call that raises cannot say which
 every env of that call ends its episode (a batched base also gets the envs that finished within
 the agent step, on their last observation: it acts for all rows). For per-env attribution pass ``base_factory`` (a
 callable returning a fresh single-env policy) instead of ``base``: the wrapper then keeps one
-base per env, calls each on its own row, and ends only the envs whose base raised.
+base per env, calls each on its own row, and ends only the envs whose base raised. When those
+bases are the paper's BodyVelocity / InertialVelocity backstepping (``baseline_policy``), all of
+them are stepped in one compiled call per inner step instead (:mod:`agents.residual_fast`,
+``compiled_base``; bit-identical to the per-env calls, rows it does not cover deferred to them).
 """
 
 from __future__ import annotations
@@ -94,10 +97,14 @@ def inner_steps(agent_dt: float | None, env_dt: float | None) -> int:
 class ResidualVecEnv(GymnasiumVecEnv):
     """The residual training env: ``a_env = clip(a_base(o) + scale * a_agent)`` with the base at
     the env's period and the agent's correction held for ``agent_dt / env dt`` inner steps
-    (module docstring)."""
+    (module docstring). ``compiled_base``: None (default) steps per-env backstepping bases in
+    one compiled call when they allow it (:class:`agents.residual_fast.CompiledBackstepping`),
+    False keeps the per-env calls, True requires the compiled path (ParameterError otherwise);
+    ``base_path`` says which: "compiled", "per-env" or "batched" (a ``base``)."""
 
     def __init__(self, vector_env, base=None, *, base_factory: Callable | None = None, scale: float = 0.3,
-                 failure_reward: float = 0.0, env_dt: float | None = None, agent_dt: float | None = None):
+                 failure_reward: float = 0.0, env_dt: float | None = None, agent_dt: float | None = None,
+                 compiled_base: bool | None = None):
         super().__init__(vector_env)
         if (base is None) == (base_factory is None):
             raise ParameterError("base", base, "exactly one of base (batched Policy) or base_factory")
@@ -105,6 +112,16 @@ class ResidualVecEnv(GymnasiumVecEnv):
             raise ParameterError("scale", scale, "a finite number > 0")
         self.base = base
         self.bases = None if base_factory is None else [base_factory() for _ in range(self.num_envs)]
+        self.compiled = None  # the batched compiled base (agents.residual_fast), when the bases allow it
+        if compiled_base is not False and self.bases is not None:
+            from agents.residual_fast import CompiledBackstepping
+
+            self.compiled = CompiledBackstepping.from_policies(self.bases)
+        if compiled_base and self.compiled is None:
+            raise ParameterError("compiled_base", compiled_base, "False or None for these bases (compiled: per-env "
+                                 "BodyVelocity / InertialVelocity backstepping bases of baseline_policy, no QP "
+                                 "allocation, one model; agents.residual_fast)")
+        self.base_path = "compiled" if self.compiled is not None else ("per-env" if self.bases is not None else "batched")
         self.scale = float(scale)
         self.failure_reward = float(failure_reward)
         dt = env_dt if env_dt is not None else getattr(getattr(vector_env, "config", None), "dt", None)
@@ -132,6 +149,8 @@ class ResidualVecEnv(GymnasiumVecEnv):
         self._start[:] = True
         if self.base is not None:
             self.base.reset()
+        elif self.compiled is not None:
+            self.compiled.reset()
         else:
             for b in self.bases:
                 b.reset()
@@ -151,6 +170,8 @@ class ResidualVecEnv(GymnasiumVecEnv):
                 return np.asarray(a, dtype=np.float64).reshape(n, m), errors
             except BASE_ERRORS as exc:
                 return np.zeros((n, m)), [exc] * n
+        if self.compiled is not None:
+            return self.compiled.actions(obs, start, rows)
         out = np.zeros((n, m))
         for i in (range(n) if rows is None else np.nonzero(rows)[0]):
             b = self.bases[i]
@@ -182,10 +203,12 @@ class ResidualVecEnv(GymnasiumVecEnv):
         infos: list = [None] * n
         a_base = np.zeros((n, self.action_space.shape[0]))
         seen = obs  # the base's input: an env that finished keeps its last observation
+        low, high = self._low, self._high
+        all_on = True  # every env still in its episode (the common case: no masked updates)
         for j in range(k):
-            a_b, errors = self.base_actions(seen, start, active)
-            failed = np.array([e is not None for e in errors]) & active
-            if failed.any():
+            a_b, errors = self.base_actions(seen, start, None if all_on else active)
+            if errors.count(None) != n:
+                failed = np.array([e is not None for e in errors]) & active
                 self.n_base_failures += int(failed.sum())
                 for i in np.nonzero(failed)[0]:
                     exc = errors[i]
@@ -196,26 +219,45 @@ class ResidualVecEnv(GymnasiumVecEnv):
                 restart |= failed  # (not reset by the env: it needs its next episode)
                 active &= ~failed
                 rsum[failed] += k * self.failure_reward  # (the agent reward is rsum / k)
-            a_base[active] = a_b[active]
-            act = np.clip(a_b + res, self._low, self._high)
-            act[~active] = 0.0  # (finished envs: stepped on, results discarded, restarted below)
-            if k > 1 and not active.any():
-                break
-            restart |= ended  # envs that ended at an earlier inner step are stepped past it
+                if all_on:  # (both may be shared with the base / the env: copies from here on)
+                    a_base, seen = a_base.copy(), np.array(seen)
+                all_on = False
+            act = a_b + res
+            np.clip(act, low, high, out=act)
+            if all_on:
+                a_base = a_b
+            else:
+                a_base[active] = a_b[active]
+                act[~active] = 0.0  # (finished envs: stepped on, results discarded, restarted below)
+                if k > 1 and not active.any():
+                    break
+                restart |= ended  # envs that ended at an earlier inner step are stepped past it
             obs, rew, te, tr, info = venv.step(act)
-            seen = np.where(active[:, None], obs, seen)
-            self.n_inner_steps += int(active.sum())
-            rsum[active] += rew[active]
-            if "cost" in info:
-                csum[active] += np.asarray(info["cost"], dtype=np.float64)[active]
-            taken[active] += 1
-            fin = active & (te | tr)
+            fin = te | tr
+            if all_on:
+                seen = obs
+                self.n_inner_steps += n
+                rsum += rew
+                if "cost" in info:
+                    csum += np.asarray(info["cost"], dtype=np.float64)
+                taken += 1
+            else:
+                seen = np.where(active[:, None], obs, seen)
+                self.n_inner_steps += int(active.sum())
+                rsum[active] += rew[active]
+                if "cost" in info:
+                    csum[active] += np.asarray(info["cost"], dtype=np.float64)[active]
+                taken[active] += 1
+                fin &= active
             if fin.any():
                 final_step_infos(info, np.nonzero(fin)[0], te, tr, infos)
                 term |= fin & te
                 trunc |= fin & tr & ~te
                 ended |= fin
                 active &= ~fin
+                if all_on:
+                    a_base, seen = a_base.copy(), np.array(seen)
+                all_on = False
             start[:] = False
         if restart.any():
             idx = np.nonzero(restart)[0]
@@ -223,12 +265,14 @@ class ResidualVecEnv(GymnasiumVecEnv):
             obs[idx] = restart_episodes(venv, idx, ep0[idx] + 1) if k > 1 else self.reset_subset(restart)[idx]
         done = term | trunc
         rew_a = (rsum / k).astype(np.float32)
-        cost = csum / k
+        cost = (csum / k).tolist()
+        steps = taken.tolist()
+        a_base = a_base.copy() if a_base is a_b else a_base  # (rows handed out: not shared with the base)
         for i in range(n):
             d = infos[i] if infos[i] is not None else {}
-            d["cost"] = float(cost[i])
-            d["inner_steps"] = int(taken[i])
-            d["base_action"] = a_base[i].copy()
+            d["cost"] = cost[i]
+            d["inner_steps"] = steps[i]
+            d["base_action"] = a_base[i]
             infos[i] = d
         self._start = done.copy()
         self._obs = obs
