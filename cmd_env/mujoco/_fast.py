@@ -364,3 +364,115 @@ def one_contact_per_wheel(ncon, cgeom, cdist, raw, stride, geom_roller, n_roller
                 raw[j * stride + k] = raw[c * stride + k]
         j += 1
     return j
+
+
+# ---------------------------------------------------------------------------------------------
+# wheel_contacts="centred": the idealised Mecanum wheel (a round tread, friction only along the
+# roller axis, the roller drag as a viscous force at the contact)
+
+
+def contact_frame_views(data):
+    """``(address, frame (n, 9) float64, friction (n, 5) float64)``: views of ``data``'s contact
+    frames and friction coefficients (same validity rules as :func:`contact_views`), or
+    ``None`` while it has no contact."""
+    c = data.contact
+    if len(c.dist) == 0:
+        return None
+    base = c.dist.__array_interface__["data"][0]
+    stride = c.geom.strides[0]
+    n_max = max(1, int(data.narena) // stride)
+    buf = np.ctypeslib.as_array((ctypes.c_uint8 * (stride * n_max)).from_address(base))
+
+    def view(arr, width):
+        off = arr.__array_interface__["data"][0] - base
+        return np.lib.stride_tricks.as_strided(buf[off:].view(np.float64), (n_max, width), (stride, 8))
+
+    return base, view(c.frame, 9), view(c.friction, 5)
+
+
+@jit
+def centre_contacts(ncon, cgeom, cframe, cfric, geom_wheel, pend_xmat, axis, mu_free, cw):
+    """Turn the frame of every tread contact so that its first tangent is the wheel's roller
+    axis (``axis[w]``, in the pendulum frame, rotated by ``pend_xmat`` and projected on the
+    contact plane) and its second the roller's rolling direction (``normal x t1``), with
+    friction ``mu_free`` along the latter. ``geom_wheel``: geom id -> wheel (-1: not a tread).
+    ``cw[w]``: the contact index of wheel ``w`` (-1: none). Returns the number of tread
+    contacts."""
+    for w in range(cw.shape[0]):
+        cw[w] = -1
+    k = 0
+    for c in range(ncon):
+        w = max(geom_wheel[cgeom[c, 0]], geom_wheel[cgeom[c, 1]])
+        if w < 0:
+            continue
+        cw[w] = c
+        k += 1
+        n0 = cframe[c, 0]
+        n1 = cframe[c, 1]
+        n2 = cframe[c, 2]
+        a0 = pend_xmat[0] * axis[w, 0] + pend_xmat[1] * axis[w, 1] + pend_xmat[2] * axis[w, 2]
+        a1 = pend_xmat[3] * axis[w, 0] + pend_xmat[4] * axis[w, 1] + pend_xmat[5] * axis[w, 2]
+        a2 = pend_xmat[6] * axis[w, 0] + pend_xmat[7] * axis[w, 1] + pend_xmat[8] * axis[w, 2]
+        an = a0 * n0 + a1 * n1 + a2 * n2
+        a0 -= an * n0
+        a1 -= an * n1
+        a2 -= an * n2
+        s = (a0 * a0 + a1 * a1 + a2 * a2) ** 0.5
+        a0 /= s
+        a1 /= s
+        a2 /= s
+        cframe[c, 3] = a0
+        cframe[c, 4] = a1
+        cframe[c, 5] = a2
+        cframe[c, 6] = n1 * a2 - n2 * a1
+        cframe[c, 7] = n2 * a0 - n0 * a2
+        cframe[c, 8] = n0 * a1 - n1 * a0
+        cfric[c, 1] = mu_free
+    return k
+
+
+@jit
+def roller_drag(cw, cpos, cframe, cvel, subtree_com, body_rootid, wheel_body, xipos, kvr_c, xfrc, add):
+    """The roller drag of every wheel in contact: ``F = -kvr_c[w] v_s t2`` at the contact point
+    (``t2`` the rolling direction, ``v_s`` the wheel's velocity there along it, from MuJoCo's
+    com-based ``cvel``; ``kvr_c = k_vr / r_r^2``, so the power is ``k_vr Omega^2`` with
+    ``Omega = v_s / r_r``, eq (7)'s roller dissipation), as ``xfrc`` force and moment about the
+    wheel's CoM. ``add``: add the moment to ``xfrc[b, 3:6]`` (it holds this step's
+    rolling-friction torque) instead of setting it. A wheel without contact gets no force."""
+    for w in range(cw.shape[0]):
+        b = wheel_body[w]
+        c = cw[w]
+        if c < 0:
+            for j in range(3):
+                xfrc[b, j] = 0.0
+                if not add:
+                    xfrc[b, 3 + j] = 0.0
+            continue
+        rt = body_rootid[b]
+        r0 = cpos[c, 0] - subtree_com[rt, 0]
+        r1 = cpos[c, 1] - subtree_com[rt, 1]
+        r2 = cpos[c, 2] - subtree_com[rt, 2]
+        w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        v0 = cvel[b, 3] + w1 * r2 - w2 * r1
+        v1 = cvel[b, 4] + w2 * r0 - w0 * r2
+        v2 = cvel[b, 5] + w0 * r1 - w1 * r0
+        t0, t1, t2 = cframe[c, 6], cframe[c, 7], cframe[c, 8]
+        f = -kvr_c[w] * (v0 * t0 + v1 * t1 + v2 * t2)
+        f0, f1, f2 = f * t0, f * t1, f * t2
+        q0 = cpos[c, 0] - xipos[b, 0]
+        q1 = cpos[c, 1] - xipos[b, 1]
+        q2 = cpos[c, 2] - xipos[b, 2]
+        m0 = q1 * f2 - q2 * f1
+        m1 = q2 * f0 - q0 * f2
+        m2 = q0 * f1 - q1 * f0
+        xfrc[b, 0] = f0
+        xfrc[b, 1] = f1
+        xfrc[b, 2] = f2
+        if add:
+            xfrc[b, 3] += m0
+            xfrc[b, 4] += m1
+            xfrc[b, 5] += m2
+        else:
+            xfrc[b, 3] = m0
+            xfrc[b, 4] = m1
+            xfrc[b, 5] = m2

@@ -82,6 +82,9 @@ def _pitch_from_qpos(qpos, r) -> float:
 def _axle_height(built, theta_abs, geometries=None) -> float:
     from cmd_env.mujoco.builder import roller_geometries
 
+    opt = getattr(built, "options", None)
+    if opt is not None and opt.wheel_contacts == "centred":
+        return float(built.params.r_w)  # the tread sphere: the wheel is round
     geos = geometries or roller_geometries(built)
     # roller k is at beta = theta + psi_k from the bottom; contact is at the highest envelope
     hs = [g.wheel_height(t) for g, t in zip(geos, theta_abs)]

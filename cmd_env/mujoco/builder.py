@@ -66,7 +66,11 @@ JACOBIANS = {
 ROLLING_FRICTION = ("torque", "damping")
 ROLLER_SPIN = ("massless", "physical")
 ROLLER_CONTACTS = ("previous", "current")
-WHEEL_CONTACTS = ("deepest", "all")
+WHEEL_CONTACTS = ("deepest", "all", "centred")
+
+#: friction of a ``wheel_contacts="centred"`` contact along the roller's rolling direction
+#: (MuJoCo's smallest, ``mujoco.mjMINMU``: the direction a free roller lets slide)
+MU_FREE = float(mujoco.mjMINMU)
 
 #: CMDParams.friction models the MuJoCo model reproduces (joint damping = Rayleigh dissipation)
 SUPPORTED_FRICTION = ("rayleigh",)
@@ -187,6 +191,18 @@ class MujocoOptions:
             (turning drag within 7 % of the analytic one) and improves every closed-loop
             scenario but one: Fig 5 then tips over at 6.5 s (its yaw rate runs away past the
             reference, docs/mujoco.md), so it is not the default yet.
+            ``"centred"``: the idealised Mecanum wheel of the analytic model -- one contact per
+            wheel, always under the wheel centre: a sphere of radius ``r_w`` on the wheel body
+            ("tread{i}") is the only wheel geom touching the floor; :class:`MujocoCMD` turns
+            its contact frame after every collision stage so that the first tangent is the
+            roller axis ``Rz(alpha_i) b_x`` (projected on the floor) with friction ``mu`` and
+            the second (the roller's rolling direction) has MuJoCo's minimum friction
+            (:data:`MU_FREE`), and applies the roller drag ``-k_vr Omega / r_r`` (``Omega =
+            v_s / r_r``, ``v_s`` the contact point's velocity along the rolling direction) as
+            a force on the wheel at the contact. The rollers keep their bodies, mass and
+            inertia (spun at eq (7)'s rate, no contact). No roller ripple, no moving contact,
+            no hand-over: what the analytic model assumes; finite friction, compliance, slip,
+            roll and lift-off remain (docs/mujoco.md "Turning drag").
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
@@ -343,6 +359,7 @@ class ModelIndex:
     sensor: dict = field(default_factory=dict)  # name -> (adr, dim)
     susp_qpos: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # (n_w,) or (0,)
     susp_dof: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    tread_geoms: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # (n_w,) "centred"
 
 
 @dataclass
@@ -461,6 +478,9 @@ def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None 
         body.add_camera(name="side", pos=[0, -0.75, 0.3], xyaxes=[1, 0, 0, 0, 0.35, 1],
                         mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM)
 
+    centred = opt.wheel_contacts == "centred"
+    # rollers collide with the floor unless the wheel is the idealised one ("centred": tread)
+    rbits = (lambda a, b: (0, 0)) if centred else bits
     damping_w = p.k_vw + (p.k_rw if opt.rolling_friction == "damping" else 0.0)
     preload = suspension_preload(p)
     hub_inertia = None
@@ -501,6 +521,15 @@ def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None 
                 quat=[math.cos(math.pi / 4), 0, math.sin(math.pi / 4), 0],
                 contype=0, conaffinity=0, group=1, rgba=[0.3, 0.3, 0.3, 1],
             )
+        if centred:
+            # the only floor contact of the wheel: a sphere of radius r_w (contact always under
+            # the wheel centre); no mass of its own (explicit inertials)
+            wheel.add_geom(
+                name=f"tread{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[p.r_w, 0, 0],
+                contype=bits(_BIT_ROBOT, _BIT_FLOOR)[0], conaffinity=bits(_BIT_ROBOT, _BIT_FLOOR)[1],
+                condim=opt.condim, friction=[opt.friction, 0.005, 0.0001], solref=solref,
+                solimp=list(opt.solimp), group=3, rgba=[0.5, 0.5, 0.5, 0.0],
+            )
         for k in range(n_rollers):
             Rk = _rx(psi[k]) @ _roller_frame(alpha)
             c = _rx(psi[k]) @ np.array([0.0, 0.0, -g.R_c])
@@ -515,16 +544,16 @@ def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None 
             if g.shape == "ellipsoid":
                 rb.add_geom(
                     name=f"roller{i}_{k}", type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=[g.A, g.b, g.b],
-                    contype=bits(_BIT_ROBOT, _BIT_FLOOR)[0],
-                    conaffinity=bits(_BIT_ROBOT, _BIT_FLOOR)[1], condim=opt.condim,
+                    contype=rbits(_BIT_ROBOT, _BIT_FLOOR)[0],
+                    conaffinity=rbits(_BIT_ROBOT, _BIT_FLOOR)[1], condim=opt.condim,
                     friction=[opt.friction, 0.005, 0.0001], solref=solref, solimp=list(opt.solimp),
                     rgba=[shade, 0.2, 0.2, 1],
                 )
             else:
                 rb.add_geom(
                     name=f"roller{i}_{k}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[g.b, 0, 0],
-                    contype=bits(_BIT_ROBOT, _BIT_FLOOR)[0],
-                    conaffinity=bits(_BIT_ROBOT, _BIT_FLOOR)[1], condim=opt.condim,
+                    contype=rbits(_BIT_ROBOT, _BIT_FLOOR)[0],
+                    conaffinity=rbits(_BIT_ROBOT, _BIT_FLOOR)[1], condim=opt.condim,
                     friction=[opt.friction, 0.005, 0.0001], solref=solref, solimp=list(opt.solimp),
                     rgba=[shade, 0.2, 0.2, 1],
                 )
@@ -535,7 +564,8 @@ def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None 
 
     if opt.contact_pairs:
         friction5 = [opt.friction, opt.friction, 0.005, 0.0001, 0.0001]
-        names = [f"roller{i}_{k}" for i in range(p.n_w) for k in range(n_rollers)]
+        names = ([f"tread{i}" for i in range(p.n_w)] if centred else
+                 [f"roller{i}_{k}" for i in range(p.n_w) for k in range(n_rollers)])
         if opt.visual:
             names.append("chassis")
         for gname in names:
@@ -621,6 +651,8 @@ def _make_index(model, n_w: int, n_rollers: int, psi: np.ndarray) -> ModelIndex:
     has_susp = all(j >= 0 for j in susp)
     susp_q = np.array([model.jnt_qposadr[j] for j in susp], dtype=int) if has_susp else np.zeros(0, dtype=int)
     susp_d = np.array([model.jnt_dofadr[j] for j in susp], dtype=int) if has_susp else np.zeros(0, dtype=int)
+    tread = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"tread{i}") for i in range(n_w)])
+    tread = tread if np.all(tread >= 0) else np.zeros(0, dtype=int)
     sensor = {}
     for s in range(model.nsensor):
         sensor[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, s)] = (
@@ -635,5 +667,5 @@ def _make_index(model, n_w: int, n_rollers: int, psi: np.ndarray) -> ModelIndex:
         actuators=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor{i}") for i in range(n_w)]),
         floor_geom=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor"),
         imu_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "imu"),
-        sensor=sensor, susp_qpos=susp_q, susp_dof=susp_d,
+        sensor=sensor, susp_qpos=susp_q, susp_dof=susp_d, tread_geoms=tread,
     )

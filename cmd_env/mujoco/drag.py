@@ -88,6 +88,11 @@ def power_decomposition(params: CMDParams, body_vel, t_end: float = 0.8, t_skip:
 
     sim = MujocoCMD(params, **options)
     m, d, idx = sim.model, sim.data, sim.index
+    if sim._centred:
+        raise ParameterError("wheel_contacts", "centred",
+                             "'all' or 'deepest' (the decomposition splits roller contacts; the centred "
+                             "wheel's roller drag is a force on the wheel, compare motor power with "
+                             "fidelity.steady_motion)")
     if sim._flags and not sim._current:
         raise ParameterError("roller_contacts", sim.options.roller_contacts,
                              "'current' (the decomposition reads the current step's contacts)")

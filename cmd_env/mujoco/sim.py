@@ -22,7 +22,7 @@ from cmd_env.model.validation import check_last_dim
 from cmd_env.mujoco import _fast
 from cmd_env.mujoco.bridge import (qpos_qvel_to_state, roll_from_qpos, set_analytic_pose,
                                    state_to_qpos_qvel)
-from cmd_env.mujoco.builder import BuiltModel, MujocoOptions, build, roller_geometries
+from cmd_env.mujoco.builder import MU_FREE, BuiltModel, MujocoOptions, build, roller_geometries
 from cmd_env.mujoco.sensors import CMDSensors
 
 __all__ = ["MujocoCMD", "set_analytic_pose"]
@@ -61,8 +61,10 @@ class MujocoCMD:
         self._torque_rf = self.options.rolling_friction == "torque" and params.k_rw > 0
         self._massless = self.options.roller_spin == "massless" and params.k_vr > 0
         self._current = self.options.roller_contacts == "current"
-        # wheel_contacts="deepest": one load-carrying contact per wheel (_select_contacts)
-        self._one = self.options.wheel_contacts == "deepest"
+        # wheel_contacts="deepest": one load-carrying contact per wheel (_select_contacts);
+        # "centred": the tread contacts' frames turned, roller drag applied (_centre_contacts)
+        self._centred = self.options.wheel_contacts == "centred"
+        self._one = self.options.wheel_contacts == "deepest" or self._centred
         self._island = not (self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_ISLAND))
         self._best = np.zeros(params.n_w, dtype=np.int64)
         self._integrate = {"euler": mujoco.mj_Euler, "implicit": mujoco.mj_implicit,
@@ -80,6 +82,18 @@ class MujocoCMD:
         self._damp = np.zeros(idx.roller_geoms.size)
         self._roller_body = self.model.geom_bodyid[idx.roller_geoms.ravel()]
         self._inv_b2 = np.repeat(1.0 / b**2, idx.n_rollers)
+        # geom id -> a flat roller index of its wheel, for the per-wheel contact readers
+        # (wheel_normal_forces): the rollers, and for "centred" the treads
+        self._geom_read = self._geom_roller
+        if self._centred:
+            self._geom_wheel = np.full(self.model.ngeom, -1, dtype=np.int64)
+            self._geom_wheel[idx.tread_geoms] = np.arange(params.n_w)
+            self._geom_read = self._geom_roller.copy()
+            self._geom_read[idx.tread_geoms] = np.arange(params.n_w) * idx.n_rollers
+            self._roller_axis = np.c_[np.cos(params.alpha_arr), np.sin(params.alpha_arr), np.zeros(params.n_w)]
+            self._kvr_c = params.k_vr / b**2
+            self._cw = np.full(params.n_w, -1, dtype=np.int64)
+            self._wheel_bodies = idx.wheel_bodies.astype(np.int64)
         self._bind_buffers()
         self.z_offset = 0.0
         self._phi = 0.0
@@ -258,6 +272,7 @@ class MujocoCMD:
         self._check_contacts()
         kern, args, skip, integrate = _fast.pre_step, self._args, _STAGE_POS, self._integrate
         pre, current, select = self._flags, self._current, self._select_contacts
+        centred = self._centred
         for _ in range(n_substeps):
             if pre and not current:
                 n = d.ncon
@@ -271,6 +286,8 @@ class MujocoCMD:
             mujoco.mj_sensorPos(m, d)
             if pre and current:
                 kern(d.ncon, self._cgeom, self._cpos, *args)
+            if centred:
+                self._roller_drag(pre and current and self._torque_rf)
             mujoco.mj_forwardSkip(m, d, skip, 0)
             mujoco.mj_checkAcc(m, d)
             integrate(m, d)
@@ -284,6 +301,9 @@ class MujocoCMD:
         contact views' address was checked at the start of the control period (``advance``)."""
         d = self.data
         n = d.ncon
+        if self._centred:
+            self._centre_contacts(check)
+            return
         if n < 2:
             return
         if self._cview is None or (check and _fast.contact_address(d) != self._cview):
@@ -297,6 +317,39 @@ class MujocoCMD:
             if self._island:
                 mujoco.mj_island(m, d)
             mujoco.mj_projectConstraint(m, d)
+
+    def _centre_contacts(self, check: bool = True) -> None:
+        """``wheel_contacts="centred"``: after the collision stage, turn each tread contact's
+        frame (first tangent along the wheel's roller axis, friction ``mu``; second along the
+        roller's rolling direction, friction :data:`~cmd_env.mujoco.builder.MU_FREE`,
+        :func:`cmd_env.mujoco._fast.centre_contacts`) and rebuild the constraints from them
+        (``mj_makeConstraint``, ``mj_island``, ``mj_projectConstraint``)."""
+        d = self.data
+        if not d.ncon:
+            self._cw[:] = -1
+            return
+        if self._cview is None or (check and _fast.contact_address(d) != self._cview):
+            self._check_contacts()
+        if self._fview is None or self._fview[0] != self._cview:
+            self._fview = _fast.contact_frame_views(d)
+        _fast.centre_contacts(d.ncon, self._cgeom, self._fview[1], self._fview[2], self._geom_wheel,
+                              d.xmat[self.index.pendulum_body], self._roller_axis, MU_FREE, self._cw)
+        m = self.model
+        mujoco.mj_makeConstraint(m, d)
+        if self._island:
+            mujoco.mj_island(m, d)
+        mujoco.mj_projectConstraint(m, d)
+
+    def _roller_drag(self, add: bool) -> None:
+        """``wheel_contacts="centred"``: the roller drag force on each wheel at its contact
+        (:func:`cmd_env.mujoco._fast.roller_drag`), from the velocities at the current ``qvel``
+        (``mj_comVel``). ``add``: this step's rolling-friction torque is already in
+        ``xfrc_applied`` (add the drag's moment to it)."""
+        m, d = self.model, self.data
+        mujoco.mj_comVel(m, d)
+        fv = self._fview[1] if self._fview is not None else np.zeros((1, 9))
+        _fast.roller_drag(self._cw, self._cpos, fv, d.cvel, d.subtree_com, m.body_rootid,
+                          self._wheel_bodies, d.xipos, self._kvr_c, d.xfrc_applied, add)
 
     def _plain_step(self) -> None:
         """One physics step without the per-step work: ``mj_step``, with the contact selection
@@ -323,6 +376,10 @@ class MujocoCMD:
         mujoco.mj_fwdPosition(m, d)
         self._select_contacts()
         mujoco.mj_sensorPos(m, d)
+        if self._centred:
+            if self._torque_rf:
+                self._apply_rolling_friction()
+            self._roller_drag(self._torque_rf)
         mujoco.mj_forwardSkip(m, d, _STAGE_POS, 0)
 
     def finish_period(self) -> None:
@@ -425,6 +482,7 @@ class MujocoCMD:
         self._cgeom = np.lib.stride_tricks.as_strided(np.zeros(2, np.int32), (1, 2), (8, 4))
         self._cpos = np.lib.stride_tricks.as_strided(np.zeros(3), (1, 3), (24, 8))
         self._cview = None
+        self._fview = None  # (wheel_contacts="centred": the contact frame/friction views)
         # the compiled period loop (MujocoOptions.compiled_period; _fast.advance_current)
         self._compiled = self.options.compiled_period and _fast.c_api() is None
         if self._compiled:
@@ -490,10 +548,10 @@ class MujocoCMD:
         n = d.ncon
         if n and self._compiled and self._cview is not None and int(self._cptr_ref[0]) == self._cview:
             # compiled (_fast.wheel_normal_forces): the same contacts, forces and sums
-            _fast.wheel_normal_forces(self._m_addr, self._d_addr, n, self._cgeom, self._geom_roller,
+            _fast.wheel_normal_forces(self._m_addr, self._d_addr, n, self._cgeom, self._geom_read,
                                       self.index.n_rollers, out, self._f6)
         elif n:
-            r = self._geom_roller[d.contact.geom[:n]].max(axis=1)
+            r = self._geom_read[d.contact.geom[:n]].max(axis=1)
             f6 = np.zeros(6)
             nr = self.index.n_rollers
             for c in np.nonzero(r >= 0)[0]:
