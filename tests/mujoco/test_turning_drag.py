@@ -121,3 +121,17 @@ def test_wheel_contacts_option_is_validated_and_all_is_the_default():
     from cmd_env.mujoco.builder import MujocoOptions
 
     assert MujocoOptions().wheel_contacts == "all"  # docs/mujoco.md: "deepest" tips Fig 5 over
+
+
+@pytest.mark.slow
+def test_centred_wheel_carries_the_inertial_velocity_and_fig5_scenarios():
+    """With the idealised wheel (``wheel_contacts="centred"``) Fig 5 stands (it tips over with
+    ``"deepest"``) and Figs 5, 7, 8 track within 2x the analytic RMS (issue #10's target; the
+    default model: Fig 7 11.2x, Fig 8 4.9x). ~4 min."""
+    from cmd_env.mujoco.fidelity import scenario_rows
+
+    rows = scenario_rows(P, names=("fig5", "fig8", "fig7"), progress=lambda m: None,
+                         options={"wheel_contacts": "centred"})
+    for name, r in rows:
+        assert not r["mujoco"]["fell"], name
+        assert r["mujoco"]["rms"] <= 2.0 * r["analytic"]["rms"], (name, r)
