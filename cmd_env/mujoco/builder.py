@@ -10,6 +10,8 @@ Tree (names in quotes are the MJCF names)::
         └── body "wheel{i}" at (l_i, 0, 0)   hinge "wheel{i}" about x, damping k_vw, motor "motor{i}"
             └── body "roller{i}_{k}"  k = 0..N-1, hinge "roller{i}_{k}" about its own axis,
                                       damping k_vr, geom ellipsoid/sphere (the only floor contact)
+            (wheel_contacts="centred": geom "tread{i}", a sphere of radius r_w on the wheel, is
+             the wheel's only floor contact instead; the roller geoms collide with nothing)
 
 Coordinates: the free joint carries the pendulum (position of B, orientation
 ``Rz(phi) Rx(theta_p)`` when the axle is level). The wheel hinge measures the wheel angle
