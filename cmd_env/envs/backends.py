@@ -8,10 +8,12 @@ read ``p``, ``v`` and write torques, so switching backend changes nothing else.
   ``substeps`` RK4 steps of the generated model per control period, all envs in one compiled
   call on an ``(N, 8)`` state array (``N = 1`` is the same call). Per-env parameters
   (randomisation) are rows of per-env ``Lambda`` and lumped constants, updated at reset.
-* :class:`MujocoBackend`: :class:`cmd_env.mujoco.sim.MujocoCMD` (one robot with rollers in
-  contact), ``round(dt / timestep)`` MuJoCo steps per control period; for ``n_envs > 1``
-  :func:`make_backend` returns :class:`cmd_env.mujoco.batch.MujocoBatch` (the same per env,
-  the envs stepped in native threads).
+* MuJoCo: :func:`make_backend` returns :class:`cmd_env.mujoco.batch.MujocoBatch` for every
+  ``n_envs >= 1`` (one :class:`cmd_env.mujoco.sim.MujocoCMD` per env, ``round(dt / timestep)``
+  MuJoCo steps per control period, the envs stepped in native threads; its compiled
+  end-of-period read-out makes the single env ~1.3x faster than :class:`MujocoBackend`).
+  :class:`MujocoBackend` (one robot, plain Python read-out) is the single-model reference the
+  tests compare ``MujocoBatch(n_envs=1)`` with, bit for bit.
 """
 
 from __future__ import annotations
@@ -196,14 +198,18 @@ class AnalyticBackend:
 
 
 class MujocoBackend:
-    """One robot simulated by MuJoCo (rollers in contact), ``cmd_env.mujoco.sim.MujocoCMD``."""
+    """One robot simulated by MuJoCo (rollers in contact), ``cmd_env.mujoco.sim.MujocoCMD``.
+
+    Not what :func:`make_backend` returns (that is :class:`cmd_env.mujoco.batch.MujocoBatch`,
+    also for one env): kept as the plain single-model reference that ``MujocoBatch`` is tested
+    against (same trajectory, observations and constraint values, bit for bit)."""
 
     supports_batch = False
     fused_step = False
 
     def __init__(self, params: CMDParams, n_envs: int, dt: float, substeps: int, options: dict):
         if n_envs != 1:
-            raise ParameterError("n_envs", n_envs, "1 (make_backend gives n_envs > 1 to cmd_env.mujoco.batch.MujocoBatch)")
+            raise ParameterError("n_envs", n_envs, "1 (use cmd_env.mujoco.batch.MujocoBatch for several envs)")
         try:
             from cmd_env.mujoco.sim import MujocoCMD
         except ImportError as e:  # the simulator module or mujoco itself is missing
@@ -382,7 +388,7 @@ def make_backend(name: str, params: CMDParams, n_envs: int, dt: float, substeps:
         except ImportError as e:
             raise MissingDependencyError("mujoco", purpose=f"backend='mujoco' ({e})") from e
         options = {**ENV_DEFAULT_OPTIONS, **(options or {})}
-        if n_envs > 1:
-            return MujocoBatch(params, n_envs, dt, substeps, options)
-        return MujocoBackend(params, n_envs, dt, substeps, options)
+        # every n_envs, 1 included: MujocoBatch(n_envs=1) is MujocoBackend's trajectory, bit for
+        # bit (tests/mujoco/test_single_env_backend.py), at ~1.3x its speed (docs/mujoco.md "Speed")
+        return MujocoBatch(params, n_envs, dt, substeps, options)
     raise ParameterError("backend", name, "one of ('analytic', 'mujoco')")

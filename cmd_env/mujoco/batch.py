@@ -4,8 +4,9 @@ It implements the envs' ``Backend`` protocol (:class:`cmd_env.envs.backends.Back
 ``set_params``, ``reset_state``, ``set_state``, ``get_state``, ``step(tau)``,
 ``state_derivative``, ``extra_constraints``, ``tipped``, ``model_params``, ``params_of``,
 ``render_pose``, ``close``) for ``n_envs >= 1`` robots, so the batched Gymnasium ``VectorEnv``
-and SB3 ``VecEnv`` run on it with ``backend="mujoco"`` (``make_backend`` picks it for
-``n_envs > 1``). Per env it does exactly what the single-env ``MujocoBackend`` does in a control
+and SB3 ``VecEnv`` run on it with ``backend="mujoco"`` (``make_backend`` picks it for every
+``n_envs``, 1 included: bit-identical to the single-model ``MujocoBackend`` and ~1.3x faster,
+its end-of-period read-out being compiled). Per env it does exactly what the single-env ``MujocoBackend`` does in a control
 period -- ``round(dt / timestep)`` physics steps (:meth:`MujocoCMD.advance`), then
 :meth:`MujocoCMD.finish_period` (``mj_forward`` at the end of the period, for the
 accelerations and contact forces the constraints read) -- so env ``i`` of a batch follows the
@@ -136,6 +137,13 @@ class MujocoBatch:
 
     def params_of(self, i: int) -> CMDParams:
         return self._params[i]
+
+    @property
+    def sim(self) -> MujocoCMD:
+        """The one env's :class:`MujocoCMD` of a batch of one (``MujocoBackend.sim``'s role)."""
+        if self.n_envs != 1:
+            raise AttributeError(f"MujocoBatch.sim needs n_envs == 1 (this batch has {self.n_envs}); use .sims[i]")
+        return self.sims[0]
 
     def lambda_matrix(self):
         return self._lam

@@ -1,0 +1,114 @@
+"""The single MuJoCo env runs on ``MujocoBatch(n_envs=1)`` (``make_backend``), not ``MujocoBackend``.
+
+Known answer: ``MujocoBackend`` -- the plain single-model backend with its own Python read-out of
+the state, the derivative and the constraint values (contact forces looped through
+``mujoco.mj_contactForce``, warnings read through the bindings) -- is the reference; the batch of
+one must reproduce it bit for bit: every state, derivative, constraint value and tip flag over
+an episode with clipped torques, a push (``set_state``), a fall and a reset, and at env level
+every observation, reward, flag and constraint value.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cmd_env.envs  # noqa: F401  (registers the IDs)
+from cmd_env.envs import backends
+from cmd_env.envs.backends import MujocoBackend, make_backend
+from cmd_env.model.params import CMDParams
+from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS, MujocoBatch
+
+P = CMDParams.paper()
+
+
+def _same(a, b):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_make_backend_gives_the_batch_for_one_env():
+    be = make_backend("mujoco", P, 1, 0.01, 1, None)
+    assert isinstance(be, MujocoBatch) and be.n_envs == 1 and be.n_threads == 1
+    assert be.sim is be.sims[0]
+    with pytest.raises(AttributeError, match="n_envs == 1"):
+        MujocoBatch(P, 2, 0.01, n_threads=1).sim
+
+
+def test_batch_of_one_equals_the_single_model_backend():
+    opts = dict(ENV_DEFAULT_OPTIONS)
+    ref = MujocoBackend(P, 1, 0.01, 1, opts)
+    new = MujocoBatch(P, 1, 0.01, 1, opts)
+    rng = np.random.default_rng(3)
+    p0, v0 = np.array([[0.1, -0.2, 0.3, 0.02]]), np.array([[0.4, 0.6, 0.8, 0.0]])
+    for be in (ref, new):
+        be.reset_state([0], p0, v0)
+    _same(ref.get_state(), new.get_state())
+    ncon, clipped, pitch = set(), False, 0.0
+    for k in range(70):
+        if k == 20:  # a push mid-episode
+            p, v = ref.get_state()
+            v = v + np.array([[0.5, -0.3, 1.0, 0.2]])
+            for be in (ref, new):
+                be.set_state([0], p, v)
+        if k == 50:  # a reset (after the fall below)
+            for be in (ref, new):
+                be.reset_state([0], p0, v0)
+        # torques up to 1.5 tau_max (clipped by the motors); k in [30, 50): a hard push over
+        scale = 4.0 * P.tau_max if 30 <= k < 50 else 0.5 * P.tau_max
+        tau = np.clip(scale * rng.standard_normal((1, P.n_w)), -1.5 * P.tau_max, 1.5 * P.tau_max)
+        if 30 <= k < 50:
+            tau = np.abs(tau) * np.array([[1, 1, -1, -1]])
+        a, b = ref.step(tau), new.step(tau)
+        _same(a[0], b[0])
+        _same(a[1], b[1])
+        _same(ref.get_state(), new.get_state())
+        _same(ref.state_derivative(), new.state_derivative())
+        _same(ref.extra_constraints(), new.extra_constraints())
+        _same(ref.tipped(), new.tipped())
+        assert ref.sim.data.ncon == new.sim.data.ncon
+        assert ref.sim.last_clipped == new.sim.last_clipped
+        ncon.add(int(ref.sim.data.ncon))
+        clipped |= ref.sim.last_clipped
+        pitch = max(pitch, abs(float(ref.get_state()[0][0, 3])))
+    # the episode covered what the read-outs treat differently: no contact at all (airborne
+    # while falling over), several contacts, clipped torques, a fall (|theta_p| > 1 rad)
+    assert 0 in ncon and max(ncon) >= 4 and clipped and pitch > 1.0
+    ref.close()
+    new.close()
+
+
+@pytest.mark.parametrize("task", ["BodyVelocity", "Balance"])
+def test_single_mujoco_env_equals_the_single_model_backend(monkeypatch, task):
+    env_id = f"cmd_env/{task}-MuJoCo-v0"
+    kw = dict(dt=0.01, episode_seconds=0.25, disable_env_checker=True)
+    new = gym.make(env_id, **kw)
+    assert isinstance(new.unwrapped.core.backend, MujocoBatch)
+
+    def old_make_backend(name, params, n_envs, dt, substeps, options=None):  # main before this change
+        return MujocoBackend(params, n_envs, dt, substeps, {**ENV_DEFAULT_OPTIONS, **(options or {})})
+
+    monkeypatch.setattr(backends, "make_backend", old_make_backend)
+    monkeypatch.setattr("cmd_env.envs.core.make_backend", old_make_backend)
+    ref = gym.make(env_id, **kw)
+    assert isinstance(ref.unwrapped.core.backend, MujocoBackend)
+    o1, _ = new.reset(seed=5)
+    o2, _ = ref.reset(seed=5)
+    _same(o1, o2)
+    rng = np.random.default_rng(7)
+    resets = 0
+    for _ in range(40):
+        a = rng.uniform(-0.8, 0.8, new.action_space.shape).astype(np.float32)
+        r1, r2 = new.step(a), ref.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            _same(x, y)
+        c1, c2 = r1[4]["constraint_values"], r2[4]["constraint_values"]
+        assert c1.keys() == c2.keys() and {"roll", "lift_off"} <= set(c1)
+        for k in c1:
+            _same(c1[k], c2[k])
+        if r1[2] or r1[3]:
+            resets += 1
+            _same(new.reset()[0], ref.reset()[0])
+    assert resets >= 1
+    new.close()
+    ref.close()
