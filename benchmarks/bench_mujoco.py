@@ -29,6 +29,11 @@ of its own 0.02 s timestep... its ``frame_skip`` -- whatever gymnasium does in `
 
 Usage: ``python benchmarks/bench_mujoco.py [--rounds 5] [--periods 100] [--batch 16]
 [--threads 2] [--out FILE]`` (timings: write them to an untracked file).
+
+Studies instead of the table (``benchmarks/mujoco_stages.py``): ``--stages`` -- MuJoCo's
+per-stage timers of a physics step of the envs' model and its counts (nbody, nv, ngeom, ncon,
+nefc, Newton iterations); ``--variants [NAMES]`` -- each candidate setting's bit-identity with
+the defaults and its paired time ratio (``--variants list`` names them).
 """
 
 from __future__ import annotations
@@ -64,7 +69,15 @@ def main(argv=None) -> int:
     ap.add_argument("--python-loop", action="store_true",
                     help="every CMD row with compiled_period=False (the Python period loop: 'before')")
     ap.add_argument("--out", default=None, help="also write the table (markdown) here")
+    ap.add_argument("--stages", action="store_true", help="print the per-stage profile of a physics step instead")
+    ap.add_argument("--variants", nargs="?", const="all", default=None,
+                    help="print the candidate settings' bit-identity and time ratios instead "
+                         "(comma-separated names, 'all', or 'list')")
+    ap.add_argument("--variant-periods", type=int, default=150, help="periods compared for bit-identity")
+    ap.add_argument("--timed-periods", type=int, default=600, help="paired periods timed per variant")
     args = ap.parse_args(argv)
+    if args.stages or args.variants:
+        return _studies(args)
 
     import gymnasium
 
@@ -221,6 +234,37 @@ def main(argv=None) -> int:
     batch1.close()
     senv.close()
     venv.close()
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text + "\n")
+    return 0
+
+
+def _studies(args) -> int:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from mujoco_stages import _variants, stage_table, variant_table
+
+    from cmd_env.model.params import CMDParams
+    from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS
+
+    if args.variants == "list":
+        print("\n".join(_variants()))
+        return 0
+    params = CMDParams.paper()
+    n_sub = int(round(args.dt / 0.001))
+    lines = []
+    if args.stages:
+        lines += stage_table(params, dict(ENV_DEFAULT_OPTIONS), n_sub=n_sub) + [""]
+    if args.variants:
+        names = None if args.variants == "all" else [v.strip() for v in args.variants.split(",")]
+        bad = sorted(set(names or ()) - set(_variants()))
+        if bad:
+            print(f"error: unknown variant {bad[0]!r} (--variants list names them)", file=sys.stderr)
+            return 2
+        lines += variant_table(params, dict(ENV_DEFAULT_OPTIONS), args.variant_periods, args.timed_periods,
+                               n_sub, names, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    text = "\n".join(lines)
+    print(text)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text + "\n")

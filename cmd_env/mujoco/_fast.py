@@ -290,8 +290,8 @@ if isinstance(_C, tuple):
 
     # not cached: the C functions' addresses are compiled in (they change per process)
     @_numba.njit(nogil=True, error_model="numpy", cache=False)
-    def advance_current(m, d, n_sub, integrator, skip, ncon_ref, cptr_ref, caddr, cgeom, cpos, xpos,
-                        xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs, spin_per_vx,
+    def advance_current(m, d, n_sub, integrator, skip, finish, ints_rf, ncon_ref, cptr_ref, caddr, cgeom, cpos,
+                        xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs, spin_per_vx,
                         inv_b2, wheel_dof, wheel_body, ints, floats, free, damp):
         """``n_sub`` physics steps of ``MujocoCMD.advance`` (``roller_contacts="current"``) in
         one call: per step ``mj_checkPos``, ``mj_checkVel``, ``mj_fwdPosition``,
@@ -302,6 +302,11 @@ if isinstance(_C, tuple):
         ``cgeom``/``cpos`` view (0: unbound). Returns ``n_sub`` when done, or ``-1 - k`` when
         physics step ``k`` found contacts that the views do not cover (after its position
         stage): the caller rebinds the views and finishes that step itself.
+
+        ``finish``: what follows the last step when the loop completes -- 0 nothing, 1
+        ``mj_forward``, 2 the rolling-friction torque (:func:`pre_step` with ``ints_rf``, the
+        ``ROLLING_FRICTION`` flag alone) then ``mj_forward``: ``MujocoCMD.finish_period``'s calls
+        in its order, inside the same GIL-free call (the envs' end of a control period).
         """
         for k in range(n_sub):
             _checkPos(m, d)
@@ -321,6 +326,11 @@ if isinstance(_C, tuple):
                 _implicit(m, d)
             else:
                 _RK(m, d, 4)
+        if finish == 2:
+            pre_step(0, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
+                     roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints_rf, floats, free, damp)
+        if finish:
+            _forward(m, d)
         return n_sub
 
 

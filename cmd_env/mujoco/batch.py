@@ -203,8 +203,7 @@ class MujocoBatch:
             s.data.ctrl[s.index.actuators] = tau[i]
             s.last_clipped = bool(clipped[i])
             before = s.warning_count()
-            s.advance(n_sub)
-            s.finish_period()
+            s.advance(n_sub, finish=True)  # (the period and finish_period: one GIL-free call)
             self._bad[i] = s.warning_count() > before
             # the read-out here, in the worker: its Python overlaps the other workers'
             # GIL-free physics (after the join it would run alone)

@@ -187,15 +187,19 @@ class MujocoCMD:
         self.data.ctrl[self.index.actuators] = tau
         self.advance(int(n_substeps))
 
-    def advance(self, n_substeps: int) -> None:
+    def advance(self, n_substeps: int, finish: bool = False) -> None:
         """``n_substeps`` physics steps (each :meth:`pre_step` + ``mj_step``) at the current
         ``data.ctrl``, then the heading update; no checks (:meth:`step` checks). What
-        :meth:`step` and the batched backend's threads run."""
+        :meth:`step` and the batched backend's threads run. ``finish=True``: then
+        :meth:`finish_period` too (the envs' control period) -- with the compiled period inside
+        the same GIL-free call, otherwise after it; the same calls in the same order either way."""
         m, d = self.model, self.data
         if self._one:
             self._advance_one_contact(n_substeps)
         elif self._flags and self._current and self._compiled:
-            self._advance_compiled(n_substeps)
+            if self._advance_compiled(n_substeps, finish):
+                self._track_heading()  # (finish_period does not move qpos: same heading)
+                return
         elif self._flags and self._current:
             # roller_contacts="current": mj_step split at the position stage (mj_step is
             # checkPos, checkVel, forward, checkAcc, integrator), the per-step work in between
@@ -226,28 +230,33 @@ class MujocoCMD:
             for _ in range(n_substeps):
                 mujoco.mj_step(m, d)
         self._track_heading()
+        if finish:
+            self.finish_period()
 
-    def _advance_compiled(self, n_substeps: int) -> None:
+    def _advance_compiled(self, n_substeps: int, finish: bool = False) -> bool:
         """:meth:`advance`'s ``roller_contacts="current"`` loop as one compiled, GIL-free call
         (:func:`cmd_env.mujoco._fast.advance_current`: the same MuJoCo functions in the same
         order, called from numba). When a physics step finds contacts that the contact views do
         not cover (the first contact of a model, or MuJoCo moved its contact array) the call
         returns after that step's position stage; the step is finished here and the loop
-        resumed."""
+        resumed. ``finish``: :meth:`finish_period` after the last step, in the compiled call
+        when that call completes the period; returns whether it did (else the caller runs it)."""
         m, d = self.model, self.data
         kern, args, integrate = _fast.advance_current, self._args, self._integrate
+        fin = (2 if self._torque_rf else 1) if finish else 0
         left = n_substeps  # (the views' address is checked by the kernel, at every step)
         while left:
-            k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._ncon_ref,
-                     self._cptr_ref, self._cview or 0, self._cgeom, self._cpos, *args)
+            k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, fin, self._ints_rf,
+                     self._ncon_ref, self._cptr_ref, self._cview or 0, self._cgeom, self._cpos, *args)
             if k >= 0:
-                return
+                return finish
             self._check_contacts()  # (rebinds: the step's contacts are there)
             _fast.pre_step(d.ncon, self._cgeom, self._cpos, *args)
             mujoco.mj_forwardSkip(m, d, _STAGE_POS, 0)
             mujoco.mj_checkAcc(m, d)
             integrate(m, d)
             left -= -k  # the -1 - k steps before it and this one
+        return False
 
     def _advance_one_contact(self, n_substeps: int) -> None:
         """:meth:`advance` with ``wheel_contacts="deepest"``: every physics step is ``mj_step``

@@ -95,6 +95,47 @@ def test_contacts_appearing_mid_period_are_bound_and_the_period_resumed():
     _assert_same(a, b)
 
 
+@pytest.mark.parametrize("drop", [False, True])
+def test_finish_inside_the_compiled_call_equals_finish_period_after_the_python_loop(drop):
+    """``advance(n, finish=True)`` (the batch's period: ``finish_period``'s rolling-friction
+    torque and ``mj_forward`` inside the GIL-free call) = the Python loop + ``finish_period()``,
+    bit for bit, accelerations and contact forces included; ``drop``: the period is resumed after
+    a landing step finished in Python, the last call then completes it with the finish."""
+    a, b = _pair()
+    for s in (a, b):
+        if drop:
+            s.data.qpos[s.index.root_qpos + 2] += 0.005
+            mujoco.mj_forward(s.model, s.data)
+            s._cview = None
+    rng = np.random.default_rng(5)
+    seen = set()
+    for k in range(12):
+        tau = 0.3 * rng.standard_normal(P.n_w)
+        for s in (a, b):
+            s.data.ctrl[s.index.actuators] = tau
+        n = 60 if (drop and k == 0) else 10
+        a.advance(n, finish=True)
+        b.advance(n)
+        b.finish_period()
+        _assert_same(a, b)
+        np.testing.assert_array_equal(a.data.qacc, b.data.qacc)
+        np.testing.assert_array_equal(a.data.efc_force, b.data.efc_force)
+        np.testing.assert_array_equal(a.wheel_normal_forces(), b.wheel_normal_forces())
+        np.testing.assert_array_equal(a.body_acceleration(), b.body_acceleration())
+        seen.add(a.data.ncon)
+    assert max(seen) > 0
+    # the compiled finish does run: mj_forward at the end state (qacc then differs from that of
+    # the start of the last physics step, which a bare period leaves), qpos untouched
+    c, e = MujocoCMD(P), MujocoCMD(P)
+    for s in (c, e):
+        s.set_state(P0, V0)
+        s.data.ctrl[s.index.actuators] = tau
+    c.advance(10)
+    e.advance(10, finish=True)
+    np.testing.assert_array_equal(c.data.qpos, e.data.qpos)
+    assert not np.array_equal(c.data.qacc, e.data.qacc)
+
+
 @pytest.mark.parametrize("integrator", ["implicitfast", "implicit"])
 def test_compiled_period_with_the_other_integrators(integrator):
     a, b = _pair(integrator=integrator)
