@@ -22,7 +22,9 @@ of its own 0.02 s timestep... its ``frame_skip`` -- whatever gymnasium does in `
   reported as env-steps/s relative to the single model's env-steps/s, and the same batch on 1
   thread.
 * ``BodyVelocity-MuJoCo-v0 env.step`` -- the single Gymnasium env (task, constraints, reward,
-  observation on top of the physics), and ``make_vec(..., num_envs=N)`` -- the batched
+  observation on top of the physics; its backend is ``MujocoBatch(n_envs=1)``, what
+  ``make_backend`` gives), the same env on the single-model ``MujocoBackend`` (what
+  ``make_backend`` gave before: same trajectory, Python read-out), and ``make_vec(..., num_envs=N)`` -- the batched
   Gymnasium VectorEnv over ``MujocoBatch`` (``--threads`` threads), per env step. The targets:
   single env step >= 0.15x the baseline env step; batched env at N = 16 on 2 threads >= 1.8x
   the single env's steps/s.
@@ -57,6 +59,15 @@ def _timed(fn, n: int) -> float:
     for _ in range(n):
         fn()
     return (time.perf_counter() - t0) / n
+
+
+def _cpu_timed(fn, n: int) -> float:
+    """CPU seconds of this thread per call of ``fn`` (for code that runs on the calling thread
+    alone: the time slices other processes take on a shared machine do not count)."""
+    t0 = time.thread_time()
+    for _ in range(n):
+        fn()
+    return (time.thread_time() - t0) / n
 
 
 def main(argv=None) -> int:
@@ -135,6 +146,13 @@ def main(argv=None) -> int:
     kw = dict(dt=args.dt, episode_seconds=5.0, **({"mujoco": mo} if mo else {}))
     senv = gymnasium.make("cmd_env/BodyVelocity-MuJoCo-v0", disable_env_checker=True, **kw)
     senv.reset(seed=0)
+    from cmd_env.envs.backends import MujocoBackend
+    from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS
+
+    oenv = gymnasium.make("cmd_env/BodyVelocity-MuJoCo-v0", disable_env_checker=True, **kw)
+    oenv.unwrapped.core.backend.close()  # (the same env on the single-model backend)
+    oenv.unwrapped.core.backend = MujocoBackend(params, 1, args.dt, 1, {**ENV_DEFAULT_OPTIONS, **mo})
+    oenv.reset(seed=0)
     venv = gymnasium.make_vec("cmd_env/BodyVelocity-MuJoCo-v0", num_envs=args.batch,
                               vectorization_mode="vector_entry_point", **kw)
     venv.unwrapped.core.backend.close()  # (the backend's pool: rebuilt with --threads)
@@ -150,10 +168,14 @@ def main(argv=None) -> int:
         if term or trunc:
             senv.reset()
 
+    def env_old():
+        _, _, term, trunc, _ = oenv.step(a_s)
+        if term or trunc:
+            oenv.reset()
+
     def nogil_part():  # what the batch's workers run without the GIL: the periods' physics
         for s in batch1.sims:
-            s.advance(batch1.n_sub)
-            s.finish_period()
+            s.advance(batch1.n_sub, finish=True)
 
     def venv_serial():  # the batched env with its backend stepping on the calling thread
         pool, be._pool = be._pool, None
@@ -163,7 +185,8 @@ def main(argv=None) -> int:
             be._pool = pool
 
     rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv",
-                            "nogil", "venv1")}
+                            "nogil", "venv1", "env_old")}
+    cpu = {k: [] for k in ("nogil", "batch1", "venv1", "env")}
     n = args.periods
     for r in range(args.rounds):
         if r % 2 == 0:  # keep the robots near the start (they drift at constant torque)
@@ -177,9 +200,15 @@ def main(argv=None) -> int:
         rows["batch"].append(_timed(lambda: batch.step(TB), max(1, n // 8)) / args.batch)
         rows["batch1"].append(_timed(lambda: batch1.step(TB), max(1, n // 8)) / args.batch)
         rows["env"].append(_timed(env_step, n))
+        rows["env_old"].append(_timed(env_old, n))
         rows["venv"].append(_timed(lambda: venv.step(a_v), max(1, n // 8)) / args.batch)
         rows["nogil"].append(_timed(nogil_part, max(1, n // 8)) / args.batch)
         rows["venv1"].append(_timed(venv_serial, max(1, n // 8)) / args.batch)
+        # the same serial blocks in CPU time (load-robust shares)
+        cpu["nogil"].append(_cpu_timed(nogil_part, max(1, n // 8)))
+        cpu["batch1"].append(_cpu_timed(lambda: batch1.step(TB), max(1, n // 8)))
+        cpu["venv1"].append(_cpu_timed(venv_serial, max(1, n // 8)))
+        cpu["env"].append(_cpu_timed(env_step, n))
     per = {k: np.array(v) for k, v in rows.items()}
     base = per["ip_env"]
 
@@ -204,13 +233,16 @@ def main(argv=None) -> int:
         f"| MujocoBatch N={args.batch}, {args.threads} threads (per env) | {med('batch') * 1e6:.1f} | {1 / med('batch'):.0f} | {ratio('batch'):.3f} |",
         f"| MujocoBatch N={args.batch}, 1 thread (per env) | {med('batch1') * 1e6:.1f} | {1 / med('batch1'):.0f} | {ratio('batch1'):.3f} |",
         f"| BodyVelocity-MuJoCo-v0 env.step | {med('env') * 1e6:.1f} | {1 / med('env'):.0f} | {ratio('env'):.3f} |",
+        f"| same env on MujocoBackend (the single-model backend, before) | {med('env_old') * 1e6:.1f} | "
+        f"{1 / med('env_old'):.0f} | {ratio('env_old'):.3f} |",
         f"| make_vec BodyVelocity-MuJoCo-v0 N={args.batch}, {args.threads} threads (per env) | {med('venv') * 1e6:.1f} | {1 / med('venv'):.0f} | {ratio('venv'):.3f} |",
         "",
         f"MujocoCMD.step vs InvertedPendulum-v5 env.step: {ratio('cmd'):.3f}x; Python loop "
         f"{ratio('cmd_py'):.3f}x; load-robust: bare mj_step x {n_sub} / MujocoCMD.step time "
         f"{float(np.median(per['cmd_bare'] / per['cmd'])):.2f} (Python loop "
         f"{float(np.median(per['cmd_bare'] / per['cmd_py'])):.2f}); "
-        f"single env step: {ratio('env'):.3f}x (target >= 0.15x) -> {'MET' if ratio('env') >= 0.15 else 'NOT MET'}",
+        f"single env step: {ratio('env'):.3f}x (target >= 0.15x) -> {'MET' if ratio('env') >= 0.15 else 'NOT MET'}; "
+        f"MujocoBatch(n_envs=1) vs MujocoBackend env step: {float(np.median(per['env_old'] / per['env'])):.2f}x faster",
         f"MujocoBatch N={args.batch} on {args.threads} threads vs the single model: "
         f"{float(np.median(per['cmd'] / per['batch'])):.2f}x env steps/s; "
         f"{args.threads} threads vs 1 thread: {float(np.median(per['batch1'] / per['batch'])):.2f}x",
@@ -228,11 +260,21 @@ def main(argv=None) -> int:
                      if k == "venv1" else
                      f"GIL-free share of a serial {label} N={args.batch}: {f:.2f} -> Amdahl bound on "
                      f"{args.threads} free cores {1 / (1 - f + f / args.threads):.2f}x")
+    c = {k: np.array(v) for k, v in cpu.items()}
+    for k, label in (("batch1", "MujocoBatch.step"), ("venv1", "make_vec env.step")):
+        f = float(np.median(c["nogil"] / c[k]))
+        bound = 1 / (1 - f + f / args.threads)
+        lines.append(f"CPU time (load-robust): GIL-free share of a serial {label} N={args.batch}: {f:.2f} -> "
+                     f"Amdahl bound on {args.threads} free cores {bound:.2f}x its serial rate"
+                     + (f"; serial batched env vs single env {float(np.median(c['env'] * args.batch / c['venv1'])):.2f}x "
+                        f"-> bound vs the single env {bound * float(np.median(c['env'] * args.batch / c['venv1'])):.2f}x "
+                        "(target >= 1.8x)" if k == "venv1" else ""))
     text = "\n".join(lines)
     print(text)
     batch.close()
     batch1.close()
     senv.close()
+    oenv.close()
     venv.close()
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

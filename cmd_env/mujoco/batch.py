@@ -36,6 +36,7 @@ from __future__ import annotations
 import os
 from concurrent.futures import ThreadPoolExecutor
 
+import mujoco
 import numpy as np
 
 from cmd_env.errors import ParameterError, StateShapeError
@@ -98,13 +99,19 @@ class MujocoBatch:
         self._pool = ThreadPoolExecutor(self.n_threads) if self.n_threads > 1 else None
 
     def _init_readout(self):
-        """The end-of-period read-out, filled by the workers (:meth:`_advance`): state (P, V),
-        ``state_derivative`` rows (D), ``(|roll|, min normal force)`` rows (E); ``_fresh[i]``:
-        row ``i`` is that of env ``i``'s current MuJoCo state (cleared by every state change)."""
+        """The end-of-period read-out: state (P, V), ``state_derivative`` rows (D),
+        ``(|roll|, min normal force)`` rows (E); ``_fresh[i]``: row ``i`` is that of env ``i``'s
+        current MuJoCo state (cleared by every state change). After a step the workers gather
+        each env's raw rows (:meth:`_gather`) and :meth:`_convert` turns all of them into
+        P, V, D, E in one vectorised pass."""
         n = self.n_envs
         self._P, self._V, self._D = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 4))
         self._E = np.empty((n, 2))
         self._fresh = np.zeros(n, dtype=bool)
+        # raw rows (_gather): orientation from the root quaternion (mju_quat2Mat), from xmat,
+        # root position (x, y), root velocity (6), root acceleration (6)
+        self._Rq, self._Rx = np.empty((n, 9)), np.empty((n, 9))
+        self._xy, self._qv, self._qa = np.empty((n, 2)), np.empty((n, 6)), np.empty((n, 6))
 
     # -------------------------------------------------------------- construction
     def _make(self, params):
@@ -190,6 +197,52 @@ class MujocoBatch:
         self._E[i] = (abs(s.roll()), float(s.wheel_normal_forces().min()))
         self._fresh[i] = True
 
+    def _gather(self, i):
+        """Env ``i``'s raw end-of-period rows (see :meth:`_init_readout`); what the workers run
+        after each env's period (a few copies: most of the read-out's Python is then one
+        vectorised pass for all envs, :meth:`_convert`, instead of ~30 small numpy calls per env)."""
+        s = self.sims[i]
+        d, idx = s.data, s.index
+        r, dof = idx.root_qpos, idx.root_dof
+        qpos = d.qpos
+        mujoco.mju_quat2Mat(self._Rq[i], qpos[r + 3 : r + 7])
+        self._Rx[i] = d.xmat[idx.pendulum_body]
+        self._xy[i] = qpos[r : r + 2]
+        self._qv[i] = d.qvel[dof : dof + 6]
+        self._qa[i] = d.qacc[dof : dof + 6]
+        self._E[i, 1] = s.wheel_normal_forces().min()
+
+    def _convert(self, rows):
+        """P, V, D and the |roll| column of E for env ``rows`` from their gathered raw rows: the
+        arithmetic of :func:`~cmd_env.mujoco.bridge.qpos_qvel_to_state`,
+        :meth:`MujocoCMD.body_acceleration` and :meth:`MujocoCMD.roll`, element for element in
+        the same order, on arrays (the elementwise ``arctan2``/``cos``/``sin``/``arcsin`` give
+        the ``math`` functions' values, the stacked ``matmul`` the per-env ``R @ w``'s -- so the
+        rows are bit-identical to :meth:`_read_out`'s, tested)."""
+        Rq = self._Rq[rows].reshape(-1, 3, 3)
+        qv, qa, xy = self._qv[rows], self._qa[rows], self._xy[rows]
+        # bridge.yaw_pitch_roll_from_mat
+        phi = np.arctan2(Rq[:, 1, 0], Rq[:, 0, 0])
+        c, s = np.cos(phi), np.sin(phi)
+        r11 = -s * Rq[:, 0, 1] + c * Rq[:, 1, 1]
+        theta = np.arctan2(Rq[:, 2, 1], r11)
+        roll = np.arcsin(np.maximum(-1.0, np.minimum(1.0, Rq[:, 2, 0])))
+        # bridge.qpos_qvel_to_state (kinematics.inertial_to_body: c, s as above)
+        vx = c * qv[:, 0] + s * qv[:, 1]
+        vy = -s * qv[:, 0] + c * qv[:, 1]
+        w = np.matmul(Rq, qv[:, 3:6, None])  # (n, 3, 1)
+        w_axle = np.matmul(w[:, :, 0][:, None, :], Rq[:, :, 0][:, :, None])[:, 0, 0]
+        P = np.stack([xy[:, 0], xy[:, 1], phi, theta], axis=1)
+        V = np.stack([vx, vy, w[:, 2, 0], w_axle], axis=1)
+        # MujocoCMD.body_acceleration((p, v)): R from xmat, the heading from p
+        wd = np.matmul(self._Rx[rows].reshape(-1, 3, 3), qa[:, 3:6, None])[:, :, 0]
+        xdd, ydd = qa[:, 0], qa[:, 1]
+        D = np.stack([c * xdd + s * ydd + V[:, 2] * vy, -s * xdd + c * ydd - V[:, 2] * vx, wd[:, 2], qa[:, 3]],
+                     axis=1)
+        self._P[rows], self._V[rows], self._D[rows] = P, V, D
+        self._E[rows, 0] = np.abs(roll)
+        self._fresh[rows] = True
+
     def _refresh(self):
         if not self._fresh.all():
             for i in np.nonzero(~self._fresh)[0]:
@@ -205,9 +258,9 @@ class MujocoBatch:
             before = s.warning_count()
             s.advance(n_sub, finish=True)  # (the period and finish_period: one GIL-free call)
             self._bad[i] = s.warning_count() > before
-            # the read-out here, in the worker: its Python overlaps the other workers'
-            # GIL-free physics (after the join it would run alone)
-            self._read_out(i)
+            # the raw rows here, in the worker (overlapping the other workers' GIL-free
+            # physics); their conversion for all envs at once after the join (_convert)
+            self._gather(i)
 
     def step(self, tau):
         """Advance every env by one control period with torques ``tau`` (n_envs, n_w).
@@ -227,6 +280,7 @@ class MujocoBatch:
         else:
             for f in [self._pool.submit(self._advance, c, tau, clipped) for c in self._chunks]:
                 f.result()
+        self._convert(slice(None))
         p, v = self.get_state()
         p[self._bad] = np.nan
         v[self._bad] = np.nan

@@ -112,3 +112,31 @@ def test_single_mujoco_env_equals_the_single_model_backend(monkeypatch, task):
     assert resets >= 1
     new.close()
     ref.close()
+
+
+def test_vectorised_read_out_equals_the_per_env_read_out_on_random_states():
+    """``MujocoBatch._convert`` (all envs in one numpy pass) against ``_read_out`` (per env:
+    ``qpos_qvel_to_state``, ``body_acceleration``, ``roll``), bit for bit, on random orientations
+    (any heading, pitch and roll, also upside down), velocities and accelerations."""
+    import mujoco
+
+    n = 6
+    b = MujocoBatch(P, n, 0.01, n_threads=1)
+    rng = np.random.default_rng(11)
+    for _ in range(40):
+        for s in b.sims:
+            d, r, dof = s.data, s.index.root_qpos, s.index.root_dof
+            q = rng.standard_normal(4)
+            d.qpos[r + 3 : r + 7] = q / np.linalg.norm(q)
+            d.qpos[r : r + 3] = rng.uniform(-5, 5, 3)
+            d.qvel[:] = rng.standard_normal(d.qvel.shape)
+            mujoco.mj_forward(s.model, d)
+        for i in range(n):
+            b._gather(i)
+        b._convert(slice(None))
+        got = (b._P.copy(), b._V.copy(), b._D.copy(), b._E.copy())
+        for i in range(n):
+            b._read_out(i)
+        for x, y in zip(got, (b._P, b._V, b._D, b._E)):
+            np.testing.assert_array_equal(x, y)
+    b.close()
