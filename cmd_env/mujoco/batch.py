@@ -18,10 +18,13 @@ massless-roller emulation writes the roller damping into the model every step). 
 split into ``n_threads`` contiguous chunks, each advanced by one worker of a thread pool. A
 period's physics steps are one compiled call that releases the GIL for the whole period
 (:func:`cmd_env.mujoco._fast.advance_current`, ``MujocoOptions.compiled_period``; the Python
-loop, if it is off, releases it per MuJoCo call), then ``mj_forward``; the worker also reads
-the env's end-of-period state, derivative and constraint values (:meth:`_read_out`), so that
-this Python work overlaps the other workers' physics instead of running alone after the join
-(~17 % of a serial batched step holds the GIL, docs/mujoco.md "Speed"). ``mujoco.rollout``
+loop, if it is off, releases it per MuJoCo call), with ``finish_period``'s rolling-friction
+torque and ``mj_forward`` inside the same call (``advance(n, finish=True)``); the worker then
+copies the env's raw end-of-period rows (root quaternion -> matrix, xmat, velocities,
+accelerations, wheel normal forces: :meth:`_gather`), overlapping the other workers' physics,
+and after the join one vectorised numpy pass converts them for all envs (:meth:`_convert`: the
+per-env read-out's arithmetic, bit-identical, ~1/6 of its Python time). A batch of one reads
+its env directly (:meth:`_read_out`, cheaper for one). ``mujoco.rollout``
 is not used: it cannot run the per-step ``pre_step`` that the model needs between physics
 steps. Results do not depend on ``n_threads`` (each model is stepped by one thread, in order;
 tested).
@@ -85,6 +88,7 @@ class MujocoBatch:
         self.render_quality = "fast"
         self._params = [params] * self.n_envs
         self.sims = [self._make(params) for _ in range(self.n_envs)]
+        self._views = [self._views_of(sim) for sim in self.sims]
         self.n_sub = self._substeps(self.sims[0])
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
         self._bad = np.zeros(self.n_envs, dtype=bool)
@@ -112,6 +116,10 @@ class MujocoBatch:
         # root position (x, y), root velocity (6), root acceleration (6)
         self._Rq, self._Rx = np.empty((n, 9)), np.empty((n, 9))
         self._xy, self._qv, self._qa = np.empty((n, 2)), np.empty((n, 6)), np.empty((n, 6))
+        self._F = np.empty((n, self.n_w))  # wheel normal forces
+        # one env: the per-env read-out in the worker (_read_out) is cheaper than the vectorised
+        # pass's ~40 numpy calls; from two envs on the pass is cheaper (same rows either way)
+        self._vectorised = n >= 2
 
     # -------------------------------------------------------------- construction
     def _make(self, params):
@@ -130,6 +138,7 @@ class MujocoBatch:
             if params[j] != self._params[i]:
                 self._params[i] = params[j]
                 self.sims[i] = self._make(params[j])
+                self._views[i] = self._views_of(self.sims[i])
                 self._fresh[i] = False
                 self._lam[i] = params[j].Lambda
                 if self._render_index == i:
@@ -202,15 +211,23 @@ class MujocoBatch:
         after each env's period (a few copies: most of the read-out's Python is then one
         vectorised pass for all envs, :meth:`_convert`, instead of ~30 small numpy calls per env)."""
         s = self.sims[i]
+        quat, xmat, xy, qvel, qacc = self._views[i]
+        mujoco.mju_quat2Mat(self._Rq[i], quat)
+        self._Rx[i] = xmat
+        self._xy[i] = xy
+        self._qv[i] = qvel
+        self._qa[i] = qacc
+        self._F[i] = s.wheel_normal_forces()
+
+    @staticmethod
+    def _views_of(s):
+        """Views of the ``MjData`` buffers :meth:`_gather` reads (taken once per model: MuJoCo
+        never reallocates them): root quaternion, the pendulum's xmat row, root x y, the root's
+        6 velocities and accelerations."""
         d, idx = s.data, s.index
         r, dof = idx.root_qpos, idx.root_dof
-        qpos = d.qpos
-        mujoco.mju_quat2Mat(self._Rq[i], qpos[r + 3 : r + 7])
-        self._Rx[i] = d.xmat[idx.pendulum_body]
-        self._xy[i] = qpos[r : r + 2]
-        self._qv[i] = d.qvel[dof : dof + 6]
-        self._qa[i] = d.qacc[dof : dof + 6]
-        self._E[i, 1] = s.wheel_normal_forces().min()
+        return (d.qpos[r + 3 : r + 7], d.xmat[idx.pendulum_body], d.qpos[r : r + 2], d.qvel[dof : dof + 6],
+                d.qacc[dof : dof + 6])
 
     def _convert(self, rows):
         """P, V, D and the |roll| column of E for env ``rows`` from their gathered raw rows: the
@@ -241,6 +258,7 @@ class MujocoBatch:
                      axis=1)
         self._P[rows], self._V[rows], self._D[rows] = P, V, D
         self._E[rows, 0] = np.abs(roll)
+        self._E[rows, 1] = self._F[rows].min(axis=1)
         self._fresh[rows] = True
 
     def _refresh(self):
@@ -260,7 +278,10 @@ class MujocoBatch:
             self._bad[i] = s.warning_count() > before
             # the raw rows here, in the worker (overlapping the other workers' GIL-free
             # physics); their conversion for all envs at once after the join (_convert)
-            self._gather(i)
+            if self._vectorised:
+                self._gather(i)
+            else:
+                self._read_out(i)
 
     def step(self, tau):
         """Advance every env by one control period with torques ``tau`` (n_envs, n_w).
@@ -280,7 +301,8 @@ class MujocoBatch:
         else:
             for f in [self._pool.submit(self._advance, c, tau, clipped) for c in self._chunks]:
                 f.result()
-        self._convert(slice(None))
+        if self._vectorised:
+            self._convert(slice(None))
         p, v = self.get_state()
         p[self._bad] = np.nan
         v[self._bad] = np.nan
@@ -326,7 +348,8 @@ class MujocoBatch:
         d = self.__dict__.copy()
         d["_data"] = [{k: np.array(getattr(s.data, k)) for k in _DATA_FIELDS} for s in self.sims]
         d["_phi"] = [s._phi for s in self.sims]
-        for k in ("sims", "_pool", "_chunks", "_renderer", "_P", "_V", "_D", "_E", "_fresh"):
+        for k in ("sims", "_views", "_pool", "_chunks", "_renderer", "_P", "_V", "_D", "_E", "_fresh", "_Rq", "_Rx",
+                  "_xy", "_qv", "_qa", "_F"):
             d.pop(k, None)
         return d
 
@@ -336,6 +359,7 @@ class MujocoBatch:
         self._renderer = None
         self._render_index = None
         self.sims = [self._make(p) for p in self._params]
+        self._views = [self._views_of(sim) for sim in self.sims]
         self._init_readout()
         for s, fields, phi in zip(self.sims, data, phis):
             for k, val in fields.items():
