@@ -4,8 +4,9 @@ It implements the envs' ``Backend`` protocol (:class:`cmd_env.envs.backends.Back
 ``set_params``, ``reset_state``, ``set_state``, ``get_state``, ``step(tau)``,
 ``state_derivative``, ``extra_constraints``, ``tipped``, ``model_params``, ``params_of``,
 ``render_pose``, ``close``) for ``n_envs >= 1`` robots, so the batched Gymnasium ``VectorEnv``
-and SB3 ``VecEnv`` run on it with ``backend="mujoco"`` (``make_backend`` picks it for
-``n_envs > 1``). Per env it does exactly what the single-env ``MujocoBackend`` does in a control
+and SB3 ``VecEnv`` run on it with ``backend="mujoco"`` (``make_backend`` picks it for every
+``n_envs``, 1 included: bit-identical to the single-model ``MujocoBackend`` and ~1.3x faster,
+its end-of-period read-out being compiled). Per env it does exactly what the single-env ``MujocoBackend`` does in a control
 period -- ``round(dt / timestep)`` physics steps (:meth:`MujocoCMD.advance`), then
 :meth:`MujocoCMD.finish_period` (``mj_forward`` at the end of the period, for the
 accelerations and contact forces the constraints read) -- so env ``i`` of a batch follows the
@@ -17,10 +18,13 @@ massless-roller emulation writes the roller damping into the model every step). 
 split into ``n_threads`` contiguous chunks, each advanced by one worker of a thread pool. A
 period's physics steps are one compiled call that releases the GIL for the whole period
 (:func:`cmd_env.mujoco._fast.advance_current`, ``MujocoOptions.compiled_period``; the Python
-loop, if it is off, releases it per MuJoCo call), then ``mj_forward``; the worker also reads
-the env's end-of-period state, derivative and constraint values (:meth:`_read_out`), so that
-this Python work overlaps the other workers' physics instead of running alone after the join
-(~17 % of a serial batched step holds the GIL, docs/mujoco.md "Speed"). ``mujoco.rollout``
+loop, if it is off, releases it per MuJoCo call), with ``finish_period``'s rolling-friction
+torque and ``mj_forward`` inside the same call (``advance(n, finish=True)``); the worker then
+copies the env's raw end-of-period rows (root quaternion -> matrix, xmat, velocities,
+accelerations, wheel normal forces: :meth:`_gather`), overlapping the other workers' physics,
+and after the join one vectorised numpy pass converts them for all envs (:meth:`_convert`: the
+per-env read-out's arithmetic, bit-identical, ~1/6 of its Python time). A batch of one reads
+its env directly (:meth:`_read_out`, cheaper for one). ``mujoco.rollout``
 is not used: it cannot run the per-step ``pre_step`` that the model needs between physics
 steps. Results do not depend on ``n_threads`` (each model is stepped by one thread, in order;
 tested).
@@ -35,6 +39,7 @@ from __future__ import annotations
 import os
 from concurrent.futures import ThreadPoolExecutor
 
+import mujoco
 import numpy as np
 
 from cmd_env.errors import ParameterError, StateShapeError
@@ -83,6 +88,7 @@ class MujocoBatch:
         self.render_quality = "fast"
         self._params = [params] * self.n_envs
         self.sims = [self._make(params) for _ in range(self.n_envs)]
+        self._views = [self._views_of(sim) for sim in self.sims]
         self.n_sub = self._substeps(self.sims[0])
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
         self._bad = np.zeros(self.n_envs, dtype=bool)
@@ -97,13 +103,23 @@ class MujocoBatch:
         self._pool = ThreadPoolExecutor(self.n_threads) if self.n_threads > 1 else None
 
     def _init_readout(self):
-        """The end-of-period read-out, filled by the workers (:meth:`_advance`): state (P, V),
-        ``state_derivative`` rows (D), ``(|roll|, min normal force)`` rows (E); ``_fresh[i]``:
-        row ``i`` is that of env ``i``'s current MuJoCo state (cleared by every state change)."""
+        """The end-of-period read-out: state (P, V), ``state_derivative`` rows (D),
+        ``(|roll|, min normal force)`` rows (E); ``_fresh[i]``: row ``i`` is that of env ``i``'s
+        current MuJoCo state (cleared by every state change). After a step the workers gather
+        each env's raw rows (:meth:`_gather`) and :meth:`_convert` turns all of them into
+        P, V, D, E in one vectorised pass."""
         n = self.n_envs
         self._P, self._V, self._D = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 4))
         self._E = np.empty((n, 2))
         self._fresh = np.zeros(n, dtype=bool)
+        # raw rows (_gather): orientation from the root quaternion (mju_quat2Mat), from xmat,
+        # root position (x, y), root velocity (6), root acceleration (6)
+        self._Rq, self._Rx = np.empty((n, 9)), np.empty((n, 9))
+        self._xy, self._qv, self._qa = np.empty((n, 2)), np.empty((n, 6)), np.empty((n, 6))
+        self._F = np.empty((n, self.n_w))  # wheel normal forces
+        # one env: the per-env read-out in the worker (_read_out) is cheaper than the vectorised
+        # pass's ~40 numpy calls; from two envs on the pass is cheaper (same rows either way)
+        self._vectorised = n >= 2
 
     # -------------------------------------------------------------- construction
     def _make(self, params):
@@ -122,6 +138,7 @@ class MujocoBatch:
             if params[j] != self._params[i]:
                 self._params[i] = params[j]
                 self.sims[i] = self._make(params[j])
+                self._views[i] = self._views_of(self.sims[i])
                 self._fresh[i] = False
                 self._lam[i] = params[j].Lambda
                 if self._render_index == i:
@@ -136,6 +153,13 @@ class MujocoBatch:
 
     def params_of(self, i: int) -> CMDParams:
         return self._params[i]
+
+    @property
+    def sim(self) -> MujocoCMD:
+        """The one env's :class:`MujocoCMD` of a batch of one (``MujocoBackend.sim``'s role)."""
+        if self.n_envs != 1:
+            raise AttributeError(f"MujocoBatch.sim needs n_envs == 1 (this batch has {self.n_envs}); use .sims[i]")
+        return self.sims[0]
 
     def lambda_matrix(self):
         return self._lam
@@ -182,6 +206,61 @@ class MujocoBatch:
         self._E[i] = (abs(s.roll()), float(s.wheel_normal_forces().min()))
         self._fresh[i] = True
 
+    def _gather(self, i):
+        """Env ``i``'s raw end-of-period rows (see :meth:`_init_readout`); what the workers run
+        after each env's period (a few copies: most of the read-out's Python is then one
+        vectorised pass for all envs, :meth:`_convert`, instead of ~30 small numpy calls per env)."""
+        s = self.sims[i]
+        quat, xmat, xy, qvel, qacc = self._views[i]
+        mujoco.mju_quat2Mat(self._Rq[i], quat)
+        self._Rx[i] = xmat
+        self._xy[i] = xy
+        self._qv[i] = qvel
+        self._qa[i] = qacc
+        self._F[i] = s.wheel_normal_forces()
+
+    @staticmethod
+    def _views_of(s):
+        """Views of the ``MjData`` buffers :meth:`_gather` reads (taken once per model: MuJoCo
+        never reallocates them): root quaternion, the pendulum's xmat row, root x y, the root's
+        6 velocities and accelerations."""
+        d, idx = s.data, s.index
+        r, dof = idx.root_qpos, idx.root_dof
+        return (d.qpos[r + 3 : r + 7], d.xmat[idx.pendulum_body], d.qpos[r : r + 2], d.qvel[dof : dof + 6],
+                d.qacc[dof : dof + 6])
+
+    def _convert(self, rows):
+        """P, V, D and the |roll| column of E for env ``rows`` from their gathered raw rows: the
+        arithmetic of :func:`~cmd_env.mujoco.bridge.qpos_qvel_to_state`,
+        :meth:`MujocoCMD.body_acceleration` and :meth:`MujocoCMD.roll`, element for element in
+        the same order, on arrays (the elementwise ``arctan2``/``cos``/``sin``/``arcsin`` give
+        the ``math`` functions' values, the stacked ``matmul`` the per-env ``R @ w``'s -- so the
+        rows are bit-identical to :meth:`_read_out`'s, tested)."""
+        Rq = self._Rq[rows].reshape(-1, 3, 3)
+        qv, qa, xy = self._qv[rows], self._qa[rows], self._xy[rows]
+        # bridge.yaw_pitch_roll_from_mat
+        phi = np.arctan2(Rq[:, 1, 0], Rq[:, 0, 0])
+        c, s = np.cos(phi), np.sin(phi)
+        r11 = -s * Rq[:, 0, 1] + c * Rq[:, 1, 1]
+        theta = np.arctan2(Rq[:, 2, 1], r11)
+        roll = np.arcsin(np.maximum(-1.0, np.minimum(1.0, Rq[:, 2, 0])))
+        # bridge.qpos_qvel_to_state (kinematics.inertial_to_body: c, s as above)
+        vx = c * qv[:, 0] + s * qv[:, 1]
+        vy = -s * qv[:, 0] + c * qv[:, 1]
+        w = np.matmul(Rq, qv[:, 3:6, None])  # (n, 3, 1)
+        w_axle = np.matmul(w[:, :, 0][:, None, :], Rq[:, :, 0][:, :, None])[:, 0, 0]
+        P = np.stack([xy[:, 0], xy[:, 1], phi, theta], axis=1)
+        V = np.stack([vx, vy, w[:, 2, 0], w_axle], axis=1)
+        # MujocoCMD.body_acceleration((p, v)): R from xmat, the heading from p
+        wd = np.matmul(self._Rx[rows].reshape(-1, 3, 3), qa[:, 3:6, None])[:, :, 0]
+        xdd, ydd = qa[:, 0], qa[:, 1]
+        D = np.stack([c * xdd + s * ydd + V[:, 2] * vy, -s * xdd + c * ydd - V[:, 2] * vx, wd[:, 2], qa[:, 3]],
+                     axis=1)
+        self._P[rows], self._V[rows], self._D[rows] = P, V, D
+        self._E[rows, 0] = np.abs(roll)
+        self._E[rows, 1] = self._F[rows].min(axis=1)
+        self._fresh[rows] = True
+
     def _refresh(self):
         if not self._fresh.all():
             for i in np.nonzero(~self._fresh)[0]:
@@ -195,12 +274,14 @@ class MujocoBatch:
             s.data.ctrl[s.index.actuators] = tau[i]
             s.last_clipped = bool(clipped[i])
             before = s.warning_count()
-            s.advance(n_sub)
-            s.finish_period()
+            s.advance(n_sub, finish=True)  # (the period and finish_period: one GIL-free call)
             self._bad[i] = s.warning_count() > before
-            # the read-out here, in the worker: its Python overlaps the other workers'
-            # GIL-free physics (after the join it would run alone)
-            self._read_out(i)
+            # the raw rows here, in the worker (overlapping the other workers' GIL-free
+            # physics); their conversion for all envs at once after the join (_convert)
+            if self._vectorised:
+                self._gather(i)
+            else:
+                self._read_out(i)
 
     def step(self, tau):
         """Advance every env by one control period with torques ``tau`` (n_envs, n_w).
@@ -220,6 +301,8 @@ class MujocoBatch:
         else:
             for f in [self._pool.submit(self._advance, c, tau, clipped) for c in self._chunks]:
                 f.result()
+        if self._vectorised:
+            self._convert(slice(None))
         p, v = self.get_state()
         p[self._bad] = np.nan
         v[self._bad] = np.nan
@@ -265,7 +348,8 @@ class MujocoBatch:
         d = self.__dict__.copy()
         d["_data"] = [{k: np.array(getattr(s.data, k)) for k in _DATA_FIELDS} for s in self.sims]
         d["_phi"] = [s._phi for s in self.sims]
-        for k in ("sims", "_pool", "_chunks", "_renderer", "_P", "_V", "_D", "_E", "_fresh"):
+        for k in ("sims", "_views", "_pool", "_chunks", "_renderer", "_P", "_V", "_D", "_E", "_fresh", "_Rq", "_Rx",
+                  "_xy", "_qv", "_qa", "_F"):
             d.pop(k, None)
         return d
 
@@ -275,6 +359,7 @@ class MujocoBatch:
         self._renderer = None
         self._render_index = None
         self.sims = [self._make(p) for p in self._params]
+        self._views = [self._views_of(sim) for sim in self.sims]
         self._init_readout()
         for s, fields, phi in zip(self.sims, data, phis):
             for k, val in fields.items():
