@@ -55,6 +55,17 @@ SETTINGS = {
     "zoo": dict(n_envs=16, n_steps=256, batch_size=1024, n_epochs=10),
     "throughput": dict(n_envs=256, n_steps=32, batch_size=4096, n_epochs=4),
 }
+FAST_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "agents" / "fast" / "ppo.yml"
+
+
+def _fast_setting():
+    """The ``fast`` setting: n_envs / n_steps / batch / epochs / normaliser of the BodyVelocity
+    entry of ``configs/agents/fast/ppo.yml`` (read from the file, the time-to-LQR config)."""
+    from agents.hyperparams import load_hyperparams
+
+    hp = load_hyperparams("ppo", "cmd_env/BodyVelocity-v0", FAST_CONFIG)
+    return dict(n_envs=int(hp["n_envs"]), n_steps=int(hp["n_steps"]), batch_size=int(hp["batch_size"]),
+                n_epochs=int(hp["n_epochs"]), normalize=bool(hp.get("normalize", False)))
 
 
 def _cartpole_venv(n):
@@ -146,22 +157,27 @@ def _make(kind, n):
 
 
 def time_ppo(kind, setting, rollouts):
-    """``(agent env steps/s, inner env steps/s or None)`` of PPO ``learn``."""
+    """``(agent env steps/s, inner env steps/s or None, agent env steps per CPU second)`` of PPO
+    ``learn`` (the CPU figure: this process's CPU time, less sensitive to a shared machine's load)."""
     from stable_baselines3 import PPO
 
     s = SETTINGS[setting]
-    venv = _make(kind, s["n_envs"])
+    venv = mon = _make(kind, s["n_envs"])
+    if s.get("normalize"):  # the fast setting's VecNormalize (both rows, the baseline too)
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        venv = VecNormalize(mon, gamma=0.99)
     model = PPO("MlpPolicy", venv, n_steps=s["n_steps"], batch_size=s["batch_size"], n_epochs=s["n_epochs"],
                 seed=0, device="cpu", policy_kwargs={"net_arch": [64, 64]})
     per = s["n_envs"] * s["n_steps"]
     model.learn(per)  # warm-up: first rollout and update (allocations, numba, torch)
-    inner = getattr(venv.venv, "n_inner_steps", None)
-    t0 = time.perf_counter()
+    inner = getattr(mon.venv, "n_inner_steps", None)
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(per * rollouts, reset_num_timesteps=False)
-    dt = time.perf_counter() - t0
-    inner_sps = None if inner is None else (venv.venv.n_inner_steps - inner) / dt
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+    inner_sps = None if inner is None else (mon.venv.n_inner_steps - inner) / dt
     venv.close()
-    return per * rollouts / dt, inner_sps
+    return per * rollouts / dt, inner_sps, per * rollouts / cpu
 
 
 def time_env(n, steps):
@@ -249,7 +265,7 @@ def time_to_lqr(args) -> int:
     print(f"PPO ({args.config or 'configs/agents/ppo.yml'}, env kwargs {tr.hp.env_kwargs or {}}, {tr.hp.n_envs} "
           f"envs, seed {args.seed}): a harness evaluation every {args.eval_every:,d} env steps", flush=True)
     try:
-        model.learn(total_timesteps=args.max_steps, callback=Evaluate(), progress_bar=False)
+        model.learn(total_timesteps=tr.cfg.timesteps, callback=Evaluate(), progress_bar=False)
     finally:
         venv.close()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -302,7 +318,9 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default=None, help="--time-to-lqr: the zoo config (default configs/agents/ppo.yml)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--eval-every", type=int, default=50_000, help="--time-to-lqr: env steps between evaluations")
-    ap.add_argument("--max-steps", type=int, default=2_000_000)
+    ap.add_argument("--max-steps", type=int, default=None,
+                    help="--time-to-lqr: env steps at most (default: the config's n_timesteps, the horizon of "
+                         "its lin_ schedules)")
     ap.add_argument("--max-minutes", type=float, default=15.0, help="--time-to-lqr: training wall-time cap")
     ap.add_argument("--scenarios", nargs="+", default=None, help="--time-to-lqr: standard-suite BodyVelocity ids")
     args = ap.parse_args(argv)
@@ -314,20 +332,22 @@ def main(argv=None) -> int:
         print(f"bench_agents --time-to-lqr: torch threads {args.threads}, {os.cpu_count()} CPUs, load average "
               f"{load:.1f} at start", flush=True)
         return time_to_lqr(args)
-    rollouts = {"zoo": 2 if args.quick else 6, "throughput": 3 if args.quick else 10}
+    SETTINGS["fast"] = _fast_setting()
+    rollouts = {"zoo": 2 if args.quick else 6, "throughput": 3 if args.quick else 10, "fast": 2 if args.quick else 5}
     res_rollouts = 1 if args.quick else 2  # (the Python backstepping: ~10x the time per rollout)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bench_agents: torch threads {args.threads}, {os.cpu_count()} CPUs, load average {load:.1f} at start")
     rows = []
     for setting in SETTINGS:
         base = None
-        for kind in ("cartpole", *[k for k in KINDS if k in args.rows and k != "cartpole"]):
+        for kind in ("cartpole", *[k for k in KINDS if k in args.rows and k != "cartpole"
+                                   and (setting != "fast" or k == "cmd")]):  # fast: the plain PPO row
             n_roll = rollouts[setting] if kind in ("cartpole", "cmd", "residual-linear") else res_rollouts
-            sps, inner = time_ppo(kind, setting, n_roll)
+            sps, inner, cps = time_ppo(kind, setting, n_roll)
             base = sps if kind == "cartpole" else base
-            rows.append((setting, kind, sps, sps / base, inner))
+            rows.append((setting, kind, sps, sps / base, inner, cps))
             extra = f" ({inner:,.0f} inner 1 ms steps/s)" if inner is not None else ""
-            print(f"  {setting:<10} {kind:<15} {sps:>10,.0f} steps/s{extra}", flush=True)
+            print(f"  {setting:<10} {kind:<15} {sps:>10,.0f} steps/s ({cps:,.0f} per CPU s){extra}", flush=True)
     env_sps = time_env(256, 50 if args.quick else 200)
     end_load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     names = {"cartpole": "SB3 PPO, gymnasium CartPoleVectorEnv (baseline)",
@@ -335,13 +355,15 @@ def main(argv=None) -> int:
              "residual": "SB3 PPO, residual on backstepping, base 1 ms in a 10 ms agent step (BodyVelocity)",
              "residual-linear": "SB3 PPO, residual on a vectorised linear base, 1 ms in 10 ms (BodyVelocity)"}
     print()
-    print("| setting | run | env steps/s (agent) | inner 1 ms steps/s | ratio vs CartPole |")
-    print("|---|---|---:|---:|---:|")
-    for setting, kind, sps, ratio, inner in rows:
+    print("| setting | run | env steps/s (agent) | per CPU s | inner 1 ms steps/s | ratio vs CartPole |")
+    print("|---|---|---:|---:|---:|---:|")
+    for setting, kind, sps, ratio, inner, cps in rows:
         s = SETTINGS[setting]
-        label = f"{setting} ({s['n_envs']} envs x {s['n_steps']}, batch {s['batch_size']}, {s['n_epochs']} epochs)"
-        print(f"| {label} | {names[kind]} | {sps:,.0f} | {'-' if inner is None else f'{inner:,.0f}'} | {ratio:.2f} |")
-    print(f"| - | BodyVelocity batched env alone, 256 envs, random actions | {env_sps:,.0f} | - | - |")
+        label = (f"{setting} ({s['n_envs']} envs x {s['n_steps']}, batch {s['batch_size']}, {s['n_epochs']} epochs"
+                 f"{', VecNormalize' if s.get('normalize') else ''})")
+        print(f"| {label} | {names[kind]} | {sps:,.0f} | {cps:,.0f} | {'-' if inner is None else f'{inner:,.0f}'} "
+              f"| {ratio:.2f} |")
+    print(f"| - | BodyVelocity batched env alone, 256 envs, random actions | {env_sps:,.0f} | - | - | - |")
     sl = time_safety_layer(16, 100 if args.quick else 300)  # the projection safety layer's cost
     st = sl["stages"]
     print(f"\n| safety layer (N = 16, BodyVelocity) | us per env step | ratio vs env step |\n|---|---:|---:|\n"
@@ -351,10 +373,10 @@ def main(argv=None) -> int:
           f"{sl['safety'] / sl['env']:.1f} |")
     print(f"\nload average {load:.1f} at start, {end_load:.1f} at end (on a shared machine the figures "
           "are lower bounds)")
-    best = max([sps for setting, kind, sps, _, _ in rows if kind == "cmd"], default=float("nan"))
+    best = max([sps for setting, kind, sps, *_ in rows if kind == "cmd"], default=float("nan"))
     print(f"target >= 20,000 env steps/s (PPO, batched env): best {best:,.0f} -> "
           f"{'met' if best >= 20_000 else 'NOT met'}")
-    best = max([sps for setting, kind, sps, _, _ in rows if kind == "residual"], default=float("nan"))
+    best = max([sps for setting, kind, sps, *_ in rows if kind == "residual"], default=float("nan"))
     print(f"target >= 10,000 env steps/s (residual PPO on backstepping): best {best:,.0f} -> "
           f"{'met' if best >= 10_000 else 'NOT met'}")
     return 0
