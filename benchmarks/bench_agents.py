@@ -6,7 +6,13 @@ Rows, all SB3 PPO (MlpPolicy 64x64, CPU) timed in this process, in two settings:
 * ``zoo``: the shipped ``configs/agents/ppo.yml`` entry for BodyVelocity (16 envs x 256 steps,
   batch 1024, 10 epochs);
 * ``throughput``: 256 envs x 32 steps, batch 4096, 4 epochs (many cheap envs, fewer updates per
-  sample -- what the batched env is for).
+  sample -- what the batched env is for);
+* ``fast``: the settings of ``configs/agents/fast/ppo.yml``'s BodyVelocity entry, read from the
+  file (256 envs x 64 steps, batch 4096, 4 epochs, VecNormalize on both rows) -- the config that
+  ``--time-to-lqr`` is meant for; plain PPO and the CartPole baseline only.
+
+Each row also gives env steps per CPU second of this process (``time.process_time``; torch on
+one thread), less sensitive than the wall clock to a shared machine's load.
 
 Each setting trains on ``cmd_env/BodyVelocity-v0`` through ``make_sb3_vec_env`` (one compiled call
 steps all envs), on the residual env (:class:`agents.residual.ResidualVecEnv` over the batched
@@ -24,7 +30,7 @@ residual PPO >= 10 k, on 2 cores.
 The machine may be shared: run it on an idle machine for figures to quote, and quote the load
 average it prints. Usage: python benchmarks/bench_agents.py [--quick] [--threads 1]
 
-``--time-to-lqr [--config configs/agents/w/ppo.yml]`` (not in the default run; minutes): the
+``--time-to-lqr [--config configs/agents/fast/ppo.yml]`` (not in the default run; minutes): the
 issue's "wall time for PPO to reach LQR's tracking error on BodyVelocity" (target <= 10 min).
 The named baseline, LQR (the leaderboard's entry: 1 ms, the YAML gains), is scored first in
 this process by the evaluation harness on the standard suite's BodyVelocity scenarios (or
@@ -34,8 +40,9 @@ steps the current policy (deterministic, frozen normaliser) is scored by the sam
 (:func:`cmd_env.evaluation.runner.evaluate`, the same scenarios, the IQM of
 :func:`cmd_env.evaluation.aggregate.iqm`). It prints one line per evaluation and the training
 wall time (evaluations excluded; also the total) and env steps at which the IQM first reaches
-LQR's, or that it did not within ``--max-steps`` / ``--max-minutes``. IQM only: the constraint
-figures are printed beside it, not part of the criterion.
+LQR's, or that it did not within ``--max-steps`` (default: the config's ``n_timesteps``, the
+horizon of its ``lin_`` schedules) / ``--max-minutes``. IQM only: the constraint figures are
+printed beside it, not part of the criterion.
 """
 
 from __future__ import annotations
@@ -263,7 +270,8 @@ def time_to_lqr(args) -> int:
             return state["train_s"] < args.max_minutes * 60
 
     print(f"PPO ({args.config or 'configs/agents/ppo.yml'}, env kwargs {tr.hp.env_kwargs or {}}, {tr.hp.n_envs} "
-          f"envs, seed {args.seed}): a harness evaluation every {args.eval_every:,d} env steps", flush=True)
+          f"envs, seed {args.seed}, at most {tr.cfg.timesteps:,d} env steps): a harness evaluation every "
+          f"{args.eval_every:,d} env steps", flush=True)
     try:
         model.learn(total_timesteps=tr.cfg.timesteps, callback=Evaluate(), progress_bar=False)
     finally:
