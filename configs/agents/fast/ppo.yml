@@ -11,8 +11,9 @@
 # (docs/agents.md, "Throughput"). Measured (seed 0, the harness's 9 BodyVelocity scenarios):
 # IQM 0.341 / 0.235 / 0.200 / 0.188 at 0.5 / 1 / 1.5 / 2 M steps with the task's training
 # reward, then back up to 0.196 at 4 M (not below LQR's 0.1876); with the tracking scales
-# below 0.225 / 0.190 / 0.187 (LQR's reached at 1.5 M steps). See docs/agents.md, "Time for
-# PPO to reach LQR's tracking".
+# below 0.225 / 0.190 / 0.187 (LQR's reached at 1.5 M steps; seed 1 at 1.5 M, seed 2 at 1.0 M).
+# See docs/agents.md, "Time for PPO to reach LQR's tracking". Tuned for BodyVelocity only:
+# the default entry is the same learner with the task's own reward, untried on other tasks.
 default: &ppo
   n_envs: 256
   n_timesteps: !!float 8e6          # the horizon of the lin_ schedule
