@@ -8,7 +8,7 @@ Rows, all SB3 PPO (MlpPolicy 64x64, CPU) timed in this process, in two settings:
 * ``throughput``: 256 envs x 32 steps, batch 4096, 4 epochs (many cheap envs, fewer updates per
   sample -- what the batched env is for);
 * ``fast``: the settings of ``configs/agents/fast/ppo.yml``'s BodyVelocity entry, read from the
-  file (256 envs x 64 steps, batch 4096, 4 epochs, VecNormalize on both rows) -- the config that
+  file (256 envs x 64 steps, batch 4096, 3 epochs, VecNormalize on both rows) -- the config that
   ``--time-to-lqr`` is meant for; plain PPO and the CartPole baseline only.
 
 Each row also gives env steps per CPU second of this process (``time.process_time``; torch on

@@ -25,7 +25,7 @@ def test_fast_config_builds_the_batched_learner(tmp_path):
     venv = tr.build_env(0)
     try:
         model = tr.build_model(venv)
-        assert (model.n_steps, model.batch_size, model.n_epochs) == (64, 4096, 4)
+        assert (model.n_steps, model.batch_size, model.n_epochs) == (64, 4096, 3)
         assert model.learning_rate(1.0) == pytest.approx(6e-4) and model.learning_rate(0.5) == pytest.approx(3e-4)
         # VecNormalize(VecMonitor(the batched analytic VecEnv)) with the config's reward
         core_env = venv.venv.venv
