@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Benchmark: PPO training throughput (env steps/s of ``model.learn``) on the batched CMD env.
 
-Rows, all SB3 PPO (MlpPolicy 64x64, CPU) timed in this process, in two settings:
+Rows, all SB3 PPO (MlpPolicy 64x64, CPU) timed in this process, in three settings:
 
 * ``zoo``: the shipped ``configs/agents/ppo.yml`` entry for BodyVelocity (16 envs x 256 steps,
   batch 1024, 10 epochs);
@@ -12,7 +12,7 @@ Rows, all SB3 PPO (MlpPolicy 64x64, CPU) timed in this process, in two settings:
   ``--time-to-lqr`` is meant for; plain PPO and the CartPole baseline only.
 
 Each row also gives env steps per CPU second of this process (``time.process_time``; torch on
-one thread), less sensitive than the wall clock to a shared machine's load.
+one thread), beside the wall clock; on a loaded machine both are below the idle figure.
 
 Each setting trains on ``cmd_env/BodyVelocity-v0`` through ``make_sb3_vec_env`` (one compiled call
 steps all envs), on the residual env (:class:`agents.residual.ResidualVecEnv` over the batched
