@@ -1,12 +1,18 @@
 #!/usr/bin/env python
 """Benchmark: PPO training throughput (env steps/s of ``model.learn``) on the batched CMD env.
 
-Rows, all SB3 PPO (MlpPolicy 64x64, CPU) timed in this process, in two settings:
+Rows, all SB3 PPO (MlpPolicy 64x64, CPU) timed in this process, in three settings:
 
 * ``zoo``: the shipped ``configs/agents/ppo.yml`` entry for BodyVelocity (16 envs x 256 steps,
   batch 1024, 10 epochs);
 * ``throughput``: 256 envs x 32 steps, batch 4096, 4 epochs (many cheap envs, fewer updates per
-  sample -- what the batched env is for).
+  sample -- what the batched env is for);
+* ``fast``: the settings of ``configs/agents/fast/ppo.yml``'s BodyVelocity entry, read from the
+  file (256 envs x 64 steps, batch 4096, 3 epochs, VecNormalize on both rows) -- the config that
+  ``--time-to-lqr`` is meant for; plain PPO and the CartPole baseline only.
+
+Each row also gives env steps per CPU second of this process (``time.process_time``; torch on
+one thread), beside the wall clock; on a loaded machine both are below the idle figure.
 
 Each setting trains on ``cmd_env/BodyVelocity-v0`` through ``make_sb3_vec_env`` (one compiled call
 steps all envs), on the residual env (:class:`agents.residual.ResidualVecEnv` over the batched
@@ -26,7 +32,7 @@ residual PPO >= 10 k, on 2 cores.
 The machine may be shared: run it on an idle machine for figures to quote, and quote the load
 average it prints. Usage: python benchmarks/bench_agents.py [--quick] [--threads 1]
 
-``--time-to-lqr [--config configs/agents/w/ppo.yml]`` (not in the default run; minutes): the
+``--time-to-lqr [--config configs/agents/fast/ppo.yml]`` (not in the default run; minutes): the
 issue's "wall time for PPO to reach LQR's tracking error on BodyVelocity" (target <= 10 min).
 The named baseline, LQR (the leaderboard's entry: 1 ms, the YAML gains), is scored first in
 this process by the evaluation harness on the standard suite's BodyVelocity scenarios (or
@@ -36,8 +42,9 @@ steps the current policy (deterministic, frozen normaliser) is scored by the sam
 (:func:`cmd_env.evaluation.runner.evaluate`, the same scenarios, the IQM of
 :func:`cmd_env.evaluation.aggregate.iqm`). It prints one line per evaluation and the training
 wall time (evaluations excluded; also the total) and env steps at which the IQM first reaches
-LQR's, or that it did not within ``--max-steps`` / ``--max-minutes``. IQM only: the constraint
-figures are printed beside it, not part of the criterion.
+LQR's, or that it did not within ``--max-steps`` (default: the config's ``n_timesteps``, the
+horizon of its ``lin_`` schedules) / ``--max-minutes``. IQM only: the constraint figures are
+printed beside it, not part of the criterion.
 """
 
 from __future__ import annotations
@@ -57,6 +64,17 @@ SETTINGS = {
     "zoo": dict(n_envs=16, n_steps=256, batch_size=1024, n_epochs=10),
     "throughput": dict(n_envs=256, n_steps=32, batch_size=4096, n_epochs=4),
 }
+FAST_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "agents" / "fast" / "ppo.yml"
+
+
+def _fast_setting():
+    """The ``fast`` setting: n_envs / n_steps / batch / epochs / normaliser of the BodyVelocity
+    entry of ``configs/agents/fast/ppo.yml`` (read from the file, the time-to-LQR config)."""
+    from agents.hyperparams import load_hyperparams
+
+    hp = load_hyperparams("ppo", "cmd_env/BodyVelocity-v0", FAST_CONFIG)
+    return dict(n_envs=int(hp["n_envs"]), n_steps=int(hp["n_steps"]), batch_size=int(hp["batch_size"]),
+                n_epochs=int(hp["n_epochs"]), normalize=bool(hp.get("normalize", False)))
 
 
 def _cartpole_venv(n):
@@ -150,22 +168,27 @@ def _make(kind, n):
 
 
 def time_ppo(kind, setting, rollouts):
-    """``(agent env steps/s, inner env steps/s or None)`` of PPO ``learn``."""
+    """``(agent env steps/s, inner env steps/s or None, agent env steps per CPU second)`` of PPO
+    ``learn`` (the CPU figure: this process's CPU time, less sensitive to a shared machine's load)."""
     from stable_baselines3 import PPO
 
     s = SETTINGS[setting]
-    venv = _make(kind, s["n_envs"])
+    venv = mon = _make(kind, s["n_envs"])
+    if s.get("normalize"):  # the fast setting's VecNormalize (both rows, the baseline too)
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        venv = VecNormalize(mon, gamma=0.99)
     model = PPO("MlpPolicy", venv, n_steps=s["n_steps"], batch_size=s["batch_size"], n_epochs=s["n_epochs"],
                 seed=0, device="cpu", policy_kwargs={"net_arch": [64, 64]})
     per = s["n_envs"] * s["n_steps"]
     model.learn(per)  # warm-up: first rollout and update (allocations, numba, torch)
-    inner = getattr(venv.venv, "n_inner_steps", None)
-    t0 = time.perf_counter()
+    inner = getattr(mon.venv, "n_inner_steps", None)
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(per * rollouts, reset_num_timesteps=False)
-    dt = time.perf_counter() - t0
-    inner_sps = None if inner is None else (venv.venv.n_inner_steps - inner) / dt
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+    inner_sps = None if inner is None else (mon.venv.n_inner_steps - inner) / dt
     venv.close()
-    return per * rollouts / dt, inner_sps
+    return per * rollouts / dt, inner_sps, per * rollouts / cpu
 
 
 def time_env(n, steps):
@@ -251,9 +274,10 @@ def time_to_lqr(args) -> int:
             return state["train_s"] < args.max_minutes * 60
 
     print(f"PPO ({args.config or 'configs/agents/ppo.yml'}, env kwargs {tr.hp.env_kwargs or {}}, {tr.hp.n_envs} "
-          f"envs, seed {args.seed}): a harness evaluation every {args.eval_every:,d} env steps", flush=True)
+          f"envs, seed {args.seed}, at most {tr.cfg.timesteps:,d} env steps): a harness evaluation every "
+          f"{args.eval_every:,d} env steps", flush=True)
     try:
-        model.learn(total_timesteps=args.max_steps, callback=Evaluate(), progress_bar=False)
+        model.learn(total_timesteps=tr.cfg.timesteps, callback=Evaluate(), progress_bar=False)
     finally:
         venv.close()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -357,7 +381,9 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default=None, help="--time-to-lqr: the zoo config (default configs/agents/ppo.yml)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--eval-every", type=int, default=50_000, help="--time-to-lqr: env steps between evaluations")
-    ap.add_argument("--max-steps", type=int, default=2_000_000)
+    ap.add_argument("--max-steps", type=int, default=None,
+                    help="--time-to-lqr: env steps at most (default: the config's n_timesteps, the horizon of "
+                         "its lin_ schedules)")
     ap.add_argument("--max-minutes", type=float, default=15.0, help="--time-to-lqr: training wall-time cap")
     ap.add_argument("--scenarios", nargs="+", default=None, help="--time-to-lqr: standard-suite BodyVelocity ids")
     args = ap.parse_args(argv)
@@ -369,20 +395,22 @@ def main(argv=None) -> int:
         print(f"bench_agents --time-to-lqr: torch threads {args.threads}, {os.cpu_count()} CPUs, load average "
               f"{load:.1f} at start", flush=True)
         return time_to_lqr(args)
-    rollouts = {"zoo": 2 if args.quick else 6, "throughput": 3 if args.quick else 10}
+    SETTINGS["fast"] = _fast_setting()
+    rollouts = {"zoo": 2 if args.quick else 6, "throughput": 3 if args.quick else 10, "fast": 2 if args.quick else 5}
     res_rollouts = 1 if args.quick else 2  # (the per-env Python backstepping: ~10x the time per rollout)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bench_agents: torch threads {args.threads}, {os.cpu_count()} CPUs, load average {load:.1f} at start")
     rows = []
     for setting in SETTINGS:
         base = None
-        for kind in ("cartpole", *[k for k in KINDS if k in args.rows and k != "cartpole"]):
+        for kind in ("cartpole", *[k for k in KINDS if k in args.rows and k != "cartpole"
+                                   and (setting != "fast" or k == "cmd")]):  # fast: the plain PPO row
             n_roll = res_rollouts if kind == "residual-per-env" else rollouts[setting]
-            sps, inner = time_ppo(kind, setting, n_roll)
+            sps, inner, cps = time_ppo(kind, setting, n_roll)
             base = sps if kind == "cartpole" else base
-            rows.append((setting, kind, sps, sps / base, inner))
+            rows.append((setting, kind, sps, sps / base, inner, cps))
             extra = f" ({inner:,.0f} inner 1 ms steps/s)" if inner is not None else ""
-            print(f"  {setting:<10} {kind:<15} {sps:>10,.0f} steps/s{extra}", flush=True)
+            print(f"  {setting:<10} {kind:<15} {sps:>10,.0f} steps/s ({cps:,.0f} per CPU s){extra}", flush=True)
     env_sps = time_env(256, 50 if args.quick else 200)
     end_load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     names = {"cartpole": "SB3 PPO, gymnasium CartPoleVectorEnv (baseline)",
@@ -393,13 +421,15 @@ def main(argv=None) -> int:
                                  "1 ms in 10 ms (BodyVelocity)",
              "residual-linear": "SB3 PPO, residual on a vectorised linear base, 1 ms in 10 ms (BodyVelocity)"}
     print()
-    print("| setting | run | env steps/s (agent) | inner 1 ms steps/s | ratio vs CartPole |")
-    print("|---|---|---:|---:|---:|")
-    for setting, kind, sps, ratio, inner in rows:
+    print("| setting | run | env steps/s (agent) | per CPU s | inner 1 ms steps/s | ratio vs CartPole |")
+    print("|---|---|---:|---:|---:|---:|")
+    for setting, kind, sps, ratio, inner, cps in rows:
         s = SETTINGS[setting]
-        label = f"{setting} ({s['n_envs']} envs x {s['n_steps']}, batch {s['batch_size']}, {s['n_epochs']} epochs)"
-        print(f"| {label} | {names[kind]} | {sps:,.0f} | {'-' if inner is None else f'{inner:,.0f}'} | {ratio:.2f} |")
-    print(f"| - | BodyVelocity batched env alone, 256 envs, random actions | {env_sps:,.0f} | - | - |")
+        label = (f"{setting} ({s['n_envs']} envs x {s['n_steps']}, batch {s['batch_size']}, {s['n_epochs']} epochs"
+                 f"{', VecNormalize' if s.get('normalize') else ''})")
+        print(f"| {label} | {names[kind]} | {sps:,.0f} | {cps:,.0f} | {'-' if inner is None else f'{inner:,.0f}'} "
+              f"| {ratio:.2f} |")
+    print(f"| - | BodyVelocity batched env alone, 256 envs, random actions | {env_sps:,.0f} | - | - | - |")
     if "residual" in args.rows:  # where the residual env's inner step goes (no learner)
         rp = time_residual_parts(256, 10 if args.quick else 30)
         print(f"\n| residual env on backstepping, 256 envs, no learner | us per env and inner 1 ms step | ratio vs env "
@@ -417,10 +447,10 @@ def main(argv=None) -> int:
           f"{sl['safety'] / sl['env']:.1f} |")
     print(f"\nload average {load:.1f} at start, {end_load:.1f} at end (on a shared machine the figures "
           "are lower bounds)")
-    best = max([sps for setting, kind, sps, _, _ in rows if kind == "cmd"], default=float("nan"))
+    best = max([sps for setting, kind, sps, *_ in rows if kind == "cmd"], default=float("nan"))
     print(f"target >= 20,000 env steps/s (PPO, batched env): best {best:,.0f} -> "
           f"{'met' if best >= 20_000 else 'NOT met'}")
-    best = max([sps for setting, kind, sps, _, _ in rows if kind == "residual"], default=float("nan"))
+    best = max([sps for setting, kind, sps, *_ in rows if kind == "residual"], default=float("nan"))
     print(f"target >= 10,000 env steps/s (residual PPO on backstepping): best {best:,.0f} -> "
           f"{'met' if best >= 10_000 else 'NOT met'}")
     return 0
