@@ -338,15 +338,24 @@ def contact_records(data):
     """``(address, raw (n * stride,) uint8, stride, dist (n,) float64)``: the bytes of ``data``'s
     contact array (as many records as its arena can hold) and a view of each record's ``dist``,
     or ``None`` while it has no contact. Same validity rules as :func:`contact_views`."""
+    arena = _contact_arena(data)
+    if arena is None:
+        return None
+    base, raw, stride, n_max = arena
+    dist = np.lib.stride_tricks.as_strided(raw.view(np.float64), (n_max,), (stride,))
+    return base, raw, stride, dist
+
+
+def _contact_arena(data):
+    """``(address, raw bytes, stride, n_max)`` of ``data``'s contact array (as many records as its
+    arena can hold), or ``None`` while it has no contact."""
     c = data.contact
     if len(c.dist) == 0:
         return None
     base = c.dist.__array_interface__["data"][0]
     stride = c.geom.strides[0]
     n_max = max(1, int(data.narena) // stride)
-    raw = np.ctypeslib.as_array((ctypes.c_uint8 * (stride * n_max)).from_address(base))
-    dist = np.lib.stride_tricks.as_strided(raw.view(np.float64), (n_max,), (stride,))
-    return base, raw, stride, dist
+    return base, np.ctypeslib.as_array((ctypes.c_uint8 * (stride * n_max)).from_address(base)), stride, n_max
 
 
 @jit
@@ -385,13 +394,11 @@ def contact_frame_views(data):
     """``(address, frame (n, 9) float64, friction (n, 5) float64)``: views of ``data``'s contact
     frames and friction coefficients (same validity rules as :func:`contact_views`), or
     ``None`` while it has no contact."""
-    c = data.contact
-    if len(c.dist) == 0:
+    arena = _contact_arena(data)
+    if arena is None:
         return None
-    base = c.dist.__array_interface__["data"][0]
-    stride = c.geom.strides[0]
-    n_max = max(1, int(data.narena) // stride)
-    buf = np.ctypeslib.as_array((ctypes.c_uint8 * (stride * n_max)).from_address(base))
+    base, buf, stride, n_max = arena
+    c = data.contact
 
     def view(arr, width):
         off = arr.__array_interface__["data"][0] - base
