@@ -5,7 +5,7 @@ Examples::
     cmd-bench eval --entry backstepping --suite standard --task all --backend both
     cmd-bench eval --entry lqr --task BodyVelocity --suite smoke --workers 2
     cmd-bench eval --entry mpc --suite standard --task Position --backend mujoco
-    cmd-bench eval --entry mpc --set horizon=75 --set bound_margin=0.758 --name mpc-h75 --task BodyVelocity
+    cmd-bench eval --entry mpc --set horizon=75 --name mpc-h75 --task BodyVelocity --out results/demo/runs
     cmd-bench eval --builder mypkg.policies:make --dt 0.01 --name mine --task BodyVelocity
     cmd-bench eval --log robot_run.csv --suite standard
 """
