@@ -29,7 +29,8 @@ Balance            + phi = -e_phi, (x, y) = -R(phi) e_body; reference: the start
 configuration of ``configs/baselines/mpc.yaml`` (overrides: its dotted keys, e.g.
 ``horizon=30``; ``period`` = its control period, the YAML's ``dt``, 20 ms). Its bounds are the
 env's constraint spec (``theta_p``, ``v_x_dot`` with the spec's ``accel_mode``, ``phi_ddot``,
-``tau``; MuJoCo's ``roll`` and ``lift_off`` are not in its model and not constrained) and its
+``tau``; MuJoCo's ``roll`` and ``lift_off`` are not in its model and not constrained; an
+override of one of the four may tighten it, never loosen it: ``ParameterError``) and its
 internal model the analytic one (:func:`nominal_params`), also on MuJoCo. It solves once per
 control period and holds the torque (zero-order hold) over the env steps in between
 (:class:`HeldPolicy`): the MPC entry runs in an env at 10 ms (the suites' 10 ms scoring grid
@@ -251,6 +252,10 @@ class HeldPolicy:
         return counts, timings
 
 
+#: the MPC config keys that are constraint bounds (the env's spec sets them; an override may tighten)
+_MPC_BOUNDS = ("theta_p", "v_x_dot", "phi_ddot", "tau")
+
+
 def _mpc_policy(env, task: str, P, decoder, tau_lim: float, overrides: dict) -> HeldPolicy:
     """The ``"mpc"`` kind of :func:`baseline_policy` (module doc)."""
     from baselines.mpc import MPCController, load_config
@@ -261,6 +266,18 @@ def _mpc_policy(env, task: str, P, decoder, tau_lim: float, overrides: dict) -> 
     cfg = load_config(ov)
     spec = env.unwrapped.constraint_spec
     cfg = cfg.with_spec(spec).replace(accel_mode=spec.accel_mode)
+    # an explicit bound override may tighten the env's spec (e.g. tau=0.25: the MPC held to a
+    # quarter of the torque limit), never loosen it: every entry is scored against the same spec
+    tight = {}
+    for key in _MPC_BOUNDS:
+        if key in ov and ov[key] is not None:
+            bound = float(getattr(spec, key))
+            if not (0 < float(ov[key]) <= bound):
+                raise ParameterError(key, ov[key], f"(0, {bound:g}] (an MPC bound override may only tighten the "
+                                     "env's constraint spec)")
+            tight[key] = float(ov[key])
+    if tight:
+        cfg = cfg.replace(**tight)
     edt = env_dt(env)
     hold = int(round(cfg.dt / edt))
     if hold < 1 or abs(hold * edt - cfg.dt) > 1e-9 * cfg.dt:

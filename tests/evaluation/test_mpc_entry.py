@@ -139,3 +139,19 @@ def test_cli_refuses_an_mpc_period_the_env_cannot_hold(tmp_path):
     assert r.returncode != 0 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "multiple of 0.01" in r.stderr
     assert baseline("mpc", dt=0.04).args["period"] == 0.04 and baseline("mpc", dt=0.005).dt == 0.005
+
+
+def test_mpc_bound_overrides_tighten_the_env_spec_and_never_loosen_it(tmp_path):
+    """``--set tau=0.3`` holds the MPC to 0.3 of the torque limit (the scored spec stays the env's:
+    the recorded tau ratio is <= 0.3); a looser bound than the env's is refused, naming the key."""
+    env = gym.make("cmd_env/BodyVelocity-v0", dt=0.01)
+    spec = env.unwrapped.constraint_spec
+    cfg = baseline_policy(env, "mpc", horizon=3, tau=0.3 * spec.tau, v_x_dot=1.0).inner.controller.config
+    assert (cfg.tau, cfg.v_x_dot, cfg.phi_ddot, cfg.theta_p) == (0.3 * spec.tau, 1.0, spec.phi_ddot, spec.theta_p)
+    for key, val in (("tau", 2 * spec.tau), ("phi_ddot", spec.phi_ddot + 1), ("theta_p", 0.0)):
+        with pytest.raises(ParameterError, match=key):
+            baseline_policy(env, "mpc", horizon=3, **{key: val})
+    r = evaluate(baseline("mpc", tau=0.3 * spec.tau), _suite(tmp_path), "BodyVelocity", out_dir=tmp_path / "o",
+                 progress=False)
+    m = r["scenarios"][0]["metrics"]
+    assert 0.2 < m["constraint_max_ratio"]["tau"] <= 0.3 + 1e-9 and not m["fell"]
