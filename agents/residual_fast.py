@@ -52,9 +52,7 @@ projections) count only the deferred steps on this path.
 
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -62,43 +60,6 @@ from baselines.backstepping import BodyVelocityController, InertialVelocityContr
 from cmd_env.analysis.steady_state import _newton
 from cmd_env.model import _fast
 from cmd_env.pfl.scalar import u_real
-
-
-def _purge_stale_cache() -> None:
-    """numba keys this module's cache on its own source only; the kernel calls compiled
-    functions of ``baselines`` and ``cmd_env``. Delete this module's cache files when any of
-    those sources changed since they were written (cf. :mod:`cmd_env._numba_cache`)."""
-    from cmd_env._numba_cache import fingerprint
-
-    here = Path(__file__).resolve()
-    h = hashlib.sha256(fingerprint().encode())
-    h.update(fingerprint(here.parents[1] / "baselines").encode())
-    h.update(here.read_bytes())
-    cache = here.parent / "__pycache__"
-    stamp = cache / "residual_fast.numba-sources.sha256"
-    fp = h.hexdigest()
-    try:
-        if stamp.read_text() == fp:
-            return
-    except OSError:
-        pass
-    for pattern in ("residual_fast.*.nbi", "residual_fast.*.nbc"):
-        for f in cache.glob(pattern):
-            try:
-                f.unlink()
-            except OSError:
-                pass
-    try:
-        cache.mkdir(exist_ok=True)
-        tmp = stamp.with_suffix(".tmp")
-        tmp.write_text(fp)
-        tmp.replace(stamp)
-    except OSError:
-        pass
-
-
-if _fast.AVAILABLE:
-    _purge_stale_cache()
 
 # columns of the per-env gain table G
 _GAIN_COLUMNS = ("theta_bar_p", "K_slow", "K_r", "K_v", "K_w1", "K_w2", "K_phidot", "bar_1", "w_bar_2", "dt",

@@ -30,3 +30,21 @@ def test_fingerprint_depends_on_paths_and_contents(tmp_path):
     f2 = fingerprint(tmp_path)
     (tmp_path / "b.py").write_text("x = 2\n")
     assert len({f1, f2, fingerprint(tmp_path)}) == 3
+
+
+def test_sibling_trees_compiled_against_the_package_are_purged_with_it(tmp_path):
+    """``baselines`` / ``agents`` kernels call the package's: an edit in either tree purges both."""
+    pkg, sib = tmp_path / "pkg", tmp_path / "sib"
+    for t in (pkg, sib):
+        (t / "__pycache__").mkdir(parents=True)
+        (t / "m.py").write_text("x = 1\n")
+    purge_if_stale(pkg, also=[sib])
+    for t in (pkg, sib):
+        (t / "__pycache__" / "m.f-1.py311.nbi").write_bytes(b"i")
+    assert purge_if_stale(pkg, also=[sib]) == 0
+    (pkg / "m.py").write_text("x = 2\n")  # the callee changed: the sibling's caller is stale too
+    assert purge_if_stale(pkg, also=[sib]) == 2
+    (sib / "__pycache__" / "m.f-1.py311.nbi").write_bytes(b"i")
+    (sib / "m.py").write_text("y = 1\n")
+    assert purge_if_stale(pkg, also=[sib]) == 1
+    assert purge_if_stale(pkg, also=[sib]) == 0
