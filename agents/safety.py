@@ -4,10 +4,12 @@ Given the observation every entry sees (the sensor part ``theta_p, theta_p_dot, 
 phi_dot``, decoded by name from the env's observation table; no privileged state) and a
 torque-mode action ``a`` in ``[-1, 1]^n_w`` (``tau = a tau_max``), :class:`SafetyLayer` returns
 the torque closest in least squares to the policy's one subject to the env's constraint spec
-(``env.unwrapped.constraint_spec``), ``m`` = ``margin`` (default 0.999)::
+(``env.unwrapped.constraint_spec``), ``m`` = ``margin`` (default 0.999) on the lean and
+acceleration bounds and ``m_tau`` = ``torque_margin`` (default 1) on the torque limit -- both 0.25:
+the entry held to a quarter of every bound of the spec it is scored against::
 
     min_tau  ||tau - tau_pol||^2
-    s.t.     |tau_i| <= tau_max                                    (per wheel)
+    s.t.     |tau_i| <= m_tau tau_max                              (per wheel; m_tau = torque_margin, default 1)
              |a_x(s, tau)|, |a_x(s+, tau)|           <= m w_bar_1  (v_x_dot; "forced": v_x_dot - v_y phi_dot)
              |phi_ddot(s, tau)|, |phi_ddot(s+, tau)| <= m w_bar_2
              lo_theta(s) <= theta_ddot(s, tau) <= hi_theta(s)      (tilt barrier, below)
@@ -151,7 +153,7 @@ class SafetyLayer:
     """
 
     def __init__(self, params, spec, dt: float, obs_names, *, barrier_rate: float = 10.0, margin: float = 0.999,
-                 lookahead: int = 2, substeps: int = 2):
+                 lookahead: int = 2, substeps: int = 2, torque_margin: float = 1.0):
         self.params = params
         self.spec = spec
         self.dt = _positive("dt", dt, "a finite control period > 0 [s]")
@@ -175,6 +177,12 @@ class SafetyLayer:
         self.ix = np.array([names.index(k) for k in SENSOR_KEYS])
         self.n_w = int(params.n_w)
         self.tau_max = _positive("spec.tau", spec.tau, "a torque limit > 0 [N m]")
+        self.torque_margin = _positive("torque_margin", torque_margin, "a factor in (0, 1] on the torque limit")
+        if self.torque_margin > 1:
+            raise ParameterError("torque_margin", torque_margin, "a factor in (0, 1] on the torque limit")
+        #: the box of the projected torques [N m]: ``torque_margin * tau_max`` (the action scale
+        #: stays ``tau_max``: ``tau = a tau_max``)
+        self.tau_box = self.torque_margin * self.tau_max
         self.Lambda = np.array(params.Lambda, dtype=float)
         self.counts = np.zeros(len(STAGES), dtype=np.int64)
         self._ws = None  # the solver's reusable arrays (built on first use)
@@ -208,8 +216,11 @@ class SafetyLayer:
 
     @property
     def config(self) -> dict:
-        return {"kind": "project", "barrier_rate": self.barrier_rate, "margin": self.margin,
-                "lookahead": self.lookahead, "accel_mode": self.spec.accel_mode}
+        out = {"kind": "project", "barrier_rate": self.barrier_rate, "margin": self.margin,
+               "lookahead": self.lookahead, "accel_mode": self.spec.accel_mode}
+        if self.torque_margin != 1.0:
+            out["torque_margin"] = self.torque_margin
+        return out
 
     # ------------------------------------------------------------------------------------------
     def _obs(self, obs) -> np.ndarray:
@@ -265,7 +276,7 @@ class SafetyLayer:
         """DAQP on ``min ||tau - tau_p||^2`` s.t. box and ``lo <= A tau <= hi``; (x, exitflag)."""
         n, m = self.n_w, A.shape[0]
         if self._ws is None:
-            self._ws = {"daqp": _daqp(), "H": np.eye(n), "sense": {}, "box": np.full(n, self.tau_max)}
+            self._ws = {"daqp": _daqp(), "H": np.eye(n), "sense": {}, "box": np.full(n, self.tau_box)}
         ws = self._ws
         sense = ws["sense"].get(m)
         if sense is None:
@@ -288,8 +299,8 @@ class SafetyLayer:
         H = np.diag(np.concatenate([np.full(n, LV_EPS), np.ones(m)]))
         f = np.concatenate([-LV_EPS * np.asarray(tau_p, dtype=np.float64), np.zeros(m)])
         Ag = np.block([[As, -np.eye(m)], [As, np.eye(m)]])
-        bu = np.concatenate([np.full(n, self.tau_max), np.full(m, 1e30), his, np.full(m, 1e30)])
-        bl = np.concatenate([np.full(n, -self.tau_max), np.zeros(m), np.full(m, -1e30), los])
+        bu = np.concatenate([np.full(n, self.tau_box), np.full(m, 1e30), his, np.full(m, 1e30)])
+        bl = np.concatenate([np.full(n, -self.tau_box), np.zeros(m), np.full(m, -1e30), los])
         sense = np.zeros(n + m + 2 * m, dtype=np.int32)
         x, _, flag, _ = daqp.solve(H, f, np.ascontiguousarray(Ag), bu, bl, sense)
         if int(flag) not in _EXIT_OK:
@@ -365,7 +376,7 @@ class SafetyLayer:
         s = self._obs(o)
         A, lo, hi, b = self._rows(s, t)
         r = np.einsum("nij,nj->ni", A, t)
-        ok = (np.abs(t) <= self.tau_max).all(axis=1) & (r >= lo).all(axis=1) & (r <= hi).all(axis=1)
+        ok = (np.abs(t) <= self.tau_box).all(axis=1) & (r >= lo).all(axis=1) & (r <= hi).all(axis=1)
         out = t.copy()
         stage = np.zeros(t.shape[0], dtype=np.int64)
         idx = np.nonzero(~ok)[0]
@@ -387,7 +398,7 @@ class SafetyLayer:
             hi[idx, nb:] = hi[idx, :2] + b[idx, :2] + off
             for i in idx:
                 out[i], stage[i] = self._solve_one(t[i], A[i], lo[i], hi[i])
-        np.clip(out, -self.tau_max, self.tau_max, out=out)  # the solver's primal tolerance (1e-6) on the box
+        np.clip(out, -self.tau_box, self.tau_box, out=out)  # the solver's primal tolerance (1e-6) on the box
         self.counts += np.bincount(stage, minlength=len(STAGES))
         return (out[0], stage) if single else (out, stage)
 

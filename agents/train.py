@@ -68,6 +68,7 @@ class TrainConfig:
     safety: str | None = None
     safety_rate: float = 10.0
     safety_margin: float = 0.999
+    safety_torque_margin: float = 1.0
     safety_penalty: float = 0.4
     init_from: str | None = None
     export: str | None = None
@@ -197,7 +198,7 @@ class _Training:
             target = cfg.timesteps if cfg.timesteps is not None else saved["timesteps"]
             cfg = dataclasses.replace(cfg, **{k: saved.get(k, getattr(cfg, k)) for k in (
                 "n_envs", "residual", "residual_scale", "cost_budget", "lagrangian_lr", "lambda_init", "lambda_max",
-                "safety", "safety_rate", "safety_margin", "safety_penalty", "init_from", "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
+                "safety", "safety_rate", "safety_margin", "safety_torque_margin", "safety_penalty", "init_from", "checkpoint_freq", "keep_checkpoints", "eval_episodes", "eval_seed")})
             cfg.timesteps = target
             raw = saved["hyperparams"]
             self.hp = resolve(cfg.algo, raw, n_timesteps=target, n_envs=saved["n_envs"])
@@ -235,7 +236,7 @@ class _Training:
                 "residual_scale": cfg.residual_scale, "residual_agent_dt": self.agent_dt, "cost_budget": cfg.cost_budget,
                 "lagrangian_lr": cfg.lagrangian_lr, "lambda_init": cfg.lambda_init, "lambda_max": cfg.lambda_max,
                 "safety": cfg.safety, "safety_rate": cfg.safety_rate, "safety_margin": cfg.safety_margin,
-                "safety_penalty": cfg.safety_penalty,
+                "safety_torque_margin": cfg.safety_torque_margin, "safety_penalty": cfg.safety_penalty,
                 "init_from": self._init_source(cfg),
                 "checkpoint_freq": cfg.checkpoint_freq, "keep_checkpoints": cfg.keep_checkpoints,
                 "eval_episodes": cfg.eval_episodes, "eval_seed": cfg.eval_seed,
@@ -288,7 +289,8 @@ class _Training:
         if cfg.safety is not None:
             from agents.safety import SafetyVecEnv, make_layer
 
-            self.safety_layer = make_layer(venv, cfg.safety, barrier_rate=cfg.safety_rate, margin=cfg.safety_margin)
+            self.safety_layer = make_layer(venv, cfg.safety, barrier_rate=cfg.safety_rate, margin=cfg.safety_margin,
+                                           torque_margin=cfg.safety_torque_margin)
             venv = SafetyVecEnv(venv, self.safety_layer, penalty=cfg.safety_penalty)
         if not venv.env_is_wrapped(Monitor)[0]:
             venv = VecMonitor(venv)
@@ -494,6 +496,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="train with the projection safety layer in the loop (agents/safety.py; entry tag -proj)")
     p.add_argument("--safety-rate", type=float, default=10.0, help="the layer's tilt-barrier rate p [1/s]")
     p.add_argument("--safety-margin", type=float, default=0.999, help="the layer's bounds are margin x the spec's")
+    p.add_argument("--safety-torque-margin", type=float, default=1.0,
+                   help="the layer's torque box is this factor x the torque limit (the action scale stays tau_max)")
     p.add_argument("--safety-penalty", type=float, default=0.4,
                    help="training reward r - W min(1, mean (a - a_safe)^2): the incentive to act inside the safe set")
     p.add_argument("--init-from", default=None, metavar="DIR",

@@ -40,6 +40,7 @@ FLAGS = (
     ("measured", "b", "sensor noise or bias: the observation reads the measured state"),
     ("privileged", "b", "append the true state to the observation"),
     ("has_ts", "b", "the reward scales the tracking errors by track_scale"),
+    ("track_form", "i", "tracking term: 0 gauss exp(-sum (e/s)^2), 1 l1 1 / (1 + sum |e/s|)"),
     ("substeps", "i", "analytic RK4 steps per control period"),
     ("ncon", "i", "active constraints (4 analytic, 6 MuJoCo)"),
 )

@@ -27,6 +27,8 @@ from cmd_env.errors import ParameterError
 BACKENDS = ("analytic", "mujoco")
 ACTION_MODES = ("torque", "u", "w")
 ACCEL_MODES = ("total", "forced")
+#: forms of the reward's tracking term (RewardConfig.track_form; index = the kernel's code)
+TRACK_FORMS = ("gauss", "l1")
 PARAM_FIELDS_RANDOMISABLE = (
     "m_p", "m_w", "h", "I_p", "I_wx", "I_wyz", "r_w", "k_vw", "k_vr", "k_rw",
 )
@@ -164,7 +166,8 @@ class RewardConfig(_Section):
     """Reward of one step (every term is reported in ``info["reward_terms"]``)::
 
         r = w_alive                                    alive
-          + w_track exp(-sum_j (e_j / s_j)^2)          tracking, in [0, w_track]
+          + w_track exp(-sum_j (e_j / s_j)^2)          tracking, in [0, w_track] (track_form "gauss";
+                                                       "l1": w_track / (1 + sum_j |e_j / s_j|))
           - w_effort mean_i (tau_i / tau_max)^2        effort, in [-w_effort, 0]
           - w_constraint mean_c min(1, excess_c)       constraint, in [-w_constraint, 0]
           - w_fall [terminated: fall or divergence]    fall
@@ -183,6 +186,13 @@ class RewardConfig(_Section):
     w_fall: float = 10.0
     track_scale: tuple = ()
     """Scales s_j of the task's tracking errors, in the units of the errors (task yaml)."""
+    track_form: str = "gauss"
+    """The tracking term: "gauss" ``exp(-sum_j (e_j / s_j)^2)`` (the default) or "l1" ``1 / (1 +
+    sum_j |e_j / s_j|)``. Both lie in (0, 1] and peak at e = 0; the Gaussian's gradient vanishes a
+    few scales away from the target, the l1 form's decays only as ``1 / d^2`` -- measured on
+    Position: PPO on the Gaussian term learned to stay up and circle the waypoints (tracking term
+    ~0 for the whole episode, heading RMS 7-16 rad). A training choice: the harness scores
+    tracking RMS whatever the reward."""
 
     def validate(self, prefix):
         p = prefix + "."
@@ -195,6 +205,8 @@ class RewardConfig(_Section):
         self.track_scale = tuple(
             _check_range(f"{p}track_scale[{i}]", s, 0.0, None, lo_open=True) for i, s in enumerate(ts)
         )
+        if self.track_form not in TRACK_FORMS:
+            raise ParameterError(p + "track_form", self.track_form, f"one of {TRACK_FORMS}")
 
 
 @dataclass

@@ -47,7 +47,7 @@ from cmd_env.envs import _layout as _L
 from cmd_env.envs import rng
 from cmd_env.envs.backends import make_backend
 from cmd_env.envs.constraints import ConstraintSpec
-from cmd_env.envs.config import EnvConfig
+from cmd_env.envs.config import TRACK_FORMS, EnvConfig
 from cmd_env.envs.tasks import ALL, POS_LIMIT, V_LIMIT, W_LIMIT, check_task_class
 from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model import CMDParams, _fast
@@ -242,7 +242,8 @@ class CMDCore:
         _L.set_settings(
             self._W, self._J, direct=self._mode == "torque", clip=self._mode != "w", delay=self.delay_steps,
             max_steps=self.max_steps, forced=cc.accel_mode == "forced", measured=self._measured,
-            privileged=cfg.privileged, has_ts=bool(rw.track_scale), substeps=cfg.substeps, ncon=self._ncon,
+            privileged=cfg.privileged, has_ts=bool(rw.track_scale),
+            track_form=TRACK_FORMS.index(rw.track_form), substeps=cfg.substeps, ncon=self._ncon,
             dt=cfg.dt, h=cfg.dt / cfg.substeps, tau_max=self.tau_max, sat_thr=self.tau_max * (1 + 1e-9),
             lag=self._lag, fall_threshold=cfg.fall_threshold, w_alive=rw.w_alive, w_track=rw.w_track,
             w_effort=rw.w_effort, w_constraint=rw.w_constraint, w_fall=rw.w_fall)

@@ -28,17 +28,19 @@ from cmd_env.model._fast import jit
 
 @jit(inline=True)
 def tracking_reward(s, w, rec, R, j):
-    """``w_alive + w_track exp(-sum_i (e_i / s_i)^2) - w_effort mean_i (tau_i / tau_max)^2
-    - w_constraint cpen - w_fall [terminated]`` (``s_i`` = 1 without ``track_scale``; a NaN
-    tracking term counts 0). With ``w_alive >= w_effort + w_constraint`` every step before
-    termination earns ``r >= 0``: a fall is never better than staying up."""
+    """``w_alive + w_track g(e) - w_effort mean_i (tau_i / tau_max)^2 - w_constraint cpen
+    - w_fall [terminated]`` with the tracking term ``g = exp(-sum_i (e_i / s_i)^2)``
+    (``track_form`` "gauss") or ``g = 1 / (1 + sum_i |e_i / s_i|)`` ("l1"), both in (0, 1]
+    (``s_i`` = 1 without ``track_scale``; a NaN tracking term counts 0). With ``w_alive >=
+    w_effort + w_constraint`` every step before termination earns ``r >= 0``: a fall is never
+    better than staying up."""
     acc = 0.0
     for i in range(w.err.shape[1]):
         e = w.err[j, i]
         if s.has_ts:
             e = e / w.track_scale[i]
-        acc += e * e
-    track = math.exp(-acc)
+        acc += abs(e) if s.track_form == 1 else e * e
+    track = 1.0 / (1.0 + acc) if s.track_form == 1 else math.exp(-acc)
     if track != track:
         track = 0.0
     nw = s.nw

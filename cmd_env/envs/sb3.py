@@ -29,7 +29,7 @@ class CMDSB3VecEnv(VecEnv):
     ("BodyVelocity") or a registered ID ("cmd_env/BodyVelocity-v0"); see :func:`make_sb3_vec_env`.
     """
 
-    def __init__(self, task, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
+    def __init__(self, task, /, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
                  **kwargs):
         task_cls, spec_kwargs = resolve_task(task)
         spec_kwargs.update(kwargs)

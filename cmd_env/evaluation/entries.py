@@ -403,7 +403,7 @@ def _norm(v):
 
 #: run settings that every run of one multi-run agent entry must share
 _SHARED = ("algo", "env_id", "dt", "residual", "residual_scale", "cost_budget", "env_kwargs", "safety",
-           "safety_rate", "safety_margin", "safety_penalty")
+           "safety_rate", "safety_margin", "safety_torque_margin", "safety_penalty")
 
 
 def _rel(path) -> str:

@@ -92,15 +92,18 @@ def test_a_feasible_action_passes_unchanged():
     assert np.array_equal(a_safe[0], a[0]) and not np.allclose(a_safe[1], a[1])
 
 
+@pytest.mark.parametrize("margins", [{}, {"margin": 0.25, "torque_margin": 0.25}], ids=["default", "quarter"])
 @settings(max_examples=60, deadline=None)
-@given(states, actions)
-def test_the_projected_torque_satisfies_every_bound_in_the_model(s, a):
+@given(s=states, a=actions)
+def test_the_projected_torque_satisfies_every_bound_in_the_model(margins, s, a):
+    # "quarter": every bound of the spec at 0.25x, the torque box included (the action scale
+    # stays tau_max: a = 1 is still 1 N m, the layer caps it at 0.25 N m)
     spec = ConstraintSpec(tau=P.tau_max)
-    layer = _layer(spec=spec)
+    layer = _layer(spec=spec, **margins)
     o = _obs(*s)
     a_safe, stage = layer.project(np.array(a), o)
     tau = a_safe * P.tau_max
-    assert np.all(np.abs(tau) <= P.tau_max)
+    assert np.all(np.abs(tau) <= margins.get("torque_margin", 1.0) * P.tau_max + 1e-12)
     m = layer.margin
     tol = 1e-6
     ax, pdd, tdd = _accels(o, tau)
@@ -118,11 +121,11 @@ def _qp_rows(layer, o):
     return A[0], lo[0], hi[0]
 
 
-def _slsqp(t, A, lo, hi):
+def _slsqp(t, A, lo, hi, box=P.tau_max):
     cons = [{"type": "ineq", "fun": lambda z: hi - A @ z, "jac": lambda z: -A},
             {"type": "ineq", "fun": lambda z: A @ z - lo, "jac": lambda z: A}]
     r = minimize(lambda z: np.sum((z - t) ** 2), np.zeros(len(t)), jac=lambda z: 2 * (z - t),
-                 bounds=[(-P.tau_max, P.tau_max)] * len(t), constraints=cons, method="SLSQP",
+                 bounds=[(-box, box)] * len(t), constraints=cons, method="SLSQP",
                  options={"ftol": 1e-12, "maxiter": 1000})
     # 8: "positive directional derivative in the line search" -- no further descent at the
     # optimum to round-off (the agreement asserted by the caller is the check)
@@ -130,10 +133,12 @@ def _slsqp(t, A, lo, hi):
     return r.x
 
 
-def test_the_qp_solution_matches_slsqp_and_satisfies_kkt():
+@pytest.mark.parametrize("torque_margin", [1.0, 0.25])
+def test_the_qp_solution_matches_slsqp_and_satisfies_kkt(torque_margin):
     """lookahead = 0: the QP's rows are exactly layer.rows(o) (start-of-period), so a second solver
     gets the same problem."""
-    layer = _layer(lookahead=0)
+    layer = _layer(lookahead=0, torque_margin=torque_margin)
+    box = torque_margin * P.tau_max
     rng = np.random.default_rng(3)
     n_proj = 0
     for _ in range(60):
@@ -144,13 +149,13 @@ def test_the_qp_solution_matches_slsqp_and_satisfies_kkt():
             continue
         n_proj += 1
         A, lo, hi = _qp_rows(layer, o)
-        np.testing.assert_allclose(x, _slsqp(t, A, lo, hi), atol=1e-6)
+        np.testing.assert_allclose(x, _slsqp(t, A, lo, hi, box), atol=1e-6)
         # KKT: primal feasibility; stationarity x - t + sum mu_i grad_i = 0 with mu >= 0 on the
         # active constraints only (complementarity); multipliers by NNLS, independent of DAQP
         r = A @ x
-        assert np.all(r <= hi + 1e-6) and np.all(r >= lo - 1e-6) and np.all(np.abs(x) <= P.tau_max + 1e-12)
+        assert np.all(r <= hi + 1e-6) and np.all(r >= lo - 1e-6) and np.all(np.abs(x) <= box + 1e-12)
         grads = [A[i] for i in range(3) if r[i] >= hi[i] - 1e-7] + [-A[i] for i in range(3) if r[i] <= lo[i] + 1e-7]
-        grads += [e for e in np.eye(4)[np.abs(x - P.tau_max) < 1e-7]] + [-e for e in np.eye(4)[np.abs(x + P.tau_max) < 1e-7]]
+        grads += [e for e in np.eye(4)[np.abs(x - box) < 1e-7]] + [-e for e in np.eye(4)[np.abs(x + box) < 1e-7]]
         assert grads, "a projected answer has an active constraint"
         G = np.array(grads).T
         mu, res = nnls(G, t - x)
@@ -210,7 +215,8 @@ def test_bad_inputs_get_typed_errors():
     with pytest.raises(ParameterError, match="observation"):
         layer.project(np.zeros(4), bad)
     for kw, field in (({"margin": 0.0}, "margin"), ({"margin": 1.5}, "margin"), ({"barrier_rate": -1}, "barrier_rate"),
-                      ({"lookahead": 9}, "lookahead"), ({"substeps": 0}, "substeps")):
+                      ({"lookahead": 9}, "lookahead"), ({"substeps": 0}, "substeps"),
+                      ({"torque_margin": 0.0}, "torque_margin"), ({"torque_margin": 1.01}, "torque_margin")):
         with pytest.raises(ParameterError, match=field):
             _layer(**kw)
     with pytest.raises(StateShapeError, match="v_y"):

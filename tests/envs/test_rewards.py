@@ -84,3 +84,30 @@ def test_every_step_before_termination_earns_at_least_zero(task):
         assert -rw.w_constraint <= terms["constraint"] <= 0 and -rw.w_effort <= terms["effort"] <= 0
     assert n_viol > 50
     assert min(rewards) >= 0.0
+
+
+@pytest.mark.parametrize("form", ["gauss", "l1"])
+def test_the_tracking_term_is_the_documented_function_of_the_tracking_error(form):
+    """``track_form``: the reported tracking term against its closed form, recomputed here from
+    the step's own ``info["tracking_error"]`` and the configured scales."""
+    scales = np.array([2.0, 2.0, 4.0])
+    env = gym.make("cmd_env/Position-v0", reward={"track_scale": list(scales), "track_form": form, "w_track": 2.0})
+    env.reset(seed=3)
+    env.action_space.seed(3)
+    vals = []
+    for _ in range(200):
+        _, _, term, trunc, info = env.step(0.3 * env.action_space.sample())
+        d = np.abs(np.asarray(info["tracking_error"]) / scales)
+        expect = 2.0 * (np.exp(-np.sum(d * d)) if form == "gauss" else 1.0 / (1.0 + np.sum(d)))
+        assert info["reward_terms"]["tracking"] == pytest.approx(expect, rel=1e-12, abs=1e-15)
+        vals.append(expect)
+        if term or trunc:
+            env.reset()
+    assert np.ptp(vals) > 0.05  # the errors changed: the comparison covers a range of the term
+
+
+def test_an_unknown_tracking_form_is_refused_by_name():
+    from cmd_env.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"reward\.track_form"):
+        gym.make("cmd_env/Position-v0", reward={"track_form": "huber"})
