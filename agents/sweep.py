@@ -50,7 +50,7 @@ def make_jobs(algos, env_ids, seeds, out, timesteps=None, n_envs=None, config_di
         except ParameterError:  # an unreadable config: the job fails with this error when it runs (run_job)
             mode = None
         rel = Path(run_tag(algo, extra.get("residual"), extra.get("cost_budget") is not None, mode,
-                       extra.get("safety"))) / env_dir_name(
+                       extra.get("safety"), extra.get("safety_margin"), extra.get("safety_torque_margin"))) / env_dir_name(
             env_id) / f"seed{int(seed)}"
         job = {"algo": algo, "env_id": env_id, "seed": int(seed), "timesteps": timesteps, "n_envs": n_envs,
                "run_dir": str(Path(out) / rel), "conf_file": conf}

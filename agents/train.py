@@ -76,15 +76,23 @@ class TrainConfig:
 
 
 def run_tag(algo: str, residual: str | None = None, constrained: bool = False, action_mode: str | None = None,
-            safety: str | None = None) -> str:
+            safety: str | None = None, safety_margin: float | None = None, safety_torque_margin: float | None = None
+            ) -> str:
     """The name of a training configuration: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``,
     ``ppo-res-lqr-lag``, ``ppo-w`` (env ``action_mode: w``, the PFL inputs; ``-u`` for the body
-    forces; the default torque mode adds nothing), ``ppo-proj`` (safety layer ``project``): the run
+    forces; the default torque mode adds nothing), ``ppo-proj`` (safety layer ``project``; a margin
+    other than the defaults 0.999 / 1 is named: ``ppo-proj-m0.25-t0.25``): the run
     directory's first level and the leaderboard entry name of its seeds
     (:func:`cmd_env.evaluation.entries.agent_entry`)."""
     mode = f"-{action_mode}" if action_mode not in (None, "torque") else ""
     tag = algo + mode + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
-    return tag + ("-proj" if safety == "project" else f"-{safety}" if safety else "")
+    tag += "-proj" if safety == "project" else f"-{safety}" if safety else ""
+    if safety:
+        if safety_margin is not None and float(safety_margin) != 0.999:
+            tag += f"-m{float(safety_margin):g}"
+        if safety_torque_margin is not None and float(safety_torque_margin) != 1.0:
+            tag += f"-t{float(safety_torque_margin):g}"
+    return tag
 
 
 def env_dir_name(env_id: str) -> str:
@@ -92,10 +100,11 @@ def env_dir_name(env_id: str) -> str:
 
 
 def default_run_dir(algo: str, env_id: str, seed: int, residual: str | None = None,
-                    constrained: bool = False, action_mode: str | None = None, safety: str | None = None) -> Path:
+                    constrained: bool = False, action_mode: str | None = None, safety: str | None = None,
+                    margins: tuple = (None, None)) -> Path:
     from cmd_env import repo_root
 
-    return (repo_root() / "runs" / run_tag(algo, residual, constrained, action_mode, safety) / env_dir_name(env_id)
+    return (repo_root() / "runs" / run_tag(algo, residual, constrained, action_mode, safety, *margins) / env_dir_name(env_id)
             / f"seed{seed}")
 
 
@@ -181,7 +190,8 @@ class _Training:
         else:
             mode = (load_hyperparams(cfg.algo, cfg.env_id, cfg.conf_file).get("env_kwargs") or {}).get("action_mode")
             run_dir = default_run_dir(cfg.algo, cfg.env_id, max(cfg.seed, 0), cfg.residual,
-                                      cfg.cost_budget is not None, mode, cfg.safety)
+                                      cfg.cost_budget is not None, mode, cfg.safety,
+                                      (cfg.safety_margin, cfg.safety_torque_margin))
         self.run_dir = run_dir
         self.base_policy = base_policy
         self.custom_base = base_policy is not None

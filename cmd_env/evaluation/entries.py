@@ -461,7 +461,8 @@ def agent_entry(run_dir: str, dt: float | None = None, which: str = "final", nam
     period = dt or first.get("dt") or (first.get("env_kwargs") or {}).get("dt") or 0.01
     env_kw = agent_env_kwargs(first)
     tag = name or run_tag(first.get("algo", "agent"), first.get("residual"), first.get("cost_budget") is not None,
-                          env_kw.get("action_mode"), first.get("safety"))
+                          env_kw.get("action_mode"), first.get("safety"), first.get("safety_margin"),
+                          first.get("safety_torque_margin"))
     task = str(first["env_id"]).split("/")[-1].split("-")[0]
     args = {"which": which, "task": task}
     runs = tuple({"run_dir": _rel(d)} for d in dirs)

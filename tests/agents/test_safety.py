@@ -356,6 +356,10 @@ def test_the_entry_tag_names_the_layer():
     from agents.train import build_parser, run_tag
 
     assert run_tag("ppo", safety="project") == "ppo-proj" and run_tag("sac", None, True, safety="project") == "sac-lag-proj"
+    # a non-default margin is part of the name: configurations never share an entry name
+    assert run_tag("ppo", safety="project", safety_margin=0.999, safety_torque_margin=1.0) == "ppo-proj"
+    assert run_tag("ppo", safety="project", safety_margin=0.25, safety_torque_margin=0.25) == "ppo-proj-m0.25-t0.25"
+    assert run_tag("ppo", safety="project", safety_margin=0.5) == "ppo-proj-m0.5"
     jobs = make_jobs(["ppo"], [ENV_ID], [1], "out", extra={"safety": "project"}, export="results/agents")
     assert jobs[0]["run_dir"].endswith("out/ppo-proj/BodyVelocity-v0/seed1") and jobs[0]["safety"] == "project"
     assert jobs[0]["export"].endswith("results/agents/ppo-proj/BodyVelocity-v0/seed1")
