@@ -341,7 +341,7 @@ class _Training:
             self.ck.restore_rng_state(model, state["rng"])
             if self.penalty is not None and state.get("lagrangian"):
                 self.penalty.load_state(state["lagrangian"])
-            return model
+            return self._quiet_logger(model, tb)
         set_random_seed(cfg.seed)
         kwargs = dict(hp.model_kwargs)
         noise = hp.make_action_noise(venv.action_space.shape[0])
@@ -352,6 +352,18 @@ class _Training:
             model.set_parameters(str(Path(cfg.init_from) / "final" / "model.zip"), exact_match=True, device="cpu")
         if cfg.residual is not None:
             zero_init_last_layer(model)
+        return self._quiet_logger(model, tb)
+
+    def _quiet_logger(self, model, tb):
+        """Without TensorBoard, a logger that writes nothing to disk (``stdout`` with ``-v 1``):
+        SB3's default would create an empty ``SB3-<date>`` directory in the system temp dir on
+        every ``learn``."""
+        if tb is None:
+            import sys
+
+            from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+            model.set_logger(Logger(None, [HumanOutputFormat(sys.stdout)] if self.cfg.verbose else []))
         return model
 
     def save(self, model, dest: Path) -> None:

@@ -9,8 +9,10 @@ from baselines.policy import Policy
 ENV_ID = "cmd_env/BodyVelocity-v0"
 
 
-def test_sb3_policy_equals_sb3s_own_loading_route(tmp_path, tiny_conf):
+def test_sb3_policy_equals_sb3s_own_loading_route(tmp_path, tiny_conf, monkeypatch):
     """Second route: SB3's VecNormalize.load on an env + model.predict on normalised obs."""
+    import tempfile
+
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -19,8 +21,16 @@ def test_sb3_policy_equals_sb3s_own_loading_route(tmp_path, tiny_conf):
     from agents.vec import make_base_venv
 
     conf = tiny_conf("ppo", n_timesteps=256, n_envs=4, n_steps=32)  # 128 per rollout
+    tmp = tmp_path / "systemp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))  # SB3's default logger writes SB3-<date> here
     train(TrainConfig(algo="ppo", env_id=ENV_ID, conf_file=conf, run_dir=str(tmp_path / "p"), progress=False,
                       tensorboard=False, eval_episodes=0, checkpoint_freq=128))
+    train(TrainConfig(algo="ppo", env_id=ENV_ID, run_dir=str(tmp_path / "p"), resume=True, timesteps=384,
+                      progress=False, tensorboard=False, eval_episodes=0, checkpoint_freq=128))
+    # without TensorBoard the logger writes nothing outside the run directory (SB3's default
+    # creates an empty SB3-<date> directory in the temp dir on every learn)
+    assert [d.name for d in tmp.glob("SB3-*")] == []
     pol = load_policy(tmp_path / "p")
     assert isinstance(pol, Policy) and pol.dt == 0.01
     venv = VecNormalize.load(str(tmp_path / "p" / "final" / "vecnormalize.pkl"), make_base_venv(ENV_ID, 4, seed=0))
@@ -33,7 +43,7 @@ def test_sb3_policy_equals_sb3s_own_loading_route(tmp_path, tiny_conf):
     np.testing.assert_array_equal(a, a_ref)
     assert state is None
     pol.reset()
-    latest = load_policy(tmp_path / "p", which="latest")  # a checkpoint (128 < 256 steps)
+    latest = load_policy(tmp_path / "p", which="latest")  # a checkpoint (before the resumed final)
     assert latest.model.num_timesteps < model.num_timesteps
 
 
