@@ -150,6 +150,16 @@ def _check(cfg: TrainConfig, custom_base: bool = False) -> None:
         if cfg.residual is not None:
             raise ParameterError("safety", cfg.safety, "no --residual (the layer would project the residual's "
                                  "correction; wrap a ResidualPolicy in agents.safety.SafePolicy in Python)")
+        for key in ("safety_margin", "safety_torque_margin"):
+            v = getattr(cfg, key)
+            if not (isinstance(v, (int, float)) and 0 < v <= 1):
+                raise ParameterError(key, v, "a factor in (0, 1] on the spec's bounds")
+    else:
+        defaults = TrainConfig.__dataclass_fields__
+        for key in ("safety_rate", "safety_margin", "safety_torque_margin", "safety_penalty"):
+            if getattr(cfg, key) != defaults[key].default:
+                raise ParameterError(key, getattr(cfg, key), "its default without --safety (the layer's settings "
+                                     "need --safety project)")
 
 
 def _versions() -> dict:

@@ -391,3 +391,16 @@ def test_init_from_starts_from_the_source_models_weights_and_normaliser(tmp_path
     with pytest.raises(ParameterError, match="init_from"):
         train(TrainConfig(algo="ppo", env_id="cmd_env/Position-v0", conf_file=conf, run_dir=str(tmp_path / "x"),
                           init_from=str(src)))
+
+
+def test_layer_settings_without_the_layer_or_out_of_range_are_refused_by_name(tmp_path):
+    from agents.train import TrainConfig, train
+
+    base = dict(algo="ppo", env_id=ENV_ID, run_dir=str(tmp_path / "r"), progress=False, tensorboard=False)
+    for kw, field in (({"safety_margin": 0.25}, "safety_margin"), ({"safety_torque_margin": 0.5}, "safety_torque_margin"),
+                      ({"safety_penalty": 0.0}, "safety_penalty"),
+                      ({"safety": "project", "safety_torque_margin": 1.5}, "safety_torque_margin"),
+                      ({"safety": "project", "safety_margin": 0.0}, "safety_margin")):
+        with pytest.raises(ParameterError, match=field):
+            train(TrainConfig(**base, **kw))
+    assert not (tmp_path / "r").exists()  # refused before anything is written
