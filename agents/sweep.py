@@ -189,6 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lambda-max", type=float, default=None)
     p.add_argument("--safety", choices=("project",), default=None,
                    help="train with the projection safety layer in the loop (every job; tag -proj)")
+    p.add_argument("--safety-margin", type=float, default=0.999, help="the layer's lean / acceleration bounds factor")
+    p.add_argument("--safety-torque-margin", type=float, default=1.0, help="the layer's torque box factor")
     p.add_argument("--export", default=None, metavar="ROOT",
                    help="copy each finished job's artifact to ROOT/<run tag>/<Task-vN>/seed<N> (e.g. results/agents)")
     return p
@@ -212,7 +214,8 @@ def main(argv=None) -> int:
         if args.residual is not None:
             extra.update(residual=args.residual, residual_scale=args.residual_scale)
         if args.safety is not None:
-            extra.update(safety=args.safety)
+            extra.update(safety=args.safety, safety_margin=args.safety_margin,
+                         safety_torque_margin=args.safety_torque_margin)
         if args.cost_budget is not None:
             extra.update(cost_budget=args.cost_budget, lagrangian_lr=args.lagrangian_lr, lambda_max=args.lambda_max)
         jobs = make_jobs(args.algos, args.envs, args.seeds, out, args.timesteps, args.n_envs, args.config_dir,

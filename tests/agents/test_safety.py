@@ -363,6 +363,15 @@ def test_the_entry_tag_names_the_layer():
     jobs = make_jobs(["ppo"], [ENV_ID], [1], "out", extra={"safety": "project"}, export="results/agents")
     assert jobs[0]["run_dir"].endswith("out/ppo-proj/BodyVelocity-v0/seed1") and jobs[0]["safety"] == "project"
     assert jobs[0]["export"].endswith("results/agents/ppo-proj/BodyVelocity-v0/seed1")
+    from agents.sweep import build_parser as sweep_parser
+
+    sa = sweep_parser().parse_args(["--algos", "ppo", "--envs", ENV_ID, "--safety", "project", "--safety-margin", "0.25",
+                                    "--safety-torque-margin", "0.25"])
+    assert (sa.safety_margin, sa.safety_torque_margin) == (0.25, 0.25)
+    jobs = make_jobs(["ppo"], [ENV_ID], [1], "out", extra={"safety": "project", "safety_margin": 0.25,
+                                                          "safety_torque_margin": 0.25})
+    assert jobs[0]["run_dir"].endswith("out/ppo-proj-m0.25-t0.25/BodyVelocity-v0/seed1")
+    assert (jobs[0]["safety_margin"], jobs[0]["safety_torque_margin"]) == (0.25, 0.25)
     args = build_parser().parse_args(["--algo", "ppo", "--env", ENV_ID, "--safety", "project", "--safety-rate", "5"])
     assert args.safety == "project" and args.safety_rate == 5.0
 
