@@ -62,6 +62,12 @@ def write_run_config(run_dir: Path, cfg: dict) -> None:
     write_atomic(Path(run_dir) / "config.yml", yaml.safe_dump(_plain(cfg), sort_keys=False))
 
 
+#: run settings added after runs were first written, with the value every run without them had:
+#: a ``config.yml`` lacking one reads as that value (so an old seed and a new one of the same
+#: configuration group into one entry, and a resumed old run keeps its own setting)
+LATER_KEYS = {"safety_rate": 10.0, "safety_margin": 0.999, "safety_torque_margin": 1.0, "safety_penalty": 0.4}
+
+
 def read_run_config(run_dir: Path) -> dict:
     path = Path(run_dir) / "config.yml"
     if not path.is_file():
@@ -69,7 +75,11 @@ def read_run_config(run_dir: Path) -> dict:
 
         raise ParameterError("run_dir", str(run_dir), "a cmd-bench train run directory (with config.yml)")
     with open(path, encoding="utf-8") as f:
-        return yaml.safe_load(f)
+        cfg = yaml.safe_load(f)
+    for key, value in LATER_KEYS.items():
+        if cfg.get(key) is None:
+            cfg[key] = value
+    return cfg
 
 
 def write_json(path: Path, data: dict) -> None:

@@ -295,6 +295,10 @@ def export_run(run_dir, out, which: str = "final") -> Path:
     cfg = read_run_config(run_dir)
     if cfg.get("residual"):
         raise ExportError(f"{run_dir} is a residual run (base + network): residual bundles are not exported yet")
+    if cfg.get("safety"):
+        raise ExportError(f"{run_dir} was trained and is evaluated behind the safety layer (--safety "
+                          f"{cfg['safety']}): a bundle would run the bare network, not the entry; bundles with "
+                          "the layer are not exported yet")
     src = run_dir / which
     if not (src / "model.zip").is_file() and (run_dir / "checkpoints" / which / "model.zip").is_file():
         src = run_dir / "checkpoints" / which

@@ -147,7 +147,7 @@ def load_policy(run_dir: str | Path, which: str = "final", base=None, env=None):
             env = gymnasium.make(cfg["env_id"], **(cfg.get("env_kwargs") or {}))
         layer = make_layer(env, cfg["safety"], barrier_rate=cfg.get("safety_rate", 10.0),
                            margin=cfg.get("safety_margin", 0.999),
-                           torque_margin=cfg.get("safety_torque_margin") or 1.0)
+                           torque_margin=cfg["safety_torque_margin"])
         if cfg.get("dt") is not None and abs(layer.dt - float(cfg["dt"])) > 1e-12:
             raise ParameterError("env.dt", layer.dt, f"the run's control period {cfg['dt']} s")
         return SafePolicy(agent, layer)

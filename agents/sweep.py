@@ -5,7 +5,7 @@
     cmd-bench sweep --algos ppo sac --envs cmd_env/BodyVelocity-v0 cmd_env/Position-v0 \\
                     --seeds 0 1 2 [--timesteps N] [--n-envs N] [--config-dir configs/agents] \\
                     [--out runs/sweep] [--workers 2] [--backend local|ray] [--ray-address ADDR] \\
-                    [--residual backstepping|lqr] [--cost-budget D] [--safety project] [--export results/agents]
+                    [--residual backstepping|lqr] [--cost-budget D] [--safety project [--safety-margin M] [--safety-torque-margin M]] [--export results/agents]
 
 Each job is one :func:`agents.train.train` run in its own directory
 ``<out>/<run tag>/<Task-vN>/seed<N>`` (tag: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``;
@@ -189,8 +189,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lambda-max", type=float, default=None)
     p.add_argument("--safety", choices=("project",), default=None,
                    help="train with the projection safety layer in the loop (every job; tag -proj)")
-    p.add_argument("--safety-margin", type=float, default=0.999, help="the layer's lean / acceleration bounds factor")
-    p.add_argument("--safety-torque-margin", type=float, default=1.0, help="the layer's torque box factor")
+    p.add_argument("--safety-margin", type=float, default=0.999,
+                   help="with --safety: the layer's lean / acceleration bounds are this factor in (0, 1] x the spec's")
+    p.add_argument("--safety-torque-margin", type=float, default=1.0,
+                   help="with --safety: the layer's torque box is this factor in (0, 1] x the torque limit")
     p.add_argument("--export", default=None, metavar="ROOT",
                    help="copy each finished job's artifact to ROOT/<run tag>/<Task-vN>/seed<N> (e.g. results/agents)")
     return p
@@ -216,6 +218,9 @@ def main(argv=None) -> int:
         if args.safety is not None:
             extra.update(safety=args.safety, safety_margin=args.safety_margin,
                          safety_torque_margin=args.safety_torque_margin)
+        elif (args.safety_margin, args.safety_torque_margin) != (0.999, 1.0):
+            raise ParameterError("--safety-margin / --safety-torque-margin", (args.safety_margin,
+                                 args.safety_torque_margin), "their defaults (0.999, 1) without --safety project")
         if args.cost_budget is not None:
             extra.update(cost_budget=args.cost_budget, lagrangian_lr=args.lagrangian_lr, lambda_max=args.lambda_max)
         jobs = make_jobs(args.algos, args.envs, args.seeds, out, args.timesteps, args.n_envs, args.config_dir,

@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
+import numbers
 import os
 import re
 import sys
@@ -75,23 +77,29 @@ class TrainConfig:
     verbose: int = 0
 
 
+#: the layer's settings (TrainConfig fields; their defaults: the unnamed configuration)
+SAFETY_SETTINGS = ("safety_rate", "safety_margin", "safety_torque_margin", "safety_penalty")
+
+
 def run_tag(algo: str, residual: str | None = None, constrained: bool = False, action_mode: str | None = None,
             safety: str | None = None, safety_margin: float | None = None, safety_torque_margin: float | None = None
             ) -> str:
     """The name of a training configuration: ``ppo``, ``ppo-res-backstepping``, ``ppo-lag``,
     ``ppo-res-lqr-lag``, ``ppo-w`` (env ``action_mode: w``, the PFL inputs; ``-u`` for the body
-    forces; the default torque mode adds nothing), ``ppo-proj`` (safety layer ``project``; a margin
-    other than the defaults 0.999 / 1 is named: ``ppo-proj-m0.25-t0.25``): the run
+    forces; the default torque mode adds nothing), ``ppo-proj`` (safety layer ``project``; margins
+    other than the defaults 0.999 / 1 are named, ``ppo-proj-m0.25-t0.25``, so two margin settings
+    never share a name -- other settings, e.g. the layer's rate or the training reward, are not in
+    the tag): the run
     directory's first level and the leaderboard entry name of its seeds
     (:func:`cmd_env.evaluation.entries.agent_entry`)."""
     mode = f"-{action_mode}" if action_mode not in (None, "torque") else ""
     tag = algo + mode + (f"-res-{residual}" if residual else "") + ("-lag" if constrained else "")
     tag += "-proj" if safety == "project" else f"-{safety}" if safety else ""
     if safety:
-        if safety_margin is not None and float(safety_margin) != 0.999:
-            tag += f"-m{float(safety_margin):g}"
-        if safety_torque_margin is not None and float(safety_torque_margin) != 1.0:
-            tag += f"-t{float(safety_torque_margin):g}"
+        defaults = TrainConfig.__dataclass_fields__
+        for v, key, short in ((safety_margin, "safety_margin", "m"), (safety_torque_margin, "safety_torque_margin", "t")):
+            if v is not None and float(v) != defaults[key].default:
+                tag += f"-{short}{float(v):.12g}"
     return tag
 
 
@@ -150,16 +158,19 @@ def _check(cfg: TrainConfig, custom_base: bool = False) -> None:
         if cfg.residual is not None:
             raise ParameterError("safety", cfg.safety, "no --residual (the layer would project the residual's "
                                  "correction; wrap a ResidualPolicy in agents.safety.SafePolicy in Python)")
-        for key in ("safety_margin", "safety_torque_margin"):
+        for key, ok, what in (("safety_margin", lambda v: 0 < v <= 1, "a factor in (0, 1] on the spec's bounds"),
+                              ("safety_torque_margin", lambda v: 0 < v <= 1, "a factor in (0, 1] on the torque limit"),
+                              ("safety_rate", lambda v: math.isfinite(v) and v > 0, "a finite rate > 0 [1/s]"),
+                              ("safety_penalty", lambda v: math.isfinite(v) and v >= 0, "a finite weight >= 0")):
             v = getattr(cfg, key)
-            if not (isinstance(v, (int, float)) and 0 < v <= 1):
-                raise ParameterError(key, v, "a factor in (0, 1] on the spec's bounds")
+            if not (isinstance(v, numbers.Real) and not isinstance(v, bool) and ok(float(v))):
+                raise ParameterError(key, v, what)
     else:
         defaults = TrainConfig.__dataclass_fields__
-        for key in ("safety_rate", "safety_margin", "safety_torque_margin", "safety_penalty"):
+        for key in SAFETY_SETTINGS:
             if getattr(cfg, key) != defaults[key].default:
-                raise ParameterError(key, getattr(cfg, key), "its default without --safety (the layer's settings "
-                                     "need --safety project)")
+                raise ParameterError(key, getattr(cfg, key), f"its default {defaults[key].default} without --safety "
+                                     "(the layer's settings need --safety project)")
 
 
 def _versions() -> dict:

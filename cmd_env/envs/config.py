@@ -188,7 +188,7 @@ class RewardConfig(_Section):
     """Scales s_j of the task's tracking errors, in the units of the errors (task yaml)."""
     track_form: str = "gauss"
     """The tracking term: "gauss" ``exp(-sum_j (e_j / s_j)^2)`` (the default) or "l1" ``1 / (1 +
-    sum_j |e_j / s_j|)``. Both lie in (0, 1] and peak at e = 0; the Gaussian's gradient vanishes a
+    sum_j |e_j / s_j|)``. Both lie in [0, 1] and peak at e = 0; the Gaussian's gradient vanishes a
     few scales away from the target, the l1 form's decays only as ``1 / d^2`` -- measured on
     Position: PPO on the Gaussian term learned to stay up and circle the waypoints (tracking term
     ~0 for the whole episode, heading RMS 7-16 rad). A training choice: the harness scores

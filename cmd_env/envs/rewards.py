@@ -30,7 +30,7 @@ from cmd_env.model._fast import jit
 def tracking_reward(s, w, rec, R, j):
     """``w_alive + w_track g(e) - w_effort mean_i (tau_i / tau_max)^2 - w_constraint cpen
     - w_fall [terminated]`` with the tracking term ``g = exp(-sum_i (e_i / s_i)^2)``
-    (``track_form`` "gauss") or ``g = 1 / (1 + sum_i |e_i / s_i|)`` ("l1"), both in (0, 1]
+    (``track_form`` "gauss") or ``g = 1 / (1 + sum_i |e_i / s_i|)`` ("l1"), both in [0, 1]
     (``s_i`` = 1 without ``track_scale``; a NaN tracking term counts 0). With ``w_alive >=
     w_effort + w_constraint`` every step before termination earns ``r >= 0``: a fall is never
     better than staying up."""

@@ -243,3 +243,17 @@ def test_cli_export_lqr_bundle_checks_its_gain_and_a_user_error(tmp_path, capsys
     assert main(["export", "controller", "--controller", "lqr", "--task", "Position", "--out", str(tmp_path / "x")]) == 1
     err = capsys.readouterr().err
     assert "task" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_export_run_refuses_a_run_evaluated_behind_the_safety_layer(tmp_path):
+    """A bundle runs the bare network: for a run whose entry is network + layer it would not be the
+    evaluated entry, so export_run refuses it (the checked-in artifacts: one with, one without)."""
+    from agents.export import export_run
+    from cmd_env import repo_root
+
+    arts = repo_root() / "results" / "agents"
+    with pytest.raises(ExportError, match="safety layer"):
+        export_run(arts / "ppo-proj-m0.25-t0.25" / "Position-v0" / "seed0", tmp_path / "b1")
+    assert not (tmp_path / "b1").exists()
+    out = export_run(arts / "ppo" / "Position-v0" / "seed0", tmp_path / "b2")
+    assert (out / "metadata.json").is_file()

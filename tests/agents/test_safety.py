@@ -342,6 +342,21 @@ def test_training_records_the_layer_and_the_eval_entry_applies_it(tmp_path, tiny
     cfg_raw = dict(cfg, safety=None)
     (raw / "config.yml").write_text(yaml.safe_dump(cfg_raw))
     assert agent_entry(str(raw)).name == "ppo" and isinstance(load_policy(raw), SB3Policy)
+    # the margins round trip: config.yml -> the evaluated layer and the entry name; a config.yml
+    # written before safety_torque_margin existed reads as 1 (as those runs were trained)
+    quarter, old = tmp_path / "q" / "seed0", tmp_path / "old" / "seed0"
+    shutil.copytree(run, quarter)
+    (quarter / "config.yml").write_text(yaml.safe_dump(dict(cfg, safety_margin=0.25, safety_torque_margin=0.25)))
+    layer = load_policy(quarter).layer
+    assert (layer.margin, layer.torque_margin, layer.tau_box) == (0.25, 0.25, 0.25 * layer.tau_max)
+    assert agent_entry(str(quarter)).name == "ppo-proj-m0.25-t0.25"
+    shutil.copytree(run, old)
+    (old / "config.yml").write_text(yaml.safe_dump({k: v for k, v in cfg.items() if k != "safety_torque_margin"}))
+    assert load_policy(old).layer.torque_margin == 1.0 and agent_entry(str(old)).name == "ppo-proj"
+    both = tmp_path / "mixed"
+    shutil.copytree(run, both / "seed0")
+    shutil.copytree(old, both / "seed1")
+    assert len(agent_entry(str(both)).runs) == 2  # an old and a new seed group into one entry
     plain = evaluate(agent_entry(str(raw)), suite, "BodyVelocity", progress=False)
     m, m_raw = res["scenarios"][0]["metrics"], plain["scenarios"][0]["metrics"]
     assert m_raw["worst_violation"] > 1.0  # the barely trained policy breaks a bound on its own ...
@@ -356,7 +371,7 @@ def test_the_entry_tag_names_the_layer():
     from agents.train import build_parser, run_tag
 
     assert run_tag("ppo", safety="project") == "ppo-proj" and run_tag("sac", None, True, safety="project") == "sac-lag-proj"
-    # a non-default margin is part of the name: configurations never share an entry name
+    # a non-default margin is part of the name: two margin settings never share an entry name
     assert run_tag("ppo", safety="project", safety_margin=0.999, safety_torque_margin=1.0) == "ppo-proj"
     assert run_tag("ppo", safety="project", safety_margin=0.25, safety_torque_margin=0.25) == "ppo-proj-m0.25-t0.25"
     assert run_tag("ppo", safety="project", safety_margin=0.5) == "ppo-proj-m0.5"
@@ -408,6 +423,8 @@ def test_layer_settings_without_the_layer_or_out_of_range_are_refused_by_name(tm
     base = dict(algo="ppo", env_id=ENV_ID, run_dir=str(tmp_path / "r"), progress=False, tensorboard=False)
     for kw, field in (({"safety_margin": 0.25}, "safety_margin"), ({"safety_torque_margin": 0.5}, "safety_torque_margin"),
                       ({"safety_penalty": 0.0}, "safety_penalty"),
+                      ({"safety": "project", "safety_rate": float("nan")}, "safety_rate"),
+                      ({"safety": "project", "safety_penalty": -1.0}, "safety_penalty"),
                       ({"safety": "project", "safety_torque_margin": 1.5}, "safety_torque_margin"),
                       ({"safety": "project", "safety_margin": 0.0}, "safety_margin")):
         with pytest.raises(ParameterError, match=field):

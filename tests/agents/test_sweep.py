@@ -54,3 +54,10 @@ def test_ray_backend_runs_the_same_jobs(tmp_path, tiny_conf):
     assert [r["status"] for r in rows] == ["trained"] and rows[0]["timesteps"] == 128
     local = run_job(dict(jobs[0], run_dir=str(tmp_path / "local")))
     assert local["mean_return"] == rows[0]["mean_return"]  # same job, same seed -> same result
+
+
+def test_layer_margins_without_the_layer_are_refused(capsys):
+    from agents.sweep import main
+
+    rc = main(["--algos", "ppo", "--envs", "cmd_env/BodyVelocity-v0", "--seeds", "0", "--safety-margin", "0.25"])
+    assert rc != 0 and "--safety-margin" in capsys.readouterr().err

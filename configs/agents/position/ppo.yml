@@ -1,12 +1,14 @@
 # PPO for the Position task, in rl-baselines3-zoo's format keyed by env ID: the fast setting's
 # learner (configs/agents/fast/ppo.yml: 256 envs x 64 steps, batch 4096, 3 epochs) with a longer
 # discount and a training reward whose gradient does not vanish away from the waypoint. Used by
-# the `ppo-proj-quarter` entry (docs/agents.md, "Position within backstepping's margins"):
+# the `ppo-proj-m0.25-t0.25` entry (docs/agents.md, "Position within backstepping's margins"):
 #   cmd-bench train --algo ppo --env cmd_env/Position-v0 --config configs/agents/position/ppo.yml \
 #       --seed 0 --timesteps 6000000 --run-dir runs/pos/seed0
 #   cmd-bench train --algo ppo --env cmd_env/Position-v0 --config configs/agents/position/ppo.yml \
 #       --seed 0 --timesteps 1000000 --init-from runs/pos/seed0 --safety project \
 #       --safety-margin 0.25 --safety-torque-margin 0.25 --run-dir runs/pos-q/seed0
+#   cmd-bench train --algo ppo --env cmd_env/Position-v0 --resume --timesteps 3000000 \
+#       --run-dir runs/pos-q/seed0 --export results/agents/ppo-proj-m0.25-t0.25/Position-v0/seed0
 # Measured (standard suite, Position, analytic, seed 0): with the task's own Gaussian tracking
 # term the agent circles the waypoints (heading RMS 7-16 rad, score 4.1-4.4 at scales
 # (0.5, 0.5, 1), (1, 1, 2.5), (2, 2, 6)); the l1 form at gamma 0.99: 3.25; at gamma 0.995: 2.35
