@@ -123,6 +123,18 @@ def main(argv=None) -> int:
         sim.step(tau, n_sub)
         sim.get_state()
 
+    # the exploratory jointless-roller model (MujocoOptions.rollers="jointless"; docs/mujoco.md)
+    sim_jl = MujocoCMD(params, rollers="jointless", **mo)
+    restart(sim_jl)
+
+    def cmd_jl():
+        sim_jl.step(tau, n_sub)
+        sim_jl.get_state()
+
+    def cmd_jl_bare():
+        for _ in range(n_sub):
+            mujoco.mj_step(sim_jl.model, sim_jl.data)
+
     sim_py = MujocoCMD(params, compiled_period=False)
     restart(sim_py)
 
@@ -160,6 +172,9 @@ def main(argv=None) -> int:
     be.n_threads = min(args.threads, args.batch)
     be._start_pool()
     venv.reset(seed=0)
+    jenv = gymnasium.make("cmd_env/BodyVelocity-MuJoCo-v0", disable_env_checker=True,
+                          **{**kw, "mujoco": {**mo, "rollers": "jointless"}})
+    jenv.reset(seed=0)
     a_s = np.zeros(senv.action_space.shape, dtype=np.float32)
     a_v = np.zeros(venv.action_space.shape, dtype=np.float32)
 
@@ -167,6 +182,11 @@ def main(argv=None) -> int:
         _, _, term, trunc, _ = senv.step(a_s)
         if term or trunc:
             senv.reset()
+
+    def env_jl():
+        _, _, term, trunc, _ = jenv.step(a_s)
+        if term or trunc:
+            jenv.reset()
 
     def env_old():
         _, _, term, trunc, _ = oenv.step(a_s)
@@ -185,18 +205,22 @@ def main(argv=None) -> int:
             be._pool = pool
 
     rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv",
-                            "nogil", "venv1", "env_old")}
+                            "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl")}
     cpu = {k: [] for k in ("nogil", "batch1", "venv1", "env")}
     n = args.periods
     for r in range(args.rounds):
         if r % 2 == 0:  # keep the robots near the start (they drift at constant torque)
             restart(sim)
             restart(sim_py)
+            restart(sim_jl)
         rows["ip_env"].append(_timed(ip_env, 10 * n))
         rows["ip_mj"].append(_timed(lambda: mujoco.mj_step(ipm, ipd), 10 * n))
         rows["cmd"].append(_timed(cmd_step, n))
         rows["cmd_py"].append(_timed(cmd_py, n))
         rows["cmd_bare"].append(_timed(cmd_bare, n))
+        rows["cmd_jl"].append(_timed(cmd_jl, n))
+        rows["cmd_jl_bare"].append(_timed(cmd_jl_bare, n))
+        rows["env_jl"].append(_timed(env_jl, n))
         rows["batch"].append(_timed(lambda: batch.step(TB), max(1, n // 8)) / args.batch)
         rows["batch1"].append(_timed(lambda: batch1.step(TB), max(1, n // 8)) / args.batch)
         rows["env"].append(_timed(env_step, n))
@@ -230,6 +254,10 @@ def main(argv=None) -> int:
         f"| CMD MujocoCMD.step, one {args.dt:g} s period | {med('cmd') * 1e6:.1f} | {1 / med('cmd'):.0f} | {ratio('cmd'):.3f} |",
         f"| CMD MujocoCMD.step, Python loop (compiled_period=False) | {med('cmd_py') * 1e6:.1f} | {1 / med('cmd_py'):.0f} | {ratio('cmd_py'):.3f} |",
         f"| CMD bare mj_step x {n_sub} (no pre_step) | {med('cmd_bare') * 1e6:.1f} | {1 / med('cmd_bare'):.0f} | {ratio('cmd_bare'):.3f} |",
+        f"| CMD MujocoCMD.step, rollers='jointless' (exploratory; nv {sim_jl.model.nv} vs {sim.model.nv}, "
+        f"nbody {sim_jl.model.nbody} vs {sim.model.nbody}) | {med('cmd_jl') * 1e6:.1f} | {1 / med('cmd_jl'):.0f} | {ratio('cmd_jl'):.3f} |",
+        f"| CMD bare mj_step x {n_sub}, rollers='jointless' | {med('cmd_jl_bare') * 1e6:.1f} | {1 / med('cmd_jl_bare'):.0f} | {ratio('cmd_jl_bare'):.3f} |",
+        f"| BodyVelocity-MuJoCo-v0 env.step, rollers='jointless' | {med('env_jl') * 1e6:.1f} | {1 / med('env_jl'):.0f} | {ratio('env_jl'):.3f} |",
         f"| MujocoBatch N={args.batch}, {args.threads} threads (per env) | {med('batch') * 1e6:.1f} | {1 / med('batch'):.0f} | {ratio('batch'):.3f} |",
         f"| MujocoBatch N={args.batch}, 1 thread (per env) | {med('batch1') * 1e6:.1f} | {1 / med('batch1'):.0f} | {ratio('batch1'):.3f} |",
         f"| BodyVelocity-MuJoCo-v0 env.step | {med('env') * 1e6:.1f} | {1 / med('env'):.0f} | {ratio('env'):.3f} |",
@@ -243,6 +271,11 @@ def main(argv=None) -> int:
         f"{float(np.median(per['cmd_bare'] / per['cmd_py'])):.2f}); "
         f"single env step: {ratio('env'):.3f}x (target >= 0.15x) -> {'MET' if ratio('env') >= 0.15 else 'NOT MET'}; "
         f"MujocoBatch(n_envs=1) vs MujocoBackend env step: {float(np.median(per['env_old'] / per['env'])):.2f}x faster",
+        f"rollers='jointless' (exploratory option, not the default) vs the default, same process: "
+        f"MujocoCMD.step {float(np.median(per['cmd'] / per['cmd_jl'])):.2f}x faster, bare mj_step "
+        f"{float(np.median(per['cmd_bare'] / per['cmd_jl_bare'])):.2f}x, env step "
+        f"{float(np.median(per['env'] / per['env_jl'])):.2f}x; jointless single env step {ratio('env_jl'):.3f}x "
+        f"(target >= 0.15x) -> {'MET' if ratio('env_jl') >= 0.15 else 'NOT MET'}",
         f"MujocoBatch N={args.batch} on {args.threads} threads vs the single model: "
         f"{float(np.median(per['cmd'] / per['batch'])):.2f}x env steps/s; "
         f"{args.threads} threads vs 1 thread: {float(np.median(per['batch1'] / per['batch'])):.2f}x",
@@ -274,6 +307,7 @@ def main(argv=None) -> int:
     batch.close()
     batch1.close()
     senv.close()
+    jenv.close()
     oenv.close()
     venv.close()
     if args.out:

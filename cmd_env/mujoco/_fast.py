@@ -208,6 +208,9 @@ def _load_c_api():
         fns[name].argtypes = [vp, vp]
     fns["mj_forwardSkip"] = lib.mj_forwardSkip
     fns["mj_forwardSkip"].argtypes = [vp, vp, ci, ci]
+    for name in ("mj_makeConstraint", "mj_island", "mj_projectConstraint", "mj_comVel"):
+        fns[name] = getattr(lib, name)  # (rollers="jointless": advance_jointless)
+        fns[name].argtypes = [vp, vp]
     fns["mj_RungeKutta"] = lib.mj_RungeKutta
     fns["mj_RungeKutta"].argtypes = [vp, vp, ci]
     for f in fns.values():
@@ -493,3 +496,145 @@ def roller_drag(cw, cpos, cframe, cvel, subtree_com, body_rootid, wheel_body, xi
             xfrc[b, 3] = m0
             xfrc[b, 4] = m1
             xfrc[b, 5] = m2
+
+
+# ---------------------------------------------------------------------------------------------
+# rollers="jointless": the roller geoms fixed to the wheel, a free massless roller emulated by
+# each roller contact's friction (mu along the roller axis, MU_FREE across it) and drag
+
+
+@jit
+def roller_contact_frames(ncon, cgeom, cframe, cfric, geom_roller, geom_xmat, mu_free):
+    """Turn the frame of every roller contact so that its first tangent is the roller axis (the
+    roller geom's x axis, ``geom_xmat`` column 0) projected on the contact plane and its second
+    the rolling direction ``normal x t1``, with friction ``mu_free`` along the latter (the
+    normal is kept). Returns the number of roller contacts."""
+    k = 0
+    for c in range(ncon):
+        g = cgeom[c, 0] if geom_roller[cgeom[c, 0]] >= 0 else cgeom[c, 1]
+        if geom_roller[g] < 0:
+            continue
+        k += 1
+        n0 = cframe[c, 0]
+        n1 = cframe[c, 1]
+        n2 = cframe[c, 2]
+        a0 = geom_xmat[g, 0]
+        a1 = geom_xmat[g, 3]
+        a2 = geom_xmat[g, 6]
+        an = a0 * n0 + a1 * n1 + a2 * n2
+        a0 -= an * n0
+        a1 -= an * n1
+        a2 -= an * n2
+        s = (a0 * a0 + a1 * a1 + a2 * a2) ** 0.5
+        a0 /= s
+        a1 /= s
+        a2 /= s
+        cframe[c, 3] = a0
+        cframe[c, 4] = a1
+        cframe[c, 5] = a2
+        cframe[c, 6] = n1 * a2 - n2 * a1
+        cframe[c, 7] = n2 * a0 - n0 * a2
+        cframe[c, 8] = n0 * a1 - n1 * a0
+        cfric[c, 1] = mu_free
+    return k
+
+
+@jit
+def jointless_roller_drag(ncon, cgeom, cpos, cframe, geom_roller, n_rollers, cvel, subtree_com,
+                          body_rootid, wheel_body, xipos, kvr_c, xfrc, add, power):
+    """The roller drag of every roller contact (after :func:`roller_contact_frames`): ``F =
+    -kvr_c[w] v_s t2`` at the contact point (``t2`` the rolling direction, ``v_s`` the wheel's
+    velocity there along it, from MuJoCo's com-based ``cvel``; ``kvr_c = k_vr / b^2``: the force
+    and power ``k_vr (v_s / b)^2`` of the massless emulation's roller damping), summed per wheel
+    into ``xfrc`` (force, and moment about the wheel's CoM). ``add``: add the moments to
+    ``xfrc[b, 3:6]`` (it holds this step's rolling-friction torque) instead of setting them.
+    ``power[0]``: the drag's power (<= 0), for the measurements."""
+    nw = wheel_body.shape[0]
+    for w in range(nw):
+        b = wheel_body[w]
+        for j in range(3):
+            xfrc[b, j] = 0.0
+            if not add:
+                xfrc[b, 3 + j] = 0.0
+    pw = 0.0
+    for c in range(ncon):
+        r = max(geom_roller[cgeom[c, 0]], geom_roller[cgeom[c, 1]])
+        if r < 0:
+            continue
+        w = r // n_rollers
+        b = wheel_body[w]
+        rt = body_rootid[b]
+        r0 = cpos[c, 0] - subtree_com[rt, 0]
+        r1 = cpos[c, 1] - subtree_com[rt, 1]
+        r2 = cpos[c, 2] - subtree_com[rt, 2]
+        w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        v0 = cvel[b, 3] + w1 * r2 - w2 * r1
+        v1 = cvel[b, 4] + w2 * r0 - w0 * r2
+        v2 = cvel[b, 5] + w0 * r1 - w1 * r0
+        t0, t1, t2 = cframe[c, 6], cframe[c, 7], cframe[c, 8]
+        vs = v0 * t0 + v1 * t1 + v2 * t2
+        f = -kvr_c[w] * vs
+        pw += f * vs
+        f0, f1, f2 = f * t0, f * t1, f * t2
+        q0 = cpos[c, 0] - xipos[b, 0]
+        q1 = cpos[c, 1] - xipos[b, 1]
+        q2 = cpos[c, 2] - xipos[b, 2]
+        xfrc[b, 0] += f0
+        xfrc[b, 1] += f1
+        xfrc[b, 2] += f2
+        xfrc[b, 3] += q1 * f2 - q2 * f1
+        xfrc[b, 4] += q2 * f0 - q0 * f2
+        xfrc[b, 5] += q0 * f1 - q1 * f0
+    power[0] = pw
+
+
+if isinstance(_C, tuple):
+    _makeConstraint, _island, _projectConstraint, _comVel = (
+        _f["mj_makeConstraint"], _f["mj_island"], _f["mj_projectConstraint"], _f["mj_comVel"])
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False)
+    def advance_jointless(m, d, n_sub, integrator, skip, island, deepest, ncon_ref, cptr_ref, caddr,
+                          cgeom, cpos, cdist, raw, stride, cframe, cfric, geom_xmat, mu_free, n_rollers,
+                          best, cvel, subtree_com, body_rootid, xipos, kvr_c, power, add,
+                          xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs,
+                          spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp):
+        """``n_sub`` physics steps of ``MujocoCMD.advance`` with ``rollers="jointless"`` (and
+        ``roller_contacts="current"``) in one GIL-free call -- the Python loop's MuJoCo calls and
+        kernels in its order: ``mj_checkPos``, ``mj_checkVel``, ``mj_fwdPosition``; if there are
+        contacts: (``deepest``) :func:`one_contact_per_wheel`, :func:`roller_contact_frames`,
+        ``mj_makeConstraint``, ``mj_island`` (``island``), ``mj_projectConstraint``; then
+        ``mj_sensorPos``, :func:`pre_step` (rolling friction), ``mj_comVel``,
+        :func:`jointless_roller_drag`, ``mj_forwardSkip(skip)``, ``mj_checkAcc``, the
+        integrator. Returns ``n_sub``, or ``-1 - k`` when step ``k``'s contacts are not covered
+        by the views (after its ``mj_fwdPosition``; the caller finishes that step)."""
+        for k in range(n_sub):
+            _checkPos(m, d)
+            _checkVel(m, d)
+            _fwdPosition(m, d)
+            n = ncon_ref[0]
+            if n > 0:
+                if caddr == 0 or cptr_ref[0] != caddr or n > cgeom.shape[0]:
+                    return -1 - k
+                if deepest and n >= 2:
+                    n = one_contact_per_wheel(n, cgeom, cdist, raw, stride, geom_roller, n_rollers, best)
+                    ncon_ref[0] = n
+                roller_contact_frames(n, cgeom, cframe, cfric, geom_roller, geom_xmat, mu_free)
+                _makeConstraint(m, d)
+                if island:
+                    _island(m, d)
+                _projectConstraint(m, d)
+            _sensorPos(m, d)
+            pre_step(n, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
+                     roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp)
+            _comVel(m, d)
+            jointless_roller_drag(n, cgeom, cpos, cframe, geom_roller, n_rollers, cvel, subtree_com,
+                                  body_rootid, wheel_body, xipos, kvr_c, xfrc, add, power)
+            _forwardSkip(m, d, skip, 0)
+            _checkAcc(m, d)
+            if integrator == 0:
+                _Euler(m, d)
+            elif integrator == 1:
+                _implicit(m, d)
+            else:
+                _RK(m, d, 4)
+        return n_sub

@@ -69,6 +69,7 @@ ROLLING_FRICTION = ("torque", "damping")
 ROLLER_SPIN = ("massless", "physical")
 ROLLER_CONTACTS = ("previous", "current")
 WHEEL_CONTACTS = ("deepest", "all", "centred")
+ROLLERS = ("jointed", "jointless")
 
 #: friction of a ``wheel_contacts="centred"`` contact along the roller's rolling direction
 #: (MuJoCo's smallest, ``mujoco.mjMINMU``: the direction a free roller lets slide)
@@ -205,6 +206,17 @@ class MujocoOptions:
             inertia (spun at eq (7)'s rate, no contact). No roller ripple, no moving contact,
             no hand-over: what the analytic model assumes; finite friction, compliance, slip,
             roll and lift-off remain (docs/mujoco.md "Turning drag").
+        rollers: ``"jointed"`` (default): every roller a body on its own hinge (48 roller dofs
+            at 4 x 12). ``"jointless"`` (exploratory, opt-in; docs/mujoco.md "Jointless
+            rollers"): no roller bodies or hinges -- the same roller geoms are fixed to the
+            wheel body (which carries the whole ``m_w``, ``I_wx``, ``I_wyz``), and a free,
+            massless roller is emulated by the contact: after every collision stage
+            :class:`MujocoCMD` turns each roller contact's frame so that its first tangent is
+            the roller axis projected on the contact plane (friction ``mu``) and its second the
+            roller's rolling direction (friction :data:`MU_FREE`), rebuilds the constraints
+            and applies the roller drag ``-k_vr v_s / b^2`` along the rolling direction at the
+            contact (``v_s`` the wheel's slip velocity there). nv 14 instead of 62. Not with
+            ``wheel_contacts="centred"``. Shown in the repr only when not the default.
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
@@ -236,6 +248,8 @@ class MujocoOptions:
     # options' repr and the per-model caches keyed by them do not change with it)
     compiled_period: bool = field(default=True, repr=False, compare=False)
     wheel_contacts: str = "all"
+    # (repr only when not the default: reports headed by the options' repr stay as they were)
+    rollers: str = field(default="jointed", repr=False)
 
     def __post_init__(self):
         def chk(name, ok, allowed):
@@ -291,6 +305,9 @@ class MujocoOptions:
         chk("roller_contacts", _choice(self.roller_contacts, ROLLER_CONTACTS), f"one of {ROLLER_CONTACTS}")
         chk("compiled_period", _bool(self.compiled_period), "True or False")
         chk("wheel_contacts", _choice(self.wheel_contacts, WHEEL_CONTACTS), f"one of {WHEEL_CONTACTS}")
+        chk("rollers", _choice(self.rollers, ROLLERS), f"one of {ROLLERS}")
+        chk("rollers", not (self.rollers == "jointless" and self.wheel_contacts == "centred"),
+            "'jointed' with wheel_contacts='centred' (the centred tread has no roller contacts)")
         chk("suspension_damping_ratio", _finite(self.suspension_damping_ratio) and self.suspension_damping_ratio >= 0,
             ">= 0")
         # store plain Python types (numpy scalars are accepted on input)
@@ -315,6 +332,17 @@ class MujocoOptions:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+_generated_repr = MujocoOptions.__repr__
+
+
+def _options_repr(self) -> str:
+    s = _generated_repr(self)
+    return s if self.rollers == "jointed" else f"{s[:-1]}, rollers={self.rollers!r})"
+
+
+MujocoOptions.__repr__ = _options_repr
 
 
 def _finite(x) -> bool:
@@ -423,7 +451,9 @@ def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None 
              for a in p.alpha]
     geo0 = design_rollers(p.r_w, p.r_r, n_rollers, a_design, opt.roller_shape, opt.roller_semi_axis)
 
-    m_roll = opt.roller_mass_fraction * p.m_w / n_rollers
+    jointless = opt.rollers == "jointless"
+    # (jointless: the rollers are geoms of the wheel body, which carries the whole wheel)
+    m_roll = 0.0 if jointless else opt.roller_mass_fraction * p.m_w / n_rollers
     m_hub = p.m_w - n_rollers * m_roll
     psi = 2.0 * math.pi * np.arange(n_rollers) / n_rollers
 
@@ -535,6 +565,20 @@ def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None 
         for k in range(n_rollers):
             Rk = _rx(psi[k]) @ _roller_frame(alpha)
             c = _rx(psi[k]) @ np.array([0.0, 0.0, -g.R_c])
+            shade = 0.85 if k % 2 == 0 else 0.6
+            if jointless:
+                # the roller geom fixed to the wheel (its frame: x = the roller axis)
+                wheel.add_geom(
+                    name=f"roller{i}_{k}", pos=list(c), quat=list(_mat2quat(Rk)),
+                    type=(mujoco.mjtGeom.mjGEOM_ELLIPSOID if g.shape == "ellipsoid"
+                          else mujoco.mjtGeom.mjGEOM_SPHERE),
+                    size=[g.A, g.b, g.b] if g.shape == "ellipsoid" else [g.b, 0, 0],
+                    contype=rbits(_BIT_ROBOT, _BIT_FLOOR)[0],
+                    conaffinity=rbits(_BIT_ROBOT, _BIT_FLOOR)[1], condim=opt.condim,
+                    friction=[opt.friction, 0.005, 0.0001], solref=solref, solimp=list(opt.solimp),
+                    rgba=[shade, 0.2, 0.2, 1],
+                )
+                continue
             rb = wheel.add_body(name=f"roller{i}_{k}", pos=list(c), quat=list(_mat2quat(Rk)))
             rb.explicitinertial = True
             rb.mass = m_roll
@@ -542,7 +586,6 @@ def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None 
             rb.iquat = [1.0, 0.0, 0.0, 0.0]
             rb.inertia = [i_ax, i_perp, i_perp]
             rb.add_joint(name=f"roller{i}_{k}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1, 0, 0], damping=p.k_vr)
-            shade = 0.85 if k % 2 == 0 else 0.6
             if g.shape == "ellipsoid":
                 rb.add_geom(
                     name=f"roller{i}_{k}", type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=[g.A, g.b, g.b],
@@ -643,8 +686,11 @@ def _make_index(model, n_w: int, n_rollers: int, psi: np.ndarray) -> ModelIndex:
     root = jid("root")
     wq = np.array([model.jnt_qposadr[jid(f"wheel{i}")] for i in range(n_w)])
     wd = np.array([model.jnt_dofadr[jid(f"wheel{i}")] for i in range(n_w)])
-    rq = np.array([[model.jnt_qposadr[jid(f"roller{i}_{k}")] for k in range(n_rollers)] for i in range(n_w)])
-    rd = np.array([[model.jnt_dofadr[jid(f"roller{i}_{k}")] for k in range(n_rollers)] for i in range(n_w)])
+    if jid("roller0_0") >= 0:
+        rq = np.array([[model.jnt_qposadr[jid(f"roller{i}_{k}")] for k in range(n_rollers)] for i in range(n_w)])
+        rd = np.array([[model.jnt_dofadr[jid(f"roller{i}_{k}")] for k in range(n_rollers)] for i in range(n_w)])
+    else:  # rollers="jointless": no roller joints
+        rq = rd = np.zeros((n_w, 0), dtype=int)
     rg = np.array(
         [[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"roller{i}_{k}") for k in range(n_rollers)]
          for i in range(n_w)]

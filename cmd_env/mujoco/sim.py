@@ -59,12 +59,16 @@ class MujocoCMD:
         self.sensors = CMDSensors(self.built, self.data)
         self.last_clipped = False
         self._torque_rf = self.options.rolling_friction == "torque" and params.k_rw > 0
-        self._massless = self.options.roller_spin == "massless" and params.k_vr > 0
+        # rollers="jointless": no roller joints; the roller contacts' frames are turned and the
+        # roller drag applied after every collision stage (_jointless_contacts)
+        self._jointless = self.options.rollers == "jointless"
+        self._massless = (self.options.roller_spin == "massless" and params.k_vr > 0
+                          and not self._jointless)
         self._current = self.options.roller_contacts == "current"
         # wheel_contacts="deepest": one load-carrying contact per wheel (_select_contacts);
         # "centred": the tread contacts' frames turned, roller drag applied (_centre_contacts)
         self._centred = self.options.wheel_contacts == "centred"
-        self._one = self.options.wheel_contacts == "deepest" or self._centred
+        self._one = self.options.wheel_contacts == "deepest" or self._centred or self._jointless
         self._island = not (self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_ISLAND))
         self._best = np.zeros(params.n_w, dtype=np.int64)
         self._integrate = {"euler": mujoco.mj_Euler, "implicit": mujoco.mj_implicit,
@@ -94,6 +98,12 @@ class MujocoCMD:
             self._kvr_c = params.k_vr / b**2
             self._cw = np.full(params.n_w, -1, dtype=np.int64)
             self._wheel_bodies = idx.wheel_bodies.astype(np.int64)
+        if self._jointless:
+            self._kvr_c = params.k_vr / b**2
+            self._wheel_bodies = idx.wheel_bodies.astype(np.int64)
+            self._deepest = self.options.wheel_contacts == "deepest"
+            #: power of the last applied roller drag [W] (<= 0)
+            self.roller_drag_power = np.zeros(1)
         self._bind_buffers()
         self.z_offset = 0.0
         self._phi = 0.0
@@ -208,7 +218,9 @@ class MujocoCMD:
         :meth:`finish_period` too (the envs' control period) -- with the compiled period inside
         the same GIL-free call, otherwise after it; the same calls in the same order either way."""
         m, d = self.model, self.data
-        if self._one:
+        if self._jointless and self._compiled and self._current:
+            self._advance_jointless_compiled(n_substeps)
+        elif self._one:
             self._advance_one_contact(n_substeps)
         elif self._flags and self._current and self._compiled:
             if self._advance_compiled(n_substeps, finish):
@@ -272,6 +284,37 @@ class MujocoCMD:
             left -= -k  # the -1 - k steps before it and this one
         return False
 
+    def _advance_jointless_compiled(self, n_substeps: int) -> None:
+        """:meth:`_advance_one_contact`'s loop for ``rollers="jointless"`` as one compiled,
+        GIL-free call (:func:`cmd_env.mujoco._fast.advance_jointless`: the same MuJoCo functions
+        and kernels in the same order). A step whose contacts the views do not cover is
+        finished here (after its position stage) and the loop resumed."""
+        m, d = self.model, self.data
+        kern, integrate = _fast.advance_jointless, self._integrate
+        left = n_substeps
+        while left:
+            if self._cview is not None and (self._fview is None or self._fview[0] != self._cview):
+                self._fview = _fast.contact_frame_views(d)
+            cv = self._cview or 0
+            fr, fc = (self._fview[1], self._fview[2]) if cv else self._jl_frame_ph
+            dist, raw, stride = ((self._cdist, self._craw, self._cstride) if cv else self._jl_rec_ph)
+            k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._island,
+                     self._deepest, self._ncon_ref, self._cptr_ref, cv, self._cgeom, self._cpos,
+                     dist, raw, stride, fr, fc, d.geom_xmat, MU_FREE, self.index.n_rollers,
+                     self._best, d.cvel, d.subtree_com, m.body_rootid, d.xipos, self._kvr_c,
+                     self.roller_drag_power, self._torque_rf, *self._args)
+            if k >= 0:
+                return
+            self._check_contacts()  # (rebinds: the step's contacts are there)
+            self._select_contacts(False)
+            mujoco.mj_sensorPos(m, d)
+            _fast.pre_step(d.ncon, self._cgeom, self._cpos, *self._args)
+            self._jointless_drag(self._torque_rf)
+            mujoco.mj_forwardSkip(m, d, _STAGE_POS, 0)
+            mujoco.mj_checkAcc(m, d)
+            integrate(m, d)
+            left -= -k
+
     def _advance_one_contact(self, n_substeps: int) -> None:
         """:meth:`advance` with ``wheel_contacts="deepest"``: every physics step is ``mj_step``
         split after the position stage, where :meth:`_select_contacts` keeps one contact per
@@ -281,7 +324,7 @@ class MujocoCMD:
         self._check_contacts()
         kern, args, skip, integrate = _fast.pre_step, self._args, _STAGE_POS, self._integrate
         pre, current, select = self._flags, self._current, self._select_contacts
-        centred = self._centred
+        centred, jointless = self._centred, self._jointless
         for _ in range(n_substeps):
             if pre and not current:
                 n = d.ncon
@@ -297,6 +340,8 @@ class MujocoCMD:
                 kern(d.ncon, self._cgeom, self._cpos, *args)
             if centred:
                 self._roller_drag(pre and current and self._torque_rf)
+            elif jointless:
+                self._jointless_drag(self._torque_rf)
             mujoco.mj_forwardSkip(m, d, skip, 0)
             mujoco.mj_checkAcc(m, d)
             integrate(m, d)
@@ -312,6 +357,9 @@ class MujocoCMD:
         n = d.ncon
         if self._centred:
             self._centre_contacts(check)
+            return
+        if self._jointless:
+            self._jointless_contacts(check)
             return
         if n < 2:
             return
@@ -348,6 +396,48 @@ class MujocoCMD:
         if self._island:
             mujoco.mj_island(m, d)
         mujoco.mj_projectConstraint(m, d)
+
+    def _jointless_contacts(self, check: bool = True) -> None:
+        """``rollers="jointless"``: after the collision stage (with ``wheel_contacts="deepest"``
+        first the selection of one contact per wheel), turn every roller contact's frame --
+        first tangent the roller axis projected on the contact plane (friction ``mu``), second
+        the rolling direction (friction :data:`~cmd_env.mujoco.builder.MU_FREE`),
+        :func:`cmd_env.mujoco._fast.roller_contact_frames` -- and rebuild the constraints."""
+        d = self.data
+        n = d.ncon
+        if not n:
+            return
+        # (the contact pointer through the compiled view when there is one: data.contact's
+        # Python view costs ~40 us)
+        if self._cview is None or (check and (int(self._cptr_ref[0]) if self._compiled
+                                              else _fast.contact_address(d)) != self._cview):
+            self._check_contacts()
+        if self._deepest and n >= 2:
+            d.ncon = n = _fast.one_contact_per_wheel(n, self._cgeom, self._cdist, self._craw,
+                                                     self._cstride, self._geom_roller,
+                                                     self.index.n_rollers, self._best)
+        if self._fview is None or self._fview[0] != self._cview:
+            self._fview = _fast.contact_frame_views(d)
+        _fast.roller_contact_frames(n, self._cgeom, self._fview[1], self._fview[2], self._geom_roller,
+                                    d.geom_xmat, MU_FREE)
+        m = self.model
+        mujoco.mj_makeConstraint(m, d)
+        if self._island:
+            mujoco.mj_island(m, d)
+        mujoco.mj_projectConstraint(m, d)
+
+    def _jointless_drag(self, add: bool) -> None:
+        """``rollers="jointless"``: the roller drag at every roller contact
+        (:func:`cmd_env.mujoco._fast.jointless_roller_drag`), from the velocities at the current
+        ``qvel`` (``mj_comVel``). ``add``: this step's rolling-friction torque is already in
+        ``xfrc_applied``."""
+        m, d = self.model, self.data
+        mujoco.mj_comVel(m, d)
+        fv = self._fview[1] if (self._fview is not None and d.ncon) else np.zeros((1, 9))
+        _fast.jointless_roller_drag(d.ncon, self._cgeom, self._cpos, fv, self._geom_roller,
+                                    self.index.n_rollers, d.cvel, d.subtree_com, m.body_rootid,
+                                    self._wheel_bodies, d.xipos, self._kvr_c, d.xfrc_applied, add,
+                                    self.roller_drag_power)
 
     def _roller_drag(self, add: bool) -> None:
         """``wheel_contacts="centred"``: the roller drag force on each wheel at its contact
@@ -389,6 +479,10 @@ class MujocoCMD:
             if self._torque_rf:
                 self._apply_rolling_friction()
             self._roller_drag(self._torque_rf)
+        elif self._jointless:
+            if self._torque_rf:
+                self._apply_rolling_friction()
+            self._jointless_drag(self._torque_rf)
         mujoco.mj_forwardSkip(m, d, _STAGE_POS, 0)
 
     def finish_period(self) -> None:
@@ -492,6 +586,11 @@ class MujocoCMD:
         self._cpos = np.lib.stride_tricks.as_strided(np.zeros(3), (1, 3), (24, 8))
         self._cview = None
         self._fview = None  # (wheel_contacts="centred": the contact frame/friction views)
+        if self._jointless:  # placeholders of the views' types while there is no contact
+            self._jl_frame_ph = (np.lib.stride_tricks.as_strided(np.zeros(18), (1, 9), (144, 8)),
+                                 np.lib.stride_tricks.as_strided(np.zeros(10), (1, 5), (80, 8)))
+            self._jl_rec_ph = (np.lib.stride_tricks.as_strided(np.zeros(2), (1,), (16,)),
+                               np.zeros(8, dtype=np.uint8), 8)
         # the compiled period loop (MujocoOptions.compiled_period; _fast.advance_current)
         self._compiled = self.options.compiled_period and _fast.c_api() is None
         if self._compiled:
