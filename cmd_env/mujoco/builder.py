@@ -215,7 +215,10 @@ class MujocoOptions:
             the roller axis projected on the contact plane (friction ``mu``) and its second the
             roller's rolling direction (friction :data:`MU_FREE`), rebuilds the constraints
             and applies the roller drag ``-k_vr v_s / b^2`` along the rolling direction at the
-            contact (``v_s`` the wheel's slip velocity there). nv 14 instead of 62. Not with
+            contact (``v_s`` the wheel's slip velocity there). nv 14 instead of 62, the physics
+            2.2-2.6x cheaper. With the default elliptic cone a wheel loses the floor for single
+            steps in straight driving (~2 % of the wheel-steps); ``cone="pyramidal"`` with
+            ``wheel_contacts="deepest"`` does not (measured in the docs). Not with
             ``wheel_contacts="centred"``. Shown in the repr only when not the default.
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.

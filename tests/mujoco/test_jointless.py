@@ -127,6 +127,20 @@ def test_steady_motion_agrees_with_the_analytic_model():
     assert r.kin_error < 0.005 and abs(r.power_ratio - 1) < 0.06
 
 
+def test_no_lift_off_in_straight_driving_with_the_pyramidal_cone():
+    """With the elliptic cone the fixed rollers lose the floor for single steps in straight
+    driving (docs: 2.3 % of the wheel-steps); with the pyramidal cone and one contact per
+    wheel every wheel stays loaded, as in the analytic model (measured smallest normal force
+    5.8-6.0 N of the ~7.9 N a wheel carries at rest); bound 3 N. Kinematics and power as in
+    the steady test (measured 1.42 % / 0.987 along the axle: the roller drag is the main
+    dissipation there)."""
+    opts = dict(rollers="jointless", cone="pyramidal", wheel_contacts="deepest")
+    r = steady_motion(P, [0.0, 1.0, 0.0], **opts)
+    assert r.normal_force_min > 3.0 and r.kin_error < 0.005 and abs(r.power_ratio - 1) < 0.06
+    r = steady_motion(P, [1.0, 0.0, 0.0], **opts)
+    assert r.normal_force_min > 3.0 and r.kin_error < 0.03 and abs(r.power_ratio - 1) < 0.06
+
+
 def test_option_validation_and_repr():
     with pytest.raises(ParameterError, match="rollers"):
         MujocoOptions(rollers="none")
