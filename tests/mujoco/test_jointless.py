@@ -153,3 +153,39 @@ def test_option_validation_and_repr():
     assert "rollers='jointless'" in repr(MujocoOptions(rollers="jointless"))
     assert MujocoOptions() != MujocoOptions(rollers="jointless")
     assert math.isfinite(MU_FREE)
+
+
+def test_batch_runs_the_option_like_the_single_model():
+    """The batched backend (what the MuJoCo envs step) passes the option through: two envs on
+    ``MujocoBatch`` follow two ``MujocoCMD`` stepped alike bit for bit, and a batch pickled
+    half-way continues identically."""
+    import pickle
+
+    from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS, MujocoBatch
+
+    opts = dict(rollers="jointless", cone="pyramidal", wheel_contacts="deepest")
+    batch = MujocoBatch(P, 2, 0.01, options=opts, n_threads=1)
+    sims = [MujocoCMD(P, **ENV_DEFAULT_OPTIONS, **opts) for _ in range(2)]
+    v0 = np.array([[0.3, 0.2, 0.5, 0.0], [-0.2, 0.4, -1.0, 0.0]])
+    batch.reset_state(np.arange(2), np.zeros((2, 4)), v0)
+    for s, v in zip(sims, v0):
+        s.set_state(np.zeros(4), v)
+    assert batch.sims[0].model.nv == 14
+    taus = np.random.default_rng(5).uniform(-0.1, 0.1, (20, 2, P.n_w))
+    clone = None
+    for k, tau in enumerate(taus):
+        if k == 10:
+            clone = pickle.loads(pickle.dumps(batch))
+        _, V = batch.step(tau)
+        for s, t in zip(sims, tau):
+            s.data.ctrl[s.index.actuators] = t
+            s.advance(10, finish=True)
+    for s, b in zip(sims, batch.sims):
+        assert np.array_equal(s.data.qpos, b.data.qpos) and np.array_equal(s.data.qvel, b.data.qvel)
+    np.testing.assert_array_equal(V[0], sims[0].get_state()[1])
+    for tau in taus[10:]:
+        clone.step(tau)
+    for s, c in zip(sims, clone.sims):
+        assert np.array_equal(s.data.qpos, c.data.qpos) and np.array_equal(s.data.qvel, c.data.qvel)
+    batch.close()
+    clone.close()
