@@ -411,6 +411,29 @@ def contact_frame_views(data):
 
 
 @jit
+def _frame_along(cframe, c, a0, a1, a2):
+    """Contact ``c``'s tangents: the first along ``a`` projected on the contact plane (the normal,
+    ``cframe[c, 0:3]``, is kept), the second ``normal x t1``."""
+    n0 = cframe[c, 0]
+    n1 = cframe[c, 1]
+    n2 = cframe[c, 2]
+    an = a0 * n0 + a1 * n1 + a2 * n2
+    a0 -= an * n0
+    a1 -= an * n1
+    a2 -= an * n2
+    s = (a0 * a0 + a1 * a1 + a2 * a2) ** 0.5
+    a0 /= s
+    a1 /= s
+    a2 /= s
+    cframe[c, 3] = a0
+    cframe[c, 4] = a1
+    cframe[c, 5] = a2
+    cframe[c, 6] = n1 * a2 - n2 * a1
+    cframe[c, 7] = n2 * a0 - n0 * a2
+    cframe[c, 8] = n0 * a1 - n1 * a0
+
+
+@jit
 def centre_contacts(ncon, cgeom, cframe, cfric, geom_wheel, pend_xmat, axis, mu_free, cw):
     """Turn the frame of every tread contact so that its first tangent is the wheel's roller
     axis (``axis[w]``, in the pendulum frame, rotated by ``pend_xmat`` and projected on the
@@ -427,26 +450,10 @@ def centre_contacts(ncon, cgeom, cframe, cfric, geom_wheel, pend_xmat, axis, mu_
             continue
         cw[w] = c
         k += 1
-        n0 = cframe[c, 0]
-        n1 = cframe[c, 1]
-        n2 = cframe[c, 2]
         a0 = pend_xmat[0] * axis[w, 0] + pend_xmat[1] * axis[w, 1] + pend_xmat[2] * axis[w, 2]
         a1 = pend_xmat[3] * axis[w, 0] + pend_xmat[4] * axis[w, 1] + pend_xmat[5] * axis[w, 2]
         a2 = pend_xmat[6] * axis[w, 0] + pend_xmat[7] * axis[w, 1] + pend_xmat[8] * axis[w, 2]
-        an = a0 * n0 + a1 * n1 + a2 * n2
-        a0 -= an * n0
-        a1 -= an * n1
-        a2 -= an * n2
-        s = (a0 * a0 + a1 * a1 + a2 * a2) ** 0.5
-        a0 /= s
-        a1 /= s
-        a2 /= s
-        cframe[c, 3] = a0
-        cframe[c, 4] = a1
-        cframe[c, 5] = a2
-        cframe[c, 6] = n1 * a2 - n2 * a1
-        cframe[c, 7] = n2 * a0 - n0 * a2
-        cframe[c, 8] = n0 * a1 - n1 * a0
+        _frame_along(cframe, c, a0, a1, a2)
         cfric[c, 1] = mu_free
     return k
 
@@ -515,26 +522,10 @@ def roller_contact_frames(ncon, cgeom, cframe, cfric, geom_roller, geom_xmat, mu
         if geom_roller[g] < 0:
             continue
         k += 1
-        n0 = cframe[c, 0]
-        n1 = cframe[c, 1]
-        n2 = cframe[c, 2]
         a0 = geom_xmat[g, 0]
         a1 = geom_xmat[g, 3]
         a2 = geom_xmat[g, 6]
-        an = a0 * n0 + a1 * n1 + a2 * n2
-        a0 -= an * n0
-        a1 -= an * n1
-        a2 -= an * n2
-        s = (a0 * a0 + a1 * a1 + a2 * a2) ** 0.5
-        a0 /= s
-        a1 /= s
-        a2 /= s
-        cframe[c, 3] = a0
-        cframe[c, 4] = a1
-        cframe[c, 5] = a2
-        cframe[c, 6] = n1 * a2 - n2 * a1
-        cframe[c, 7] = n2 * a0 - n0 * a2
-        cframe[c, 8] = n0 * a1 - n1 * a0
+        _frame_along(cframe, c, a0, a1, a2)
         cfric[c, 1] = mu_free
     return k
 
