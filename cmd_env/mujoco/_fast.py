@@ -459,6 +459,21 @@ def centre_contacts(ncon, cgeom, cframe, cfric, geom_wheel, pend_xmat, axis, mu_
 
 
 @jit
+def _rolling_slip(cpos, cvel, subtree_com, body_rootid, b, c, t0, t1, t2):
+    """Body ``b``'s velocity at contact ``c``'s point along ``t`` (MuJoCo's com-based ``cvel``:
+    ``v + w x (p - subtree_com[root])``)."""
+    rt = body_rootid[b]
+    r0 = cpos[c, 0] - subtree_com[rt, 0]
+    r1 = cpos[c, 1] - subtree_com[rt, 1]
+    r2 = cpos[c, 2] - subtree_com[rt, 2]
+    w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+    v0 = cvel[b, 3] + w1 * r2 - w2 * r1
+    v1 = cvel[b, 4] + w2 * r0 - w0 * r2
+    v2 = cvel[b, 5] + w0 * r1 - w1 * r0
+    return v0 * t0 + v1 * t1 + v2 * t2
+
+
+@jit
 def roller_drag(cw, cpos, cframe, cvel, subtree_com, body_rootid, wheel_body, xipos, kvr_c, xfrc, add):
     """The roller drag of every wheel in contact: ``F = -kvr_c[w] v_s t2`` at the contact point
     (``t2`` the rolling direction, ``v_s`` the wheel's velocity there along it, from MuJoCo's
@@ -475,16 +490,9 @@ def roller_drag(cw, cpos, cframe, cvel, subtree_com, body_rootid, wheel_body, xi
                 if not add:
                     xfrc[b, 3 + j] = 0.0
             continue
-        rt = body_rootid[b]
-        r0 = cpos[c, 0] - subtree_com[rt, 0]
-        r1 = cpos[c, 1] - subtree_com[rt, 1]
-        r2 = cpos[c, 2] - subtree_com[rt, 2]
-        w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-        v0 = cvel[b, 3] + w1 * r2 - w2 * r1
-        v1 = cvel[b, 4] + w2 * r0 - w0 * r2
-        v2 = cvel[b, 5] + w0 * r1 - w1 * r0
         t0, t1, t2 = cframe[c, 6], cframe[c, 7], cframe[c, 8]
-        f = -kvr_c[w] * (v0 * t0 + v1 * t1 + v2 * t2)
+        vs = _rolling_slip(cpos, cvel, subtree_com, body_rootid, b, c, t0, t1, t2)
+        f = -kvr_c[w] * vs
         f0, f1, f2 = f * t0, f * t1, f * t2
         q0 = cpos[c, 0] - xipos[b, 0]
         q1 = cpos[c, 1] - xipos[b, 1]
@@ -554,16 +562,8 @@ def jointless_roller_drag(ncon, cgeom, cpos, cframe, geom_roller, n_rollers, cve
             continue
         w = r // n_rollers
         b = wheel_body[w]
-        rt = body_rootid[b]
-        r0 = cpos[c, 0] - subtree_com[rt, 0]
-        r1 = cpos[c, 1] - subtree_com[rt, 1]
-        r2 = cpos[c, 2] - subtree_com[rt, 2]
-        w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-        v0 = cvel[b, 3] + w1 * r2 - w2 * r1
-        v1 = cvel[b, 4] + w2 * r0 - w0 * r2
-        v2 = cvel[b, 5] + w0 * r1 - w1 * r0
         t0, t1, t2 = cframe[c, 6], cframe[c, 7], cframe[c, 8]
-        vs = v0 * t0 + v1 * t1 + v2 * t2
+        vs = _rolling_slip(cpos, cvel, subtree_com, body_rootid, b, c, t0, t1, t2)
         f = -kvr_c[w] * vs
         pw += f * vs
         f0, f1, f2 = f * t0, f * t1, f * t2
