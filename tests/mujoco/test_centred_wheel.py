@@ -22,7 +22,6 @@ from cmd_env.model import CMDParams
 from cmd_env.model.kinematics import roller_rates
 from cmd_env.mujoco import MujocoCMD
 from cmd_env.mujoco.builder import MU_FREE, MujocoOptions
-from cmd_env.mujoco.checks import hold_upright
 from cmd_env.mujoco.drag import open_loop_yaw, power_decomposition
 from cmd_env.mujoco.fidelity import analytic_dissipation, steady_motion
 
@@ -30,14 +29,9 @@ P = CMDParams.paper()
 
 
 @pytest.fixture(scope="module")
-def moving():
+def moving(moving_model):
     """A centred model after 0.1 s of random torques from a moving, turning state."""
-    s = MujocoCMD(P, wheel_contacts="centred")
-    s.set_state(np.zeros(4), np.array([0.6, -0.4, 2.0, 0.0]))
-    rng = np.random.default_rng(3)
-    for _ in range(10):
-        hold_upright(s)
-        s.step(rng.uniform(-0.2, 0.2, P.n_w), 10)
+    s = moving_model(wheel_contacts="centred")
     s.forward()
     return s
 

@@ -21,22 +21,15 @@ from cmd_env.errors import ParameterError
 from cmd_env.model import CMDParams
 from cmd_env.mujoco import MujocoCMD
 from cmd_env.mujoco.builder import MU_FREE, MujocoOptions, _roller_frame, _rx
-from cmd_env.mujoco.checks import hold_upright
 from cmd_env.mujoco.fidelity import steady_motion
 
 P = CMDParams.paper()
 
 
 @pytest.fixture(scope="module")
-def moving():
+def moving(moving_model):
     """A jointless model after 0.1 s of random torques from a moving, turning state."""
-    s = MujocoCMD(P, rollers="jointless")
-    s.set_state(np.zeros(4), np.array([0.6, -0.4, 2.0, 0.0]))
-    rng = np.random.default_rng(3)
-    for _ in range(10):
-        hold_upright(s)
-        s.step(rng.uniform(-0.2, 0.2, P.n_w), 10)
-    return s
+    return moving_model(rollers="jointless")
 
 
 def test_builds_without_roller_joints():
