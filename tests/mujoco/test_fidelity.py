@@ -202,3 +202,26 @@ def test_fig6_does_not_tip_over_and_the_end_of_period_forward_changes_nothing():
     np.testing.assert_array_equal(q0, q1)
     np.testing.assert_array_equal(qd0, qd1)
     assert roll0 < 0.02 and v0[0] > 0.5, (roll0, v0)  # upright, and tracking v_x = 1 m/s
+
+
+def test_study_cli_passes_each_model_flag_to_every_run_and_refuses_a_bad_combination(tmp_path, capsys, monkeypatch):
+    """``cmd-bench mujoco-study --wheel-contacts/--rollers/--cone`` set those MujocoOptions fields
+    in the study's runs (the report functions receive them; the file header names them), and a
+    combination MujocoOptions refuses stops before any run with one line naming the field."""
+    from cmd_env import cli
+    from cmd_env.mujoco import fidelity
+
+    seen = []
+    monkeypatch.setattr(fidelity, "envelope_report", lambda params, quick, progress, options: seen.append(options) or "x\n")
+    assert cli.main(["mujoco-study", "--only", "envelope", "--rollers", "jointless", "--cone", "pyramidal",
+                     "--wheel-contacts", "deepest", "--out", str(tmp_path)]) == 0
+    assert seen == [{"wheel_contacts": "deepest", "rollers": "jointless", "cone": "pyramidal"}]
+    head = (tmp_path / "envelope.md").read_text().splitlines()[0]
+    assert "--wheel-contacts deepest --rollers jointless --cone pyramidal" in head, head
+    capsys.readouterr()
+    assert cli.main(["mujoco-study", "--rollers", "jointless", "--wheel-contacts", "centred",
+                     "--out", str(tmp_path / "bad")]) == 1
+    err = capsys.readouterr().err
+    assert "rollers" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert seen == [{"wheel_contacts": "deepest", "rollers": "jointless", "cone": "pyramidal"}]
+    assert not (tmp_path / "bad").exists()
