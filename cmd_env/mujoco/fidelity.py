@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cmd_env.errors import ParameterError
 from cmd_env.model import CMDParams
 from cmd_env.model.kinematics import body_to_inertial, inverse_kinematics, roller_rates
 from cmd_env.mujoco.checks import hold_upright
@@ -52,6 +53,28 @@ L_SCALE = 0.105  # m: phi_dot -> speed scale in combined errors (max |l_i| of th
 #: open-loop yaw rows of the envelope study (cmd_env.mujoco.drag.open_loop_yaw)
 YAW_RATES = (2.0, 4.0, 6.0)
 YAW_SECONDS = 15.0
+
+
+def axial_traction_limit(params: CMDParams, mu: float) -> float:
+    """Steady speed along the axle [m/s] above which friction ``mu`` cannot hold eq (5)/(7)'s
+    no-slip constraint (the analytic model assumes infinite traction, paper Sec. II-C).
+
+    Closed form for wheels in ``+-alpha`` pairs (the paper's layout), each loaded with
+    ``N = (m_p + n_w m_w) g / n_w``: at steady ``v_x`` a massless roller spins at
+    ``Omega = v_x / (r_r |sin alpha|)`` (eq (7)) and its bearing drag ``k_vr Omega`` needs a
+    contact force ``k_vr Omega / r_r`` across the roller axis; the robot does not accelerate, so
+    the friction along the roller axes must cancel the pairs' net axial drag,
+    ``k_vr v_x / (r_r^2 |cos alpha|)`` per wheel. Their resultant,
+    ``2 k_vr v_x / (r_r^2 |sin 2 alpha|)``, reaches ``mu N`` at
+    ``v_x = mu N r_r^2 |sin 2 alpha| / (2 k_vr)`` (1.18 m/s at mu = 1 for the paper's robot).
+    """
+    a = np.asarray(params.alpha, dtype=float)
+    if not (np.allclose(np.abs(a), abs(a[0])) and np.sum(a > 0) == np.sum(a < 0)):
+        raise ParameterError("alpha", tuple(params.alpha), "wheels in +-alpha pairs of one |alpha|")
+    if not (math.isfinite(mu) and mu > 0):
+        raise ParameterError("mu", mu, "a finite friction coefficient > 0")
+    n_load = (params.m_p + params.n_w * params.m_w) * params.g / params.n_w
+    return float(mu * n_load * params.r_r ** 2 * abs(math.sin(2 * a[0])) / (2 * params.k_vr))
 
 
 def analytic_dissipation(body_vel, params: CMDParams) -> float:

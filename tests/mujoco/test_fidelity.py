@@ -5,6 +5,7 @@ Known answers: the analytic model's Rayleigh dissipation at the commanded veloci
 eq (8) kinematics, the total weight (statics), the analytic closed loop of the same controller.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,7 +16,7 @@ from cmd_env.model.params import CMDParams
 from cmd_env.mujoco import MujocoCMD
 from cmd_env.mujoco.batch import MujocoBatch
 from cmd_env.mujoco.builder import suspension_preload
-from cmd_env.mujoco.fidelity import TOL_KIN, TOL_POWER, analytic_dissipation, steady_motion
+from cmd_env.mujoco.fidelity import TOL_KIN, TOL_POWER, analytic_dissipation, axial_traction_limit, steady_motion
 
 P = CMDParams.paper()
 
@@ -225,3 +226,28 @@ def test_study_cli_passes_each_model_flag_to_every_run_and_refuses_a_bad_combina
     assert "rollers" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert seen == [{"wheel_contacts": "deepest", "rollers": "jointless", "cone": "pyramidal"}]
     assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.parametrize("mu", [1.0, 2.0])
+def test_axial_slide_starts_at_the_closed_form_traction_limit(mu):
+    """Along the axle the roller drag needs a contact force 2 k_vr v_x / (r_r^2 |sin 2 alpha|) per
+    wheel (fidelity.axial_traction_limit); the roller model holds eq (8)'s kinematics below
+    mu N / that (1.18 m/s per unit mu for the paper's robot) and slides above it -- the envelope's
+    mu = 1 rows at 1.5-2 m/s are this physical limit, which the analytic model (infinite
+    traction) does not have."""
+    k = P.k_vr / P.r_r ** 2  # hand computation for the paper's robot: |f| = 2 k v_x at alpha = 45 deg
+    n_load = (P.m_p + 4 * P.m_w) * P.g / 4
+    v_lim = axial_traction_limit(P, mu)
+    assert v_lim == pytest.approx(mu * n_load / (2 * k), rel=1e-12)
+    assert v_lim == pytest.approx(1.183 * mu, rel=1e-3)
+    below = steady_motion(P, (0.6 * v_lim, 0.0, 0.0), friction=mu)
+    above = steady_motion(P, (1.25 * v_lim, 0.0, 0.0), friction=mu)
+    assert below.kin_error < TOL_KIN and abs(below.power_ratio - 1) < TOL_POWER, below
+    assert above.kin_error > 0.15 and above.power_ratio < 0.5, above
+
+
+def test_axial_traction_limit_refuses_what_its_closed_form_does_not_cover():
+    with pytest.raises(ParameterError, match="mu"):
+        axial_traction_limit(P, 0.0)
+    with pytest.raises(ParameterError, match="alpha"):
+        axial_traction_limit(dataclasses.replace(P, alpha=(0.7, -0.7, 0.7, 0.7)), 1.0)
