@@ -29,6 +29,8 @@ velocities differ by ``phi_dot * 12 mm`` when turning, so one of them scrubs at 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 import mujoco
@@ -213,3 +215,67 @@ def yaw_torque_at_wheel_phase(params: CMDParams, body_vel, phase: float, t_end: 
     R = np.array([roller_rates(e, params) for e in np.eye(3)]).T
     q_an = (params.k_vw + params.k_rw) * (J.T @ wf) + params.k_vr * (R.T @ (R @ cmd))
     return dict(Q=np.mean(q, axis=0), Q_analytic=q_an)
+
+
+def handover_jumps(params: CMDParams, phi_dot0: float, t_end: float = 1.5, t_skip: float = 0.2,
+                   **options) -> dict:
+    """Wheel-rate jumps at the roller hand-overs while turning, measured and predicted.
+
+    A model with one roller contact per wheel (``wheel_contacts="deepest"``) is spun up from pure
+    yaw at ``phi_dot0`` under the analytic steady torques (:func:`yaw_torques`, pendulum held
+    upright). Each wheel's contact runs along its roller and jumps back by ``Ddx`` along the axle
+    at every hand-over (docs/mujoco.md "Turning drag"). Eq (5)'s no-slip condition holds at the
+    contact, i.e. at ``l_i + dx`` instead of ``l_i``, so the wheel rate it allows (eq (8) with
+    that lever) jumps with the contact: predicted ``Dtheta_dot_i = J_i(l_i + dx_after) v -
+    J_i(l_i + dx_before) v`` (``phi_dot Ddx / r_w`` in size for pure yaw), an impact that
+    dissipates ``~1/2 I_wx Dtheta_dot^2`` per hand-over -- the turning drag the analytic model
+    (contact fixed under the wheel centre) does not have.
+
+    Returns ``predicted`` and ``measured`` (n_jumps,) [rad/s] (measured: the wheel's mean rate
+    over physics steps 2-4 after the jump minus steps 2-4 before it), ``wheel`` (n_jumps,),
+    ``ddx`` (n_jumps,) [m], ``phi_dot`` (the mean rate) and ``jumps_per_s`` per wheel."""
+    if options.get("wheel_contacts") != "deepest":
+        raise ParameterError("wheel_contacts", options.get("wheel_contacts", "all"),
+                             "'deepest' (one contact per wheel: a hand-over is a jump of that contact)")
+    sim = MujocoCMD(params, **options)
+    m, d = sim.model, sim.data
+    wheel_of = {g: int(r) // sim.index.n_rollers for g, r in enumerate(sim._geom_roller) if r >= 0}
+    wb = sim.index.wheel_bodies
+    tau = yaw_torques(params, phi_dot0)
+    sim.set_state(np.zeros(4), np.array([0.0, 0.0, float(phi_dot0), 0.0]))
+    n = int(round(t_end / sim.dt))
+    dx = np.full((n, params.n_w), np.nan)
+    rates = np.empty((n, params.n_w))
+    vel = np.empty((n, 3))
+    for k in range(n):
+        hold_upright(sim)
+        sim.step(tau)
+        for j in range(d.ncon):  # the contacts of this step's position stage (one per wheel)
+            c = d.contact[j]
+            w = wheel_of.get(int(c.geom1), wheel_of.get(int(c.geom2)))
+            if w is not None:
+                b = wb[w]
+                dx[k, w] = (c.pos - d.xpos[b]) @ d.xmat[b].reshape(3, 3)[:, 0]
+        rates[k] = sim.sensors.wheel_rates_absolute()
+        vel[k] = sim.get_state()[1][:3]
+    k0 = int(round(t_skip / sim.dt))
+    pred, meas, wheel, ddx = [], [], [], []
+    counts = np.zeros(params.n_w)
+    l0 = np.asarray(params.l, dtype=float)
+    for w in range(params.n_w):
+        jumps = np.where(np.abs(np.diff(dx[:, w])) > 0.5 * np.nanmax(np.abs(dx[:, w])))[0]
+        jumps = jumps[(jumps >= k0 + 4) & (jumps < n - 5)]
+        counts[w] = len(jumps) / ((n - k0) * sim.dt)
+        for k in jumps:
+            ks = (k, k + 1)
+            lev = []
+            for kk in ks:
+                l = l0.copy()
+                l[w] += dx[kk, w]
+                lev.append(inverse_kinematics(vel[kk], dataclasses.replace(params, l=tuple(l)))[w])
+            pred.append(lev[1] - lev[0])
+            meas.append(rates[k + 3:k + 6, w].mean() - rates[k - 3:k, w].mean())
+            wheel.append(w)
+            ddx.append(dx[k + 1, w] - dx[k, w])
+    return dict(predicted=np.array(pred), measured=np.array(meas), wheel=np.array(wheel), ddx=np.array(ddx),
+                phi_dot=float(vel[k0:, 2].mean()), jumps_per_s=counts)

@@ -16,7 +16,7 @@ from cmd_env.errors import ParameterError
 from cmd_env.model import CMDParams, rhs
 from cmd_env.mujoco import MujocoCMD, _fast
 from cmd_env.mujoco.checks import hold_upright
-from cmd_env.mujoco.drag import open_loop_yaw, power_decomposition, yaw_torques
+from cmd_env.mujoco.drag import handover_jumps, open_loop_yaw, power_decomposition, yaw_torques
 from cmd_env.mujoco.sim import _STAGE_POS
 
 P = CMDParams.paper()
@@ -135,3 +135,24 @@ def test_centred_wheel_carries_the_inertial_velocity_and_fig5_scenarios():
     for name, r in rows:
         assert not r["mujoco"]["fell"], name
         assert r["mujoco"]["rms"] <= 2.0 * r["analytic"]["rms"], (name, r)
+
+
+@pytest.mark.parametrize("rollers", ["jointed", "jointless"])
+def test_the_wheel_rate_jumps_at_each_hand_over_by_eq8_at_the_new_contact_lever(rollers):
+    """Turning with one contact per wheel, the contact runs ~11 mm along the axle on each roller
+    and jumps back at the hand-over; eq (8) evaluated with the contact's lever ``l_i + dx``
+    predicts the wheel-rate jump (``phi_dot Ddx / r_w`` ~ 1.5 rad/s at 4 rad/s) -- the inelastic
+    jump that is the single-contact model's extra turning drag (docs/mujoco.md "Turning drag:
+    the hand-over impact"). Measured across every hand-over of 1.3 s of open-loop yaw."""
+    r = handover_jumps(P, 4.0, rollers=rollers, wheel_contacts="deepest", cone="pyramidal")
+    p, m = r["predicted"], r["measured"]
+    assert len(p) >= 80 and np.all(r["jumps_per_s"] > 10), r["jumps_per_s"]
+    assert np.all(np.abs(np.abs(r["ddx"]) - 0.011) < 0.002), r["ddx"]  # the barrel's sweep at 12 rollers
+    assert 1.2 < np.mean(np.abs(p)) < 1.8  # ~ phi_dot * 11 mm / r_w
+    slope = float(np.polyfit(p, m, 1)[0])
+    assert 0.9 < slope < 1.1 and np.corrcoef(p, m)[0, 1] > 0.95, (slope, np.corrcoef(p, m))
+
+
+def test_hand_over_jumps_need_a_single_contact_per_wheel():
+    with pytest.raises(ParameterError, match="wheel_contacts"):
+        handover_jumps(P, 4.0)
