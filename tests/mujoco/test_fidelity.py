@@ -219,11 +219,19 @@ def test_study_cli_passes_each_model_flag_to_every_run_and_refuses_a_bad_combina
     assert seen == [{"wheel_contacts": "deepest", "rollers": "jointless", "cone": "pyramidal"}]
     head = (tmp_path / "envelope.md").read_text().splitlines()[0]
     assert "--wheel-contacts deepest --rollers jointless --cone pyramidal" in head, head
+    assert cli.main(["mujoco-study", "--only", "envelope", "--n-rollers", "24", "--suspension-stiffness", "none",
+                     "--out", str(tmp_path)]) == 0
+    assert seen[-1] == {"suspension_stiffness": None, "n_rollers": 24}
+    seen.pop()
     capsys.readouterr()
     assert cli.main(["mujoco-study", "--rollers", "jointless", "--wheel-contacts", "centred",
                      "--out", str(tmp_path / "bad")]) == 1
     err = capsys.readouterr().err
     assert "rollers" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    for bad, field in ((["--n-rollers", "2"], "n_rollers"), (["--suspension-stiffness", "-5"], "suspension_stiffness")):
+        assert cli.main(["mujoco-study", *bad, "--out", str(tmp_path / "bad")]) == 1
+        err = capsys.readouterr().err
+        assert field in err and "Traceback" not in err, err
     assert seen == [{"wheel_contacts": "deepest", "rollers": "jointless", "cone": "pyramidal"}]
     assert not (tmp_path / "bad").exists()
 
