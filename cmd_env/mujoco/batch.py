@@ -44,10 +44,12 @@ import numpy as np
 
 from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model.params import CMDParams
+from cmd_env.mujoco.builder import BENCHMARK_MODEL
 from cmd_env.mujoco.sim import MujocoCMD
 
-#: options the envs' MuJoCo backends default to (any of them can be overridden)
-ENV_DEFAULT_OPTIONS = {"accelerometer_sensor": False}
+#: options the envs' MuJoCo backends default to (any of them can be overridden through the env's
+#: ``mujoco`` option): the benchmark model, without the accelerometer (the envs read no sensor)
+ENV_DEFAULT_OPTIONS = {**BENCHMARK_MODEL, "accelerometer_sensor": False}
 
 # the MjData fields that make up the simulation state (mj_forward recomputes the rest)
 _DATA_FIELDS = ("time", "qpos", "qvel", "act", "ctrl", "qacc_warmstart", "xfrc_applied", "qfrc_applied",

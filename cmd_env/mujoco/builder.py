@@ -75,6 +75,18 @@ ROLLERS = ("jointed", "jointless")
 #: (MuJoCo's smallest, ``mujoco.mjMINMU``: the direction a free roller lets slide)
 MU_FREE = float(mujoco.mjMINMU)
 
+#: The benchmark's MuJoCo model: the keyword arguments of :class:`cmd_env.mujoco.sim.MujocoCMD`
+#: (MujocoOptions fields and ``n_rollers``) that the envs' MuJoCo backends use on top of the
+#: MujocoOptions defaults (``cmd_env.mujoco.batch.ENV_DEFAULT_OPTIONS``), and that
+#: ``cmd-bench mujoco-study --preset benchmark`` measures. ``MujocoCMD(params)`` with no options is
+#: the jointed reference model the earlier studies describe. Each choice and its evidence:
+#: docs/mujoco.md "The benchmark model" -- one roller contact per wheel (no overlapping-barrel
+#: scrub), contact-emulated massless rollers (2x cheaper), the pyramidal cone (no lift-off flicker
+#: on rigid barrels), 24 rollers (the hand-over impact's turning drag ~ 1/N) and a stiffer
+#: suspension (its roll moves the contact along the nearly flat barrel: a yaw lever).
+BENCHMARK_MODEL = {"rollers": "jointless", "wheel_contacts": "deepest", "cone": "pyramidal",
+                   "suspension_stiffness": 50000.0, "n_rollers": 24}
+
 #: CMDParams.friction models the MuJoCo model reproduces (joint damping = Rayleigh dissipation)
 SUPPORTED_FRICTION = ("rayleigh",)
 

@@ -223,6 +223,12 @@ def test_study_cli_passes_each_model_flag_to_every_run_and_refuses_a_bad_combina
                      "--out", str(tmp_path)]) == 0
     assert seen[-1] == {"suspension_stiffness": None, "n_rollers": 24}
     seen.pop()
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
+
+    assert cli.main(["mujoco-study", "--only", "envelope", "--preset", "benchmark", "--cone", "elliptic",
+                     "--out", str(tmp_path)]) == 0
+    assert seen.pop() == {**BENCHMARK_MODEL, "cone": "elliptic"}
+    assert "--preset benchmark --cone elliptic" in (tmp_path / "envelope.md").read_text().splitlines()[0]
     capsys.readouterr()
     assert cli.main(["mujoco-study", "--rollers", "jointless", "--wheel-contacts", "centred",
                      "--out", str(tmp_path / "bad")]) == 1
@@ -259,3 +265,40 @@ def test_axial_traction_limit_refuses_what_its_closed_form_does_not_cover():
         axial_traction_limit(P, 0.0)
     with pytest.raises(ParameterError, match="alpha"):
         axial_traction_limit(dataclasses.replace(P, alpha=(0.7, -0.7, 0.7, 0.7)), 1.0)
+
+
+def test_the_envs_step_the_benchmark_model():
+    """The MuJoCo envs' backend is BENCHMARK_MODEL (docs/mujoco.md "The benchmark model"):
+    contact-emulated rollers (no roller bodies: 6 free + 4 suspension + 4 wheel dofs), 24 rollers
+    per wheel, one contact per wheel, the pyramidal cone, the stiffer suspension; overridable."""
+    import gymnasium as gym
+
+    import cmd_env  # noqa: F401  (registers the envs)
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
+
+    env = gym.make("cmd_env/BodyVelocity-MuJoCo-v0")
+    sim = env.unwrapped.core.backend.sim
+    o = sim.options
+    assert (o.rollers, o.wheel_contacts, o.cone, o.suspension_stiffness) == ("jointless", "deepest", "pyramidal", 50000.0)
+    assert sim.index.n_rollers == BENCHMARK_MODEL["n_rollers"] == 24
+    assert sim.model.nv == 6 + 4 + 4 and sim.model.nbody == 1 + 1 + 4
+    env.close()
+    env = gym.make("cmd_env/BodyVelocity-MuJoCo-v0", mujoco={"rollers": "jointed", "n_rollers": 12})
+    sim = env.unwrapped.core.backend.sim
+    assert sim.model.nv == 6 + 4 + 4 + 4 * 12 and sim.options.wheel_contacts == "deepest"
+    env.close()
+
+
+@pytest.mark.slow
+def test_the_benchmark_model_carries_the_paper_controllers_within_2x():
+    """Issue #10's target on the envs' MuJoCo model: the paper's three controllers on Figs 5, 7
+    and 11 and LQR balancing, 0 falls and tracking RMS within 2x the analytic model's (the
+    reference model: Fig 7 11.2x; the same model with 12 rollers: 3.3x and Fig 5 falls). ~3 min."""
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
+    from cmd_env.mujoco.fidelity import lqr_balance_row, scenario_rows
+
+    rows = scenario_rows(P, names=("fig5", "fig7", "fig11"), progress=lambda m: None, options=BENCHMARK_MODEL)
+    rows.append(lqr_balance_row(P, options=BENCHMARK_MODEL))
+    for name, r in rows:
+        assert not r["mujoco"]["fell"], name
+        assert r["mujoco"]["rms"] <= 2.0 * r["analytic"]["rms"], (name, r)

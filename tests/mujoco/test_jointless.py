@@ -156,9 +156,11 @@ def test_batch_runs_the_option_like_the_single_model():
 
     from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS, MujocoBatch
 
-    opts = dict(rollers="jointless", cone="pyramidal", wheel_contacts="deepest")
+    # (the envs' default is jointless too, BENCHMARK_MODEL: 12 rollers and the elliptic cone differ from it)
+    opts = dict(rollers="jointless", cone="elliptic", wheel_contacts="deepest", n_rollers=12)
     batch = MujocoBatch(P, 2, 0.01, options=opts, n_threads=1)
-    sims = [MujocoCMD(P, **ENV_DEFAULT_OPTIONS, **opts) for _ in range(2)]
+    sims = [MujocoCMD(P, **{**ENV_DEFAULT_OPTIONS, **opts}) for _ in range(2)]
+    assert batch.sims[0].index.n_rollers == 12 and batch.sims[0].options.cone == "elliptic"
     v0 = np.array([[0.3, 0.2, 0.5, 0.0], [-0.2, 0.4, -1.0, 0.0]])
     batch.reset_state(np.arange(2), np.zeros((2, 4)), v0)
     for s, v in zip(sims, v0):
