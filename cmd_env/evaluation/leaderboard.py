@@ -133,6 +133,9 @@ class RunResult:
     #: the entry's compute counts summed over runs x scenarios (``solves``, ``iterations``,
     #: ``fallbacks``, ``slack_steps``) where every scenario record reports them, else None
     compute: Mapping[str, int] | None = None
+    #: the simulator settings the result file records (``backend_model``, compact JSON), or
+    #: ``"not recorded"`` (analytic results, and MuJoCo results written before it was recorded)
+    backend_model: str = "not recorded"
 
     @property
     def runs(self) -> int:
@@ -275,6 +278,8 @@ def load_result(path) -> RunResult:
         sweeps=tuple(sweeps[s] for s in ids),
         trajectory_groups=_trajectory_groups(path.parent),
         compute=compute,
+        backend_model=("not recorded" if doc.get("backend_model") is None
+                       else json.dumps(doc["backend_model"], sort_keys=True, separators=(", ", ": "))),
     )
 
 
@@ -392,6 +397,11 @@ class Table:
     @property
     def commits(self) -> tuple[str, ...]:
         return tuple(sorted({r.commit for r in self.rows}))
+
+    @property
+    def backend_models(self) -> tuple[str, ...]:
+        """The simulator settings of the table's result files (several: the table mixes models)."""
+        return tuple(sorted({r.backend_model for r in self.results}))
 
     @property
     def has_sweeps(self) -> bool:
@@ -596,7 +606,9 @@ def render_markdown(tables: Sequence[Table], figures: Figures, *, reps: int, see
             f"Suite `{t.suite}` v{t.suite_version} (sha256 `{t.suite_hash[:12]}`), "
             f"{len(t.scenario_ids)} scenarios, {' or '.join(map(str, runs))} run(s) per entry; "
             f"result files from commit{'s' if len(t.commits) > 1 else ''} "
-            + ", ".join(f"`{c}`" for c in t.commits) + ".",
+            + ", ".join(f"`{c}`" for c in t.commits) + "."
+            + (" MuJoCo model" + ("s" if len(t.backend_models) > 1 else "") + ": "
+               + "; ".join(f"`{m}`" for m in t.backend_models) + "." if mj else ""),
             "",
         ]
         head = ["#", "entry", "kind", "runs", "tracking score IQM [95 % CI]",

@@ -149,6 +149,15 @@ def make_env(task: str, backend: str, dt: float, duration: float, overrides: dic
     return gym.make(env_id(task, backend), **kw)
 
 
+def backend_model(env) -> dict | None:
+    """The simulator settings an env steps, for the result file: on MuJoCo the ``MujocoCMD``
+    keyword arguments of its backend (``cmd_env.mujoco.batch.ENV_DEFAULT_OPTIONS``, the
+    benchmark model, with the env's and the entry's overrides), sorted; ``None`` on the analytic
+    model (its equations have no settings)."""
+    options = getattr(env.unwrapped.core.backend, "options", None)
+    return None if options is None else {k: options[k] for k in sorted(options)}
+
+
 def _stride(grid_dt: float, dt: float) -> int:
     k = int(round(grid_dt / dt))
     if k < 1 or abs(k * dt - grid_dt) > 1e-9 * grid_dt:
@@ -206,6 +215,7 @@ def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: floa
             if trunc:
                 break
     finally:
+        model = backend_model(env)
         env.close()
     if bounds is None:  # (the entry failed before the first step)
         bounds = _bounds(env, {"constraint_values": dict.fromkeys(env.unwrapped.constraint_spec.bounds())})
@@ -215,6 +225,8 @@ def run_scenario(entry: Entry, scenario: Scenario, tracking_scale, grid_dt: floa
     rec_out["metrics"]["entry_error"] = entry_error
     c = np.array(compute) * 1e6
     rec_out["run"] = int(run)
+    if model is not None:
+        rec_out["backend_model"] = model
     timing = {"id": scenario.id, "run": int(run), "steps": len(c), "predict_us_median": float(np.median(c)) if len(c) else None,
               "predict_us_p99": float(np.percentile(c, 99)) if len(c) else None}
     stats = getattr(policy, "episode_stats", None) if policy is not None else None
@@ -370,6 +382,11 @@ def evaluate(entry: Entry, suite: Suite, task: str, backend: str = "analytic", o
     finally:
         bar.close()
     records = [done[(r, s.id)][0] for r, s in cells]
+    models = []  # the MuJoCo settings the scenarios ran on (one, unless the entry's env differs per scenario)
+    for rec in records:
+        m = rec.pop("backend_model", None)
+        if m is not None and m not in models:
+            models.append(m)
     result = {
         "format": FORMAT,
         "entry": entry.describe(),
@@ -381,6 +398,8 @@ def evaluate(entry: Entry, suite: Suite, task: str, backend: str = "analytic", o
         "provenance": {"commit": git_commit(), "version": _version()},
         "scenarios": sorted(records, key=lambda r: (r["run"], r["id"])),
     }
+    if models:
+        result["backend_model"] = models[0] if len(models) == 1 else models
     if rdir is not None:
         rdir.mkdir(parents=True, exist_ok=True)
         write_atomic(rdir / "result.json", dumps(result))

@@ -279,3 +279,26 @@ def test_cli_set_overrides_reach_the_baseline_and_are_recorded(tmp_path):
     assert vx["entry"]["config"]["q_vx"] == 1000
     e_plain, e_vx = plain["scenarios"][0]["metrics"]["tracking_rms"], vx["scenarios"][0]["metrics"]["tracking_rms"]
     assert e_vx[0] < e_plain[0]  # a 100x heavier v_x weight tracks v_x more tightly
+
+
+def test_a_mujoco_result_records_the_model_it_ran_on_and_the_leaderboard_shows_it(tmp_path):
+    """Every MuJoCo result file names the simulator settings of the envs it scored (the
+    backend's MujocoCMD keyword arguments: the benchmark model plus the entry's overrides), so a
+    leaderboard table that mixes models says so; an analytic result has none."""
+    from cmd_env.evaluation import leaderboard as lb
+    from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS
+
+    s = _suite(tmp_path, BV)
+    mj = evaluate(baseline("lqr", dt=0.01), s, "BodyVelocity", backend="mujoco", out_dir=tmp_path / "r",
+                  progress=False, scenario_ids=["a"])
+    assert mj["backend_model"] == {k: ENV_DEFAULT_OPTIONS[k] for k in sorted(ENV_DEFAULT_OPTIONS)}
+    assert mj["backend_model"]["n_rollers"] == 24 and mj["backend_model"]["rollers"] == "jointless"
+    assert all("backend_model" not in rec for rec in mj["scenarios"])
+    an = evaluate(baseline("lqr", dt=0.01), s, "BodyVelocity", out_dir=tmp_path / "r", progress=False,
+                  scenario_ids=["a"])
+    assert "backend_model" not in an
+    tables = lb.build_tables(lb.load_results(tmp_path / "r"), reps=50)
+    (t,) = [t for t in tables if t.backend == "mujoco"]
+    assert len(t.backend_models) == 1 and '"n_rollers": 24' in t.backend_models[0]
+    (a,) = [t for t in tables if t.backend == "analytic"]
+    assert a.backend_models == ("not recorded",)
