@@ -436,8 +436,8 @@ def _frame_along(cframe, c, a0, a1, a2):
 @jit
 def centre_contacts(ncon, cgeom, cframe, cfric, geom_wheel, pend_xmat, axis, mu_free, cw):
     """Turn the frame of every tread contact so that its first tangent is the wheel's roller
-    axis (``axis[w]``, in the pendulum frame, rotated by ``pend_xmat`` and projected on the
-    contact plane) and its second the roller's rolling direction (``normal x t1``), with
+    axis (``axis[w]``, in the non-pitching frame B: x the axle, ``pend_xmat``'s first column,
+    y horizontal, z = x cross y; projected on the contact plane) and its second the roller's rolling direction (``normal x t1``), with
     friction ``mu_free`` along the latter. ``geom_wheel``: geom id -> wheel (-1: not a tread).
     ``cw[w]``: the contact index of wheel ``w`` (-1: none). Returns the number of tread
     contacts."""
@@ -450,9 +450,16 @@ def centre_contacts(ncon, cgeom, cframe, cfric, geom_wheel, pend_xmat, axis, mu_
             continue
         cw[w] = c
         k += 1
-        a0 = pend_xmat[0] * axis[w, 0] + pend_xmat[1] * axis[w, 1] + pend_xmat[2] * axis[w, 2]
-        a1 = pend_xmat[3] * axis[w, 0] + pend_xmat[4] * axis[w, 1] + pend_xmat[5] * axis[w, 2]
-        a2 = pend_xmat[6] * axis[w, 0] + pend_xmat[7] * axis[w, 1] + pend_xmat[8] * axis[w, 2]
+        # axis[w] is given in the non-pitching frame B of the paper (x along the axle, y
+        # horizontal, z = x cross y), not in the pendulum frame: the roller at the bottom of a
+        # wheel does not pitch with the body
+        x0, x1, x2 = pend_xmat[0], pend_xmat[3], pend_xmat[6]
+        h = (x0 * x0 + x1 * x1) ** 0.5
+        y0, y1 = -x1 / h, x0 / h
+        z0, z1, z2 = -x2 * y1, x2 * y0, x0 * y1 - x1 * y0
+        a0 = x0 * axis[w, 0] + y0 * axis[w, 1] + z0 * axis[w, 2]
+        a1 = x1 * axis[w, 0] + y1 * axis[w, 1] + z1 * axis[w, 2]
+        a2 = x2 * axis[w, 0] + z2 * axis[w, 2]
         _frame_along(cframe, c, a0, a1, a2)
         cfric[c, 1] = mu_free
     return k

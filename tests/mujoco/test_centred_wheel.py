@@ -67,7 +67,11 @@ def test_one_contact_per_wheel_under_its_centre_along_the_roller_axis(moving):
         np.testing.assert_allclose(d.contact.pos[c][:2], wc[:2], atol=1e-12)  # under the centre
         fr = d.contact.frame[c].reshape(3, 3)
         np.testing.assert_allclose(fr[0], [0, 0, 1], atol=1e-12)
-        a = R @ np.array([math.cos(P.alpha[w]), math.sin(P.alpha[w]), 0.0])
+        # the roller axis Rz(alpha) b_x in the non-pitching frame B (x the axle, y horizontal)
+        x = R[:, 0]
+        y = np.cross([0, 0, 1.0], x)
+        y /= np.linalg.norm(y)
+        a = math.cos(P.alpha[w]) * x + math.sin(P.alpha[w]) * y
         a -= a[2] * np.array([0, 0, 1.0])
         np.testing.assert_allclose(fr[1], a / np.linalg.norm(a), atol=1e-12)  # roller axis
         np.testing.assert_allclose(fr[2], np.cross(fr[0], fr[1]), atol=1e-12)
