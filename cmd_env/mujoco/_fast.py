@@ -388,6 +388,31 @@ def one_contact_per_wheel(ncon, cgeom, cdist, raw, stride, geom_roller, n_roller
     return j
 
 
+@jit
+def truncate_roller_contacts(ncon, cgeom, cpos, raw, stride, geom_roller, n_rollers, geom_xpos,
+                             geom_xmat, s_max):
+    """``MujocoOptions.roller_truncation``: drop every roller contact whose point lies further
+    than ``s_max[w]`` (wheel ``w``) from its roller's centre along the roller axis (the geom's x
+    axis, ``geom_xmat`` column 0): the part of the barrel beyond a real roller's end. The other
+    contacts are kept in their order, the dropped records squeezed out of the contact array in
+    place (``raw``: its bytes). Returns the new contact count."""
+    j = 0
+    for c in range(ncon):
+        g = cgeom[c, 0] if geom_roller[cgeom[c, 0]] >= 0 else cgeom[c, 1]
+        r = geom_roller[g]
+        if r >= 0:
+            s = ((cpos[c, 0] - geom_xpos[g, 0]) * geom_xmat[g, 0]
+                 + (cpos[c, 1] - geom_xpos[g, 1]) * geom_xmat[g, 3]
+                 + (cpos[c, 2] - geom_xpos[g, 2]) * geom_xmat[g, 6])
+            if abs(s) > s_max[r // n_rollers]:
+                continue
+        if j != c:  # records before c are already final, so the copy never reads a moved one
+            for k in range(stride):
+                raw[j * stride + k] = raw[c * stride + k]
+        j += 1
+    return j
+
+
 # ---------------------------------------------------------------------------------------------
 # wheel_contacts="centred": the idealised Mecanum wheel (a round tread, friction only along the
 # roller axis, the roller drag as a viscous force at the contact)
@@ -593,13 +618,14 @@ if isinstance(_C, tuple):
     @_numba.njit(nogil=True, error_model="numpy", cache=False)
     def advance_jointless(m, d, n_sub, integrator, skip, island, deepest, ncon_ref, cptr_ref, caddr,
                           cgeom, cpos, cdist, raw, stride, cframe, cfric, geom_xmat, mu_free, n_rollers,
-                          best, cvel, subtree_com, body_rootid, xipos, kvr_c, power, add,
+                          best, truncate, s_max, geom_xpos, cvel, subtree_com, body_rootid, xipos, kvr_c, power, add,
                           xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs,
                           spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp):
         """``n_sub`` physics steps of ``MujocoCMD.advance`` with ``rollers="jointless"`` (and
         ``roller_contacts="current"``) in one GIL-free call -- the Python loop's MuJoCo calls and
         kernels in its order: ``mj_checkPos``, ``mj_checkVel``, ``mj_fwdPosition``; if there are
-        contacts: (``deepest``) :func:`one_contact_per_wheel`, :func:`roller_contact_frames`,
+        contacts: (``truncate``) :func:`truncate_roller_contacts`, (``deepest``)
+        :func:`one_contact_per_wheel`, :func:`roller_contact_frames`,
         ``mj_makeConstraint``, ``mj_island`` (``island``), ``mj_projectConstraint``; then
         ``mj_sensorPos``, :func:`pre_step` (rolling friction), ``mj_comVel``,
         :func:`jointless_roller_drag`, ``mj_forwardSkip(skip)``, ``mj_checkAcc``, the
@@ -613,6 +639,10 @@ if isinstance(_C, tuple):
             if n > 0:
                 if caddr == 0 or cptr_ref[0] != caddr or n > cgeom.shape[0]:
                     return -1 - k
+                if truncate:
+                    n = truncate_roller_contacts(n, cgeom, cpos, raw, stride, geom_roller, n_rollers,
+                                                 geom_xpos, geom_xmat, s_max)
+                    ncon_ref[0] = n
                 if deepest and n >= 2:
                     n = one_contact_per_wheel(n, cgeom, cdist, raw, stride, geom_roller, n_rollers, best)
                     ncon_ref[0] = n

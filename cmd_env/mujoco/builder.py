@@ -193,7 +193,10 @@ class MujocoOptions:
             stage of every physics step and rebuilds the constraints. It removes the scrub
             (turning drag within 7 % of the analytic one) and improves every closed-loop
             scenario but one: Fig 5 then tips over at 6.5 s (its yaw rate runs away past the
-            reference, docs/mujoco.md), so it is not the default yet.
+            reference: the unloaded end wheel hops at the hand-overs of its cambered roll and
+            loses its axial roller drag, which the lean couples into yaw; a stiffer
+            ``suspension_stiffness`` stops it on the jointless candidate -- docs/mujoco.md
+            "Fig 5 on one contact per wheel"), so it is not the default yet.
             ``"centred"``: the idealised Mecanum wheel of the analytic model -- one contact per
             wheel, always under the wheel centre: a sphere of radius ``r_w`` on the wheel body
             ("tread{i}") is the only wheel geom touching the floor; :class:`MujocoCMD` turns
@@ -220,6 +223,18 @@ class MujocoOptions:
             steps in straight driving (~2 % of the wheel-steps); ``cone="pyramidal"`` with
             ``wheel_contacts="deepest"`` does not (measured in the docs). Not with
             ``wheel_contacts="centred"``. Shown in the repr only when not the default.
+        roller_truncation: ``None`` (default): every roller is the whole ellipsoid barrel, so
+            a roller can carry the wheel past its hand-over (the barrels overlap). A number
+            ``m >= 0`` (opt-in, with ``wheel_contacts="deepest"`` and ellipsoid rollers): the
+            rollers are truncated like a real Mecanum wheel's -- a roller contact whose point
+            lies further than ``(1 + m) s_h`` from the roller centre along the roller axis is
+            dropped after the collision stage (before the choice of the deepest), ``s_h`` the
+            axial position of the contact at the level-floor hand-over
+            (:meth:`~cmd_env.mujoco.geometry.RollerGeometry.handover_axial`, 9.39 mm for the
+            paper's wheel at 12 rollers). Without it a tilt of the axle (roll) shifts every
+            hand-over towards the lower end of the barrels and so the mean contact along the
+            axle, by ~0.28 mm per mrad of roll (docs/mujoco.md "Fig 5 and the untruncated
+            barrels"). Shown in the repr only when set.
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """
@@ -253,6 +268,7 @@ class MujocoOptions:
     wheel_contacts: str = "all"
     # (repr only when not the default: reports headed by the options' repr stay as they were)
     rollers: str = field(default="jointed", repr=False)
+    roller_truncation: float | None = field(default=None, repr=False)
 
     def __post_init__(self):
         def chk(name, ok, allowed):
@@ -311,6 +327,15 @@ class MujocoOptions:
         chk("rollers", _choice(self.rollers, ROLLERS), f"one of {ROLLERS}")
         chk("rollers", not (self.rollers == "jointless" and self.wheel_contacts == "centred"),
             "'jointed' with wheel_contacts='centred' (the centred tread has no roller contacts)")
+        if self.roller_truncation is not None:
+            chk("roller_truncation", _finite(self.roller_truncation) and 0 <= self.roller_truncation <= 1,
+                "None or a margin 0 <= m <= 1 (the kept length of a roller over its hand-over length)")
+            chk("roller_truncation", self.wheel_contacts == "deepest",
+                "None unless wheel_contacts='deepest' (a truncated roller is chosen among the "
+                "deepest contacts of its wheel)")
+            chk("roller_truncation", self.roller_shape == "ellipsoid",
+                "None unless roller_shape='ellipsoid' (spheres have no axis to truncate)")
+            object.__setattr__(self, "roller_truncation", float(self.roller_truncation))
         chk("suspension_damping_ratio", _finite(self.suspension_damping_ratio) and self.suspension_damping_ratio >= 0,
             ">= 0")
         # store plain Python types (numpy scalars are accepted on input)
@@ -342,7 +367,11 @@ _generated_repr = MujocoOptions.__repr__
 
 def _options_repr(self) -> str:
     s = _generated_repr(self)
-    return s if self.rollers == "jointed" else f"{s[:-1]}, rollers={self.rollers!r})"
+    if self.rollers != "jointed":
+        s = f"{s[:-1]}, rollers={self.rollers!r})"
+    if self.roller_truncation is not None:
+        s = f"{s[:-1]}, roller_truncation={self.roller_truncation!r})"
+    return s
 
 
 MujocoOptions.__repr__ = _options_repr

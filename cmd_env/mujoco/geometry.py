@@ -87,6 +87,26 @@ class RollerGeometry:
         qzz = self.b**2 + (self.A**2 - self.b**2) * math.sin(a) ** 2 * np.sin(beta) ** 2
         return -(self.A**2 - self.b**2) * math.cos(a) * math.sin(a) * np.sin(beta) / np.sqrt(qzz)
 
+    def contact_axial(self, beta, alpha=None) -> np.ndarray:
+        """Position of the lowest point of the roller at ``beta`` along the roller's own axis,
+        from the roller centre [m] (the axial coordinate of the support point along -z):
+
+            s = -A^2 sin(alpha) sin(beta) / sqrt(Q_zz)
+
+        ``alpha`` (signed) defaults to the design angle. ``0`` for spheres (no axis)."""
+        a = self.alpha if alpha is None else alpha
+        beta = np.asarray(beta, dtype=float)
+        if self.shape == "sphere":
+            return np.zeros_like(beta)
+        qzz = self.b**2 + (self.A**2 - self.b**2) * math.sin(a) ** 2 * np.sin(beta) ** 2
+        return -self.A**2 * math.sin(a) * np.sin(beta) / np.sqrt(qzz)
+
+    def handover_axial(self) -> float:
+        """``|s|`` of the lowest point at the roller hand-over ``beta = pi / N`` [m]: where along
+        its axis a roller stops carrying the wheel on a level floor -- the end of a real,
+        truncated roller (``MujocoOptions.roller_truncation``)."""
+        return float(abs(self.contact_axial(math.pi / self.n_rollers)))
+
     def wheel_height(self, theta) -> np.ndarray:
         """Axle height of a wheel at absolute wheel angle ``theta`` (envelope of all rollers)."""
         beta = self.active_beta(theta)

@@ -104,6 +104,11 @@ class MujocoCMD:
             self._deepest = self.options.wheel_contacts == "deepest"
             #: power of the last applied roller drag [W] (<= 0)
             self.roller_drag_power = np.zeros(1)
+        # roller_truncation: a roller contact beyond (1 + m) s_h along its roller's axis is
+        # dropped (_truncate_contacts), per wheel
+        self._truncate = self.options.roller_truncation is not None
+        self._s_max = np.array([(1.0 + (self.options.roller_truncation or 0.0)) * g.handover_axial()
+                                for g in self.geometries])
         self._bind_buffers()
         self.z_offset = 0.0
         self._phi = 0.0
@@ -301,7 +306,7 @@ class MujocoCMD:
             k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._island,
                      self._deepest, self._ncon_ref, self._cptr_ref, cv, self._cgeom, self._cpos,
                      dist, raw, stride, fr, fc, d.geom_xmat, MU_FREE, self.index.n_rollers,
-                     self._best, d.cvel, d.subtree_com, m.body_rootid, d.xipos, self._kvr_c,
+                     self._best, self._truncate, self._s_max, d.geom_xpos, d.cvel, d.subtree_com, m.body_rootid, d.xipos, self._kvr_c,
                      self.roller_drag_power, self._torque_rf, *self._args)
             if k >= 0:
                 return
@@ -361,12 +366,16 @@ class MujocoCMD:
         if self._jointless:
             self._jointless_contacts(check)
             return
-        if n < 2:
+        if n < 2 and not (n and self._truncate):
             return
         if self._cview is None or (check and _fast.contact_address(d) != self._cview):
             self._check_contacts()
-        k = _fast.one_contact_per_wheel(n, self._cgeom, self._cdist, self._craw, self._cstride,
-                                        self._geom_roller, self.index.n_rollers, self._best)
+        k = n
+        if self._truncate:
+            k = self._truncate_contacts(n)
+        if k >= 2:
+            k = _fast.one_contact_per_wheel(k, self._cgeom, self._cdist, self._craw, self._cstride,
+                                            self._geom_roller, self.index.n_rollers, self._best)
         if k != n:
             m = self.model
             d.ncon = k
@@ -374,6 +383,15 @@ class MujocoCMD:
             if self._island:
                 mujoco.mj_island(m, d)
             mujoco.mj_projectConstraint(m, d)
+
+    def _truncate_contacts(self, n: int) -> int:
+        """``roller_truncation``: drop the roller contacts beyond a truncated roller's end
+        (:func:`cmd_env.mujoco._fast.truncate_roller_contacts`) from the first ``n``; returns
+        the new count (the caller sets ``data.ncon`` and rebuilds the constraints)."""
+        d = self.data
+        return _fast.truncate_roller_contacts(n, self._cgeom, self._cpos, self._craw, self._cstride,
+                                              self._geom_roller, self.index.n_rollers, d.geom_xpos,
+                                              d.geom_xmat, self._s_max)
 
     def _centre_contacts(self, check: bool = True) -> None:
         """``wheel_contacts="centred"``: after the collision stage, turn each tread contact's
@@ -412,6 +430,8 @@ class MujocoCMD:
         if self._cview is None or (check and (int(self._cptr_ref[0]) if self._compiled
                                               else _fast.contact_address(d)) != self._cview):
             self._check_contacts()
+        if self._truncate:
+            d.ncon = n = self._truncate_contacts(n)
         if self._deepest and n >= 2:
             d.ncon = n = _fast.one_contact_per_wheel(n, self._cgeom, self._cdist, self._craw,
                                                      self._cstride, self._geom_roller,
