@@ -194,3 +194,23 @@ def test_centred_wheel_roller_axis_does_not_pitch_with_the_body():
             assert t1 == pytest.approx(math.cos(a) * x + math.sin(a) * y, abs=1e-6)
             seen += 1
         assert seen == P.n_w
+
+
+def test_truncation_compiled_period_equals_the_python_loop():
+    """The truncation runs in the compiled jointless period and in the Python loop: the same
+    trajectory bit for bit (a second implementation of the same steps); and it changes this
+    turning, strafing run (some contact was beyond a roller's end)."""
+    def run(**o):
+        o = {"roller_truncation": 0.0, **o}
+        s = MujocoCMD(P, **CANDIDATE, **o)
+        s.set_state(np.zeros(4), np.array([0.5, 1.0, 3.0, 0.0]))
+        rng = np.random.default_rng(2)
+        for _ in range(20):
+            hold_upright(s)
+            s.step(rng.uniform(-0.3, 0.3, P.n_w), 10)
+        return s.data.qpos.copy(), s.data.qvel.copy()
+
+    a, b = run(), run(compiled_period=False)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    c = run(roller_truncation=None)
+    assert not np.array_equal(a[0], c[0])  # the option changed the run (contacts were dropped)
