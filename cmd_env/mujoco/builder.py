@@ -233,8 +233,9 @@ class MujocoOptions:
             (:meth:`~cmd_env.mujoco.geometry.RollerGeometry.handover_axial`, 9.39 mm for the
             paper's wheel at 12 rollers). Without it a tilt of the axle (roll) shifts every
             hand-over towards the lower end of the barrels and so the mean contact along the
-            axle, by ~0.28 mm per mrad of roll (docs/mujoco.md "Fig 5 and the untruncated
-            barrels"). Shown in the repr only when set.
+            axle, by ~0.28 mm per mrad of roll; truncated, a cambered wheel drops by the full
+            ``roll x 12 mm`` at every hand-over, so Fig 5 falls sooner: not a Fig 5 fix
+            (docs/mujoco.md "Fig 5 on one contact per wheel"). Shown in the repr only when set.
 
     Every field is validated: a wrong value or type raises :class:`ParameterError` naming it.
     """

@@ -306,8 +306,9 @@ class MujocoCMD:
             k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._island,
                      self._deepest, self._ncon_ref, self._cptr_ref, cv, self._cgeom, self._cpos,
                      dist, raw, stride, fr, fc, d.geom_xmat, MU_FREE, self.index.n_rollers,
-                     self._best, self._truncate, self._s_max, d.geom_xpos, d.cvel, d.subtree_com, m.body_rootid, d.xipos, self._kvr_c,
-                     self.roller_drag_power, self._torque_rf, *self._args)
+                     self._best, self._truncate, self._s_max, d.geom_xpos, d.cvel, d.subtree_com,
+                     m.body_rootid, d.xipos, self._kvr_c, self.roller_drag_power, self._torque_rf,
+                     *self._args)
             if k >= 0:
                 return
             self._check_contacts()  # (rebinds: the step's contacts are there)
