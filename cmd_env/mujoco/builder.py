@@ -83,7 +83,8 @@ MU_FREE = float(mujoco.mjMINMU)
 #: docs/mujoco.md "The benchmark model" -- one roller contact per wheel (no overlapping-barrel
 #: scrub), contact-emulated massless rollers (2x cheaper), the pyramidal cone (no lift-off flicker
 #: on rigid barrels), 24 rollers (the hand-over impact's turning drag ~ 1/N) and a stiffer
-#: suspension (its roll moves the contact along the nearly flat barrel: a yaw lever).
+#: suspension (its roll under axial acceleration cambers the wheels: the unloaded end wheel hops
+#: at the hand-overs and loses its axial roller drag, which the lean couples into yaw).
 BENCHMARK_MODEL = {"rollers": "jointless", "wheel_contacts": "deepest", "cone": "pyramidal",
                    "suspension_stiffness": 50000.0, "n_rollers": 24}
 
