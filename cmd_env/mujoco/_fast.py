@@ -362,6 +362,17 @@ def _contact_arena(data):
 
 
 @jit
+def _keep_record(raw, stride, j, c):
+    """Keep contact record ``c`` as record ``j`` of the squeezed contact array (``raw``: its
+    bytes, ``stride`` per record); returns ``j + 1``. Records before ``c`` are already final, so
+    the copy never reads a moved one."""
+    if j != c:
+        for k in range(stride):
+            raw[j * stride + k] = raw[c * stride + k]
+    return j + 1
+
+
+@jit
 def one_contact_per_wheel(ncon, cgeom, cdist, raw, stride, geom_roller, n_rollers, best):
     """Keep one roller contact per wheel, the deepest (smallest ``dist``; the first on a tie),
     and every non-roller contact, in their order: the dropped records are squeezed out of the
@@ -381,10 +392,7 @@ def one_contact_per_wheel(ncon, cgeom, cdist, raw, stride, geom_roller, n_roller
         r = max(geom_roller[cgeom[c, 0]], geom_roller[cgeom[c, 1]])
         if r >= 0 and best[r // n_rollers] != c:
             continue
-        if j != c:  # records before c are already final, so the copy never reads a moved one
-            for k in range(stride):
-                raw[j * stride + k] = raw[c * stride + k]
-        j += 1
+        j = _keep_record(raw, stride, j, c)
     return j
 
 
@@ -406,10 +414,7 @@ def truncate_roller_contacts(ncon, cgeom, cpos, raw, stride, geom_roller, n_roll
                  + (cpos[c, 2] - geom_xpos[g, 2]) * geom_xmat[g, 6])
             if abs(s) > s_max[r // n_rollers]:
                 continue
-        if j != c:  # records before c are already final, so the copy never reads a moved one
-            for k in range(stride):
-                raw[j * stride + k] = raw[c * stride + k]
-        j += 1
+        j = _keep_record(raw, stride, j, c)
     return j
 
 
