@@ -30,11 +30,18 @@ def test_analytic_dissipation_closed_form():
     assert analytic_dissipation((v, 0, 0), P) == pytest.approx(want, rel=1e-12)
 
 
-@pytest.mark.parametrize("cmd", [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0)])
-def test_steady_motion_along_the_axle_agrees_with_the_analytic_drag(cmd):
+@pytest.mark.parametrize("model,cmd", [("reference", (1.0, 0.0, 0.0)), ("reference", (0.0, 1.0, 0.0)),
+                                       ("benchmark", (1.0, 0.0, 0.0)), ("benchmark", (0.0, 1.0, 0.0)),
+                                       ("benchmark", (0.0, 0.0, 4.0))])
+def test_steady_motion_along_the_axle_agrees_with_the_analytic_drag(model, cmd):
     """Issue #10's failure: at v_x = 1 m/s the old model slipped (kin 32 %, drag 0.6x); now the
-    motion holds and the power that holds it is the analytic dissipation within 10 %."""
-    r = steady_motion(P, cmd)
+    motion holds and the power that holds it is the analytic dissipation within 10 % -- in the
+    jointed reference model and in the envs' benchmark model (turning on the spot: the
+    reference model needs 2.4x the analytic power there, the hand-over scrub, tested in
+    test_turning_drag.py; only the benchmark model is held to 10 % there)."""
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
+
+    r = steady_motion(P, cmd, **(BENCHMARK_MODEL if model == "benchmark" else {}))
     assert r.kin_error < TOL_KIN, r.measured
     assert abs(r.power_ratio - 1.0) < TOL_POWER, (r.power_mujoco, r.power_analytic)
     assert r.contact_fraction > 0.99 and r.normal_force_min > 0.5
@@ -165,14 +172,19 @@ def test_paper_controllers_on_mujoco_do_not_fall(name, t_end, ratio):
 
 
 @pytest.mark.slow
-def test_envelope_grid_within_tolerance():
-    """The whole steady grid at the default friction: power within 10 % up to 1.5 m/s."""
+@pytest.mark.parametrize("model", ["reference", "benchmark"])
+def test_envelope_grid_within_tolerance(model):
+    """The whole steady grid at the default friction: power within 10 % up to 1.5 m/s (the
+    benchmark model: everywhere, turning included)."""
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
     from cmd_env.mujoco.fidelity import STEADY_GRID
 
     for label, d, speeds in STEADY_GRID:
         for s in speeds:
             cmd = np.array(d) * s
-            r = steady_motion(P, cmd)
+            r = steady_motion(P, cmd, **(BENCHMARK_MODEL if model == "benchmark" else {}))
+            if model == "benchmark":
+                assert abs(r.power_ratio - 1.0) < TOL_POWER, (label, s, r.power_ratio)
             assert r.kin_error < TOL_KIN, (label, s, r.measured)
             if r.power_analytic > 1.0 and abs(s) <= 1.5:
                 assert abs(r.power_ratio - 1.0) < TOL_POWER, (label, s, r.power_ratio)
