@@ -198,8 +198,9 @@ def test_batch_read_out_equals_the_envs_read_afresh():
                 np.array([[abs(s.roll()), s.wheel_normal_forces().min()] for s in b.sims]),
                 np.array([s.tipped() for s in b.sims]))
 
-    for _ in range(3):
-        b.step(rng.uniform(-0.5, 0.5, (3, P.n_w)))
+    for _ in range(3):  # (+-0.2 N m: every env keeps a wheel load to compare; the benchmark model's
+        # stiff suspension lets a wheel leave the floor at +-0.5 N m from this turning start)
+        b.step(rng.uniform(-0.2, 0.2, (3, P.n_w)))
         got = (*b.get_state(), b.state_derivative(), b.extra_constraints(), b.tipped())
         for x, y in zip(got, fresh()):
             np.testing.assert_array_equal(x, y)

@@ -130,7 +130,9 @@ def test_batch_matches_single_models_and_is_thread_count_independent():
         assert b.tipped().shape == (2,) and b.wheel_normal_forces().shape == (2, 4)
         b.close()
     np.testing.assert_array_equal(outs[0][0], outs[1][0])
-    sim = MujocoCMD(P)
+    from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS
+
+    sim = MujocoCMD(P, **ENV_DEFAULT_OPTIONS)  # the batch's model: the envs' (benchmark) one
     sim.set_state(p0[1], v0[1])
     for _ in range(3):  # what the env backends do in a period: the steps, then mj_forward
         sim.step(tau[1], 10)
