@@ -14,17 +14,18 @@ trajectory of a single env seeded the same way, bit for bit (tested against Gymn
 ``SyncVectorEnv`` of single MuJoCo envs).
 
 Threads: each env is its own :class:`~cmd_env.mujoco.sim.MujocoCMD` (own ``MjModel``: the
-massless-roller emulation writes the roller damping into the model every step). The envs are
-split into ``n_threads`` contiguous chunks, each advanced by one worker of a thread pool. A
+massless-roller emulation writes the roller damping into the model every step). A step runs
+on ``n_threads`` threads -- the calling thread and ``n_threads - 1`` workers of a thread pool --
+each taking the next env not yet taken (dynamic: the envs' periods cost more or less with their
+contacts, so fixed chunks leave a thread idle at the end of a step). A
 period's physics steps are one compiled call that releases the GIL for the whole period
 (:func:`cmd_env.mujoco._fast.advance_current`, ``MujocoOptions.compiled_period``; the Python
 loop, if it is off, releases it per MuJoCo call), with ``finish_period``'s rolling-friction
 torque and ``mj_forward`` inside the same call (``advance(n, finish=True)``); the worker then
-copies the env's raw end-of-period rows (root quaternion -> matrix, xmat, velocities,
-accelerations, wheel normal forces: :meth:`_gather`), overlapping the other workers' physics,
-and after the join one vectorised numpy pass converts them for all envs (:meth:`_convert`: the
-per-env read-out's arithmetic, bit-identical, ~1/6 of its Python time). A batch of one reads
-its env directly (:meth:`_read_out`, cheaper for one). ``mujoco.rollout``
+reads the env's end-of-period state, derivative and constraint rows
+(:meth:`MujocoCMD.read_rows`: one compiled call after three numpy products, bit-identical to
+``get_state``/``body_acceleration``/``roll``/``wheel_normal_forces``), overlapping the other
+workers' physics. ``mujoco.rollout``
 is not used: it cannot run the per-step ``pre_step`` that the model needs between physics
 steps. Results do not depend on ``n_threads`` (each model is stepped by one thread, in order;
 tested).
@@ -36,13 +37,14 @@ pass ``options={"accelerometer_sensor": True}`` to keep it.
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 
-import mujoco
 import numpy as np
 
 from cmd_env.errors import ParameterError, StateShapeError
+from cmd_env.model._fast import jit
 from cmd_env.model.params import CMDParams
 from cmd_env.mujoco.sim import MujocoCMD
 
@@ -52,6 +54,22 @@ ENV_DEFAULT_OPTIONS = {"accelerometer_sensor": False}
 # the MjData fields that make up the simulation state (mj_forward recomputes the rest)
 _DATA_FIELDS = ("time", "qpos", "qvel", "act", "ctrl", "qacc_warmstart", "xfrc_applied", "qfrc_applied",
                 "mocap_pos", "mocap_quat")
+
+
+@jit
+def _torque_flags(tau, tmax, clipped) -> bool:
+    """Whether every torque is finite; ``clipped[i]``: some ``|tau[i, k]| > tmax[i]`` (what the
+    motors' ``ctrlrange`` will clip: ``MujocoCMD.last_clipped``). One compiled call (the step's
+    checks were five numpy calls)."""
+    for i in range(tau.shape[0]):
+        c = False
+        for k in range(tau.shape[1]):
+            t = tau[i, k]
+            if not math.isfinite(t):
+                return False
+            c = c or abs(t) > tmax[i]
+        clipped[i] = c
+    return True
 
 
 class MujocoBatch:
@@ -88,7 +106,6 @@ class MujocoBatch:
         self.render_quality = "fast"
         self._params = [params] * self.n_envs
         self.sims = [self._make(params) for _ in range(self.n_envs)]
-        self._views = [self._views_of(sim) for sim in self.sims]
         self.n_sub = self._substeps(self.sims[0])
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
         self._bad = np.zeros(self.n_envs, dtype=bool)
@@ -98,28 +115,21 @@ class MujocoBatch:
         self._render_index = None
 
     def _start_pool(self):
-        bounds = np.linspace(0, self.n_envs, self.n_threads + 1).round().astype(int)
-        self._chunks = [range(bounds[k], bounds[k + 1]) for k in range(self.n_threads)]
-        self._pool = ThreadPoolExecutor(self.n_threads) if self.n_threads > 1 else None
+        # n_threads - 1 workers: the calling thread is the n-th (see step)
+        self._pool = ThreadPoolExecutor(self.n_threads - 1) if self.n_threads > 1 else None
 
     def _init_readout(self):
         """The end-of-period read-out: state (P, V), ``state_derivative`` rows (D),
-        ``(|roll|, min normal force)`` rows (E); ``_fresh[i]``: row ``i`` is that of env ``i``'s
-        current MuJoCo state (cleared by every state change). After a step the workers gather
-        each env's raw rows (:meth:`_gather`) and :meth:`_convert` turns all of them into
-        P, V, D, E in one vectorised pass."""
+        ``(|roll|, min normal force)`` rows (E), written by each env's worker right after its
+        period (:meth:`_read_out`, compiled: :meth:`MujocoCMD.read_rows`); ``_stale``: the envs
+        whose rows are not those of their current MuJoCo state (every state change adds one;
+        they are read when asked for)."""
         n = self.n_envs
         self._P, self._V, self._D = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 4))
         self._E = np.empty((n, 2))
-        self._fresh = np.zeros(n, dtype=bool)
-        # raw rows (_gather): orientation from the root quaternion (mju_quat2Mat), from xmat,
-        # root position (x, y), root velocity (6), root acceleration (6)
-        self._Rq, self._Rx = np.empty((n, 9)), np.empty((n, 9))
-        self._xy, self._qv, self._qa = np.empty((n, 2)), np.empty((n, 6)), np.empty((n, 6))
-        self._F = np.empty((n, self.n_w))  # wheel normal forces
-        # one env: the per-env read-out in the worker (_read_out) is cheaper than the vectorised
-        # pass's ~40 numpy calls; from two envs on the pass is cheaper (same rows either way)
-        self._vectorised = n >= 2
+        self._stale = set(range(n))
+        self._tmax = np.array([p.tau_max for p in self._params])  # (the torque limits, for the clip flags)
+        self._clipped = np.zeros(n, dtype=bool)
 
     # -------------------------------------------------------------- construction
     def _make(self, params):
@@ -138,9 +148,9 @@ class MujocoBatch:
             if params[j] != self._params[i]:
                 self._params[i] = params[j]
                 self.sims[i] = self._make(params[j])
-                self._views[i] = self._views_of(self.sims[i])
-                self._fresh[i] = False
+                self._stale.add(i)
                 self._lam[i] = params[j].Lambda
+                self._tmax[i] = params[j].tau_max
                 if self._render_index == i:
                     self.close_renderer()
 
@@ -177,13 +187,13 @@ class MujocoBatch:
             self.sims[i].reset()
             self.sims[i].set_state(pi, vi)
             self._bad[i] = False
-            self._fresh[i] = False
+            self._stale.add(i)
 
     def set_state(self, idx, p, v):
         """Change the state of envs ``idx`` mid-episode (pushes)."""
         for i, pi, vi in zip(*self._rows(idx, p, v)):
             self.sims[i].set_state(pi, vi)
-            self._fresh[i] = False
+            self._stale.add(i)
 
     def get_state(self, unwrap: bool = False):
         """``(p, v)``, (n_envs, 4) each (copies); ``unwrap``: continuous headings.
@@ -191,97 +201,35 @@ class MujocoBatch:
         After :meth:`step` the rows are those the workers read at the end of the period (the
         same ``MujocoCMD.get_state`` values, computed in the threads); rows of envs whose
         state was changed since are read now."""
-        self._refresh()
+        if self._stale:
+            self._refresh()
         P, V = self._P.copy(), self._V.copy()
         if unwrap:
             P[:, 2] = [s._phi for s in self.sims]
         return P, V
 
     def _read_out(self, i):
-        """Env ``i``'s end-of-period rows (see :meth:`_init_readout`)."""
-        s = self.sims[i]
-        p, v = s.get_state()
-        self._P[i], self._V[i] = p, v
-        self._D[i] = s.body_acceleration((p, v))
-        self._E[i] = (abs(s.roll()), float(s.wheel_normal_forces().min()))
-        self._fresh[i] = True
-
-    def _gather(self, i):
-        """Env ``i``'s raw end-of-period rows (see :meth:`_init_readout`); what the workers run
-        after each env's period (a few copies: most of the read-out's Python is then one
-        vectorised pass for all envs, :meth:`_convert`, instead of ~30 small numpy calls per env)."""
-        s = self.sims[i]
-        quat, xmat, xy, qvel, qacc = self._views[i]
-        mujoco.mju_quat2Mat(self._Rq[i], quat)
-        self._Rx[i] = xmat
-        self._xy[i] = xy
-        self._qv[i] = qvel
-        self._qa[i] = qacc
-        self._F[i] = s.wheel_normal_forces()
-
-    @staticmethod
-    def _views_of(s):
-        """Views of the ``MjData`` buffers :meth:`_gather` reads (taken once per model: MuJoCo
-        never reallocates them): root quaternion, the pendulum's xmat row, root x y, the root's
-        6 velocities and accelerations."""
-        d, idx = s.data, s.index
-        r, dof = idx.root_qpos, idx.root_dof
-        return (d.qpos[r + 3 : r + 7], d.xmat[idx.pendulum_body], d.qpos[r : r + 2], d.qvel[dof : dof + 6],
-                d.qacc[dof : dof + 6])
-
-    def _convert(self, rows):
-        """P, V, D and the |roll| column of E for env ``rows`` from their gathered raw rows: the
-        arithmetic of :func:`~cmd_env.mujoco.bridge.qpos_qvel_to_state`,
-        :meth:`MujocoCMD.body_acceleration` and :meth:`MujocoCMD.roll`, element for element in
-        the same order, on arrays (the elementwise ``arctan2``/``cos``/``sin``/``arcsin`` give
-        the ``math`` functions' values, the stacked ``matmul`` the per-env ``R @ w``'s -- so the
-        rows are bit-identical to :meth:`_read_out`'s, tested)."""
-        Rq = self._Rq[rows].reshape(-1, 3, 3)
-        qv, qa, xy = self._qv[rows], self._qa[rows], self._xy[rows]
-        # bridge.yaw_pitch_roll_from_mat
-        phi = np.arctan2(Rq[:, 1, 0], Rq[:, 0, 0])
-        c, s = np.cos(phi), np.sin(phi)
-        r11 = -s * Rq[:, 0, 1] + c * Rq[:, 1, 1]
-        theta = np.arctan2(Rq[:, 2, 1], r11)
-        roll = np.arcsin(np.maximum(-1.0, np.minimum(1.0, Rq[:, 2, 0])))
-        # bridge.qpos_qvel_to_state (kinematics.inertial_to_body: c, s as above)
-        vx = c * qv[:, 0] + s * qv[:, 1]
-        vy = -s * qv[:, 0] + c * qv[:, 1]
-        w = np.matmul(Rq, qv[:, 3:6, None])  # (n, 3, 1)
-        w_axle = np.matmul(w[:, :, 0][:, None, :], Rq[:, :, 0][:, :, None])[:, 0, 0]
-        P = np.stack([xy[:, 0], xy[:, 1], phi, theta], axis=1)
-        V = np.stack([vx, vy, w[:, 2, 0], w_axle], axis=1)
-        # MujocoCMD.body_acceleration((p, v)): R from xmat, the heading from p
-        wd = np.matmul(self._Rx[rows].reshape(-1, 3, 3), qa[:, 3:6, None])[:, :, 0]
-        xdd, ydd = qa[:, 0], qa[:, 1]
-        D = np.stack([c * xdd + s * ydd + V[:, 2] * vy, -s * xdd + c * ydd - V[:, 2] * vx, wd[:, 2], qa[:, 3]],
-                     axis=1)
-        self._P[rows], self._V[rows], self._D[rows] = P, V, D
-        self._E[rows, 0] = np.abs(roll)
-        self._E[rows, 1] = self._F[rows].min(axis=1)
-        self._fresh[rows] = True
+        """Env ``i``'s rows (see :meth:`_init_readout`) from its current MuJoCo state."""
+        self.sims[i].read_rows(i, self._P, self._V, self._D, self._E)
+        self._stale.discard(i)
 
     def _refresh(self):
-        if not self._fresh.all():
-            for i in np.nonzero(~self._fresh)[0]:
-                self._read_out(i)
+        for i in sorted(self._stale):
+            self._read_out(i)
 
     # -------------------------------------------------------------- stepping
-    def _advance(self, chunk, tau, clipped):
+    def _advance(self, todo, tau, clipped):
+        """Advance the envs that ``todo`` (an iterator shared by the threads: each env is taken
+        by one thread) yields, each by one period, and read each one out."""
         n_sub = self.n_sub
-        for i in chunk:
+        for i in todo:
             s = self.sims[i]
             s.data.ctrl[s.index.actuators] = tau[i]
             s.last_clipped = bool(clipped[i])
             before = s.warning_count()
             s.advance(n_sub, finish=True)  # (the period and finish_period: one GIL-free call)
             self._bad[i] = s.warning_count() > before
-            # the raw rows here, in the worker (overlapping the other workers' GIL-free
-            # physics); their conversion for all envs at once after the join (_convert)
-            if self._vectorised:
-                self._gather(i)
-            else:
-                self._read_out(i)
+            self._read_out(i)  # (here, in the worker: overlapping the other workers' physics)
 
     def step(self, tau):
         """Advance every env by one control period with torques ``tau`` (n_envs, n_w).
@@ -292,40 +240,50 @@ class MujocoBatch:
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (self.n_envs, self.n_w):
             raise StateShapeError(f"tau must have shape ({self.n_envs}, {self.n_w}); got {tau.shape}")
-        if not np.all(np.isfinite(tau)):
+        clipped = self._clipped
+        if not _torque_flags(tau, self._tmax, clipped):
             raise StateShapeError("tau contains NaN or inf")
-        tmax = np.array([p.tau_max for p in self._params])
-        clipped = np.any(np.abs(tau) > tmax[:, None], axis=1)
+        todo = iter(range(self.n_envs))  # (a range iterator's next() is atomic under the GIL)
         if self._pool is None:
-            self._advance(range(self.n_envs), tau, clipped)
+            self._advance(todo, tau, clipped)
         else:
-            for f in [self._pool.submit(self._advance, c, tau, clipped) for c in self._chunks]:
-                f.result()
-        if self._vectorised:
-            self._convert(slice(None))
-        p, v = self.get_state()
-        p[self._bad] = np.nan
-        v[self._bad] = np.nan
+            # the workers and this thread take the next env from ``todo`` until none is left
+            # (dynamic: an env's period costs more or less with its contacts, so fixed chunks
+            # would leave a thread idle; this thread works instead of waiting for a wake-up)
+            futures = [self._pool.submit(self._advance, todo, tau, clipped) for _ in range(self.n_threads - 1)]
+            try:
+                self._advance(todo, tau, clipped)
+            finally:
+                for f in futures:
+                    f.result()
+        p, v = self._P.copy(), self._V.copy()  # (every env was read out by its worker)
+        if self._bad.any():
+            p[self._bad] = np.nan
+            v[self._bad] = np.nan
         return p, v
 
     def state_derivative(self) -> np.ndarray:
         """(n_envs, 4) ``v_dot`` at the end of the last step (:meth:`MujocoCMD.body_acceleration`)."""
-        self._refresh()
+        if self._stale:
+            self._refresh()
         D = self._D.copy()
-        D[self._bad] = np.nan
+        if self._bad.any():
+            D[self._bad] = np.nan
         return D
 
     def extra_constraints(self) -> np.ndarray:
         """(n_envs, 2) ``(|roll| [rad], smallest wheel normal force [N])`` at the end of the
         last step (:meth:`MujocoCMD.roll`, :meth:`MujocoCMD.wheel_normal_forces`)."""
-        self._refresh()
+        if self._stale:
+            self._refresh()
         return self._E.copy()
 
     # -------------------------------------------------------------- what the analytic state drops
     def tipped(self, threshold: float = 0.2) -> np.ndarray:
         """(n_envs,) bool: ``|roll| > threshold`` (fallen over sideways; ``MujocoCMD.tipped``)."""
         if threshold == 0.2:  # (the envs' call: the |roll| column of the read-out)
-            self._refresh()
+            if self._stale:
+                self._refresh()
             return self._E[:, 0] > 0.2
         return np.array([s.tipped(threshold) for s in self.sims])
 
@@ -348,8 +306,7 @@ class MujocoBatch:
         d = self.__dict__.copy()
         d["_data"] = [{k: np.array(getattr(s.data, k)) for k in _DATA_FIELDS} for s in self.sims]
         d["_phi"] = [s._phi for s in self.sims]
-        for k in ("sims", "_views", "_pool", "_chunks", "_renderer", "_P", "_V", "_D", "_E", "_fresh", "_Rq", "_Rx",
-                  "_xy", "_qv", "_qa", "_F"):
+        for k in ("sims", "_pool", "_renderer", "_P", "_V", "_D", "_E", "_stale", "_tmax", "_clipped"):
             d.pop(k, None)
         return d
 
@@ -359,7 +316,6 @@ class MujocoBatch:
         self._renderer = None
         self._render_index = None
         self.sims = [self._make(p) for p in self._params]
-        self._views = [self._views_of(sim) for sim in self.sims]
         self._init_readout()
         for s, fields, phi in zip(self.sims, data, phis):
             for k, val in fields.items():

@@ -133,6 +133,17 @@ def qpos_qvel_to_state(built, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.nd
     return p, v
 
 
+def body_frame_acceleration(phi, v_x, v_y, phi_dot, x_ddot, y_ddot, alpha_world_z, alpha_x):
+    """``(v_x_dot, v_y_dot, phi_ddot, theta_p_ddot)`` from the free joint's accelerations: the world
+    linear acceleration ``(x_ddot, y_ddot)`` of B, the angular acceleration ``alpha`` (its world
+    z component ``(R alpha)_z`` and its local x component, about the axle) and the state's
+    ``phi``, ``v_x``, ``v_y``, ``phi_dot``; ``c, s = cos, sin phi``: ``v_x_dot = c x_ddot + s
+    y_ddot + phi_dot v_y``, ``v_y_dot = -s x_ddot + c y_ddot - phi_dot v_x``. Exact for zero roll,
+    like :func:`qpos_qvel_to_state` (``MujocoCMD.body_acceleration``; compiled in its read-out)."""
+    c, s = np.cos(phi), np.sin(phi)
+    return c * x_ddot + s * y_ddot + phi_dot * v_y, -s * x_ddot + c * y_ddot - phi_dot * v_x, alpha_world_z, alpha_x
+
+
 def roll_from_qpos(built, qpos: np.ndarray) -> float:
     """Roll of the pendulum in ``qpos`` [rad]: the tilt of the axle out of the floor plane.
 

@@ -20,8 +20,10 @@ from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model.params import CMDParams
 from cmd_env.model.validation import check_last_dim
 from cmd_env.mujoco import _fast
-from cmd_env.mujoco.bridge import (qpos_qvel_to_state, roll_from_qpos, set_analytic_pose,
-                                   state_to_qpos_qvel)
+from cmd_env.model._fast import jit
+from cmd_env.model.kinematics import inertial_to_body
+from cmd_env.mujoco.bridge import (body_frame_acceleration, qpos_qvel_to_state, roll_from_qpos,
+                                   set_analytic_pose, state_to_qpos_qvel, yaw_pitch_roll_from_mat)
 from cmd_env.mujoco.builder import MU_FREE, BuiltModel, MujocoOptions, build, roller_geometries
 from cmd_env.mujoco.sensors import CMDSensors
 
@@ -36,6 +38,43 @@ _STAGE_POS = int(mujoco.mjtStage.mjSTAGE_POS)
 #: MuJoCo's warnings of a numerical blow-up (it resets the data when one occurs)
 _BAD_WARNINGS = tuple(int(k) for k in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
                                        mujoco.mjtWarning.mjWARN_BADQPOS))
+
+
+_yaw_pitch_roll = jit(yaw_pitch_roll_from_mat)  # (the bridge's functions, compiled: one definition)
+_inertial_to_body = jit(inertial_to_body)
+_body_frame_acceleration = jit(body_frame_acceleration)
+
+
+@jit
+def _read_rows(R, qvel, qacc, q_xy, w, w_axle, alpha_world, forces, i, P, V, D, E):
+    """:meth:`MujocoCMD.read_rows`' arithmetic: ``qpos_qvel_to_state`` from the orientation
+    ``R`` (root quaternion), ``R @ w_local`` = ``w`` and its axle component ``w_axle``;
+    ``body_acceleration`` from ``alpha_world = R_xmat @ alpha``; ``|roll|`` and the smallest
+    wheel normal force (NaN if any is NaN, as numpy's ``min``)."""
+    phi, theta, roll = _yaw_pitch_roll(R)
+    vx, vy = _inertial_to_body(phi, qvel[0], qvel[1])
+    P[i, 0] = q_xy[0]
+    P[i, 1] = q_xy[1]
+    P[i, 2] = phi
+    P[i, 3] = theta
+    V[i, 0] = vx
+    V[i, 1] = vy
+    V[i, 2] = w[2]
+    V[i, 3] = w_axle
+    a0, a1, a2, a3 = _body_frame_acceleration(phi, vx, vy, w[2], qacc[0], qacc[1], alpha_world[2], qacc[3])
+    D[i, 0] = a0
+    D[i, 1] = a1
+    D[i, 2] = a2
+    D[i, 3] = a3
+    f = forces[0]
+    for k in range(1, forces.shape[0]):
+        if f != f:
+            break
+        g = forces[k]
+        if g != g or g < f:
+            f = g
+    E[i, 0] = abs(roll)
+    E[i, 1] = f
 
 
 class MujocoCMD:
@@ -191,9 +230,8 @@ class MujocoCMD:
 
     def _track_heading(self) -> None:
         # the heading of qpos_qvel_to_state (atan2 of the axle's floor projection), alone
-        r = self.index.root_qpos
         R = self._R9
-        mujoco.mju_quat2Mat(R, self._qpos[r + 3 : r + 7])
+        mujoco.mju_quat2Mat(R, self._quat)
         self._phi += math.remainder(math.atan2(R[3], R[0]) - self._phi, 2.0 * math.pi)
 
     # ------------------------------------------------------------------ stepping
@@ -509,12 +547,25 @@ class MujocoCMD:
         r = self.index.root_dof
         R = d.xmat[self.index.pendulum_body].reshape(3, 3)
         p, v = self.get_state() if state is None else state
-        c, s = np.cos(p[2]), np.sin(p[2])
         xdd, ydd = float(d.qacc[r]), float(d.qacc[r + 1])
         alpha = np.asarray(d.qacc[r + 3:r + 6], dtype=float)
         wd = R @ alpha
-        vx, vy, phid = v[0], v[1], v[2]
-        return np.array([c * xdd + s * ydd + phid * vy, -s * xdd + c * ydd - phid * vx, wd[2], alpha[0]])
+        return np.array(body_frame_acceleration(p[2], v[0], v[1], v[2], xdd, ydd, wd[2], alpha[0]))
+
+    def read_rows(self, i: int, P, V, D, E) -> None:
+        """Row ``i`` of ``P``, ``V`` (:meth:`get_state`), ``D`` (:meth:`body_acceleration`) and
+        ``E`` (``(|roll()|, min wheel_normal_forces())``) from the current data -- the same values
+        bit for bit (tested), in one compiled call after three numpy products: what the batched
+        backend reads at the end of every control period. The arithmetic is that of
+        :func:`~cmd_env.mujoco.bridge.qpos_qvel_to_state` (:func:`~cmd_env.mujoco.bridge.yaw_pitch_roll_from_mat`,
+        :func:`~cmd_env.model.kinematics.inertial_to_body`) and
+        :func:`~cmd_env.mujoco.bridge.body_frame_acceleration`, compiled from those functions;
+        the matrix products stay numpy's (``R @ w``, its BLAS rounding), as there."""
+        R9, R, axle, quat, q_xy, qv_ang, Rx, qa_ang = self._rows_views
+        mujoco.mju_quat2Mat(R9, quat)
+        w = R @ qv_ang
+        _read_rows(R, self._root_qvel, self._root_qacc, q_xy, w, float(w @ axle), Rx @ qa_ang,
+                   self.wheel_normal_forces(), i, P, V, D, E)
 
     def warning_count(self) -> int:
         """How many times MuJoCo has flagged a numerical blow-up (bad qpos/qvel/qacc: it then
@@ -575,7 +626,8 @@ class MujocoCMD:
         self._ints_rf = ints.copy()
         self._ints_rf[_fast.I_FLAGS] = _fast.ROLLING_FRICTION
         floats = np.array([self.params.k_vr, self.params.k_rw], dtype=float)
-        self._qpos = d.qpos
+        r, dof = idx.root_qpos, idx.root_dof
+        self._quat = d.qpos[r + 3 : r + 7]  # (the root quaternion)
         self._R9 = np.zeros(9)
         self._args = (d.xpos, d.xmat, d.qvel, m.dof_damping, d.xfrc_applied, self._geom_roller,
                       self._roller_body.astype(np.int64), self._roller_dofs.astype(np.int64),
@@ -599,6 +651,12 @@ class MujocoCMD:
             self._warn_ref = _fast.warning_numbers(d)
             self._f6 = np.zeros(6)
             self._icode = _fast.INTEGRATOR_CODE[self.options.integrator]
+        # the read-out (read_rows): views of the buffers it reads (MuJoCo never reallocates them)
+        R9 = np.zeros(9)
+        R = R9.reshape(3, 3)
+        self._rows_views = (R9, R, R[:, 0], self._quat, d.qpos[r : r + 2], d.qvel[dof + 3 : dof + 6],
+                            d.xmat[idx.pendulum_body].reshape(3, 3), d.qacc[dof + 3 : dof + 6])
+        self._root_qvel, self._root_qacc = d.qvel[dof : dof + 6], d.qacc[dof : dof + 6]
 
     def _check_contacts(self) -> None:
         """(Re)bind the contact views if there are contacts and they are unbound or moved."""

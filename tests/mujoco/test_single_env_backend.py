@@ -114,10 +114,12 @@ def test_single_mujoco_env_equals_the_single_model_backend(monkeypatch, task):
     ref.close()
 
 
-def test_vectorised_read_out_equals_the_per_env_read_out_on_random_states():
-    """``MujocoBatch._convert`` (all envs in one numpy pass) against ``_read_out`` (per env:
-    ``qpos_qvel_to_state``, ``body_acceleration``, ``roll``), bit for bit, on random orientations
-    (any heading, pitch and roll, also upside down), velocities and accelerations."""
+def test_compiled_read_out_equals_the_per_call_readers_on_random_states():
+    """``MujocoCMD.read_rows`` (what the batch reads at the end of every period: one compiled call)
+    against the per-call readers ``get_state`` (``bridge.qpos_qvel_to_state``),
+    ``body_acceleration``, ``roll`` and ``wheel_normal_forces`` (Python), bit for bit, on random
+    orientations (any heading, pitch and roll, also upside down), velocities and accelerations,
+    and through the batch (``MujocoBatch`` rows after a state change)."""
     import mujoco
 
     n = 6
@@ -131,12 +133,27 @@ def test_vectorised_read_out_equals_the_per_env_read_out_on_random_states():
             d.qpos[r : r + 3] = rng.uniform(-5, 5, 3)
             d.qvel[:] = rng.standard_normal(d.qvel.shape)
             mujoco.mj_forward(s.model, d)
-        for i in range(n):
-            b._gather(i)
-        b._convert(slice(None))
-        got = (b._P.copy(), b._V.copy(), b._D.copy(), b._E.copy())
-        for i in range(n):
-            b._read_out(i)
-        for x, y in zip(got, (b._P, b._V, b._D, b._E)):
-            np.testing.assert_array_equal(x, y)
+        Pr, Vr, Dr, Er = (np.full((n, k), np.nan) for k in (4, 4, 4, 2))
+        for i, s in enumerate(b.sims):
+            s.read_rows(i, Pr, Vr, Dr, Er)
+            p, v = s.get_state()
+            _same(Pr[i], p)
+            _same(Vr[i], v)
+            _same(Dr[i], s.body_acceleration())
+            _same(Er[i], [abs(s.roll()), s.wheel_normal_forces().min()])
     b.close()
+
+
+def test_compiled_read_out_takes_the_smallest_force_and_propagates_nan():
+    """The lift-off column is numpy's ``min`` of the wheel forces: the smallest, NaN if any is
+    NaN (a blown-up state must not read as a valid force)."""
+    from cmd_env.mujoco.sim import _read_rows
+
+    R = np.eye(3)
+    z3, z6 = np.zeros(3), np.zeros(6)
+    for forces in ([3.0, 1.0, 2.0, 0.5], [0.5, 3.0, 1.0, 2.0], [3.0, np.nan, 1.0, 2.0], [np.nan, 1.0, 2.0, 0.0],
+                   [1.0, 2.0, 0.0, np.nan], [2.0, 2.0]):
+        f = np.array(forces)
+        P4, E2 = np.zeros((1, 4)), np.zeros((1, 2))
+        _read_rows(R, z6, z6, z3[:2], z3, 0.0, z3, f, 0, P4, P4.copy(), P4.copy(), E2)
+        _same(E2[0, 1], f.min())
