@@ -2,7 +2,13 @@
 
 Everything runs in this one process; timed blocks are interleaved (baseline, model, baseline,
 ...) so that load from other processes hits all rows alike, and every ratio is the median of
-per-round ratios against the named baseline of the same round.
+per-round ratios against the named baseline of the same round. Every block starts with one
+untimed call (the first call after another row's block pays for cold caches and sleeping pool
+threads); the batched rows time ``periods // 4`` batch steps per block, and the batches restart
+with the single models. The threaded rows need a free core per thread: the CPU that other
+processes used during their blocks is measured (``/proc/stat`` minus this process) and printed --
+on a machine shared with other jobs (their cgroups get their CPU share whatever our ``nice``),
+2 threads run no faster than 1 (measured: 0.9-1.0x with one core taken, 1.6-1.8x idle).
 
 Rows (per control period of the CMD envs, 10 ms; InvertedPendulum-v5's env step is 2 mj_steps
 of its own 0.02 s timestep... its ``frame_skip`` -- whatever gymnasium does in ``env.step``):
@@ -53,17 +59,42 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import mujoco  # noqa: E402
 
 
-def _timed(fn, n: int) -> float:
-    """Seconds per call of ``fn`` over ``n`` calls."""
+def _busy_ticks():
+    """Clock ticks the whole machine spent busy (``/proc/stat``: all CPUs, not idle or iowait),
+    or None where there is no ``/proc/stat``."""
+    try:
+        with open("/proc/stat") as f:
+            t = [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return sum(t[:8]) - t[3] - t[4]
+
+
+_OTHER: dict = {}  # row -> CPU cores that other processes used during its timed blocks
+
+
+def _timed(fn, n: int, row: str | None = None) -> float:
+    """Seconds per call of ``fn`` over ``n`` calls, after one untimed call (the first call after
+    another row's block pays for caches and idle threads that the steady state does not).
+    ``row``: also record the CPU (in cores) that other processes used meanwhile (the machine's
+    busy time from ``/proc/stat`` minus this process's CPU time) in ``_OTHER[row]``: a threaded
+    row can only scale when that is ~0."""
+    fn()
+    b0, c0 = _busy_ticks(), time.process_time()
     t0 = time.perf_counter()
     for _ in range(n):
         fn()
-    return (time.perf_counter() - t0) / n
+    t = time.perf_counter() - t0
+    b1, c1 = _busy_ticks(), time.process_time()
+    if row is not None and b0 is not None:
+        _OTHER.setdefault(row, []).append(max(0.0, ((b1 - b0) / os.sysconf("SC_CLK_TCK") - (c1 - c0)) / t))
+    return t / n
 
 
 def _cpu_timed(fn, n: int) -> float:
     """CPU seconds of this thread per call of ``fn`` (for code that runs on the calling thread
     alone: the time slices other processes take on a shared machine do not count)."""
+    fn()
     t0 = time.thread_time()
     for _ in range(n):
         fn()
@@ -208,11 +239,19 @@ def main(argv=None) -> int:
                             "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl")}
     cpu = {k: [] for k in ("nogil", "batch1", "venv1", "env")}
     n = args.periods
+    def restart_batches():
+        for b in (batch, batch1):
+            b.reset_state(np.arange(args.batch), np.zeros((args.batch, 4)),
+                          np.tile([0.3, 0.2, 0.5, 0.0], (args.batch, 1)) + 0.01 * rng.standard_normal((args.batch, 4)))
+
+    # batched rows: blocks of nb steps (each step is N env steps; one untimed step first, see _timed)
+    nb = max(2, args.periods // 4)
     for r in range(args.rounds):
         if r % 2 == 0:  # keep the robots near the start (they drift at constant torque)
             restart(sim)
             restart(sim_py)
             restart(sim_jl)
+            restart_batches()
         rows["ip_env"].append(_timed(ip_env, 10 * n))
         rows["ip_mj"].append(_timed(lambda: mujoco.mj_step(ipm, ipd), 10 * n))
         rows["cmd"].append(_timed(cmd_step, n))
@@ -221,17 +260,17 @@ def main(argv=None) -> int:
         rows["cmd_jl"].append(_timed(cmd_jl, n))
         rows["cmd_jl_bare"].append(_timed(cmd_jl_bare, n))
         rows["env_jl"].append(_timed(env_jl, n))
-        rows["batch"].append(_timed(lambda: batch.step(TB), max(1, n // 8)) / args.batch)
-        rows["batch1"].append(_timed(lambda: batch1.step(TB), max(1, n // 8)) / args.batch)
-        rows["env"].append(_timed(env_step, n))
+        rows["batch"].append(_timed(lambda: batch.step(TB), nb, "batch") / args.batch)
+        rows["batch1"].append(_timed(lambda: batch1.step(TB), nb, "batch1") / args.batch)
+        rows["env"].append(_timed(env_step, n, "env"))
         rows["env_old"].append(_timed(env_old, n))
-        rows["venv"].append(_timed(lambda: venv.step(a_v), max(1, n // 8)) / args.batch)
-        rows["nogil"].append(_timed(nogil_part, max(1, n // 8)) / args.batch)
-        rows["venv1"].append(_timed(venv_serial, max(1, n // 8)) / args.batch)
+        rows["venv"].append(_timed(lambda: venv.step(a_v), nb, "venv") / args.batch)
+        rows["nogil"].append(_timed(nogil_part, nb) / args.batch)
+        rows["venv1"].append(_timed(venv_serial, nb) / args.batch)
         # the same serial blocks in CPU time (load-robust shares)
-        cpu["nogil"].append(_cpu_timed(nogil_part, max(1, n // 8)))
-        cpu["batch1"].append(_cpu_timed(lambda: batch1.step(TB), max(1, n // 8)))
-        cpu["venv1"].append(_cpu_timed(venv_serial, max(1, n // 8)))
+        cpu["nogil"].append(_cpu_timed(nogil_part, nb))
+        cpu["batch1"].append(_cpu_timed(lambda: batch1.step(TB), nb))
+        cpu["venv1"].append(_cpu_timed(venv_serial, nb))
         cpu["env"].append(_cpu_timed(env_step, n))
     per = {k: np.array(v) for k, v in rows.items()}
     base = per["ip_env"]
@@ -283,6 +322,13 @@ def main(argv=None) -> int:
         f"{float(np.median(per['env'] / per['venv'])):.2f}x env steps/s (target >= 1.8x) -> "
         f"{'MET' if np.median(per['env'] / per['venv']) >= 1.8 else 'NOT MET'}",
     ]
+    if _OTHER:
+        oth = {k: np.array(v) for k, v in _OTHER.items()}
+        lines.append("CPU used by other processes during the timed blocks (cores of " f"{os.cpu_count()}; median / max "
+                     "over rounds; /proc/stat minus this process): "
+                     + ", ".join(f"{k} {np.median(v):.2f} / {v.max():.2f}" for k, v in oth.items())
+                     + f" -> the {args.threads}-thread rows can show their scaling only where that is ~0"
+                     f" (load average at the end {os.getloadavg()[0]:.1f})")
     # load-robust view of the threads: the GIL-free share f of a serial batched step (the
     # physics, in one compiled call + mj_forward per env) bounds T threads at 1 / (1 - f + f / T)
     for k, label in (("batch1", "MujocoBatch.step"), ("venv1", "make_vec env.step")):
