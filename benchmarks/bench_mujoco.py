@@ -6,9 +6,10 @@ per-round ratios against the named baseline of the same round. Every block start
 untimed call (the first call after another row's block pays for cold caches and sleeping pool
 threads); the batched rows time ``periods // 4`` batch steps per block, and the batches restart
 with the single models. The threaded rows need a free core per thread: the CPU that other
-processes used during their blocks is measured (``/proc/stat`` minus this process) and printed --
-on a machine shared with other jobs (their cgroups get their CPU share whatever our ``nice``),
-2 threads run no faster than 1 (measured: 0.9-1.0x with one core taken, 1.6-1.8x idle).
+processes used during their blocks (``/proc/stat`` minus this process) and the vCPU steal time
+are measured and printed -- on a machine shared with other jobs (their cgroups get their CPU share
+whatever our ``nice``), or a VM whose host does not run both vCPUs at once (steal), 2 threads run
+no faster than 1 (measured: 0.9-1.0x with one core taken or ~0.7 cores stolen, 1.6-1.8x idle).
 
 Rows (per control period of the CMD envs, 10 ms; InvertedPendulum-v5's env step is 2 mj_steps
 of its own 0.02 s timestep... its ``frame_skip`` -- whatever gymnasium does in ``env.step``):
@@ -60,25 +61,27 @@ import mujoco  # noqa: E402
 
 
 def _busy_ticks():
-    """Clock ticks the whole machine spent busy (``/proc/stat``: all CPUs, not idle or iowait),
-    or None where there is no ``/proc/stat``."""
+    """``(busy, steal)`` clock ticks of the whole machine (``/proc/stat``, all CPUs: busy = user,
+    nice, system, irq, softirq; steal = time the hypervisor ran something else while a vCPU
+    wanted to run), or None where there is no ``/proc/stat``."""
     try:
         with open("/proc/stat") as f:
             t = [int(x) for x in f.readline().split()[1:]]
     except (OSError, ValueError):
         return None
-    return sum(t[:8]) - t[3] - t[4]
+    return sum(t[:7]) - t[3] - t[4], t[7]
 
 
-_OTHER: dict = {}  # row -> CPU cores that other processes used during its timed blocks
+_OTHER: dict = {}  # row -> (CPU cores other processes used, vCPU steal in cores) during its timed blocks
 
 
 def _timed(fn, n: int, row: str | None = None) -> float:
     """Seconds per call of ``fn`` over ``n`` calls, after one untimed call (the first call after
     another row's block pays for caches and idle threads that the steady state does not).
-    ``row``: also record the CPU (in cores) that other processes used meanwhile (the machine's
-    busy time from ``/proc/stat`` minus this process's CPU time) in ``_OTHER[row]``: a threaded
-    row can only scale when that is ~0."""
+    ``row``: also record in ``_OTHER[row]`` the CPU (in cores) that other processes used meanwhile
+    (the machine's busy time from ``/proc/stat`` minus this process's CPU time) and the vCPU steal
+    time (a virtual machine whose host does not run both vCPUs at once): a threaded row can only
+    scale when both are ~0."""
     fn()
     b0, c0 = _busy_ticks(), time.process_time()
     t0 = time.perf_counter()
@@ -87,7 +90,8 @@ def _timed(fn, n: int, row: str | None = None) -> float:
     t = time.perf_counter() - t0
     b1, c1 = _busy_ticks(), time.process_time()
     if row is not None and b0 is not None:
-        _OTHER.setdefault(row, []).append(max(0.0, ((b1 - b0) / os.sysconf("SC_CLK_TCK") - (c1 - c0)) / t))
+        hz = os.sysconf("SC_CLK_TCK")
+        _OTHER.setdefault(row, []).append((max(0.0, ((b1[0] - b0[0]) / hz - (c1 - c0)) / t), (b1[1] - b0[1]) / hz / t))
     return t / n
 
 
@@ -324,10 +328,10 @@ def main(argv=None) -> int:
     ]
     if _OTHER:
         oth = {k: np.array(v) for k, v in _OTHER.items()}
-        lines.append("CPU used by other processes during the timed blocks (cores of " f"{os.cpu_count()}; median / max "
-                     "over rounds; /proc/stat minus this process): "
-                     + ", ".join(f"{k} {np.median(v):.2f} / {v.max():.2f}" for k, v in oth.items())
-                     + f" -> the {args.threads}-thread rows can show their scaling only where that is ~0"
+        lines.append("CPU used by other processes / vCPU steal during the timed blocks (cores of " f"{os.cpu_count()}; "
+                     "medians over rounds; /proc/stat minus this process): "
+                     + ", ".join(f"{k} {np.median(v[:, 0]):.2f} / {np.median(v[:, 1]):.2f}" for k, v in oth.items())
+                     + f" -> the {args.threads}-thread rows can show their scaling only where both are ~0"
                      f" (load average at the end {os.getloadavg()[0]:.1f})")
     # load-robust view of the threads: the GIL-free share f of a serial batched step (the
     # physics, in one compiled call + mj_forward per env) bounds T threads at 1 / (1 - f + f / T)
