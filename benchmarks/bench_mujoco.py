@@ -16,7 +16,9 @@ of its own 0.02 s timestep... its ``frame_skip`` -- whatever gymnasium does in `
 
 * ``InvertedPendulum-v5 env.step`` -- the baseline (gymnasium, zero action).
 * ``InvertedPendulum-v5 mj_step`` -- its bare model, for reference.
-* ``CMD MujocoCMD.step (one 10 ms period)`` -- what the MuJoCo backend does per env step:
+* ``CMD MujocoCMD.step (one 10 ms period)`` -- the jointed reference model (``MujocoCMD``'s
+  defaults) and the benchmark model the envs step (``BENCHMARK_MODEL``); what the MuJoCo backend
+  does per env step:
   ``n_sub = 10 ms / timestep`` physics steps with the per-step ``pre_step`` (massless rollers,
   rolling-friction torque), then ``get_state``. Target: >= 0.15x the baseline env step.
 * ``CMD MujocoCMD.step, Python loop`` -- the same with ``compiled_period=False``: the physics
@@ -158,8 +160,11 @@ def main(argv=None) -> int:
         sim.step(tau, n_sub)
         sim.get_state()
 
-    # the exploratory jointless-roller model (MujocoOptions.rollers="jointless"; docs/mujoco.md)
-    sim_jl = MujocoCMD(params, rollers="jointless", **mo)
+    # the benchmark model the envs step (BENCHMARK_MODEL: jointless rollers, 24 per wheel, ...);
+    # ``sim`` above is the jointed reference model (MujocoCMD's defaults)
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL, reference_model
+
+    sim_jl = MujocoCMD(params, **{**BENCHMARK_MODEL, **mo})
     restart(sim_jl)
 
     def cmd_jl():
@@ -207,8 +212,8 @@ def main(argv=None) -> int:
     be.n_threads = min(args.threads, args.batch)
     be._start_pool()
     venv.reset(seed=0)
-    jenv = gymnasium.make("cmd_env/BodyVelocity-MuJoCo-v0", disable_env_checker=True,
-                          **{**kw, "mujoco": {**mo, "rollers": "jointless"}})
+    jenv = gymnasium.make("cmd_env/BodyVelocity-MuJoCo-v0", disable_env_checker=True,  # the reference model
+                          **{**kw, "mujoco": {**reference_model(), **mo}})
     jenv.reset(seed=0)
     a_s = np.zeros(senv.action_space.shape, dtype=np.float32)
     a_v = np.zeros(venv.action_space.shape, dtype=np.float32)
@@ -286,7 +291,7 @@ def main(argv=None) -> int:
         return float(np.median(per[k]))
 
     lines = [
-        f"MuJoCo benchmark: paper preset, 12 rollers, defaults (timestep {sim.dt:g} s, {n_sub} physics "
+        f"MuJoCo benchmark: paper preset; the envs (and the batch) step the benchmark model (BENCHMARK_MODEL, 24 rollers), the MujocoCMD rows the jointed reference model unless named (timestep {sim.dt:g} s, {n_sub} physics "
         f"steps per {args.dt:g} s period{'; --python-loop: compiled_period=False' if mo else ''}); MuJoCo {mujoco.__version__}, {os.cpu_count()} CPUs visible, "
         f"load average {os.getloadavg()[0]:.1f}; {args.rounds} interleaved rounds, medians",
         "",
@@ -294,33 +299,32 @@ def main(argv=None) -> int:
         "|---|---|---|---|",
         f"| InvertedPendulum-v5 env.step (baseline) | {med('ip_env') * 1e6:.1f} | {1 / med('ip_env'):.0f} | 1.00 |",
         f"| InvertedPendulum-v5 bare mj_step | {med('ip_mj') * 1e6:.1f} | {1 / med('ip_mj'):.0f} | {ratio('ip_mj'):.2f} |",
-        f"| CMD MujocoCMD.step, one {args.dt:g} s period | {med('cmd') * 1e6:.1f} | {1 / med('cmd'):.0f} | {ratio('cmd'):.3f} |",
+        f"| CMD MujocoCMD.step, one {args.dt:g} s period, reference model (jointed, 12 rollers) | {med('cmd') * 1e6:.1f} | {1 / med('cmd'):.0f} | {ratio('cmd'):.3f} |",
         f"| CMD MujocoCMD.step, Python loop (compiled_period=False) | {med('cmd_py') * 1e6:.1f} | {1 / med('cmd_py'):.0f} | {ratio('cmd_py'):.3f} |",
         f"| CMD bare mj_step x {n_sub} (no pre_step) | {med('cmd_bare') * 1e6:.1f} | {1 / med('cmd_bare'):.0f} | {ratio('cmd_bare'):.3f} |",
-        f"| CMD MujocoCMD.step, rollers='jointless' (exploratory; nv {sim_jl.model.nv} vs {sim.model.nv}, "
+        f"| CMD MujocoCMD.step, benchmark model (the envs'; nv {sim_jl.model.nv} vs {sim.model.nv}, "
         f"nbody {sim_jl.model.nbody} vs {sim.model.nbody}) | {med('cmd_jl') * 1e6:.1f} | {1 / med('cmd_jl'):.0f} | {ratio('cmd_jl'):.3f} |",
-        f"| CMD bare mj_step x {n_sub}, rollers='jointless' | {med('cmd_jl_bare') * 1e6:.1f} | {1 / med('cmd_jl_bare'):.0f} | {ratio('cmd_jl_bare'):.3f} |",
-        f"| BodyVelocity-MuJoCo-v0 env.step, rollers='jointless' | {med('env_jl') * 1e6:.1f} | {1 / med('env_jl'):.0f} | {ratio('env_jl'):.3f} |",
+        f"| CMD bare mj_step x {n_sub}, benchmark model | {med('cmd_jl_bare') * 1e6:.1f} | {1 / med('cmd_jl_bare'):.0f} | {ratio('cmd_jl_bare'):.3f} |",
+        f"| BodyVelocity-MuJoCo-v0 env.step on the reference model (mujoco=reference_model()) | {med('env_jl') * 1e6:.1f} | {1 / med('env_jl'):.0f} | {ratio('env_jl'):.3f} |",
         f"| MujocoBatch N={args.batch}, {args.threads} threads (per env) | {med('batch') * 1e6:.1f} | {1 / med('batch'):.0f} | {ratio('batch'):.3f} |",
         f"| MujocoBatch N={args.batch}, 1 thread (per env) | {med('batch1') * 1e6:.1f} | {1 / med('batch1'):.0f} | {ratio('batch1'):.3f} |",
-        f"| BodyVelocity-MuJoCo-v0 env.step | {med('env') * 1e6:.1f} | {1 / med('env'):.0f} | {ratio('env'):.3f} |",
+        f"| BodyVelocity-MuJoCo-v0 env.step (benchmark model) | {med('env') * 1e6:.1f} | {1 / med('env'):.0f} | {ratio('env'):.3f} |",
         f"| same env on MujocoBackend (the single-model backend, before) | {med('env_old') * 1e6:.1f} | "
         f"{1 / med('env_old'):.0f} | {ratio('env_old'):.3f} |",
         f"| make_vec BodyVelocity-MuJoCo-v0 N={args.batch}, {args.threads} threads (per env) | {med('venv') * 1e6:.1f} | {1 / med('venv'):.0f} | {ratio('venv'):.3f} |",
         "",
-        f"MujocoCMD.step vs InvertedPendulum-v5 env.step: {ratio('cmd'):.3f}x; Python loop "
+        f"MujocoCMD.step (reference model) vs InvertedPendulum-v5 env.step: {ratio('cmd'):.3f}x; Python loop "
         f"{ratio('cmd_py'):.3f}x; load-robust: bare mj_step x {n_sub} / MujocoCMD.step time "
         f"{float(np.median(per['cmd_bare'] / per['cmd'])):.2f} (Python loop "
         f"{float(np.median(per['cmd_bare'] / per['cmd_py'])):.2f}); "
-        f"single env step: {ratio('env'):.3f}x (target >= 0.15x) -> {'MET' if ratio('env') >= 0.15 else 'NOT MET'}; "
+        f"single env step (benchmark model): {ratio('env'):.3f}x (target >= 0.15x) -> {'MET' if ratio('env') >= 0.15 else 'NOT MET'}; "
         f"MujocoBatch(n_envs=1) vs MujocoBackend env step: {float(np.median(per['env_old'] / per['env'])):.2f}x faster",
-        f"rollers='jointless' (exploratory option, not the default) vs the default, same process: "
+        f"benchmark model vs the reference model, same process: "
         f"MujocoCMD.step {float(np.median(per['cmd'] / per['cmd_jl'])):.2f}x faster, bare mj_step "
         f"{float(np.median(per['cmd_bare'] / per['cmd_jl_bare'])):.2f}x, env step "
-        f"{float(np.median(per['env'] / per['env_jl'])):.2f}x; jointless single env step {ratio('env_jl'):.3f}x "
-        f"(target >= 0.15x) -> {'MET' if ratio('env_jl') >= 0.15 else 'NOT MET'}",
-        f"MujocoBatch N={args.batch} on {args.threads} threads vs the single model: "
-        f"{float(np.median(per['cmd'] / per['batch'])):.2f}x env steps/s; "
+        f"{float(np.median(per['env_jl'] / per['env'])):.2f}x; reference-model single env step {ratio('env_jl'):.3f}x",
+        f"MujocoBatch N={args.batch} on {args.threads} threads vs the single (benchmark) model: "
+        f"{float(np.median(per['cmd_jl'] / per['batch'])):.2f}x env steps/s; "
         f"{args.threads} threads vs 1 thread: {float(np.median(per['batch1'] / per['batch'])):.2f}x",
         f"batched env N={args.batch} on {args.threads} threads vs the single env: "
         f"{float(np.median(per['env'] / per['venv'])):.2f}x env steps/s (target >= 1.8x) -> "

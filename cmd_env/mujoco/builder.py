@@ -376,6 +376,18 @@ class MujocoOptions:
         return asdict(self)
 
 
+#: rollers per wheel of ``MujocoCMD`` / :func:`build` when not given (the reference model's)
+DEFAULT_N_ROLLERS = 12
+
+
+def reference_model() -> dict:
+    """The jointed reference model as the envs' ``mujoco`` option: every key of
+    :data:`BENCHMARK_MODEL` at ``MujocoCMD``'s default (``MujocoOptions()``'s fields,
+    :data:`DEFAULT_N_ROLLERS`), so ``mujoco=reference_model()`` undoes the benchmark model."""
+    d = MujocoOptions()
+    return {k: (DEFAULT_N_ROLLERS if k == "n_rollers" else getattr(d, k)) for k in BENCHMARK_MODEL}
+
+
 _generated_repr = MujocoOptions.__repr__
 
 
@@ -466,7 +478,7 @@ def _mat2quat(mat: np.ndarray) -> np.ndarray:
     return q
 
 
-def build(params: CMDParams, n_rollers: int = 12, options: MujocoOptions | None = None) -> BuiltModel:
+def build(params: CMDParams, n_rollers: int = DEFAULT_N_ROLLERS, options: MujocoOptions | None = None) -> BuiltModel:
     """Build and compile the roller model.
 
     Raises :class:`ParameterError` on bad input, including ``params.friction`` other than

@@ -24,7 +24,7 @@ from cmd_env.model._fast import jit
 from cmd_env.model.kinematics import inertial_to_body
 from cmd_env.mujoco.bridge import (body_frame_acceleration, qpos_qvel_to_state, roll_from_qpos,
                                    set_analytic_pose, state_to_qpos_qvel, yaw_pitch_roll_from_mat)
-from cmd_env.mujoco.builder import MU_FREE, BuiltModel, MujocoOptions, build, roller_geometries
+from cmd_env.mujoco.builder import DEFAULT_N_ROLLERS, MU_FREE, BuiltModel, MujocoOptions, build, roller_geometries
 from cmd_env.mujoco.sensors import CMDSensors
 
 __all__ = ["MujocoCMD", "set_analytic_pose"]
@@ -87,7 +87,8 @@ class MujocoCMD:
         **options: any other :class:`MujocoOptions` field (contact settings etc.).
     """
 
-    def __init__(self, params: CMDParams, n_rollers: int = 12, timestep: float | None = None, **options):
+    def __init__(self, params: CMDParams, n_rollers: int = DEFAULT_N_ROLLERS, timestep: float | None = None,
+                 **options):
         self.options = MujocoOptions.from_kwargs(timestep=timestep, **options)
         self.built: BuiltModel = build(params, n_rollers, self.options)
         self.params = params

@@ -287,7 +287,7 @@ def test_the_envs_step_the_benchmark_model():
     per wheel, one contact per wheel, the pyramidal cone, the stiffer suspension; overridable."""
     import gymnasium as gym
 
-    import cmd_env  # noqa: F401  (registers the envs)
+    import cmd_env.envs  # noqa: F401  (registers the envs)
     from cmd_env.mujoco.builder import BENCHMARK_MODEL
 
     env = gym.make("cmd_env/BodyVelocity-MuJoCo-v0")
@@ -300,6 +300,12 @@ def test_the_envs_step_the_benchmark_model():
     env = gym.make("cmd_env/BodyVelocity-MuJoCo-v0", mujoco={"rollers": "jointed", "n_rollers": 12})
     sim = env.unwrapped.core.backend.sim
     assert sim.model.nv == 6 + 4 + 4 + 4 * 12 and sim.options.wheel_contacts == "deepest"
+    env.close()
+    from cmd_env.mujoco.builder import MujocoOptions, reference_model
+
+    env = gym.make("cmd_env/BodyVelocity-MuJoCo-v0", mujoco=reference_model())  # undoes every setting
+    sim = env.unwrapped.core.backend.sim
+    assert sim.options == MujocoOptions(accelerometer_sensor=False) and sim.index.n_rollers == 12
     env.close()
 
 
