@@ -375,7 +375,8 @@ def main(argv=None) -> int:
                                  description="MuJoCo vs analytic model: envelope and controllers")
     ap.add_argument("--only", choices=["envelope", "controllers"], nargs="*")
     ap.add_argument("--quick", action="store_true", help="a few grid points and short runs (not the tables)")
-    ap.add_argument("--out", default=None, help="output folder (default results/mujoco)")
+    ap.add_argument("--out", default=None, help="output folder (default results/mujoco; with --quick "
+                                                "results/mujoco/quick, untracked: the checked-in tables stay)")
     # each sets one MujocoOptions field in every MuJoCo run of the study (default: the model's own)
     model_flags = (("wheel_contacts", WHEEL_CONTACTS), ("rollers", ROLLERS), ("cone", sorted(CONES)))
     for name, choices in model_flags:
@@ -389,7 +390,7 @@ def main(argv=None) -> int:
     ap.add_argument("--suspension-stiffness", type=_stiffness, default=None,
                     help="MujocoOptions.suspension_stiffness [N/m] for every MuJoCo run, or 'none' (rigid axle)")
     args = ap.parse_args(argv)
-    out = Path(args.out) if args.out else results_dir() / "mujoco"
+    out = Path(args.out) if args.out else results_dir() / "mujoco" / ("quick" if args.quick else "")
     params = CMDParams.paper()
     only = set(args.only or ["envelope", "controllers"])
     flagged = {name: getattr(args, name) for name, _ in model_flags if getattr(args, name) is not None}

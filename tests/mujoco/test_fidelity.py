@@ -322,3 +322,16 @@ def test_the_benchmark_model_carries_the_paper_controllers_within_2x():
     for name, r in rows:
         assert not r["mujoco"]["fell"], name
         assert r["mujoco"]["rms"] <= 2.0 * r["analytic"]["rms"], (name, r)
+
+
+def test_study_quick_run_does_not_overwrite_the_checked_in_tables(monkeypatch, tmp_path):
+    """``cmd-bench mujoco-study --quick`` (the README's example) writes to results/mujoco/quick/
+    (ignored by git), not over the full tables in results/mujoco/."""
+    from cmd_env import cli
+    from cmd_env.mujoco import fidelity
+
+    monkeypatch.setattr("cmd_env.results_dir", lambda: tmp_path)
+    monkeypatch.setattr(fidelity, "envelope_report", lambda params, quick, progress, options: "quick\n")
+    assert cli.main(["mujoco-study", "--quick", "--only", "envelope"]) == 0
+    assert (tmp_path / "mujoco" / "quick" / "envelope.md").read_text().endswith("quick\n")
+    assert not (tmp_path / "mujoco" / "envelope.md").exists()
