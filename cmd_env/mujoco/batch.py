@@ -203,8 +203,7 @@ class MujocoBatch:
         After :meth:`step` the rows are those the workers read at the end of the period (the
         same ``MujocoCMD.get_state`` values, computed in the threads); rows of envs whose
         state was changed since are read now."""
-        if self._stale:
-            self._refresh()
+        self._refresh()
         P, V = self._P.copy(), self._V.copy()
         if unwrap:
             P[:, 2] = [s._phi for s in self.sims]
@@ -216,8 +215,10 @@ class MujocoBatch:
         self._stale.discard(i)
 
     def _refresh(self):
-        for i in sorted(self._stale):
-            self._read_out(i)
+        """Read the stale envs' rows (none after a step: every env was read by its worker)."""
+        if self._stale:
+            for i in sorted(self._stale):
+                self._read_out(i)
 
     # -------------------------------------------------------------- stepping
     def _advance(self, todo, tau, clipped):
@@ -266,8 +267,7 @@ class MujocoBatch:
 
     def state_derivative(self) -> np.ndarray:
         """(n_envs, 4) ``v_dot`` at the end of the last step (:meth:`MujocoCMD.body_acceleration`)."""
-        if self._stale:
-            self._refresh()
+        self._refresh()
         D = self._D.copy()
         if self._bad.any():
             D[self._bad] = np.nan
@@ -276,16 +276,14 @@ class MujocoBatch:
     def extra_constraints(self) -> np.ndarray:
         """(n_envs, 2) ``(|roll| [rad], smallest wheel normal force [N])`` at the end of the
         last step (:meth:`MujocoCMD.roll`, :meth:`MujocoCMD.wheel_normal_forces`)."""
-        if self._stale:
-            self._refresh()
+        self._refresh()
         return self._E.copy()
 
     # -------------------------------------------------------------- what the analytic state drops
     def tipped(self, threshold: float = 0.2) -> np.ndarray:
         """(n_envs,) bool: ``|roll| > threshold`` (fallen over sideways; ``MujocoCMD.tipped``)."""
         if threshold == 0.2:  # (the envs' call: the |roll| column of the read-out)
-            if self._stale:
-                self._refresh()
+            self._refresh()
             return self._E[:, 0] > 0.2
         return np.array([s.tipped(threshold) for s in self.sims])
 
