@@ -624,7 +624,7 @@ if isinstance(_C, tuple):
     def advance_jointless(m, d, n_sub, integrator, skip, island, deepest, ncon_ref, cptr_ref, caddr,
                           cgeom, cpos, cdist, raw, stride, cframe, cfric, geom_xmat, mu_free, n_rollers,
                           best, truncate, s_max, geom_xpos, cvel, subtree_com, body_rootid, xipos, kvr_c, power, add,
-                          xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs,
+                          finish, ints_rf, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs,
                           spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp):
         """``n_sub`` physics steps of ``MujocoCMD.advance`` with ``rollers="jointless"`` (and
         ``roller_contacts="current"``) in one GIL-free call -- the Python loop's MuJoCo calls and
@@ -635,10 +635,19 @@ if isinstance(_C, tuple):
         ``mj_sensorPos``, :func:`pre_step` (rolling friction), ``mj_comVel``,
         :func:`jointless_roller_drag`, ``mj_forwardSkip(skip)``, ``mj_checkAcc``, the
         integrator. Returns ``n_sub``, or ``-1 - k`` when step ``k``'s contacts are not covered
-        by the views (after its ``mj_fwdPosition``; the caller finishes that step)."""
-        for k in range(n_sub):
-            _checkPos(m, d)
-            _checkVel(m, d)
+        by the views (after its ``mj_fwdPosition``; the caller finishes that step).
+
+        ``finish``: then ``MujocoCMD.finish_period`` (the envs' end of a control period) in the
+        same call: ``mj_fwdPosition``, the same contact work, ``mj_sensorPos``, the
+        rolling-friction torque (:func:`pre_step` with ``ints_rf``, no contacts),
+        ``mj_comVel``, the drag and ``mj_forwardSkip(skip)`` -- ``MujocoCMD.forward``'s calls in
+        its order. ``-1 - n_sub``: the finish's contacts are not covered by the views (after
+        its ``mj_fwdPosition``, which the caller may repeat: it depends on ``qpos`` alone); the
+        caller runs ``finish_period``."""
+        for k in range(n_sub + (1 if finish else 0)):
+            if k < n_sub:
+                _checkPos(m, d)
+                _checkVel(m, d)
             _fwdPosition(m, d)
             n = ncon_ref[0]
             if n > 0:
@@ -657,12 +666,18 @@ if isinstance(_C, tuple):
                     _island(m, d)
                 _projectConstraint(m, d)
             _sensorPos(m, d)
-            pre_step(n, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
-                     roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp)
+            if k < n_sub:
+                pre_step(n, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
+                         roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp)
+            elif add:  # (the finish: MujocoCMD._apply_rolling_friction)
+                pre_step(0, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
+                         roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints_rf, floats, free, damp)
             _comVel(m, d)
             jointless_roller_drag(n, cgeom, cpos, cframe, geom_roller, n_rollers, cvel, subtree_com,
                                   body_rootid, wheel_body, xipos, kvr_c, xfrc, add, power)
             _forwardSkip(m, d, skip, 0)
+            if k == n_sub:
+                break
             _checkAcc(m, d)
             if integrator == 0:
                 _Euler(m, d)

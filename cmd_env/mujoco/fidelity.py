@@ -389,12 +389,15 @@ def main(argv=None) -> int:
     ap.add_argument("--n-rollers", type=int, default=None, help="rollers per wheel (default 12)")
     ap.add_argument("--suspension-stiffness", type=_stiffness, default=None,
                     help="MujocoOptions.suspension_stiffness [N/m] for every MuJoCo run, or 'none' (rigid axle)")
+    ap.add_argument("--timestep", type=float, default=None,
+                    help="MujocoOptions.timestep [s] for every MuJoCo run (the controllers' periods must be "
+                         "multiples of it)")
     args = ap.parse_args(argv)
     out = Path(args.out) if args.out else results_dir() / "mujoco" / ("quick" if args.quick else "")
     params = CMDParams.paper()
     only = set(args.only or ["envelope", "controllers"])
     flagged = {name: getattr(args, name) for name, _ in model_flags if getattr(args, name) is not None}
-    for name in ("suspension_stiffness", "n_rollers"):
+    for name in ("suspension_stiffness", "n_rollers", "timestep"):
         if getattr(args, name) is not None:
             flagged[name] = None if getattr(args, name) == "none" else getattr(args, name)
     options = {**(BENCHMARK_MODEL if args.preset == "benchmark" else {}), **flagged}

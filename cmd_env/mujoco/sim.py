@@ -263,7 +263,9 @@ class MujocoCMD:
         the same GIL-free call, otherwise after it; the same calls in the same order either way."""
         m, d = self.model, self.data
         if self._jointless and self._compiled and self._current:
-            self._advance_jointless_compiled(n_substeps)
+            if self._advance_jointless_compiled(n_substeps, finish):
+                self._track_heading()  # (finish_period does not move qpos: same heading)
+                return
         elif self._one:
             self._advance_one_contact(n_substeps)
         elif self._flags and self._current and self._compiled:
@@ -328,11 +330,14 @@ class MujocoCMD:
             left -= -k  # the -1 - k steps before it and this one
         return False
 
-    def _advance_jointless_compiled(self, n_substeps: int) -> None:
+    def _advance_jointless_compiled(self, n_substeps: int, finish: bool = False) -> bool:
         """:meth:`_advance_one_contact`'s loop for ``rollers="jointless"`` as one compiled,
         GIL-free call (:func:`cmd_env.mujoco._fast.advance_jointless`: the same MuJoCo functions
         and kernels in the same order). A step whose contacts the views do not cover is
-        finished here (after its position stage) and the loop resumed."""
+        finished here (after its position stage) and the loop resumed. ``finish``:
+        :meth:`finish_period` after the last step, in the compiled call when that call completes
+        the period and the finish's contacts are covered; returns whether it did (else the
+        caller runs it)."""
         m, d = self.model, self.data
         kern, integrate = _fast.advance_jointless, self._integrate
         left = n_substeps
@@ -347,9 +352,11 @@ class MujocoCMD:
                      dist, raw, stride, fr, fc, d.geom_xmat, MU_FREE, self.index.n_rollers,
                      self._best, self._truncate, self._s_max, d.geom_xpos, d.cvel, d.subtree_com,
                      m.body_rootid, d.xipos, self._kvr_c, self.roller_drag_power, self._torque_rf,
-                     *self._args)
+                     finish, self._ints_rf, *self._args)
             if k >= 0:
-                return
+                return finish
+            if -k > left:  # (the finish's contacts: finish_period runs in Python)
+                return False
             self._check_contacts()  # (rebinds: the step's contacts are there)
             self._select_contacts(False)
             mujoco.mj_sensorPos(m, d)
@@ -359,6 +366,7 @@ class MujocoCMD:
             mujoco.mj_checkAcc(m, d)
             integrate(m, d)
             left -= -k
+        return False  # (the last step was finished here: finish_period is the caller's)
 
     def _advance_one_contact(self, n_substeps: int) -> None:
         """:meth:`advance` with ``wheel_contacts="deepest"``: every physics step is ``mj_step``
@@ -551,8 +559,13 @@ class MujocoCMD:
         state). ``mj_step`` leaves those of the start of its last physics step; this integrates
         nothing and leaves ``qacc_warmstart`` alone. It does refresh the contacts that the next
         :meth:`pre_step` reads, which is why the envs (that call it every period) and a bare
-        :meth:`step` loop differ after the first period (both deterministic)."""
-        if self._torque_rf:
+        :meth:`step` loop differ after the first period (both deterministic).
+
+        With ``wheel_contacts="centred"`` or ``rollers="jointless"``, :meth:`forward` applies
+        the rolling-friction torque itself (after the position stage, which reads no applied
+        force; :func:`cmd_env.mujoco._fast.pre_step` sets ``xfrc_applied[wheel, 3:6]``, it does
+        not add), so it is not applied before it too (the same data bit for bit: tested)."""
+        if self._torque_rf and not (self._centred or self._jointless):
             self._apply_rolling_friction()
         self.forward()
 
