@@ -349,10 +349,7 @@ class MujocoCMD:
             dist, raw, stride = ((self._cdist, self._craw, self._cstride) if cv else self._jl_rec_ph)
             k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._island,
                      self._deepest, self._ncon_ref, self._cptr_ref, cv, self._cgeom, self._cpos,
-                     dist, raw, stride, fr, fc, d.geom_xmat, MU_FREE, self.index.n_rollers,
-                     self._best, self._truncate, self._s_max, d.geom_xpos, d.cvel, d.subtree_com,
-                     m.body_rootid, d.xipos, self._kvr_c, self.roller_drag_power, self._torque_rf,
-                     finish, self._ints_rf, *self._args)
+                     dist, raw, stride, fr, fc, *self._jl_args, finish, self._ints_rf, *self._args)
             if k >= 0:
                 return finish
             if -k > left:  # (the finish's contacts: finish_period runs in Python)
@@ -680,6 +677,11 @@ class MujocoCMD:
                                np.zeros(8, dtype=np.uint8), 8)
         # the compiled period loop (MujocoOptions.compiled_period; _fast.advance_current)
         self._compiled = self.options.compiled_period and _fast.c_api() is None
+        if self._jointless:  # (advance_jointless's arguments that no contact rebinding changes:
+            # views taken once, as MjData's properties make a new view per access)
+            self._jl_args = (d.geom_xmat, MU_FREE, idx.n_rollers, self._best, self._truncate, self._s_max,
+                             d.geom_xpos, d.cvel, d.subtree_com, m.body_rootid, d.xipos, self._kvr_c,
+                             self.roller_drag_power, self._torque_rf)
         if self._compiled:
             self._m_addr, self._d_addr = m._address, d._address
             self._ncon_ref, self._cptr_ref = _fast.data_scalars(d)
