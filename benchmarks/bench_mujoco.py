@@ -175,17 +175,6 @@ def main(argv=None) -> int:
         for _ in range(n_sub):
             mujoco.mj_step(sim_jl.model, sim_jl.data)
 
-    # the same at the envs' physics timestep (cmd_env.mujoco.batch.env_timestep: 2 ms)
-    from cmd_env.mujoco.batch import env_options
-
-    sim_jl2 = MujocoCMD(params, **{**BENCHMARK_MODEL, "timestep": env_options(args.dt)["timestep"], **mo})
-    n_sub2 = int(round(args.dt / sim_jl2.dt))
-    restart(sim_jl2)
-
-    def cmd_jl2():
-        sim_jl2.step(tau, n_sub2)
-        sim_jl2.get_state()
-
     sim_py = MujocoCMD(params, compiled_period=False)
     restart(sim_py)
 
@@ -210,15 +199,12 @@ def main(argv=None) -> int:
     senv = gymnasium.make("cmd_env/BodyVelocity-MuJoCo-v0", disable_env_checker=True, **kw)
     senv.reset(seed=0)
     from cmd_env.envs.backends import MujocoBackend
+    from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS
 
     oenv = gymnasium.make("cmd_env/BodyVelocity-MuJoCo-v0", disable_env_checker=True, **kw)
     oenv.unwrapped.core.backend.close()  # (the same env on the single-model backend)
-    oenv.unwrapped.core.backend = MujocoBackend(params, 1, args.dt, 1, env_options(args.dt, mo))
+    oenv.unwrapped.core.backend = MujocoBackend(params, 1, args.dt, 1, {**ENV_DEFAULT_OPTIONS, **mo})
     oenv.reset(seed=0)
-    # the env on the model the evaluation harness scores on (the benchmark model at its 1 ms)
-    eenv = gymnasium.make("cmd_env/BodyVelocity-MuJoCo-v0", disable_env_checker=True,
-                          **{**kw, "mujoco": {"timestep": sim_jl.dt, **mo}})
-    eenv.reset(seed=0)
     venv = gymnasium.make_vec("cmd_env/BodyVelocity-MuJoCo-v0", num_envs=args.batch,
                               vectorization_mode="vector_entry_point", **kw)
     venv.unwrapped.core.backend.close()  # (the backend's pool: rebuilt with --threads)
@@ -242,11 +228,6 @@ def main(argv=None) -> int:
         if term or trunc:
             jenv.reset()
 
-    def env_eval():
-        _, _, term, trunc, _ = eenv.step(a_s)
-        if term or trunc:
-            eenv.reset()
-
     def env_old():
         _, _, term, trunc, _ = oenv.step(a_s)
         if term or trunc:
@@ -264,7 +245,7 @@ def main(argv=None) -> int:
             be._pool = pool
 
     rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv",
-                            "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl", "cmd_jl2", "env_eval")}
+                            "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl")}
     cpu = {k: [] for k in ("nogil", "batch1", "venv1", "env")}
     n = args.periods
     def restart_batches():
@@ -279,7 +260,6 @@ def main(argv=None) -> int:
             restart(sim)
             restart(sim_py)
             restart(sim_jl)
-            restart(sim_jl2)
             restart_batches()
         rows["ip_env"].append(_timed(ip_env, 10 * n))
         rows["ip_mj"].append(_timed(lambda: mujoco.mj_step(ipm, ipd), 10 * n))
@@ -288,9 +268,7 @@ def main(argv=None) -> int:
         rows["cmd_bare"].append(_timed(cmd_bare, n))
         rows["cmd_jl"].append(_timed(cmd_jl, n))
         rows["cmd_jl_bare"].append(_timed(cmd_jl_bare, n))
-        rows["cmd_jl2"].append(_timed(cmd_jl2, n))
         rows["env_jl"].append(_timed(env_jl, n))
-        rows["env_eval"].append(_timed(env_eval, n))
         rows["batch"].append(_timed(lambda: batch.step(TB), nb, "batch") / args.batch)
         rows["batch1"].append(_timed(lambda: batch1.step(TB), nb, "batch1") / args.batch)
         rows["env"].append(_timed(env_step, n, "env"))
@@ -313,10 +291,8 @@ def main(argv=None) -> int:
         return float(np.median(per[k]))
 
     lines = [
-        f"MuJoCo benchmark: paper preset; the envs (and the batch) step the benchmark model (BENCHMARK_MODEL, 24 rollers) "
-        f"at the envs' timestep {sim_jl2.dt:g} s ({n_sub2} physics steps per {args.dt:g} s period), the MujocoCMD rows "
-        f"the jointed reference model unless named, at the models' own {sim.dt:g} s ({n_sub} physics steps)"
-        f"{'; --python-loop: compiled_period=False' if mo else ''}; MuJoCo {mujoco.__version__}, {os.cpu_count()} CPUs visible, "
+        f"MuJoCo benchmark: paper preset; the envs (and the batch) step the benchmark model (BENCHMARK_MODEL, 24 rollers), the MujocoCMD rows the jointed reference model unless named (timestep {sim.dt:g} s, {n_sub} physics "
+        f"steps per {args.dt:g} s period{'; --python-loop: compiled_period=False' if mo else ''}); MuJoCo {mujoco.__version__}, {os.cpu_count()} CPUs visible, "
         f"load average {os.getloadavg()[0]:.1f}; {args.rounds} interleaved rounds, medians",
         "",
         "| row | us per env step | env steps/s | ratio vs InvertedPendulum-v5 env.step |",
@@ -329,12 +305,10 @@ def main(argv=None) -> int:
         f"| CMD MujocoCMD.step, benchmark model (the envs'; nv {sim_jl.model.nv} vs {sim.model.nv}, "
         f"nbody {sim_jl.model.nbody} vs {sim.model.nbody}) | {med('cmd_jl') * 1e6:.1f} | {1 / med('cmd_jl'):.0f} | {ratio('cmd_jl'):.3f} |",
         f"| CMD bare mj_step x {n_sub}, benchmark model | {med('cmd_jl_bare') * 1e6:.1f} | {1 / med('cmd_jl_bare'):.0f} | {ratio('cmd_jl_bare'):.3f} |",
-        f"| CMD MujocoCMD.step, benchmark model at the envs' {sim_jl2.dt:g} s ({n_sub2} steps) | {med('cmd_jl2') * 1e6:.1f} | {1 / med('cmd_jl2'):.0f} | {ratio('cmd_jl2'):.3f} |",
         f"| BodyVelocity-MuJoCo-v0 env.step on the reference model (mujoco=reference_model()) | {med('env_jl') * 1e6:.1f} | {1 / med('env_jl'):.0f} | {ratio('env_jl'):.3f} |",
         f"| MujocoBatch N={args.batch}, {args.threads} threads (per env) | {med('batch') * 1e6:.1f} | {1 / med('batch'):.0f} | {ratio('batch'):.3f} |",
         f"| MujocoBatch N={args.batch}, 1 thread (per env) | {med('batch1') * 1e6:.1f} | {1 / med('batch1'):.0f} | {ratio('batch1'):.3f} |",
-        f"| BodyVelocity-MuJoCo-v0 env.step (benchmark model, {sim_jl2.dt:g} s: the envs' default) | {med('env') * 1e6:.1f} | {1 / med('env'):.0f} | {ratio('env'):.3f} |",
-        f"| same env at {sim_jl.dt:g} s (the evaluation harness's model) | {med('env_eval') * 1e6:.1f} | {1 / med('env_eval'):.0f} | {ratio('env_eval'):.3f} |",
+        f"| BodyVelocity-MuJoCo-v0 env.step (benchmark model) | {med('env') * 1e6:.1f} | {1 / med('env'):.0f} | {ratio('env'):.3f} |",
         f"| same env on MujocoBackend (the single-model backend, before) | {med('env_old') * 1e6:.1f} | "
         f"{1 / med('env_old'):.0f} | {ratio('env_old'):.3f} |",
         f"| make_vec BodyVelocity-MuJoCo-v0 N={args.batch}, {args.threads} threads (per env) | {med('venv') * 1e6:.1f} | {1 / med('venv'):.0f} | {ratio('venv'):.3f} |",
@@ -349,8 +323,8 @@ def main(argv=None) -> int:
         f"MujocoCMD.step {float(np.median(per['cmd'] / per['cmd_jl'])):.2f}x faster, bare mj_step "
         f"{float(np.median(per['cmd_bare'] / per['cmd_jl_bare'])):.2f}x, env step "
         f"{float(np.median(per['env_jl'] / per['env'])):.2f}x; reference-model single env step {ratio('env_jl'):.3f}x",
-        f"MujocoBatch N={args.batch} on {args.threads} threads vs the single (benchmark) model at the same timestep: "
-        f"{float(np.median(per['cmd_jl2'] / per['batch'])):.2f}x env steps/s; "
+        f"MujocoBatch N={args.batch} on {args.threads} threads vs the single (benchmark) model: "
+        f"{float(np.median(per['cmd_jl'] / per['batch'])):.2f}x env steps/s; "
         f"{args.threads} threads vs 1 thread: {float(np.median(per['batch1'] / per['batch'])):.2f}x",
         f"batched env N={args.batch} on {args.threads} threads vs the single env: "
         f"{float(np.median(per['env'] / per['venv'])):.2f}x env steps/s (target >= 1.8x) -> "
@@ -389,7 +363,6 @@ def main(argv=None) -> int:
     senv.close()
     jenv.close()
     oenv.close()
-    eenv.close()
     venv.close()
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -382,11 +382,10 @@ DEFAULT_N_ROLLERS = 12
 
 def reference_model() -> dict:
     """The jointed reference model as the envs' ``mujoco`` option: every key of
-    :data:`BENCHMARK_MODEL` and the timestep at ``MujocoCMD``'s default (``MujocoOptions()``'s
-    fields, :data:`DEFAULT_N_ROLLERS`), so ``mujoco=reference_model()`` undoes the benchmark
-    model and the envs' 2 ms timestep (``cmd_env.mujoco.batch.env_timestep``)."""
+    :data:`BENCHMARK_MODEL` at ``MujocoCMD``'s default (``MujocoOptions()``'s fields,
+    :data:`DEFAULT_N_ROLLERS`), so ``mujoco=reference_model()`` undoes the benchmark model."""
     d = MujocoOptions()
-    return {k: (DEFAULT_N_ROLLERS if k == "n_rollers" else getattr(d, k)) for k in (*BENCHMARK_MODEL, "timestep")}
+    return {k: (DEFAULT_N_ROLLERS if k == "n_rollers" else getattr(d, k)) for k in BENCHMARK_MODEL}
 
 
 _generated_repr = MujocoOptions.__repr__
