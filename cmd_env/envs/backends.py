@@ -384,10 +384,10 @@ def make_backend(name: str, params: CMDParams, n_envs: int, dt: float, substeps:
         return AnalyticBackend(params, n_envs, dt, substeps)
     if name == "mujoco":
         try:  # the batched MuJoCo backend and the envs' default MuJoCo options: cmd_env/mujoco/batch.py
-            from cmd_env.mujoco.batch import MujocoBatch, env_options
+            from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS, MujocoBatch
         except ImportError as e:
             raise MissingDependencyError("mujoco", purpose=f"backend='mujoco' ({e})") from e
-        options = env_options(dt, options)  # (the benchmark model at the envs' timestep)
+        options = {**ENV_DEFAULT_OPTIONS, **(options or {})}
         # every n_envs, 1 included: MujocoBatch(n_envs=1) is MujocoBackend's trajectory, bit for
         # bit (tests/mujoco/test_single_env_backend.py), at ~1.3x its speed (docs/mujoco.md "Speed")
         return MujocoBatch(params, n_envs, dt, substeps, options)

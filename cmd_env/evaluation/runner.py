@@ -144,12 +144,8 @@ def make_env(task: str, backend: str, dt: float, duration: float, overrides: dic
     if backend == "mujoco":
         from cmd_env.mujoco.builder import MujocoOptions
 
-        # every entry is scored on the benchmark model at its own 1 ms step (not the training
-        # envs' 2 ms: cmd_env.mujoco.batch.ENV_TIMESTEP), whatever its control period; an entry
-        # faster than that step: MuJoCo steps at the entry's period
-        mj = dict(kw.get("mujoco") or {})
-        mj["timestep"] = min(float(mj.get("timestep", MujocoOptions().timestep)), dt)
-        kw["mujoco"] = mj
+        if dt < MujocoOptions().timestep:  # an entry faster than the model's step: step MuJoCo at its period
+            kw["mujoco"] = {**kw.get("mujoco", {}), "timestep": dt}
     return gym.make(env_id(task, backend), **kw)
 
 

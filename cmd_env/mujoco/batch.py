@@ -50,41 +50,8 @@ from cmd_env.mujoco.builder import BENCHMARK_MODEL
 from cmd_env.mujoco.sim import MujocoCMD
 
 #: options the envs' MuJoCo backends default to (any of them can be overridden through the env's
-#: ``mujoco`` option): the benchmark model, without the accelerometer (the envs read no sensor);
-#: the physics timestep is :func:`env_timestep`'s (see :func:`env_options`)
+#: ``mujoco`` option): the benchmark model, without the accelerometer (the envs read no sensor)
 ENV_DEFAULT_OPTIONS = {**BENCHMARK_MODEL, "accelerometer_sensor": False}
-
-#: the envs' physics timestep [s] where the control period is a multiple of it: twice the
-#: benchmark model's own 1 ms (``MujocoOptions().timestep``, contact time constant 2 timesteps),
-#: ~1.5x faster per period; its agreement with the analytic model is measured beside the 1 ms
-#: model's (results/mujoco/benchmark-2ms/, docs/mujoco.md "The envs' 2 ms timestep"). The
-#: evaluation harness steps the 1 ms model (``cmd_env.evaluation.runner.make_env``), so every
-#: leaderboard entry is scored on the same physics whatever its control period.
-ENV_TIMESTEP = 0.002
-
-
-def _multiple(dt: float, step: float) -> bool:
-    n = round(dt / step)
-    return n >= 1 and abs(n * step - dt) <= 1e-9 * max(1.0, dt)
-
-
-def env_timestep(dt: float) -> float:
-    """The envs' default MuJoCo timestep for control period ``dt`` [s]: :data:`ENV_TIMESTEP`
-    if ``dt`` is a multiple of it (the 10 ms envs: 5 physics steps), else the benchmark model's
-    own 1 ms (``MujocoOptions().timestep``; a period that is no multiple of that either is
-    refused by the backend, naming both)."""
-    from cmd_env.mujoco.builder import MujocoOptions
-
-    return ENV_TIMESTEP if _multiple(float(dt), ENV_TIMESTEP) else MujocoOptions().timestep
-
-
-def env_options(dt: float, options=None) -> dict:
-    """The ``MujocoCMD`` keyword arguments of an env's MuJoCo backend with control period
-    ``dt``: :data:`ENV_DEFAULT_OPTIONS`, the timestep :func:`env_timestep` unless ``options``
-    names one, then ``options`` (the env's ``mujoco`` option) on top."""
-    if options is not None and not isinstance(options, dict):
-        raise ParameterError("mujoco", options, "a dict of MujocoOptions fields (and n_rollers), or None")
-    return {**ENV_DEFAULT_OPTIONS, "timestep": env_timestep(dt), **(options or {})}
 
 # the MjData fields that make up the simulation state (mj_forward recomputes the rest)
 _DATA_FIELDS = ("time", "qpos", "qvel", "act", "ctrl", "qacc_warmstart", "xfrc_applied", "qfrc_applied",
@@ -117,7 +84,7 @@ class MujocoBatch:
         substeps: ignored (MuJoCo's own timestep sets the physics steps; kept for the backend
             signature).
         options: :class:`~cmd_env.mujoco.builder.MujocoOptions` fields and ``n_rollers``, on top
-            of :data:`ENV_DEFAULT_OPTIONS` and :func:`env_timestep` (:func:`env_options`).
+            of :data:`ENV_DEFAULT_OPTIONS`.
         n_threads: worker threads (default ``min(n_envs, os.cpu_count())``).
     """
 
@@ -128,10 +95,12 @@ class MujocoBatch:
                  n_threads: int | None = None):
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ParameterError("n_envs", n_envs, "an integer >= 1")
+        if options is not None and not isinstance(options, dict):
+            raise ParameterError("mujoco", options, "a dict of MujocoOptions fields (and n_rollers), or None")
         self.n_envs = int(n_envs)
         self.n_w = params.n_w
         self.dt = float(dt)
-        self.options = env_options(self.dt, options)
+        self.options = {**ENV_DEFAULT_OPTIONS, **(options or {})}
         nt = min(self.n_envs, os.cpu_count() or 1) if n_threads is None else n_threads
         if isinstance(nt, bool) or not isinstance(nt, (int, np.integer)) or nt < 1:
             raise ParameterError("n_threads", n_threads, "an integer >= 1 or None")

@@ -291,9 +291,7 @@ def test_a_mujoco_result_records_the_model_it_ran_on_and_the_leaderboard_shows_i
     s = _suite(tmp_path, BV)
     mj = evaluate(baseline("lqr", dt=0.01), s, "BodyVelocity", backend="mujoco", out_dir=tmp_path / "r",
                   progress=False, scenario_ids=["a"])
-    # the benchmark model at its 1 ms step (the training envs' 2 ms is not what the harness scores on)
-    expected = {**ENV_DEFAULT_OPTIONS, "timestep": 0.001}
-    assert mj["backend_model"] == {k: expected[k] for k in sorted(expected)}
+    assert mj["backend_model"] == {k: ENV_DEFAULT_OPTIONS[k] for k in sorted(ENV_DEFAULT_OPTIONS)}
     assert mj["backend_model"]["n_rollers"] == 24 and mj["backend_model"]["rollers"] == "jointless"
     assert all("backend_model" not in rec for rec in mj["scenarios"])
     an = evaluate(baseline("lqr", dt=0.01), s, "BodyVelocity", out_dir=tmp_path / "r", progress=False,

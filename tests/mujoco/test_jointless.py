@@ -154,13 +154,13 @@ def test_batch_runs_the_option_like_the_single_model():
     half-way continues identically."""
     import pickle
 
-    from cmd_env.mujoco.batch import MujocoBatch, env_options
+    from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS, MujocoBatch
 
     # (the envs' default is jointless too, BENCHMARK_MODEL: 12 rollers and the elliptic cone differ from it)
     opts = dict(rollers="jointless", cone="elliptic", wheel_contacts="deepest", n_rollers=12)
     batch = MujocoBatch(P, 2, 0.01, options=opts, n_threads=1)
-    sims = [MujocoCMD(P, **env_options(0.01, opts)) for _ in range(2)]
-    assert batch.sims[0].index.n_rollers == 12 and batch.sims[0].dt == 0.002  # (the envs' 2 ms step) and batch.sims[0].options.cone == "elliptic"
+    sims = [MujocoCMD(P, **{**ENV_DEFAULT_OPTIONS, **opts}) for _ in range(2)]
+    assert batch.sims[0].index.n_rollers == 12 and batch.sims[0].options.cone == "elliptic"
     v0 = np.array([[0.3, 0.2, 0.5, 0.0], [-0.2, 0.4, -1.0, 0.0]])
     batch.reset_state(np.arange(2), np.zeros((2, 4)), v0)
     for s, v in zip(sims, v0):
@@ -174,7 +174,7 @@ def test_batch_runs_the_option_like_the_single_model():
         _, V = batch.step(tau)
         for s, t in zip(sims, tau):
             s.data.ctrl[s.index.actuators] = t
-            s.advance(5, finish=True)
+            s.advance(10, finish=True)
     for s, b in zip(sims, batch.sims):
         assert np.array_equal(s.data.qpos, b.data.qpos) and np.array_equal(s.data.qvel, b.data.qvel)
     np.testing.assert_array_equal(V[0], sims[0].get_state()[1])

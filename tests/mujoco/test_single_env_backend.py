@@ -18,7 +18,7 @@ import cmd_env.envs  # noqa: F401  (registers the IDs)
 from cmd_env.envs import backends
 from cmd_env.envs.backends import MujocoBackend, make_backend
 from cmd_env.model.params import CMDParams
-from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS, MujocoBatch, env_options
+from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS, MujocoBatch
 
 P = CMDParams.paper()
 
@@ -36,8 +36,7 @@ def test_make_backend_gives_the_batch_for_one_env():
 
 
 def test_batch_of_one_equals_the_single_model_backend():
-    opts = env_options(0.01)
-    assert opts["timestep"] == 0.002 and opts == {**ENV_DEFAULT_OPTIONS, "timestep": 0.002}
+    opts = dict(ENV_DEFAULT_OPTIONS)
     ref = MujocoBackend(P, 1, 0.01, 1, opts)
     new = MujocoBatch(P, 1, 0.01, 1, opts)
     rng = np.random.default_rng(3)
@@ -87,7 +86,7 @@ def test_single_mujoco_env_equals_the_single_model_backend(monkeypatch, task):
     assert isinstance(new.unwrapped.core.backend, MujocoBatch)
 
     def old_make_backend(name, params, n_envs, dt, substeps, options=None):  # main before this change
-        return MujocoBackend(params, n_envs, dt, substeps, env_options(dt, options))
+        return MujocoBackend(params, n_envs, dt, substeps, {**ENV_DEFAULT_OPTIONS, **(options or {})})
 
     monkeypatch.setattr(backends, "make_backend", old_make_backend)
     monkeypatch.setattr("cmd_env.envs.core.make_backend", old_make_backend)
