@@ -110,6 +110,50 @@ def test_compiled_period_is_the_python_loop():
     assert np.array_equal(a.data.qpos, b.data.qpos) and np.array_equal(a.data.qvel, b.data.qvel)
 
 
+@pytest.mark.parametrize("drop", [False, True])
+def test_compiled_finish_is_the_python_finish_period(drop):
+    """``advance(n, finish=True)`` on the benchmark model (``finish_period`` inside the compiled
+    call) = the Python loop (``compiled_period=False``) + ``finish_period()`` + (the definition of
+    ``finish_period`` before the compiled finish) the rolling-friction torque applied once more
+    before ``forward()``: bit for bit, accelerations, contact forces and applied forces included.
+    ``drop``: the robot starts 5 mm up, so the first contacts appear mid-period (finished in
+    Python) and a finish's contacts may not be bound yet (its Python fallback)."""
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
+
+    a = MujocoCMD(P, **BENCHMARK_MODEL)
+    b = MujocoCMD(P, **BENCHMARK_MODEL, compiled_period=False)
+    assert a._compiled and not b._compiled
+    for s in (a, b):
+        s.set_state(np.zeros(4), np.array([0.4, 0.6, 1.5, 0.0]))
+        if drop:
+            s.data.qpos[s.index.root_qpos + 2] += 0.005
+            mujoco.mj_forward(s.model, s.data)
+            s._cview = None
+    fell_back = []
+    compiled = a._advance_jointless_compiled
+    a._advance_jointless_compiled = lambda n, f: fell_back.append(not compiled(n, f)) or not fell_back[-1]
+    rng = np.random.default_rng(7)
+    ncon = set()
+    for k in range(45 if drop else 15):
+        tau = rng.uniform(-0.4, 0.4, P.n_w)
+        for s in (a, b):
+            s.data.ctrl[s.index.actuators] = tau
+        n = 1 if (drop and k < 35) else 10  # (single steps: a finish sees the landing's contacts first)
+        a.advance(n, finish=True)
+        b.advance(n)
+        b._apply_rolling_friction()  # (what finish_period did first; forward() sets it again)
+        b.finish_period()
+        for f in ("qpos", "qvel", "qacc", "xfrc_applied", "qacc_warmstart"):
+            np.testing.assert_array_equal(getattr(a.data, f), getattr(b.data, f), err_msg=f)
+        np.testing.assert_array_equal(a.data.efc_force[:a.data.nefc], b.data.efc_force[:b.data.nefc])
+        np.testing.assert_array_equal(a.wheel_normal_forces(), b.wheel_normal_forces())
+        ncon.add(a.data.ncon)
+    assert max(ncon) >= P.n_w  # every wheel on the floor at the end
+    # drop: airborne first, and the landing's contacts appeared at a finish (its Python fallback
+    # ran once: the views were bound there); otherwise every finish ran in the compiled call
+    assert (0 in ncon and sum(fell_back) == 1) if drop else not any(fell_back)
+
+
 def test_steady_motion_agrees_with_the_analytic_model():
     """Measured (docs/mujoco.md "Jointless rollers"): v_y 1 m/s kinematics 0.02 %, power
     1.029x; turning 3 rad/s with one contact per wheel 0.16 % / 1.035x. Tolerances: 0.5 %
