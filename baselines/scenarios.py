@@ -51,8 +51,22 @@ def load_scenarios() -> dict:
         return yaml.safe_load(f)
 
 
-def build(name: str, params: CMDParams | None = None):
-    """``(controller, scenario dict)`` for a figure scenario name (``fig5``, ...)."""
+def _with_dt(overrides, dt):
+    """``overrides`` (None, a dict or ``KEY=VALUE`` strings) with ``dt`` set (``dt=None``: as is)."""
+    if dt is None:
+        return overrides
+    if overrides is None or isinstance(overrides, dict):
+        return {**(overrides or {}), "dt": float(dt)}
+    return [*overrides, f"dt={float(dt)!r}"]
+
+
+def build(name: str, params: CMDParams | None = None, dt: float | None = None):
+    """``(controller, scenario dict)`` for a figure scenario name (``fig5``, ...).
+
+    ``dt``: the control period [s], overriding the gains' ``dt`` (the YAML's, 1 ms; for the
+    position controller that of its inner inertial-velocity loop, which sets the period);
+    ``None``: the gains' own.
+    """
     sc = load_scenarios()
     if name not in sc:
         raise ParameterError("scenario", name, f"one of {sorted(sc)}")
@@ -60,12 +74,13 @@ def build(name: str, params: CMDParams | None = None):
     params = params or CMDParams.paper()
     kind = s["controller"]
     if kind == "body_velocity":
-        c = BodyVelocityController(params, load_gains(kind, s.get("gains")), s["reference"])
+        c = BodyVelocityController(params, load_gains(kind, _with_dt(s.get("gains"), dt)), s["reference"])
     elif kind == "inertial_velocity":
-        c = InertialVelocityController(params, load_gains(kind, s.get("gains")), s["reference"])
+        c = InertialVelocityController(params, load_gains(kind, _with_dt(s.get("gains"), dt)), s["reference"])
     elif kind == "position":
         c = PositionController(params, load_gains("position", s.get("gains")),
-                               load_gains("inertial_velocity", s.get("velocity_gains")), s["reference"])
+                               load_gains("inertial_velocity", _with_dt(s.get("velocity_gains"), dt)),
+                               s["reference"])
     else:  # pragma: no cover
         raise ParameterError(f"{name}.controller", kind, "body_velocity, inertial_velocity or position")
     return c, s

@@ -55,6 +55,18 @@ YAW_RATES = (2.0, 4.0, 6.0)
 YAW_SECONDS = 15.0
 
 
+def controller_period(own_dt: float, options=None) -> float:
+    """The control period [s] a controller of period ``own_dt`` runs at in the study, on both
+    backends: ``max(own_dt, timestep)`` where ``options`` sets a MuJoCo ``timestep``
+    (``simulate(..., backend="mujoco")`` needs a multiple of it), else ``own_dt``."""
+    ts = (options or {}).get("timestep")
+    return float(own_dt) if ts is None or not float(ts) > float(own_dt) else float(ts)
+
+
+def _ms(dt: float) -> str:
+    return f"{1e3 * dt:g} ms"
+
+
 def axial_traction_limit(params: CMDParams, mu: float) -> float:
     """Steady speed along the axle [m/s] above which friction ``mu`` cannot hold eq (5)/(7)'s
     no-slip constraint (the analytic model assumes infinite traction, paper Sec. II-C).
@@ -132,18 +144,23 @@ def steady_motion(params: CMDParams, body_vel, t_end: float = 0.8, t_skip: float
 
 
 def lqr_transient(params: CMDParams, reference, t_end: float = 1.0, **options) -> dict:
-    """1 s response of the LQR baseline to a velocity-reference step, on both backends."""
+    """1 s response of the LQR baseline to a velocity-reference step, on both backends (at
+    :func:`controller_period`: the LQR's 1 ms, or a larger MuJoCo ``timestep`` in ``options``)."""
+    from baselines.config import LQRGains
     from baselines.lqr import LQRController
     from baselines.simulate import simulate
 
+    own = LQRGains().dt
+    dt = controller_period(own, options)
+    gains = None if dt == own else LQRGains().replace(dt=dt)
     out = {}
     for be in ("analytic", "mujoco"):
-        c = LQRController(params, reference=tuple(reference))
+        c = LQRController(params, gains, reference=tuple(reference))
         out[be] = simulate(c, params, tuple(reference), t_end, backend=be, mujoco=dict(options))
     a, m = out["analytic"], out["mujoco"]
     n = min(len(a["t"]), len(m["t"]))
     dv = np.abs(m["v"][:n] - a["v"][:n])
-    return dict(reference=tuple(reference), fell=m["fell"], dv_max=dv.max(axis=0),
+    return dict(reference=tuple(reference), dt=c.dt, fell=m["fell"], dv_max=dv.max(axis=0),
                 dtheta_max=float(np.max(np.abs(m["p"][:n, 3] - a["p"][:n, 3]))),
                 v_end_analytic=a["v"][n - 1], v_end_mujoco=m["v"][n - 1])
 
@@ -187,8 +204,14 @@ def envelope_report(params: CMDParams, quick: bool = False, progress=print, opti
         lines.append(f"| {w0:g} | {_v(1e3 * r['tau'])} | {r['phi_dot_end']:.3f} | {r['rate_per_torque_ratio']:.3f} |")
         progress(f"  open-loop yaw {w0:g}: ratio {r['rate_per_torque_ratio']:.3f}")
     lines.append("")
-    lines += ["## 1 s transients: the LQR baseline, velocity-reference step from rest", "",
-              "| reference (v_x, v_y, phi_dot) | fell | max abs dv (v_x, v_y, phi_dot, theta_p_dot) | max abs d theta_p [rad] | v at 1 s analytic | v at 1 s MuJoCo |",
+    from baselines.config import LQRGains
+
+    dt_lqr = controller_period(LQRGains().dt, opts)
+    lines += ["## 1 s transients: the LQR baseline, velocity-reference step from rest", ""]
+    if dt_lqr != LQRGains().dt:  # (the default text stays as it was)
+        lines += [f"Controller period {_ms(dt_lqr)} on both backends (the LQR's own {_ms(LQRGains().dt)} "
+                  f"raised to the MuJoCo timestep {_ms(opts['timestep'])}).", ""]
+    lines += ["| reference (v_x, v_y, phi_dot) | fell | max abs dv (v_x, v_y, phi_dot, theta_p_dot) | max abs d theta_p [rad] | v at 1 s analytic | v at 1 s MuJoCo |",
               "|---|---|---|---|---|---|"]
     for ref in ((0.5, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 3.0), (0.5, 0.5, 1.0)):
         r = lqr_transient(params, ref, **opts)
@@ -232,7 +255,11 @@ def tracking_rms(kind: str, r: dict, reference, window=None) -> float:
     return float(np.sqrt(np.mean(np.sum(e[w] ** 2, axis=1))))
 
 
-def run_both(controller_factory, params, reference, t_end, kind, x0=None, window=None, **options):
+def run_both(controller_factory, params, reference, t_end, kind, x0=None, window=None, own_dt=None, **options):
+    """Run ``controller_factory()`` on both backends (:func:`baselines.simulate.simulate`);
+    per backend: ``fell``, ``t_fell``, ``rms`` (:func:`tracking_rms`), ``roll_max``, ``nmin``,
+    ``dt`` (the control period it ran at) and ``own_dt`` (the controller's own period, if the
+    caller raised it: :func:`controller_period`; default ``dt``). ``options``: MuJoCo options."""
     from baselines.simulate import simulate
 
     rows = {}
@@ -240,7 +267,7 @@ def run_both(controller_factory, params, reference, t_end, kind, x0=None, window
         c = controller_factory()
         r = simulate(c, params, tuple(reference), t_end, x0=x0, backend=be, mujoco=dict(options))
         # a run that fell: RMS up to the fall (its window may lie after the fall)
-        rows[be] = dict(fell=r["fell"], t_fell=r["t_fell"],
+        rows[be] = dict(dt=c.dt, own_dt=c.dt if own_dt is None else float(own_dt), fell=r["fell"], t_fell=r["t_fell"],
                         rms=tracking_rms(kind, r, reference, None if r["fell"] else window),
                         roll_max=float(np.max(np.abs(r["roll"]))) if "roll" in r else 0.0,
                         nmin=float(np.min(r["normal_force_min"])) if "normal_force_min" in r else float("nan"))
@@ -253,23 +280,28 @@ def scenario_rows(params, names=("fig5", "fig6", "fig7", "fig8", "fig11"), t_end
 
     out = []
     for name in names:
-        _, s = scenarios.build(name, params)
+        c, s = scenarios.build(name, params)
+        dt = controller_period(c.dt, options)
+        dt = None if dt == c.dt else dt  # the scenario's own period unless the timestep is larger
         T = float(s["t_end"]) if t_end is None else min(t_end, float(s["t_end"]))
         win = s.get("rms_window") if t_end is None else None
-        rows = run_both(lambda: scenarios.build(name, params)[0], params, s["reference"], T,
-                        s["controller"], window=win, **(options or {}))
+        rows = run_both(lambda: scenarios.build(name, params, dt=dt)[0], params, s["reference"], T,
+                        s["controller"], window=win, own_dt=c.dt, **(options or {}))
         out.append((f"{name} ({s['controller']}, {tuple(s['reference'])}, {T:g} s)", rows))
         progress(f"  {name}: analytic {rows['analytic']['rms']:.4f}, MuJoCo {rows['mujoco']['rms']:.4f}, fell {rows['mujoco']['fell']}")
     return out
 
 
 def lqr_balance_row(params, theta0=0.1, t_end=5.0, options=None):
+    from baselines.config import LQRGains
     from baselines.lqr import LQRController
 
     x0 = np.zeros(8)
     x0[3] = theta0
-    rows = run_both(lambda: LQRController(params), params, (0.0, 0.0, 0.0), t_end, "balance", x0=x0,
-                    **(options or {}))
+    dt = controller_period(LQRGains().dt, options)
+    gains = None if dt == LQRGains().dt else LQRGains().replace(dt=dt)
+    rows = run_both(lambda: LQRController(params, gains), params, (0.0, 0.0, 0.0), t_end, "balance", x0=x0,
+                    own_dt=LQRGains().dt, **(options or {}))
     return (f"LQR balancing (theta_p0 = {theta0:g} rad, {t_end:g} s)", rows)
 
 
@@ -307,10 +339,13 @@ def random_rows(params, n=20, seed=0, t_end=5.0, gains=None, progress=print, opt
     from baselines.config import load_gains
 
     g = RANDOM_GAINS if gains is None else gains
+    own = load_gains("body_velocity", g).dt
+    dt = controller_period(own, options)
+    gc = g if dt == own else {**g, "dt": dt}  # the references are drawn with g (dt plays no part)
     out = []
     for k, ref in enumerate(random_references(params, n, seed, gains=g)):
-        rows = run_both(lambda: BodyVelocityController(params, load_gains("body_velocity", g), ref),
-                        params, ref, t_end, "body_velocity", **(options or {}))
+        rows = run_both(lambda: BodyVelocityController(params, load_gains("body_velocity", gc), ref),
+                        params, ref, t_end, "body_velocity", own_dt=own, **(options or {}))
         out.append((f"random {k} {ref}", rows))
         progress(f"  random {k} {ref}: ratio {rows['mujoco']['rms'] / rows['analytic']['rms']:.2f}, fell {rows['mujoco']['fell']}")
     return out
@@ -325,8 +360,15 @@ def controllers_report(params, quick=False, n_random=20, progress=print, options
     hard = random_rows(params, n=2 if quick else 5, t_end=3.0 if quick else 5.0, gains={}, progress=progress,
                        options=options)
     hard = [(name.replace("random", "random (YAML gains)"), r) for name, r in hard]
+    allrows = rows + rand + hard
+    periods = sorted({r[be]["dt"] for _, r in allrows for be in ("analytic", "mujoco")})
+    own = sorted({r[be]["own_dt"] for _, r in allrows for be in ("analytic", "mujoco")})
+    period = " / ".join(_ms(d) for d in periods)
+    if periods != own:  # a MuJoCo timestep above a controller's own period (the default text stays)
+        period += (f" = max(own period {' / '.join(_ms(d) for d in own)}, MuJoCo timestep "
+                   f"{_ms((options or {})['timestep'])}), on both backends")
     lines = [f"# The baselines on both backends (paper preset; MuJoCo defaults, {(options or {}).get('n_rollers', 12)} rollers)", "",
-             "Same loop (`baselines.simulate.simulate`, controller period 1 ms); RMS as in "
+             f"Same loop (`baselines.simulate.simulate`, controller period {period}); RMS as in "
              "`cmd_env.mujoco.fidelity.tracking_rms` (velocities [m/s], position [m], balance "
              "theta_p [rad]; phi terms scaled by 0.105 m; over the scenario's `rms_window` if it has one, "
              "and up to the fall for a run that fell); `fell` = |roll| > 0.2 rad. Random references: "
@@ -336,7 +378,6 @@ def controllers_report(params, quick=False, n_random=20, progress=print, options
              "run with those bounds.", "",
              "| scenario | fell (MuJoCo) | RMS analytic | RMS MuJoCo | ratio | max abs roll [rad] | min wheel N [N] |",
              "|---|---|---|---|---|---|---|"]
-    allrows = rows + rand + hard
     for name, r in allrows:
         a, m = r["analytic"], r["mujoco"]
         lines.append(f"| {name} | {'yes at %.2f s' % m['t_fell'] if m['fell'] else 'no'} | {a['rms']:.4f} | "
