@@ -41,6 +41,7 @@ import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 
+import mujoco
 import numpy as np
 
 from cmd_env.errors import ParameterError, StateShapeError
@@ -56,6 +57,10 @@ ENV_DEFAULT_OPTIONS = {**BENCHMARK_MODEL, "accelerometer_sensor": False}
 # the MjData fields that make up the simulation state (mj_forward recomputes the rest)
 _DATA_FIELDS = ("time", "qpos", "qvel", "act", "ctrl", "qacc_warmstart", "xfrc_applied", "qfrc_applied",
                 "mocap_pos", "mocap_quat")
+
+
+#: MuJoCo stages the batch's models skip (see :meth:`MujocoBatch._make`)
+_UNREAD = int(mujoco.mjtDisableBit.mjDSBL_SENSOR) | int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
 
 
 @jit
@@ -135,7 +140,16 @@ class MujocoBatch:
 
     # -------------------------------------------------------------- construction
     def _make(self, params):
-        return MujocoCMD(params, **self.options)
+        sim = MujocoCMD(params, **self.options)
+        # what the envs never read is not evaluated: MuJoCo's sensors (the read-out takes qpos,
+        # qvel, qacc and the contact forces; ``sim.sensors`` then raises) and island discovery
+        # (the robot is one kinematic tree: one island, the solver's arithmetic the same).
+        # Neither feeds back into the dynamics: trajectories, read-outs and constraint rows are
+        # bit-identical to the single-model MujocoBackend's (tests/mujoco/test_single_env_backend.py),
+        # ~5 % less per physics step (``bench_mujoco.py --variants``)
+        sim.model.opt.disableflags |= _UNREAD
+        sim._island = False
+        return sim
 
     def _substeps(self, sim) -> int:
         n = int(round(self.dt / sim.dt))

@@ -29,6 +29,12 @@ class CMDSensors:
         self._n_w = built.params.n_w
 
     def _s(self, name: str) -> np.ndarray:
+        if self._built.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_SENSOR):
+            from cmd_env.errors import CMDError
+
+            raise CMDError(f"sensor {name!r}: this model evaluates no sensors (mjDSBL_SENSOR: the batched "
+                           "backend's models, whose envs read none); read qpos/qvel (MujocoCMD.get_state, "
+                           "roll, wheel_normal_forces) or build a MujocoCMD for sensor readings")
         adr, dim = self._idx.sensor[name]
         return np.array(self._data.sensordata[adr : adr + dim])
 

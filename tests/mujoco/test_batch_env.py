@@ -103,3 +103,26 @@ def test_batch_rejects_bad_options():
         MujocoBatch(CMDParams.paper(), 2, 0.01, options=[("timestep", 0.001)])
     with pytest.raises(ParameterError, match="n_threads"):
         MujocoBatch(CMDParams.paper(), 2, 0.01, n_threads=0)
+
+
+def test_the_batch_evaluates_no_sensors_and_says_so():
+    """The batch's models skip MuJoCo's sensors and island discovery (the envs read neither;
+    bit-identity with the single-model backend, which evaluates both, is
+    tests/mujoco/test_single_env_backend.py); a sensor read there is a clear error, not the
+    stale value MuJoCo leaves in ``sensordata``."""
+    import mujoco
+
+    from cmd_env.errors import CMDError
+    from cmd_env.model import CMDParams
+    from cmd_env.mujoco import MujocoCMD
+
+    P = CMDParams.paper()
+    b = MujocoBatch(P, 1, 0.01)
+    flags = b.sims[0].model.opt.disableflags
+    assert flags & mujoco.mjtDisableBit.mjDSBL_SENSOR and flags & mujoco.mjtDisableBit.mjDSBL_ISLAND
+    with pytest.raises(CMDError, match="imu_gyro.*evaluates no sensors"):
+        b.sims[0].sensors.imu_gyro()
+    b.close()
+    s = MujocoCMD(P)  # a model of its own reads them
+    assert not s.model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
+    assert s.sensors.base_height() > 0.0
