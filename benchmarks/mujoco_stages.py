@@ -162,6 +162,8 @@ def _variants():
         "warm start off (mjDSBL_WARMSTART)": ({}, disable(D.mjDSBL_WARMSTART)),
         "pyramidal cone": ({"cone": "pyramidal"}, None),
         "PGS solver": ({}, setopt("solver", int(mujoco.mjtSolver.mjSOL_PGS))),
+        "pair filter off (pair_filter=False)": ({"pair_filter": False}, None),
+        "no pairs: contype/conaffinity bits (contact_pairs=False)": ({"contact_pairs": False}, None),
     }
 
 

@@ -620,12 +620,31 @@ if isinstance(_C, tuple):
     _makeConstraint, _island, _projectConstraint, _comVel = (
         _f["mj_makeConstraint"], _f["mj_island"], _f["mj_projectConstraint"], _f["mj_comVel"])
 
+    from cmd_env.mujoco.pair_filter import restore_pairs as _restore_pairs, select_pairs as _select_pairs
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
+    def fwd_position(m, d, pf):
+        """``mj_fwdPosition`` with the roller--floor pair filter (:mod:`cmd_env.mujoco.pair_filter`;
+        ``pf``: its tables, ``pair_filter.build_tables``): the model's pair list compacted to the
+        rollers that can reach the floor, ``mj_fwdPosition``, the list put back; the position
+        stage redone on the full list if a dropped roller was within reach of the floor. Plain
+        ``mj_fwdPosition`` when ``pf[0][0] == 0``."""
+        if pf[0][0] == 0:
+            _fwdPosition(m, d)
+            return
+        _select_pairs(pf[1], pf[2], pf[3], pf[4], pf[5], pf[6], pf[7], pf[8], pf[9], pf[10], pf[12],
+                      pf[13], pf[14], pf[15])
+        _fwdPosition(m, d)
+        if not _restore_pairs(pf[2], pf[3], pf[4], pf[5], pf[6], pf[11], pf[12], pf[13], pf[15], pf[16],
+                              pf[17], pf[18]):
+            _fwdPosition(m, d)
+
     @_numba.njit(nogil=True, error_model="numpy", cache=False)
     def advance_jointless(m, d, n_sub, integrator, skip, island, deepest, ncon_ref, cptr_ref, caddr,
                           cgeom, cpos, cdist, raw, stride, cframe, cfric, geom_xmat, mu_free, n_rollers,
                           best, truncate, s_max, geom_xpos, cvel, subtree_com, body_rootid, xipos, kvr_c, power, add,
                           finish, ints_rf, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs,
-                          spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp):
+                          spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp, pf):
         """``n_sub`` physics steps of ``MujocoCMD.advance`` with ``rollers="jointless"`` (and
         ``roller_contacts="current"``) in one GIL-free call -- the Python loop's MuJoCo calls and
         kernels in its order: ``mj_checkPos``, ``mj_checkVel``, ``mj_fwdPosition``; if there are
@@ -643,12 +662,13 @@ if isinstance(_C, tuple):
         ``mj_comVel``, the drag and ``mj_forwardSkip(skip)`` -- ``MujocoCMD.forward``'s calls in
         its order. ``-1 - n_sub``: the finish's contacts are not covered by the views (after
         its ``mj_fwdPosition``, which the caller may repeat: it depends on ``qpos`` alone); the
-        caller runs ``finish_period``."""
+        caller runs ``finish_period``. ``pf``: the pair filter's tables (:func:`fwd_position`,
+        which stands for every ``mj_fwdPosition``, the finish's included)."""
         for k in range(n_sub + (1 if finish else 0)):
             if k < n_sub:
                 _checkPos(m, d)
                 _checkVel(m, d)
-            _fwdPosition(m, d)
+            fwd_position(m, d, pf)
             n = ncon_ref[0]
             if n > 0:
                 if caddr == 0 or cptr_ref[0] != caddr or n > cgeom.shape[0]:

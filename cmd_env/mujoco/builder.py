@@ -195,6 +195,12 @@ class MujocoOptions:
             ``False``: the Python loop over the same MuJoCo functions. Bit-identical
             trajectories either way (tested); a ``bool``. Not part of the options' repr or
             equality (it changes how, not what, is simulated).
+        pair_filter: in the compiled ``rollers="jointless"`` period, test only the roller--floor
+            pairs whose roller can reach the floor (:mod:`cmd_env.mujoco.pair_filter`: tight
+            per-step bounding radii for MuJoCo's own pair early-out, checked after every
+            position stage, the stage redone unfiltered if a skipped roller could touch) --
+            default; the same contacts, bit-identical trajectories (tested). ``False``: MuJoCo
+            tests every pair. A ``bool``; like ``compiled_period`` not part of repr/equality.
         wheel_contacts: which roller--floor contacts of a wheel carry load. ``"all"``
             (default): every contact -- the overlapping barrels of two neighbouring rollers
             touch together around each hand-over, ~12 mm apart along the axle; turning makes
@@ -279,6 +285,7 @@ class MujocoOptions:
     # (how, not what, is simulated: left out of repr, equality and hash, so reports headed by the
     # options' repr and the per-model caches keyed by them do not change with it)
     compiled_period: bool = field(default=True, repr=False, compare=False)
+    pair_filter: bool = field(default=True, repr=False, compare=False)
     wheel_contacts: str = "all"
     # (repr only when not the default: reports headed by the options' repr stay as they were)
     rollers: str = field(default="jointed", repr=False)
@@ -337,6 +344,7 @@ class MujocoOptions:
         chk("roller_spin", _choice(self.roller_spin, ROLLER_SPIN), f"one of {ROLLER_SPIN}")
         chk("roller_contacts", _choice(self.roller_contacts, ROLLER_CONTACTS), f"one of {ROLLER_CONTACTS}")
         chk("compiled_period", _bool(self.compiled_period), "True or False")
+        chk("pair_filter", _bool(self.pair_filter), "True or False")
         chk("wheel_contacts", _choice(self.wheel_contacts, WHEEL_CONTACTS), f"one of {WHEEL_CONTACTS}")
         chk("rollers", _choice(self.rollers, ROLLERS), f"one of {ROLLERS}")
         chk("rollers", not (self.rollers == "jointless" and self.wheel_contacts == "centred"),
@@ -355,7 +363,7 @@ class MujocoOptions:
         # store plain Python types (numpy scalars are accepted on input)
         for name in ("condim", "noslip_iterations", "solver_iterations"):
             object.__setattr__(self, name, int(getattr(self, name)))
-        for name in ("contact_pairs", "accelerometer_sensor", "visual", "compiled_period"):
+        for name in ("contact_pairs", "accelerometer_sensor", "visual", "compiled_period", "pair_filter"):
             object.__setattr__(self, name, bool(getattr(self, name)))
 
     @property

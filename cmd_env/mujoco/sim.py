@@ -349,7 +349,7 @@ class MujocoCMD:
             dist, raw, stride = ((self._cdist, self._craw, self._cstride) if cv else self._jl_rec_ph)
             k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._island,
                      self._deepest, self._ncon_ref, self._cptr_ref, cv, self._cgeom, self._cpos,
-                     dist, raw, stride, fr, fc, *self._jl_args, finish, self._ints_rf, *self._args)
+                     dist, raw, stride, fr, fc, *self._jl_args, finish, self._ints_rf, *self._args, self._pf)
             if k >= 0:
                 return finish
             if -k > left:  # (the finish's contacts: finish_period runs in Python)
@@ -688,6 +688,10 @@ class MujocoCMD:
             self._warn_ref = _fast.warning_numbers(d)
             self._f6 = np.zeros(6)
             self._icode = _fast.INTEGRATOR_CODE[self.options.integrator]
+            if self._jointless:  # (the roller--floor pair filter of the compiled period)
+                from cmd_env.mujoco.pair_filter import build_tables
+
+                self._pf, self.pair_filter_off = build_tables(m, d, idx, self.options, self.options.pair_filter)
         # the read-out (read_rows): views of the buffers it reads (MuJoCo never reallocates them)
         R9 = np.zeros(9)
         R = R9.reshape(3, 3)
