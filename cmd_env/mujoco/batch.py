@@ -200,8 +200,7 @@ class MujocoBatch:
     def reset_state(self, idx, p, v):
         """Start envs ``idx`` afresh from ``(p, v)`` (rows of shape (len(idx), 4))."""
         for i, pi, vi in zip(*self._rows(idx, p, v)):
-            self.sims[i].reset()
-            self.sims[i].set_state(pi, vi)
+            self.sims[i].reset_to(pi, vi)
             self._bad[i] = False
             self._stale.add(i)
 

@@ -18,6 +18,7 @@ ignores the heave/roll the analytic model does not have (read them with
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -86,7 +87,15 @@ def _axle_height(built, theta_abs, geometries=None) -> float:
     if opt is not None and opt.wheel_contacts == "centred":
         return float(built.params.r_w)  # the tread sphere: the wheel is round
     geos = geometries or roller_geometries(built)
-    # roller k is at beta = theta + psi_k from the bottom; contact is at the highest envelope
+    return _envelope_height(tuple(geos), tuple(float(t) for t in theta_abs))
+
+
+@functools.lru_cache(maxsize=1024)
+def _envelope_height(geos: tuple, theta_abs: tuple) -> float:
+    """The highest roller envelope of the wheels at absolute wheel angles ``theta_abs``: roller
+    ``k`` is at ``beta = theta + psi_k`` from the bottom. Memoised (a pure function of frozen
+    geometries and angles: the same value, ~0.2 ms saved per call -- every env reset starts at
+    the same wheel angles)."""
     hs = [g.wheel_height(t) for g, t in zip(geos, theta_abs)]
     return float(np.max(hs))
 

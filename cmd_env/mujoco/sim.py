@@ -178,6 +178,15 @@ class MujocoCMD:
         self.last_clipped = False
         self.set_state(np.zeros(4), np.zeros(4))
 
+    def reset_to(self, p, v) -> None:
+        """:meth:`reset` then :meth:`set_state` ``(p, v)``, without the upright state in
+        between (``mj_resetData`` leaves the pose at zero, which is what :meth:`reset`'s
+        ``set_state`` writes: the same data bit for bit, tested; one ``set_state`` fewer, what
+        an env reset costs)."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.last_clipped = False
+        self.set_state(p, v)
+
     def _static_penetration(self, t_settle: float = 0.3) -> float:
         """Axle height at rest minus the roller envelope [m] (negative: contact penetration).
 

@@ -157,3 +157,30 @@ def test_compiled_read_out_takes_the_smallest_force_and_propagates_nan():
         P4, E2 = np.zeros((1, 4)), np.zeros((1, 2))
         _read_rows(R, z6, z6, z3[:2], z3, 0.0, z3, f, 0, P4, P4.copy(), P4.copy(), E2)
         _same(E2[0, 1], f.min())
+
+
+def test_reset_to_is_reset_then_set_state():
+    """``MujocoCMD.reset_to(p, v)`` (the batch's env reset) = ``reset()`` then ``set_state(p, v)``
+    bit for bit, from a used model (moved, wheels turned, contacts bound), on both models."""
+    from cmd_env.mujoco import MujocoCMD
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
+
+    rng = np.random.default_rng(11)
+    for opts in ({}, BENCHMARK_MODEL):
+        a, b = MujocoCMD(P, **opts), MujocoCMD(P, **opts)
+        for s in (a, b):
+            s.set_state(np.zeros(4), np.array([0.5, -0.3, 1.0, 0.0]))
+            s.step(np.full(P.n_w, 0.2), 30)
+        for _ in range(3):
+            p0 = np.r_[rng.uniform(-1, 1, 2), rng.uniform(-4, 4), rng.uniform(-0.2, 0.2)]
+            v0 = rng.uniform(-1, 1, 4)
+            a.reset()
+            a.set_state(p0, v0)
+            b.reset_to(p0, v0)
+            for f in ("qpos", "qvel", "qacc", "xfrc_applied", "qacc_warmstart", "time"):
+                np.testing.assert_array_equal(getattr(a.data, f), getattr(b.data, f), err_msg=f)
+            np.testing.assert_array_equal(a.get_state(unwrap=True)[0], b.get_state(unwrap=True)[0])
+            tau = rng.uniform(-0.3, 0.3, P.n_w)
+            for s in (a, b):
+                s.step(tau, 10)
+            np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
