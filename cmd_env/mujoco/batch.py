@@ -237,15 +237,15 @@ class MujocoBatch:
     def _advance(self, todo, tau, clipped):
         """Advance the envs that ``todo`` (an iterator shared by the threads: each env is taken
         by one thread) yields, each by one period, and read each one out."""
-        n_sub = self.n_sub
+        n_sub, sims, bad, stale = self.n_sub, self.sims, self._bad, self._stale
+        P, V, D, E = self._P, self._V, self._D, self._E
         for i in todo:
-            s = self.sims[i]
-            s.data.ctrl[s.index.actuators] = tau[i]
+            s = sims[i]
             s.last_clipped = bool(clipped[i])
-            before = s.warning_count()
-            s.advance(n_sub, finish=True)  # (the period and finish_period: one GIL-free call)
-            self._bad[i] = s.warning_count() > before
-            self._read_out(i)  # (here, in the worker: overlapping the other workers' physics)
+            # the period (its physics and finish_period: one GIL-free call) and the env's rows,
+            # read here in the worker, overlapping the other workers' physics (MujocoCMD.period)
+            bad[i] = s.period(tau[i], n_sub, i, P, V, D, E)
+            stale.discard(i)
 
     def step(self, tau):
         """Advance every env by one control period with torques ``tau`` (n_envs, n_w).

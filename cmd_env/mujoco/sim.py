@@ -608,6 +608,39 @@ class MujocoCMD:
         _read_rows(R, self._root_qvel, self._root_qacc, q_xy, w, float(w @ axle), Rx @ qa_ang,
                    self.wheel_normal_forces(), i, P, V, D, E)
 
+    def period(self, tau, n_substeps: int, i: int, P, V, D, E) -> bool:
+        """One control period of the envs at torques ``tau`` (n_w,) -- ``data.ctrl``,
+        :meth:`advance` ``(n_substeps, finish=True)``, then :meth:`read_rows` ``(i, P, V, D,
+        E)`` -- with the heading update sharing the read-out's orientation matrix (the same
+        ``mju_quat2Mat`` of the same quaternion: the same heading). Returns whether MuJoCo
+        flagged a blow-up in the period (:meth:`warning_count` rose). What the batched backend's
+        threads run per env: the same data and rows bit for bit as those calls (tested), with
+        fewer Python calls while holding the GIL. No checks (:meth:`step` checks; the batch
+        checks its torques)."""
+        self._ctrl[self._act] = tau
+        before = self.warning_count()
+        if self._jointless and self._compiled and self._current:
+            done = self._advance_jointless_compiled(n_substeps, True)
+            if not done:  # (advance's order: heading, then finish_period)
+                self._track_heading()
+                self.finish_period()
+            self._read_rows_heading(i, P, V, D, E, not done)
+        else:
+            self.advance(n_substeps, finish=True)
+            self.read_rows(i, P, V, D, E)
+        return self.warning_count() > before
+
+    def _read_rows_heading(self, i, P, V, D, E, heading_done: bool) -> None:
+        """:meth:`read_rows`, and the heading update of :meth:`_track_heading` from the same
+        orientation matrix unless ``heading_done``."""
+        R9, R, axle, quat, q_xy, qv_ang, Rx, qa_ang = self._rows_views
+        mujoco.mju_quat2Mat(R9, quat)
+        if not heading_done:
+            self._phi += math.remainder(math.atan2(R9[3], R9[0]) - self._phi, 2.0 * math.pi)
+        w = R @ qv_ang
+        _read_rows(R, self._root_qvel, self._root_qacc, q_xy, w, float(w @ axle), Rx @ qa_ang,
+                   self.wheel_normal_forces(), i, P, V, D, E)
+
     def warning_count(self) -> int:
         """How many times MuJoCo has flagged a numerical blow-up (bad qpos/qvel/qacc: it then
         resets the data) since the last reset; compare before and after a step."""
@@ -707,6 +740,7 @@ class MujocoCMD:
         self._rows_views = (R9, R, R[:, 0], self._quat, d.qpos[r : r + 2], d.qvel[dof + 3 : dof + 6],
                             d.xmat[idx.pendulum_body].reshape(3, 3), d.qacc[dof + 3 : dof + 6])
         self._root_qvel, self._root_qacc = d.qvel[dof : dof + 6], d.qacc[dof : dof + 6]
+        self._ctrl, self._act = d.ctrl, idx.actuators  # (period: MjData's properties make a view per access)
 
     def _check_contacts(self) -> None:
         """(Re)bind the contact views if there are contacts and they are unbound or moved."""

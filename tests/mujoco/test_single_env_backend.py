@@ -184,3 +184,28 @@ def test_reset_to_is_reset_then_set_state():
             for s in (a, b):
                 s.step(tau, 10)
             np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
+
+
+def test_period_is_ctrl_advance_finish_and_read_rows():
+    """``MujocoCMD.period`` (the batch's per-env call) = ``data.ctrl``, ``advance(n,
+    finish=True)``, ``read_rows``: the same rows, data and continuous heading bit for bit, while
+    the robot spins through +-pi several times, and the blow-up flag of ``warning_count``."""
+    from cmd_env.mujoco import MujocoCMD
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
+
+    a, b = MujocoCMD(P, **BENCHMARK_MODEL), MujocoCMD(P, **BENCHMARK_MODEL)
+    for s in (a, b):
+        s.set_state(np.array([0.0, 0.0, 3.0, 0.0]), np.array([0.0, 0.0, 6.0, 0.0]))
+    rows = [tuple(np.zeros((1, k)) for k in (4, 4, 4, 2)) for _ in range(2)]
+    spin = np.array([1, -1, 1, -1]) * 0.3 * P.tau_max  # (a yawing torque: the heading winds up)
+    for _ in range(60):
+        assert a.period(spin, 10, 0, *rows[0]) is False
+        b.data.ctrl[b.index.actuators] = spin
+        b.advance(10, finish=True)
+        b.read_rows(0, *rows[1])
+        for x, y in zip(*rows):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
+        assert a._phi == b._phi
+    # the heading went through +pi (the wrapped one jumped to -pi and on): 3.0 -> past 2 pi
+    assert a.get_state(unwrap=True)[0][2] > 2 * np.pi > a.get_state()[0][2] + np.pi
