@@ -116,6 +116,46 @@ def pre_step(ncon, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller
             dof_damping[roller_dofs[j]] = damp[j]
 
 
+from cmd_env.model.kinematics import inertial_to_body  # noqa: E402
+from cmd_env.mujoco.bridge import body_frame_acceleration, yaw_pitch_roll_from_mat  # noqa: E402
+
+_yaw_pitch_roll = jit(yaw_pitch_roll_from_mat)  # (the bridge's functions, compiled: one definition)
+_inertial_to_body = jit(inertial_to_body)
+_body_frame_acceleration = jit(body_frame_acceleration)
+
+
+@jit
+def read_rows_arith(R, qvel, qacc, q_xy, w, w_axle, alpha_world, forces, i, P, V, D, E):
+    """``MujocoCMD.read_rows``' arithmetic: ``qpos_qvel_to_state`` from the orientation
+    ``R`` (root quaternion), ``R @ w_local`` = ``w`` and its axle component ``w_axle``;
+    ``body_acceleration`` from ``alpha_world = R_xmat @ alpha``; ``|roll|`` and the smallest
+    wheel normal force (NaN if any is NaN, as numpy's ``min``)."""
+    phi, theta, roll = _yaw_pitch_roll(R)
+    vx, vy = _inertial_to_body(phi, qvel[0], qvel[1])
+    P[i, 0] = q_xy[0]
+    P[i, 1] = q_xy[1]
+    P[i, 2] = phi
+    P[i, 3] = theta
+    V[i, 0] = vx
+    V[i, 1] = vy
+    V[i, 2] = w[2]
+    V[i, 3] = w_axle
+    a0, a1, a2, a3 = _body_frame_acceleration(phi, vx, vy, w[2], qacc[0], qacc[1], alpha_world[2], qacc[3])
+    D[i, 0] = a0
+    D[i, 1] = a1
+    D[i, 2] = a2
+    D[i, 3] = a3
+    f = forces[0]
+    for k in range(1, forces.shape[0]):
+        if f != f:
+            break
+        g = forces[k]
+        if g != g or g < f:
+            f = g
+    E[i, 0] = abs(roll)
+    E[i, 1] = f
+
+
 # ---------------------------------------------------------------------------------------------
 # The whole control period in one compiled call: MuJoCo's C API called from numba.
 #
@@ -217,6 +257,9 @@ def _load_c_api():
         f.restype = None
     fns["mj_contactForce"] = lib.mj_contactForce
     fns["mj_contactForce"].argtypes = [vp, vp, ci, vp]
+    fns["mju_quat2Mat"] = lib.mju_quat2Mat
+    fns["mju_quat2Mat"].argtypes = [vp, vp]
+    fns["mju_quat2Mat"].restype = None
     off = {k: getattr(layout, k).offset for k in ("narena", "ncon", "time", "qpos", "contact", "warning")}
     # the layout against the bindings, on a probe with contacts
     m = mujoco.MjModel.from_xml_string(
@@ -280,6 +323,8 @@ if isinstance(_C, tuple):
                                                        _f["mj_implicit"], _f["mj_RungeKutta"])
     _forward = _f["mj_forward"]
     _contactForce = _f["mj_contactForce"]
+
+    _quat2Mat = _f["mju_quat2Mat"]
 
     @_numba.njit(nogil=True, error_model="numpy", cache=False)
     def wheel_normal_forces(m, d, ncon, cgeom, geom_roller, n_rollers, out, f6):
@@ -644,7 +689,8 @@ if isinstance(_C, tuple):
                           cgeom, cpos, cdist, raw, stride, cframe, cfric, geom_xmat, mu_free, n_rollers,
                           best, truncate, s_max, geom_xpos, cvel, subtree_com, body_rootid, xipos, kvr_c, power, add,
                           finish, ints_rf, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs,
-                          spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp, pf):
+                          spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp, pf,
+                          ro, qpos, qacc, geom_read, f6, forces, R9, w3, alpha3, ro_ints, i, P, V, D, E):
         """``n_sub`` physics steps of ``MujocoCMD.advance`` with ``rollers="jointless"`` (and
         ``roller_contacts="current"``) in one GIL-free call -- the Python loop's MuJoCo calls and
         kernels in its order: ``mj_checkPos``, ``mj_checkVel``, ``mj_fwdPosition``; if there are
@@ -697,6 +743,14 @@ if isinstance(_C, tuple):
                                   body_rootid, wheel_body, xipos, kvr_c, xfrc, add, power)
             _forwardSkip(m, d, skip, 0)
             if k == n_sub:
+                if ro:  # the env's read-out of the finished period (MujocoCMD.period)
+                    r, dof = ro_ints[0], ro_ints[1]
+                    wa = read_products(R9, qpos[r + 3:r + 7], qvel[dof + 3:dof + 6], xmat[ro_ints[2]],
+                                       qacc[dof + 3:dof + 6], w3, alpha3)
+                    forces[:] = 0.0
+                    wheel_normal_forces(m, d, ncon_ref[0], cgeom, geom_read, n_rollers, forces, f6)
+                    read_rows_arith(R9.reshape((3, 3)), qvel[dof:dof + 6], qacc[dof:dof + 6], qpos[r:r + 2], w3, wa,
+                                    alpha3, forces, i, P, V, D, E)
                 break
             _checkAcc(m, d)
             if integrator == 0:
@@ -706,3 +760,78 @@ if isinstance(_C, tuple):
             else:
                 _RK(m, d, 4)
         return n_sub
+
+
+# ---------------------------------------------------------------------------------------------
+# numpy's own BLAS, called from compiled code: the read-out's three small products
+#
+# ``MujocoCMD.read_rows`` computes ``R @ w_local``, ``w @ axle`` and ``R_xmat @ alpha`` with numpy
+# (the rounding of ``get_state``/``body_acceleration``: numpy's ``matmul`` calls ``cblas_dgemv`` /
+# ``cblas_ddot`` of the OpenBLAS it ships, whose kernels round differently from a plain loop).
+# The compiled read-out calls those same functions of the same library (``numpy.libs``), through
+# ctypes function pointers, so its values are numpy's bit for bit; checked at load against numpy
+# on random operands with the read-out's layouts (a 3x3 C-contiguous matrix times a contiguous
+# 3-vector, a contiguous vector dot a column of a 3x3 matrix). Not available (``BLAS`` is None,
+# the read-out keeps numpy): no such library (another numpy build), or the check fails.
+# ---------------------------------------------------------------------------------------------
+
+
+def _load_blas():
+    import numpy
+
+    libdir = _os.path.join(_os.path.dirname(numpy.__file__), _os.pardir, "numpy.libs")
+    for path in sorted(_glob.glob(_os.path.join(libdir, "libscipy_openblas*.so*"))):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for gname, dname, it in (("scipy_cblas_dgemv64_", "scipy_cblas_ddot64_", ctypes.c_int64),
+                                 ("scipy_cblas_dgemv", "scipy_cblas_ddot", ctypes.c_int)):
+            try:
+                gemv, ddot = getattr(lib, gname), getattr(lib, dname)
+            except AttributeError:
+                continue
+            vp, dbl = ctypes.c_void_p, ctypes.c_double
+            gemv.restype = None
+            gemv.argtypes = [ctypes.c_int, ctypes.c_int, it, it, dbl, vp, it, vp, it, dbl, vp, it]
+            ddot.restype = dbl
+            ddot.argtypes = [it, vp, it, vp, it]
+            rng = np.random.default_rng(12345)
+            ok = True
+            for _ in range(2000):
+                A = rng.standard_normal((3, 3)) * rng.uniform(1e-3, 1e3)
+                x = rng.standard_normal(3)
+                y = np.empty(3)
+                gemv(101, 111, 3, 3, 1.0, A.ctypes.data, 3, x.ctypes.data, 1, 0.0, y.ctypes.data, 1)
+                col = A[:, 0]
+                if not (np.array_equal(y, A @ x)
+                        and ddot(3, y.ctypes.data, 1, A.ctypes.data, 3) == float(y @ col)):
+                    ok = False
+                    break
+            if ok:
+                return gemv, ddot
+    return None
+
+
+BLAS = _load_blas() if isinstance(_C, tuple) else None
+
+if BLAS is not None:
+    _gemv, _ddot = BLAS
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False)
+    def read_products(R9, quat, qv_ang, xmat_pend, qa_ang, w, alpha) -> float:
+        """``R9 = mju_quat2Mat(quat)``, ``w = R @ qv_ang``, ``alpha = R_xmat @ qa_ang`` and the
+        return value ``w @ R[:, 0]``: ``MujocoCMD.read_rows``' numpy calls, through the same
+        MuJoCo and BLAS functions (so the same values)."""
+        _quat2Mat(R9.ctypes.data, quat.ctypes.data)
+        _gemv(101, 111, 3, 3, 1.0, R9.ctypes.data, 3, qv_ang.ctypes.data, 1, 0.0, w.ctypes.data, 1)
+        _gemv(101, 111, 3, 3, 1.0, xmat_pend.ctypes.data, 3, qa_ang.ctypes.data, 1, 0.0, alpha.ctypes.data, 1)
+        return _ddot(3, w.ctypes.data, 1, R9.ctypes.data, 3)
+
+elif isinstance(_C, tuple):
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False)
+    def read_products(R9, quat, qv_ang, xmat_pend, qa_ang, w, alpha) -> float:
+        """Never called without numpy's BLAS (``advance_jointless``'s ``ro`` is then False); it
+        exists so that the kernel compiles."""
+        raise RuntimeError("numpy's BLAS is not available for the compiled read-out")

@@ -20,10 +20,8 @@ from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model.params import CMDParams
 from cmd_env.model.validation import check_last_dim
 from cmd_env.mujoco import _fast
-from cmd_env.model._fast import jit
-from cmd_env.model.kinematics import inertial_to_body
 from cmd_env.mujoco.bridge import (body_frame_acceleration, qpos_qvel_to_state, roll_from_qpos,
-                                   set_analytic_pose, state_to_qpos_qvel, yaw_pitch_roll_from_mat)
+                                   set_analytic_pose, state_to_qpos_qvel)
 from cmd_env.mujoco.builder import DEFAULT_N_ROLLERS, MU_FREE, BuiltModel, MujocoOptions, build, roller_geometries
 from cmd_env.mujoco.sensors import CMDSensors
 
@@ -40,41 +38,7 @@ _BAD_WARNINGS = tuple(int(k) for k in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.
                                        mujoco.mjtWarning.mjWARN_BADQPOS))
 
 
-_yaw_pitch_roll = jit(yaw_pitch_roll_from_mat)  # (the bridge's functions, compiled: one definition)
-_inertial_to_body = jit(inertial_to_body)
-_body_frame_acceleration = jit(body_frame_acceleration)
-
-
-@jit
-def _read_rows(R, qvel, qacc, q_xy, w, w_axle, alpha_world, forces, i, P, V, D, E):
-    """:meth:`MujocoCMD.read_rows`' arithmetic: ``qpos_qvel_to_state`` from the orientation
-    ``R`` (root quaternion), ``R @ w_local`` = ``w`` and its axle component ``w_axle``;
-    ``body_acceleration`` from ``alpha_world = R_xmat @ alpha``; ``|roll|`` and the smallest
-    wheel normal force (NaN if any is NaN, as numpy's ``min``)."""
-    phi, theta, roll = _yaw_pitch_roll(R)
-    vx, vy = _inertial_to_body(phi, qvel[0], qvel[1])
-    P[i, 0] = q_xy[0]
-    P[i, 1] = q_xy[1]
-    P[i, 2] = phi
-    P[i, 3] = theta
-    V[i, 0] = vx
-    V[i, 1] = vy
-    V[i, 2] = w[2]
-    V[i, 3] = w_axle
-    a0, a1, a2, a3 = _body_frame_acceleration(phi, vx, vy, w[2], qacc[0], qacc[1], alpha_world[2], qacc[3])
-    D[i, 0] = a0
-    D[i, 1] = a1
-    D[i, 2] = a2
-    D[i, 3] = a3
-    f = forces[0]
-    for k in range(1, forces.shape[0]):
-        if f != f:
-            break
-        g = forces[k]
-        if g != g or g < f:
-            f = g
-    E[i, 0] = abs(roll)
-    E[i, 1] = f
+_read_rows = _fast.read_rows_arith  # (the read-out's arithmetic: cmd_env/mujoco/_fast.py)
 
 
 class MujocoCMD:
@@ -339,16 +303,19 @@ class MujocoCMD:
             left -= -k  # the -1 - k steps before it and this one
         return False
 
-    def _advance_jointless_compiled(self, n_substeps: int, finish: bool = False) -> bool:
+    def _advance_jointless_compiled(self, n_substeps: int, finish: bool = False, rows=None) -> bool:
         """:meth:`_advance_one_contact`'s loop for ``rollers="jointless"`` as one compiled,
         GIL-free call (:func:`cmd_env.mujoco._fast.advance_jointless`: the same MuJoCo functions
         and kernels in the same order). A step whose contacts the views do not cover is
         finished here (after its position stage) and the loop resumed. ``finish``:
         :meth:`finish_period` after the last step, in the compiled call when that call completes
         the period and the finish's contacts are covered; returns whether it did (else the
-        caller runs it)."""
+        caller runs it). ``rows``: ``(i, P, V, D, E)``: then also :meth:`read_rows` of the
+        finished period in the same call (:func:`cmd_env.mujoco._fast.read_products`: the same
+        MuJoCo and BLAS functions as ``read_rows``; done when this returns True)."""
         m, d = self.model, self.data
         kern, integrate = _fast.advance_jointless, self._integrate
+        ro, rows = (False, self._no_rows) if rows is None else (True, rows)
         left = n_substeps
         while left:
             if self._cview is not None and (self._fview is None or self._fview[0] != self._cview):
@@ -358,7 +325,8 @@ class MujocoCMD:
             dist, raw, stride = ((self._cdist, self._craw, self._cstride) if cv else self._jl_rec_ph)
             k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._island,
                      self._deepest, self._ncon_ref, self._cptr_ref, cv, self._cgeom, self._cpos,
-                     dist, raw, stride, fr, fc, *self._jl_args, finish, self._ints_rf, *self._args, self._pf)
+                     dist, raw, stride, fr, fc, *self._jl_args, finish, self._ints_rf, *self._args, self._pf,
+                     ro, *self._ro_args, *rows)
             if k >= 0:
                 return finish
             if -k > left:  # (the finish's contacts: finish_period runs in Python)
@@ -596,17 +564,15 @@ class MujocoCMD:
     def read_rows(self, i: int, P, V, D, E) -> None:
         """Row ``i`` of ``P``, ``V`` (:meth:`get_state`), ``D`` (:meth:`body_acceleration`) and
         ``E`` (``(|roll()|, min wheel_normal_forces())``) from the current data -- the same values
-        bit for bit (tested), in one compiled call after three numpy products: what the batched
-        backend reads at the end of every control period. The arithmetic is that of
-        :func:`~cmd_env.mujoco.bridge.qpos_qvel_to_state` (:func:`~cmd_env.mujoco.bridge.yaw_pitch_roll_from_mat`,
+        bit for bit (tested): what the batched backend reads at the end of every control period.
+        The arithmetic is that of :func:`~cmd_env.mujoco.bridge.qpos_qvel_to_state`
+        (:func:`~cmd_env.mujoco.bridge.yaw_pitch_roll_from_mat`,
         :func:`~cmd_env.model.kinematics.inertial_to_body`) and
         :func:`~cmd_env.mujoco.bridge.body_frame_acceleration`, compiled from those functions;
-        the matrix products stay numpy's (``R @ w``, its BLAS rounding), as there."""
-        R9, R, axle, quat, q_xy, qv_ang, Rx, qa_ang = self._rows_views
-        mujoco.mju_quat2Mat(R9, quat)
-        w = R @ qv_ang
-        _read_rows(R, self._root_qvel, self._root_qacc, q_xy, w, float(w @ axle), Rx @ qa_ang,
-                   self.wheel_normal_forces(), i, P, V, D, E)
+        the three matrix products are numpy's (``R @ w``: its BLAS rounding) -- computed by
+        numpy, or, in one compiled call with the rest (:func:`cmd_env.mujoco._fast.read_out`),
+        by the same BLAS functions numpy's ``matmul`` calls (checked against numpy at load)."""
+        self._read_rows_heading(i, P, V, D, E, True)
 
     def period(self, tau, n_substeps: int, i: int, P, V, D, E) -> bool:
         """One control period of the envs at torques ``tau`` (n_w,) -- ``data.ctrl``,
@@ -620,11 +586,16 @@ class MujocoCMD:
         self._ctrl[self._act] = tau
         before = self.warning_count()
         if self._jointless and self._compiled and self._current:
-            done = self._advance_jointless_compiled(n_substeps, True)
-            if not done:  # (advance's order: heading, then finish_period)
-                self._track_heading()
-                self.finish_period()
-            self._read_rows_heading(i, P, V, D, E, not done)
+            ro = self._read_compiled
+            done = self._advance_jointless_compiled(n_substeps, True, (i, P, V, D, E) if ro else None)
+            if done and ro:  # (the rows were read in the compiled call: the heading from its R)
+                R9 = self._rows_views[0]
+                self._phi += math.remainder(math.atan2(R9[3], R9[0]) - self._phi, 2.0 * math.pi)
+            else:
+                if not done:  # (advance's order: heading, then finish_period)
+                    self._track_heading()
+                    self.finish_period()
+                self._read_rows_heading(i, P, V, D, E, not done)
         else:
             self.advance(n_substeps, finish=True)
             self.read_rows(i, P, V, D, E)
@@ -635,11 +606,11 @@ class MujocoCMD:
         orientation matrix unless ``heading_done``."""
         R9, R, axle, quat, q_xy, qv_ang, Rx, qa_ang = self._rows_views
         mujoco.mju_quat2Mat(R9, quat)
-        if not heading_done:
-            self._phi += math.remainder(math.atan2(R9[3], R9[0]) - self._phi, 2.0 * math.pi)
         w = R @ qv_ang
         _read_rows(R, self._root_qvel, self._root_qacc, q_xy, w, float(w @ axle), Rx @ qa_ang,
                    self.wheel_normal_forces(), i, P, V, D, E)
+        if not heading_done:
+            self._phi += math.remainder(math.atan2(R9[3], R9[0]) - self._phi, 2.0 * math.pi)
 
     def warning_count(self) -> int:
         """How many times MuJoCo has flagged a numerical blow-up (bad qpos/qvel/qacc: it then
@@ -741,6 +712,12 @@ class MujocoCMD:
                             d.xmat[idx.pendulum_body].reshape(3, 3), d.qacc[dof + 3 : dof + 6])
         self._root_qvel, self._root_qacc = d.qvel[dof : dof + 6], d.qacc[dof : dof + 6]
         self._ctrl, self._act = d.ctrl, idx.actuators  # (period: MjData's properties make a view per access)
+        # the compiled read-out (_fast.read_out: numpy's own BLAS for the three products)
+        self._read_compiled = self._compiled and self._jointless and _fast.BLAS is not None
+        if self._compiled and self._jointless:  # (advance_jointless's read-out arguments)
+            self._ro_args = (d.qpos, d.qacc, self._geom_read, self._f6, np.zeros(self.params.n_w), R9,
+                             np.zeros(3), np.zeros(3), np.array([r, dof, idx.pendulum_body], dtype=np.int64))
+            self._no_rows = (0, *(np.zeros((1, k)) for k in (4, 4, 4, 2)))  # (unused placeholders)
 
     def _check_contacts(self) -> None:
         """(Re)bind the contact views if there are contacts and they are unbound or moved."""

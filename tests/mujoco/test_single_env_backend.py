@@ -194,6 +194,9 @@ def test_period_is_ctrl_advance_finish_and_read_rows():
     from cmd_env.mujoco.builder import BENCHMARK_MODEL
 
     a, b = MujocoCMD(P, **BENCHMARK_MODEL), MujocoCMD(P, **BENCHMARK_MODEL)
+    # (the compiled read-out inside the period's call, numpy's BLAS through ctypes, is what runs
+    # here; b reads with numpy: the second implementation)
+    assert a._read_compiled
     for s in (a, b):
         s.set_state(np.array([0.0, 0.0, 3.0, 0.0]), np.array([0.0, 0.0, 6.0, 0.0]))
     rows = [tuple(np.zeros((1, k)) for k in (4, 4, 4, 2)) for _ in range(2)]
