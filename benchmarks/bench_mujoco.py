@@ -234,8 +234,13 @@ def main(argv=None) -> int:
             oenv.reset()
 
     def nogil_part():  # what the batch's workers run without the GIL: the periods' physics
-        for s in batch1.sims:
-            s.advance(batch1.n_sub, finish=True)
+        # and (the benchmark model) the read-out, in one compiled call per env (MujocoCMD.period)
+        rows = (batch1._P, batch1._V, batch1._D, batch1._E)
+        for i, s in enumerate(batch1.sims):
+            if s._read_compiled and s._current:
+                s._advance_jointless_compiled(batch1.n_sub, True, (i, *rows))
+            else:
+                s.advance(batch1.n_sub, finish=True)
 
     def venv_serial():  # the batched env with its backend stepping on the calling thread
         pool, be._pool = be._pool, None

@@ -21,11 +21,13 @@ contacts, so fixed chunks leave a thread idle at the end of a step). A
 period's physics steps are one compiled call that releases the GIL for the whole period
 (:func:`cmd_env.mujoco._fast.advance_current`, ``MujocoOptions.compiled_period``; the Python
 loop, if it is off, releases it per MuJoCo call), with ``finish_period``'s rolling-friction
-torque and ``mj_forward`` inside the same call (``advance(n, finish=True)``); the worker then
-reads the env's end-of-period state, derivative and constraint rows
-(:meth:`MujocoCMD.read_rows`: one compiled call after three numpy products, bit-identical to
-``get_state``/``body_acceleration``/``roll``/``wheel_normal_forces``), overlapping the other
-workers' physics. ``mujoco.rollout``
+torque and ``mj_forward`` inside the same call (``advance(n, finish=True)``), and for the
+benchmark model the env's end-of-period state, derivative and constraint rows too
+(:meth:`MujocoCMD.period`: :meth:`MujocoCMD.read_rows`' arithmetic, its three products through
+the BLAS functions numpy's ``matmul`` calls; bit-identical to
+``get_state``/``body_acceleration``/``roll``/``wheel_normal_forces``), so a worker holds the GIL
+only for a few Python statements per env. The batch's models evaluate no MuJoCo sensors and no
+island discovery (:meth:`_make`: the envs read neither; same trajectories). ``mujoco.rollout``
 is not used: it cannot run the per-step ``pre_step`` that the model needs between physics
 steps. Results do not depend on ``n_threads`` (each model is stepped by one thread, in order;
 tested).
