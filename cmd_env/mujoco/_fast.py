@@ -777,9 +777,7 @@ if isinstance(_C, tuple):
 
 
 def _load_blas():
-    import numpy
-
-    libdir = _os.path.join(_os.path.dirname(numpy.__file__), _os.pardir, "numpy.libs")
+    libdir = _os.path.join(_os.path.dirname(np.__file__), _os.pardir, "numpy.libs")
     for path in sorted(_glob.glob(_os.path.join(libdir, "libscipy_openblas*.so*"))):
         try:
             lib = ctypes.CDLL(path)

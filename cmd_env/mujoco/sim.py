@@ -209,9 +209,13 @@ class MujocoCMD:
 
     def _track_heading(self) -> None:
         # the heading of qpos_qvel_to_state (atan2 of the axle's floor projection), alone
-        R = self._R9
-        mujoco.mju_quat2Mat(R, self._quat)
-        self._phi += math.remainder(math.atan2(R[3], R[0]) - self._phi, 2.0 * math.pi)
+        mujoco.mju_quat2Mat(self._R9, self._quat)
+        self._heading_from(self._R9)
+
+    def _heading_from(self, R9) -> None:
+        """Continue the unwrapped heading from the root orientation matrix ``R9`` (9,) of the
+        current ``qpos`` (the axle's floor projection)."""
+        self._phi += math.remainder(math.atan2(R9[3], R9[0]) - self._phi, 2.0 * math.pi)
 
     # ------------------------------------------------------------------ stepping
     def step(self, tau, n_substeps: int = 1) -> None:
@@ -570,9 +574,14 @@ class MujocoCMD:
         :func:`~cmd_env.model.kinematics.inertial_to_body`) and
         :func:`~cmd_env.mujoco.bridge.body_frame_acceleration`, compiled from those functions;
         the three matrix products are numpy's (``R @ w``: its BLAS rounding) -- computed by
-        numpy, or, in one compiled call with the rest (:func:`cmd_env.mujoco._fast.read_out`),
-        by the same BLAS functions numpy's ``matmul`` calls (checked against numpy at load)."""
-        self._read_rows_heading(i, P, V, D, E, True)
+        numpy here, or, in :meth:`period`'s compiled call, by the same BLAS functions numpy's
+        ``matmul`` calls (:func:`cmd_env.mujoco._fast.read_products`, checked against numpy at
+        load). Leaves the root orientation matrix in ``_rows_views[0]``."""
+        R9, R, axle, quat, q_xy, qv_ang, Rx, qa_ang = self._rows_views
+        mujoco.mju_quat2Mat(R9, quat)
+        w = R @ qv_ang
+        _read_rows(R, self._root_qvel, self._root_qacc, q_xy, w, float(w @ axle), Rx @ qa_ang,
+                   self.wheel_normal_forces(), i, P, V, D, E)
 
     def period(self, tau, n_substeps: int, i: int, P, V, D, E) -> bool:
         """One control period of the envs at torques ``tau`` (n_w,) -- ``data.ctrl``,
@@ -588,29 +597,17 @@ class MujocoCMD:
         if self._jointless and self._compiled and self._current:
             ro = self._read_compiled
             done = self._advance_jointless_compiled(n_substeps, True, (i, P, V, D, E) if ro else None)
-            if done and ro:  # (the rows were read in the compiled call: the heading from its R)
-                R9 = self._rows_views[0]
-                self._phi += math.remainder(math.atan2(R9[3], R9[0]) - self._phi, 2.0 * math.pi)
-            else:
-                if not done:  # (advance's order: heading, then finish_period)
-                    self._track_heading()
-                    self.finish_period()
-                self._read_rows_heading(i, P, V, D, E, not done)
+            if not done:  # (advance's order: heading, then finish_period)
+                self._track_heading()
+                self.finish_period()
+            if not (done and ro):  # (else the compiled call read the rows)
+                self.read_rows(i, P, V, D, E)
+            if done:  # (the heading from the read-out's orientation matrix)
+                self._heading_from(self._rows_views[0])
         else:
             self.advance(n_substeps, finish=True)
             self.read_rows(i, P, V, D, E)
         return self.warning_count() > before
-
-    def _read_rows_heading(self, i, P, V, D, E, heading_done: bool) -> None:
-        """:meth:`read_rows`, and the heading update of :meth:`_track_heading` from the same
-        orientation matrix unless ``heading_done``."""
-        R9, R, axle, quat, q_xy, qv_ang, Rx, qa_ang = self._rows_views
-        mujoco.mju_quat2Mat(R9, quat)
-        w = R @ qv_ang
-        _read_rows(R, self._root_qvel, self._root_qacc, q_xy, w, float(w @ axle), Rx @ qa_ang,
-                   self.wheel_normal_forces(), i, P, V, D, E)
-        if not heading_done:
-            self._phi += math.remainder(math.atan2(R9[3], R9[0]) - self._phi, 2.0 * math.pi)
 
     def warning_count(self) -> int:
         """How many times MuJoCo has flagged a numerical blow-up (bad qpos/qvel/qacc: it then
@@ -712,7 +709,7 @@ class MujocoCMD:
                             d.xmat[idx.pendulum_body].reshape(3, 3), d.qacc[dof + 3 : dof + 6])
         self._root_qvel, self._root_qacc = d.qvel[dof : dof + 6], d.qacc[dof : dof + 6]
         self._ctrl, self._act = d.ctrl, idx.actuators  # (period: MjData's properties make a view per access)
-        # the compiled read-out (_fast.read_out: numpy's own BLAS for the three products)
+        # the compiled read-out (period; _fast.read_products: numpy's own BLAS for the products)
         self._read_compiled = self._compiled and self._jointless and _fast.BLAS is not None
         if self._compiled and self._jointless:  # (advance_jointless's read-out arguments)
             self._ro_args = (d.qpos, d.qacc, self._geom_read, self._f6, np.zeros(self.params.n_w), R9,
