@@ -47,6 +47,7 @@ model. Outside the compiled call the model is never left compacted (``mj_forward
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from cmd_env.model._fast import jit
@@ -65,19 +66,10 @@ PAIR_PARAMS = ("pair_dim", "pair_friction", "pair_solref", "pair_solreffriction"
                "pair_margin", "pair_gap", "pair_adhesion")
 
 
-def _quat2mat(q):
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
 def _npair_offset():
     """Offset of ``npair`` in ``struct mjModel_`` (from ``mujoco.introspect``, checked on a probe
     model with a known count), or ``None``."""
     import ctypes
-
-    import mujoco
 
     try:
         from mujoco.introspect import structs
@@ -100,8 +92,6 @@ def _npair_offset():
 
 
 def _why_not(model, index, options) -> str | None:
-    import mujoco
-
     m = model
     J = mujoco.mjtJoint
     if options.rollers != "jointless":
@@ -191,7 +181,9 @@ def build_tables(model, data, index, options, enabled: bool = True):
             wheel_f[w, 10] = m.qpos0[m.jnt_qposadr[h]]
         for k, g in enumerate(geoms):
             roller_g[k] = g
-            G = _quat2mat(m.geom_quat[g])
+            G = np.zeros(9)
+            mujoco.mju_quat2Mat(G, m.geom_quat[g])  # (the geom's frame in its wheel)
+            G = G.reshape(3, 3)
             rc[0:3, k] = m.geom_pos[g]
             rc[3:12, k] = (G * m.geom_size[g][None, :]).ravel()
             rc[12:15, k] = m.geom_size[g]
