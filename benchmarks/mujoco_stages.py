@@ -64,6 +64,10 @@ def stage_table(params, options: dict, periods: int = 200, n_sub: int = 10) -> l
 
     T = mujoco.mjtTimer
     sim = MujocoCMD(params, **options)
+    # mj_fwdPosition whole, so that its stage timers run (the envs' compiled period splits it and
+    # builds the constraints once: MujocoCMD.split_position; the same trajectory)
+    split = sim.split_position
+    sim.split_position = False
     m, d = sim.model, sim.data
     rng = np.random.default_rng(0)
     # counts per physics step (one physics step per call: the same physics, sampled every step)
@@ -118,7 +122,8 @@ def stage_table(params, options: dict, periods: int = 200, n_sub: int = 10) -> l
              ("**integrator** (`mj_Euler`: implicit joint damping, factor `M + h D`)", adv)]
     out = [f"Per physics step of the envs' model ({params.name} preset, {sim.index.n_rollers} rollers, options "
            f"{options or 'defaults'}; {steps} physics steps of `MujocoCMD.advance` from a rolling start with "
-           f"{TAU_RMS} N m rms random torques; MuJoCo's stage timers, native clock callback):",
+           f"{TAU_RMS} N m rms random torques; MuJoCo's stage timers, native clock callback; `mj_fwdPosition` "
+           f"whole, as its timers need{' -- the envs split it and build the constraints once (split_position)' if split else ''}):",
            "",
            "| stage | us per physics step | share |",
            "|---|---|---|"]

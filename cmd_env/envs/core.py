@@ -443,11 +443,18 @@ class CMDCore:
             bad = self._compiled(self._notice_step, self._fused.command, x, self._W, self._J, F, B)
             if bad >= 0:
                 self._non_finite(x, bad)
-            p0, v0 = self.backend.get_state()
-            p, v = self.backend.step(self.tau_act)
-            D = self.backend.state_derivative()
-            E = self.backend.extra_constraints() if self._extra else D
-            self._tipped[:] = self.backend.tipped()
+            be = self.backend
+            step_rows = getattr(be, "step_rows", None)
+            if step_rows is not None:  # (MujocoBatch: the same five calls in one)
+                p0, v0, p, v, D, E, self._tipped[:] = step_rows(self.tau_act)
+                if not self._extra:
+                    E = D
+            else:
+                p0, v0 = be.get_state()
+                p, v = be.step(self.tau_act)
+                D = be.state_derivative()
+                E = be.extra_constraints() if self._extra else D
+                self._tipped[:] = be.tipped()
             self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, D, E, obs, F, B)
         self._F, self._B, self._obs = F, B, obs
 

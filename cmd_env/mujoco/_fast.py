@@ -251,6 +251,11 @@ def _load_c_api():
     for name in ("mj_makeConstraint", "mj_island", "mj_projectConstraint", "mj_comVel"):
         fns[name] = getattr(lib, name)  # (rollers="jointless": advance_jointless)
         fns[name].argtypes = [vp, vp]
+    for name in _SPLIT_PARTS:  # (the split position stage: _split_position_api)
+        f = getattr(lib, name, None)
+        if f is not None:
+            fns[name] = f
+            f.argtypes = [vp, vp, ci, ci] if name == "mj_effBuild" else [vp, vp]
     fns["mj_RungeKutta"] = lib.mj_RungeKutta
     fns["mj_RungeKutta"].argtypes = [vp, vp, ci]
     for f in fns.values():
@@ -261,6 +266,10 @@ def _load_c_api():
     fns["mju_quat2Mat"].argtypes = [vp, vp]
     fns["mju_quat2Mat"].restype = None
     off = {k: getattr(layout, k).offset for k in ("narena", "ncon", "time", "qpos", "contact", "warning")}
+    try:  # (the split position stage's flag byte: _split_position_api)
+        off["flg_energypos"] = _struct("mjData", structs.STRUCTS, stop="flg_energypos").flg_energypos.offset
+    except Exception:  # noqa: BLE001 - then no split position stage
+        off["flg_energypos"] = -1
     # the layout against the bindings, on a probe with contacts
     m = mujoco.MjModel.from_xml_string(
         "<mujoco><worldbody><geom type='plane' size='1 1 .1'/><body pos='0 0 .09'><freejoint/>"
@@ -286,10 +295,88 @@ def _load_c_api():
           and list(warn[1::2]) == [3 + k for k in range(n_warn)])
     if not ok:
         return "the mjData layout from mujoco.introspect does not match the bindings"
-    return fns, off["ncon"], off["contact"], off["warning"], n_warn
+    return fns, off["ncon"], off["contact"], off["warning"], n_warn, off["flg_energypos"]
+
+
+# ---------------------------------------------------------------------------------------------
+# The position stage split into its parts: one constraint build per physics step
+#
+# The jointless roller model edits the contacts after collision (one per wheel, the roller
+# frames) and must then build the constraints again; ``mj_fwdPosition`` has already built them
+# once from the unedited contacts, a build that is thrown away (~3 us of a ~40 us physics step).
+# The split stage calls ``mj_fwdPosition``'s parts itself and builds once, after the edit. Its
+# parts are those of MuJoCo 4.1.0's ``mj_fwdPosition``, in its order (read from the library's
+# machine code, as the 4.1 source is not public here): clear ``flg_energypos``;
+# ``mj_fwdKinematics``; ``mj_crb``; ``mj_tendonArmature``; ``mj_factorM``; ``mj_collision``;
+# the two sleep checks (``mj_wakeCollision``, ``mj_wakeEquality``: not exported; each returns 0
+# unless ``mjENBL_SLEEP`` is set, so the split stage is used only on models without it);
+# ``mj_makeConstraint``; ``mj_island``; ``mj_projectConstraint``; ``mj_transmission``;
+# ``mj_effBuild(m, d, integrator == mjINT_DISCRETE, 1)`` -- plus its stage timers, which the
+# split stage does not keep (``data.timer`` counts only ``mj_collision``'s own).
+# ``mj_tendonArmature`` and ``mj_effBuild`` are exported but not in the public header. Used only
+# on that MuJoCo version and after a check at load (:func:`_split_position_api`): on a probe
+# model with contacts, a damped hinge and an actuator, the split stage followed by the rest of
+# ``mj_step`` gives ``mj_step``'s qpos, qvel, qacc and constraint forces bit for bit.
+# ---------------------------------------------------------------------------------------------
+
+_SPLIT_PARTS = ("mj_fwdKinematics", "mj_crb", "mj_tendonArmature", "mj_factorM", "mj_collision",
+                "mj_transmission", "mj_effBuild")
+_SPLIT_VERSION = "4.1.0"
+
+
+_SPLIT_AFTER = ("mj_makeConstraint", "mj_island", "mj_projectConstraint", "mj_transmission")
+
+
+def _split_position_api(before=_SPLIT_PARTS[:5], after=_SPLIT_AFTER):
+    """``None`` when the split position stage is usable, else why not (a string). ``before``,
+    ``after``: the parts called before and after the (here empty) contact edit, then
+    ``mj_effBuild`` (arguments for the test that the check fails on a wrong split)."""
+    import mujoco
+
+    if not isinstance(_C, tuple):
+        return "no compiled period"
+    if mujoco.__version__ != _SPLIT_VERSION:
+        return f"the split is MuJoCo {_SPLIT_VERSION}'s mj_fwdPosition; this is {mujoco.__version__}"
+    fns = _C[0]
+    if _C[5] < 0 or any(n not in fns for n in _SPLIT_PARTS):
+        return "a part of mj_fwdPosition is not exported"
+    m = mujoco.MjModel.from_xml_string(
+        "<mujoco><option timestep='0.002'/><worldbody><geom type='plane' size='2 2 .1'/>"
+        "<body pos='0 0 .12'><freejoint/><geom size='.1'/><body pos='.25 0 0'>"
+        "<joint name='h' type='hinge' axis='0 1 0' damping='0.3'/><geom type='capsule' size='.05 .1'/>"
+        "</body></body><body pos='.6 0 .09'><freejoint/><geom type='box' size='.1 .1 .1'/></body>"
+        "</worldbody><actuator><motor joint='h' gear='2'/></actuator></mujoco>")
+    ref, d = mujoco.MjData(m), mujoco.MjData(m)
+    flg = (ctypes.c_uint8 * 1).from_address(d._address + _C[5])
+    a, b = m._address, d._address
+    eb = int(m.opt.integrator == mujoco.mjtIntegrator.mjINT_DISCRETE)
+    for k in range(40):
+        for x in (ref, d):
+            x.ctrl[:] = 0.5 * np.sin(0.3 * k)
+        mujoco.mj_step(m, ref)
+        fns["mj_checkPos"](a, b)
+        fns["mj_checkVel"](a, b)
+        flg.value = 0
+        for n in before + after:
+            fns[n](a, b)
+        fns["mj_effBuild"](a, b, eb, 1)
+        mujoco.mj_sensorPos(m, d)
+        mujoco.mj_forwardSkip(m, d, int(mujoco.mjtStage.mjSTAGE_POS), 0)
+        mujoco.mj_checkAcc(m, d)
+        mujoco.mj_Euler(m, d)
+        same = all(np.array_equal(getattr(ref, f), getattr(d, f)) for f in ("qpos", "qvel", "qacc", "qfrc_constraint"))
+        if not same or ref.ncon != d.ncon or ref.nefc != d.nefc:
+            return f"the split position stage differs from mj_fwdPosition on the probe (step {k})"
+    if ref.ncon == 0:
+        return "the probe made no contact"
+    return None
 
 
 _C = _load_c_api()
+_SPLIT_WHY = _split_position_api()
+#: whether :func:`advance_jointless` may split the position stage (``MujocoCMD`` uses it on
+#: models without ``mjENBL_SLEEP``; see above)
+SPLIT_POSITION = _SPLIT_WHY is None
 
 
 def c_api():
@@ -304,6 +391,15 @@ def data_scalars(data):
     ncon = np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(a + _C[1]))
     cptr = np.ctypeslib.as_array((ctypes.c_int64 * 1).from_address(a + _C[2]))
     return ncon, cptr
+
+
+def split_args(model, data):
+    """``advance_jointless``'s ``sp`` for ``data``: ``(mj_effBuild's integrator flag, (1,) uint8
+    view of data.flg_energypos)`` (valid while ``data`` lives; :func:`_split_position_api`)."""
+    import mujoco
+
+    flg = np.ctypeslib.as_array((ctypes.c_uint8 * 1).from_address(data._address + _C[5]))
+    return int(model.opt.integrator == mujoco.mjtIntegrator.mjINT_DISCRETE), flg
 
 
 def warning_numbers(data):
@@ -684,13 +780,53 @@ if isinstance(_C, tuple):
                               pf[17], pf[18]):
             _fwdPosition(m, d)
 
+    if SPLIT_POSITION:
+        _fwdKinematics, _crb, _tendonArmature, _factorM, _collision, _transmission, _effBuild = (
+            _f[n] for n in _SPLIT_PARTS)
+    else:  # (never called: split is 0; the names must exist for numba to compile the kernel)
+        _fwdKinematics = _crb = _tendonArmature = _factorM = _collision = _transmission = _fwdPosition
+        _effBuild = _forwardSkip
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
+    def position_to_collision(m, d, pf, sp):
+        """The split position stage up to its contacts (see :func:`_split_position_api`):
+        ``mj_fwdPosition``'s parts before its constraint build, ``mj_collision`` with the pair
+        filter as in :func:`fwd_position` (only the collision is redone: the rest depends on
+        ``qpos`` alone). ``sp``: ``(mj_effBuild's flag, (1,) uint8 view of flg_energypos)``
+        (:func:`split_args`)."""
+        sp[1][0] = 0
+        _fwdKinematics(m, d)
+        _crb(m, d)
+        _tendonArmature(m, d)
+        _factorM(m, d)
+        if pf[0][0] == 0:
+            _collision(m, d)
+            return
+        _select_pairs(pf[1], pf[2], pf[3], pf[4], pf[5], pf[6], pf[7], pf[8], pf[9], pf[10], pf[12],
+                      pf[13], pf[14], pf[15])
+        _collision(m, d)
+        if not _restore_pairs(pf[2], pf[3], pf[4], pf[5], pf[6], pf[11], pf[12], pf[13], pf[15], pf[16],
+                              pf[17], pf[18]):
+            _collision(m, d)
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
+    def position_after_collision(m, d, sp):
+        """The rest of the split position stage: ``mj_makeConstraint``, ``mj_island``,
+        ``mj_projectConstraint``, ``mj_transmission``, ``mj_effBuild``."""
+        _makeConstraint(m, d)
+        _island(m, d)
+        _projectConstraint(m, d)
+        _transmission(m, d)
+        _effBuild(m, d, sp[0], 1)
+
     @_numba.njit(nogil=True, error_model="numpy", cache=False)
     def advance_jointless(m, d, n_sub, integrator, skip, island, deepest, ncon_ref, cptr_ref, caddr,
                           cgeom, cpos, cdist, raw, stride, cframe, cfric, geom_xmat, mu_free, n_rollers,
                           best, truncate, s_max, geom_xpos, cvel, subtree_com, body_rootid, xipos, kvr_c, power, add,
                           finish, ints_rf, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs,
                           spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp, pf,
-                          ro, qpos, qacc, geom_read, f6, forces, R9, w3, alpha3, ro_ints, i, P, V, D, E):
+                          ro, qpos, qacc, geom_read, f6, forces, R9, w3, alpha3, ro_ints, i, P, V, D, E,
+                          split, sp):
         """``n_sub`` physics steps of ``MujocoCMD.advance`` with ``rollers="jointless"`` (and
         ``roller_contacts="current"``) in one GIL-free call -- the Python loop's MuJoCo calls and
         kernels in its order: ``mj_checkPos``, ``mj_checkVel``, ``mj_fwdPosition``; if there are
@@ -709,15 +845,27 @@ if isinstance(_C, tuple):
         its order. ``-1 - n_sub``: the finish's contacts are not covered by the views (after
         its ``mj_fwdPosition``, which the caller may repeat: it depends on ``qpos`` alone); the
         caller runs ``finish_period``. ``pf``: the pair filter's tables (:func:`fwd_position`,
-        which stands for every ``mj_fwdPosition``, the finish's included)."""
+        which stands for every ``mj_fwdPosition``, the finish's included).
+
+        ``split``: every position stage is split (:func:`position_to_collision`, the contact
+        work, :func:`position_after_collision`; ``sp`` its arguments), so that the constraints
+        are built once, from the edited contacts, instead of in ``mj_fwdPosition`` and again
+        after the edit -- the same values (tested against the unsplit stage and the Python loop).
+        A step that returns early has had the whole ``mj_fwdPosition`` (the caller's state
+        either way)."""
         for k in range(n_sub + (1 if finish else 0)):
             if k < n_sub:
                 _checkPos(m, d)
                 _checkVel(m, d)
-            fwd_position(m, d, pf)
+            if split:
+                position_to_collision(m, d, pf, sp)
+            else:
+                fwd_position(m, d, pf)
             n = ncon_ref[0]
             if n > 0:
                 if caddr == 0 or cptr_ref[0] != caddr or n > cgeom.shape[0]:
+                    if split:  # (the caller finishes the step from a whole position stage)
+                        fwd_position(m, d, pf)
                     return -1 - k
                 if truncate:
                     n = truncate_roller_contacts(n, cgeom, cpos, raw, stride, geom_roller, n_rollers,
@@ -727,10 +875,13 @@ if isinstance(_C, tuple):
                     n = one_contact_per_wheel(n, cgeom, cdist, raw, stride, geom_roller, n_rollers, best)
                     ncon_ref[0] = n
                 roller_contact_frames(n, cgeom, cframe, cfric, geom_roller, geom_xmat, mu_free)
-                _makeConstraint(m, d)
-                if island:
-                    _island(m, d)
-                _projectConstraint(m, d)
+                if not split:
+                    _makeConstraint(m, d)
+                    if island:
+                        _island(m, d)
+                    _projectConstraint(m, d)
+            if split:
+                position_after_collision(m, d, sp)
             _sensorPos(m, d)
             if k < n_sub:
                 pre_step(n, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
@@ -760,6 +911,59 @@ if isinstance(_C, tuple):
             else:
                 _RK(m, d, 4)
         return n_sub
+
+
+    # the kernel's arguments that stay the same from call to call, in one object: numba checks
+    # and unboxes every argument of every call with the GIL held (~0.1 us per argument: ~7 us
+    # for advance_jointless's 67 -- serial work in the batch's threads); a jitclass instance is
+    # one argument (~0.7 us for 50 fields), whose fields the compiled code reads in place
+    _STATIC = ("m", "d", "integrator", "skip", "island", "deepest", "ncon_ref", "cptr_ref")
+    _STATIC2 = ("geom_xmat", "mu_free", "n_rollers", "best", "truncate", "s_max", "geom_xpos", "cvel",
+                "subtree_com", "body_rootid", "xipos", "kvr_c", "power", "add")
+    _STATIC3 = ("ints_rf", "xpos", "xmat", "qvel", "dof_damping", "xfrc", "geom_roller", "roller_body",
+                "roller_dofs", "spin_per_vx", "inv_b2", "wheel_dof", "wheel_body", "ints", "floats", "free",
+                "damp", "pf")
+    _STATIC4 = ("qpos", "qacc", "geom_read", "f6", "forces", "R9", "w3", "alpha3", "ro_ints")
+    _STATIC5 = ("split", "sp")
+    _PACK_FIELDS = _STATIC + _STATIC2 + _STATIC3 + _STATIC4 + _STATIC5
+    _PACK_CLASSES: dict = {}
+
+    def _pack_class(types):
+        """The jitclass of :func:`jointless_args` for these field types (one per set of types:
+        each is compiled once, as is :func:`advance_jointless_packed` for it)."""
+        cls = _PACK_CLASSES.get(types)
+        if cls is None:
+            from numba.experimental import jitclass
+
+            names = _PACK_FIELDS
+            src = ("def __init__(self, " + ", ".join(names) + "):\n"
+                   + "".join(f"    self.{n} = {n}\n" for n in names))
+            ns: dict = {}
+            exec(src, ns)  # noqa: S102 - the field assignments, generated from the names above
+            cls = jitclass(list(zip(names, types)))(type("JointlessArgs", (), {"__init__": ns["__init__"]}))
+            _PACK_CLASSES[types] = cls
+        return cls
+
+    def jointless_args(*values):
+        """:func:`advance_jointless`'s unchanging arguments (``_PACK_FIELDS``, in its order) as
+        one jitclass instance for :func:`advance_jointless_packed` (it keeps the arrays alive)."""
+        types = tuple(_numba.typeof(v) for v in values)
+        return _pack_class(types)(*values)
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False)
+    def advance_jointless_packed(a, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, finish, ro,
+                                 i, P, V, D, E):
+        """:func:`advance_jointless` with its unchanging arguments in ``a``
+        (:func:`jointless_args`): the same call, ~17 arguments to check instead of 67."""
+        return advance_jointless(a.m, a.d, n_sub, a.integrator, a.skip, a.island, a.deepest, a.ncon_ref,
+                                 a.cptr_ref, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, a.geom_xmat,
+                                 a.mu_free, a.n_rollers, a.best, a.truncate, a.s_max, a.geom_xpos, a.cvel,
+                                 a.subtree_com, a.body_rootid, a.xipos, a.kvr_c, a.power, a.add, finish,
+                                 a.ints_rf, a.xpos, a.xmat, a.qvel, a.dof_damping, a.xfrc, a.geom_roller,
+                                 a.roller_body, a.roller_dofs, a.spin_per_vx, a.inv_b2, a.wheel_dof,
+                                 a.wheel_body, a.ints, a.floats, a.free, a.damp, a.pf, ro, a.qpos, a.qacc,
+                                 a.geom_read, a.f6, a.forces, a.R9, a.w3, a.alpha3, a.ro_ints, i, P, V, D, E,
+                                 a.split, a.sp)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -118,6 +118,7 @@ class MujocoBatch:
         self.n_sub = self._substeps(self.sims[0])
         self._lam = np.broadcast_to(params.Lambda, (self.n_envs, 3, self.n_w)).copy()
         self._bad = np.zeros(self.n_envs, dtype=bool)
+        self._some_bad = False  # (True if some _bad row may be True: set by the step that flags one)
         self._init_readout()
         self._start_pool()
         self._renderer = None
@@ -246,7 +247,9 @@ class MujocoBatch:
             s.last_clipped = bool(clipped[i])
             # the period (its physics and finish_period: one GIL-free call) and the env's rows,
             # read here in the worker, overlapping the other workers' physics (MujocoCMD.period)
-            bad[i] = s.period(tau[i], n_sub, i, P, V, D, E)
+            b = bad[i] = s.period(tau[i], n_sub, i, P, V, D, E)
+            if b:
+                self._some_bad = True
             stale.discard(i)
 
     def step(self, tau):
@@ -262,6 +265,7 @@ class MujocoBatch:
         if not _torque_flags(tau, self._tmax, clipped):
             raise StateShapeError("tau contains NaN or inf")
         todo = iter(range(self.n_envs))  # (a range iterator's next() is atomic under the GIL)
+        self._some_bad = False  # (every env's _bad is written by its period: set if one is True)
         if self._pool is None:
             self._advance(todo, tau, clipped)
         else:
@@ -275,10 +279,23 @@ class MujocoBatch:
                 for f in futures:
                     f.result()
         p, v = self._P.copy(), self._V.copy()  # (every env was read out by its worker)
-        if self._bad.any():
+        if self._some_bad:
             p[self._bad] = np.nan
             v[self._bad] = np.nan
         return p, v
+
+    def step_rows(self, tau):
+        """:meth:`get_state`, :meth:`step` ``(tau)``, then :meth:`state_derivative`,
+        :meth:`extra_constraints` and :meth:`tipped` -- ``(p0, v0, p, v, D, E, tipped)``, the
+        same arrays as those five calls (tested) in one: what the env core reads around every
+        MuJoCo step."""
+        self._refresh()
+        p0, v0 = self._P.copy(), self._V.copy()
+        p, v = self.step(tau)
+        D, E = self._D.copy(), self._E.copy()
+        if self._some_bad:
+            D[self._bad] = np.nan
+        return p0, v0, p, v, D, E, E[:, 0] > 0.2
 
     def state_derivative(self) -> np.ndarray:
         """(n_envs, 4) ``v_dot`` at the end of the last step (:meth:`MujocoCMD.body_acceleration`)."""

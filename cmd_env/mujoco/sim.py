@@ -74,6 +74,9 @@ class MujocoCMD:
         self._centred = self.options.wheel_contacts == "centred"
         self._one = self.options.wheel_contacts == "deepest" or self._centred or self._jointless
         self._island = not (self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_ISLAND))
+        self._jl_pack = None  # (the compiled period's unchanging arguments: _jointless_pack)
+        self._split = bool(_fast.SPLIT_POSITION and self._jointless and not (
+            self.model.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP)))
         self._best = np.zeros(params.n_w, dtype=np.int64)
         self._integrate = {"euler": mujoco.mj_Euler, "implicit": mujoco.mj_implicit,
                            "implicitfast": mujoco.mj_implicit,
@@ -307,6 +310,32 @@ class MujocoCMD:
             left -= -k  # the -1 - k steps before it and this one
         return False
 
+    @property
+    def split_position(self) -> bool:
+        """Whether the compiled period splits the position stage to build the constraints once
+        (``_fast.advance_jointless``'s ``split``; MuJoCo 4.1.0, models without sleep): the same
+        trajectory either way (tested); False keeps ``mj_fwdPosition`` whole, so that MuJoCo's
+        position-stage timers run (``benchmarks/mujoco_stages.py``)."""
+        return self._split
+
+    @split_position.setter
+    def split_position(self, value: bool) -> None:
+        if value and not _fast.SPLIT_POSITION:
+            raise ParameterError(f"split_position: not available here ({_fast._SPLIT_WHY})")
+        self._split = bool(value)
+        self._jl_pack = None
+
+    def _jointless_pack(self):
+        """:func:`cmd_env.mujoco._fast.advance_jointless`'s unchanging arguments as one object
+        (:func:`cmd_env.mujoco._fast.jointless_args`), made on first use after the buffers are
+        bound (:meth:`_bind_buffers`) or ``split_position`` is set."""
+        if self._jl_pack is None:
+            self._jl_pack = _fast.jointless_args(
+                self._m_addr, self._d_addr, self._icode, _STAGE_POS, self._island, self._deepest, self._ncon_ref,
+                self._cptr_ref, *self._jl_args, self._ints_rf, *self._args, self._pf, *self._ro_args,
+                self._split, self._sp)
+        return self._jl_pack
+
     def _advance_jointless_compiled(self, n_substeps: int, finish: bool = False, rows=None) -> bool:
         """:meth:`_advance_one_contact`'s loop for ``rollers="jointless"`` as one compiled,
         GIL-free call (:func:`cmd_env.mujoco._fast.advance_jointless`: the same MuJoCo functions
@@ -318,7 +347,10 @@ class MujocoCMD:
         finished period in the same call (:func:`cmd_env.mujoco._fast.read_products`: the same
         MuJoCo and BLAS functions as ``read_rows``; done when this returns True)."""
         m, d = self.model, self.data
-        kern, integrate = _fast.advance_jointless, self._integrate
+        kern, integrate = _fast.advance_jointless_packed, self._integrate
+        pack = self._jl_pack
+        if pack is None:
+            pack = self._jointless_pack()
         ro, rows = (False, self._no_rows) if rows is None else (True, rows)
         left = n_substeps
         while left:
@@ -327,10 +359,7 @@ class MujocoCMD:
             cv = self._cview or 0
             fr, fc = (self._fview[1], self._fview[2]) if cv else self._jl_frame_ph
             dist, raw, stride = ((self._cdist, self._craw, self._cstride) if cv else self._jl_rec_ph)
-            k = kern(self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, self._island,
-                     self._deepest, self._ncon_ref, self._cptr_ref, cv, self._cgeom, self._cpos,
-                     dist, raw, stride, fr, fc, *self._jl_args, finish, self._ints_rf, *self._args, self._pf,
-                     ro, *self._ro_args, *rows)
+            k = kern(pack, left, cv, self._cgeom, self._cpos, dist, raw, stride, fr, fc, finish, ro, *rows)
             if k >= 0:
                 return finish
             if -k > left:  # (the finish's contacts: finish_period runs in Python)
@@ -702,6 +731,8 @@ class MujocoCMD:
                 from cmd_env.mujoco.pair_filter import build_tables
 
                 self._pf, self.pair_filter_off = build_tables(m, d, idx, self.options, self.options.pair_filter)
+                self._sp = _fast.split_args(m, d) if _fast.SPLIT_POSITION else (0, np.zeros(1, dtype=np.uint8))
+                self._jl_pack = None
         # the read-out (read_rows): views of the buffers it reads (MuJoCo never reallocates them)
         R9 = np.zeros(9)
         R = R9.reshape(3, 3)

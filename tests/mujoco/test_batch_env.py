@@ -126,3 +126,32 @@ def test_the_batch_evaluates_no_sensors_and_says_so():
     s = MujocoCMD(P)  # a model of its own reads them
     assert not s.model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
     assert s.sensors.base_height() > 0.0
+
+
+def test_step_rows_equals_the_five_calls_including_a_blown_up_env():
+    """``MujocoBatch.step_rows`` (the env core's one call per MuJoCo step) returns what
+    ``get_state``, ``step``, ``state_derivative``, ``extra_constraints`` and ``tipped`` return,
+    bit for bit -- including the NaN rows of an env whose state blew up (MuJoCo's reset) and
+    the rows of an env whose state was set between steps (read when asked for)."""
+    from cmd_env.model import CMDParams
+
+    p = CMDParams.paper().replace(tau_max=1e6)
+    a, b = (MujocoBatch(p, 3, 0.01) for _ in range(2))
+    v0 = np.array([[0.3, 0.4, 1.0, 0.0], [0.0, 0.8, -2.0, 0.0], [0.5, 0.0, 0.0, 0.0]])
+    for x in (a, b):
+        x.reset_state([0, 1, 2], np.zeros((3, 4)), v0)
+    rng = np.random.default_rng(3)
+    flagged = False
+    for k in range(12):
+        tau = rng.uniform(-0.4, 0.4, (3, p.n_w))
+        if k == 6:
+            tau[1] = 1e6  # (env 1 blows up: MuJoCo warns and resets its data)
+        if k == 9:
+            for x in (a, b):
+                x.set_state([2], np.zeros((1, 4)), np.array([[0.0, 0.2, 0.0, 0.0]]))
+        got = a.step_rows(tau)
+        want = (*b.get_state(), *b.step(tau), b.state_derivative(), b.extra_constraints(), b.tipped())
+        for g, w in zip(got, want):
+            np.testing.assert_array_equal(g, w)
+        flagged |= bool(np.isnan(got[2][1]).all())
+    assert flagged  # (the blown-up env's rows were NaN in that step)
