@@ -924,7 +924,7 @@ if isinstance(_C, tuple):
                 "roller_dofs", "spin_per_vx", "inv_b2", "wheel_dof", "wheel_body", "ints", "floats", "free",
                 "damp", "pf")
     _STATIC4 = ("qpos", "qacc", "geom_read", "f6", "forces", "R9", "w3", "alpha3", "ro_ints")
-    _STATIC5 = ("split", "sp")
+    _STATIC5 = ("split", "sp", "ctrl", "act", "warn", "wix", "wout")
     _PACK_FIELDS = _STATIC + _STATIC2 + _STATIC3 + _STATIC4 + _STATIC5
     _PACK_CLASSES: dict = {}
 
@@ -949,6 +949,20 @@ if isinstance(_C, tuple):
         one jitclass instance for :func:`advance_jointless_packed` (it keeps the arrays alive)."""
         types = tuple(_numba.typeof(v) for v in values)
         return _pack_class(types)(*values)
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False)
+    def period_packed(a, tau, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, i, P, V, D, E):
+        """``MujocoCMD.period``'s compiled part: ``data.ctrl[act] = tau``, the blow-up warning
+        count before (``wout[0]``), :func:`advance_jointless_packed` with the finish and the
+        read-out, the count after (``wout[1]``). Returns the kernel's result."""
+        for k in range(tau.shape[0]):
+            a.ctrl[a.act[k]] = tau[k]
+        w, ix = a.warn, a.wix
+        a.wout[0] = w[ix[0]] + w[ix[1]] + w[ix[2]]
+        r = advance_jointless_packed(a, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, True, True,
+                                     i, P, V, D, E)
+        a.wout[1] = w[ix[0]] + w[ix[1]] + w[ix[2]]
+        return r
 
     @_numba.njit(nogil=True, error_model="numpy", cache=False)
     def advance_jointless_packed(a, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, finish, ro,

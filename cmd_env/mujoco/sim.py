@@ -333,10 +333,22 @@ class MujocoCMD:
             self._jl_pack = _fast.jointless_args(
                 self._m_addr, self._d_addr, self._icode, _STAGE_POS, self._island, self._deepest, self._ncon_ref,
                 self._cptr_ref, *self._jl_args, self._ints_rf, *self._args, self._pf, *self._ro_args,
-                self._split, self._sp)
+                self._split, self._sp, self.data.ctrl, np.asarray(self._act, dtype=np.int64), self._warn_ref,
+                np.array(_BAD_WARNINGS, dtype=np.int64), self._wout)
         return self._jl_pack
 
-    def _advance_jointless_compiled(self, n_substeps: int, finish: bool = False, rows=None) -> bool:
+    def _kernel_views(self):
+        """The compiled period's contact-view arguments ``(contact address or 0, geom pairs,
+        positions, distances, raw records, record stride, frames, friction)``: the bound views,
+        or placeholders of their types while there is no contact (never read then)."""
+        cv = self._cview
+        if cv is not None and (self._fview is None or self._fview[0] != cv):
+            self._fview = _fast.contact_frame_views(self.data)
+        if cv is None:
+            return (0, self._cgeom, self._cpos, *self._jl_rec_ph, *self._jl_frame_ph)
+        return (cv, self._cgeom, self._cpos, self._cdist, self._craw, self._cstride, self._fview[1], self._fview[2])
+
+    def _advance_jointless_compiled(self, n_substeps: int, finish: bool = False, rows=None, first=None) -> bool:
         """:meth:`_advance_one_contact`'s loop for ``rollers="jointless"`` as one compiled,
         GIL-free call (:func:`cmd_env.mujoco._fast.advance_jointless`: the same MuJoCo functions
         and kernels in the same order). A step whose contacts the views do not cover is
@@ -345,7 +357,8 @@ class MujocoCMD:
         the period and the finish's contacts are covered; returns whether it did (else the
         caller runs it). ``rows``: ``(i, P, V, D, E)``: then also :meth:`read_rows` of the
         finished period in the same call (:func:`cmd_env.mujoco._fast.read_products`: the same
-        MuJoCo and BLAS functions as ``read_rows``; done when this returns True)."""
+        MuJoCo and BLAS functions as ``read_rows``; done when this returns True). ``first``: the
+        result of a first kernel call already made (:meth:`period`), continued from here."""
         m, d = self.model, self.data
         kern, integrate = _fast.advance_jointless_packed, self._integrate
         pack = self._jl_pack
@@ -354,12 +367,10 @@ class MujocoCMD:
         ro, rows = (False, self._no_rows) if rows is None else (True, rows)
         left = n_substeps
         while left:
-            if self._cview is not None and (self._fview is None or self._fview[0] != self._cview):
-                self._fview = _fast.contact_frame_views(d)
-            cv = self._cview or 0
-            fr, fc = (self._fview[1], self._fview[2]) if cv else self._jl_frame_ph
-            dist, raw, stride = ((self._cdist, self._craw, self._cstride) if cv else self._jl_rec_ph)
-            k = kern(pack, left, cv, self._cgeom, self._cpos, dist, raw, stride, fr, fc, finish, ro, *rows)
+            if first is None:
+                k = kern(pack, left, *self._kernel_views(), finish, ro, *rows)
+            else:
+                k, first = first, None
             if k >= 0:
                 return finish
             if -k > left:  # (the finish's contacts: finish_period runs in Python)
@@ -621,6 +632,22 @@ class MujocoCMD:
         threads run per env: the same data and rows bit for bit as those calls (tested), with
         fewer Python calls while holding the GIL. No checks (:meth:`step` checks; the batch
         checks its torques)."""
+        if self._period_packed:  # (ctrl, the warning counts, the period and its read-out: one call)
+            pack = self._jl_pack
+            if pack is None:
+                pack = self._jointless_pack()
+            k = _fast.period_packed(pack, tau, n_substeps, *self._kernel_views(), i, P, V, D, E)
+            if k >= 0:
+                self._heading_from(self._rows_views[0])
+                return bool(self._wout[1] > self._wout[0])
+            before = int(self._wout[0])
+            if self._advance_jointless_compiled(n_substeps, True, (i, P, V, D, E), first=k):
+                self._heading_from(self._rows_views[0])
+            else:  # (advance's order: heading, then finish_period)
+                self._track_heading()
+                self.finish_period()
+                self.read_rows(i, P, V, D, E)
+            return self.warning_count() > before
         self._ctrl[self._act] = tau
         before = self.warning_count()
         if self._jointless and self._compiled and self._current:
@@ -742,6 +769,9 @@ class MujocoCMD:
         self._ctrl, self._act = d.ctrl, idx.actuators  # (period: MjData's properties make a view per access)
         # the compiled read-out (period; _fast.read_products: numpy's own BLAS for the products)
         self._read_compiled = self._compiled and self._jointless and _fast.BLAS is not None
+        #: period() in one compiled call (_fast.period_packed) where the whole period can be
+        self._period_packed = self._read_compiled and self._current
+        self._wout = np.zeros(2, dtype=np.int64)  # (period_packed's warning counts before / after)
         if self._compiled and self._jointless:  # (advance_jointless's read-out arguments)
             self._ro_args = (d.qpos, d.qacc, self._geom_read, self._f6, np.zeros(self.params.n_w), R9,
                              np.zeros(3), np.zeros(3), np.array([r, dof, idx.pendulum_body], dtype=np.int64))
