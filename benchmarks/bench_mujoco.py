@@ -255,8 +255,14 @@ def main(argv=None) -> int:
         finally:
             be._pool = pool
 
+    def py_ref():  # a fixed pure-Python loop: how fast this host runs the interpreter right now
+        s = 0
+        for k in range(1000):
+            s += k * k
+        return s
+
     rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv",
-                            "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl")}
+                            "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl", "ip_env_adj", "py_ref")}
     cpu = {k: [] for k in ("nogil", "batch1", "venv1", "env")}
     n = args.periods
     def restart_batches():
@@ -282,7 +288,11 @@ def main(argv=None) -> int:
         rows["env_jl"].append(_timed(env_jl, n))
         rows["batch"].append(_timed(lambda: batch.step(TB), nb, "batch") / args.batch)
         rows["batch1"].append(_timed(lambda: batch1.step(TB), nb, "batch1") / args.batch)
+        # the single-env target's baseline block right before the env's (this host's speed changes
+        # over seconds, the interpreter's most: py_ref), and the host reference after it
+        rows["ip_env_adj"].append(_timed(ip_env, 10 * n))
         rows["env"].append(_timed(env_step, n, "env"))
+        rows["py_ref"].append(_timed(py_ref, n))
         rows["env_old"].append(_timed(env_old, n))
         rows["venv"].append(_timed(lambda: venv.step(a_v), nb, "venv") / args.batch)
         rows["nogil"].append(_timed(nogil_part, nb) / args.batch)
@@ -300,6 +310,8 @@ def main(argv=None) -> int:
 
     def med(k):
         return float(np.median(per[k]))
+
+    env_adj = float(np.median(per["ip_env_adj"] / per["env"]))  # (the single-env target's ratio)
 
     lines = [
         f"MuJoCo benchmark: paper preset; the envs (and the batch) step the benchmark model (BENCHMARK_MODEL, 24 rollers), the MujocoCMD rows the jointed reference model unless named (timestep {sim.dt:g} s, {n_sub} physics "
@@ -319,7 +331,8 @@ def main(argv=None) -> int:
         f"| BodyVelocity-MuJoCo-v0 env.step on the reference model (mujoco=reference_model()) | {med('env_jl') * 1e6:.1f} | {1 / med('env_jl'):.0f} | {ratio('env_jl'):.3f} |",
         f"| MujocoBatch N={args.batch}, {args.threads} threads (per env) | {med('batch') * 1e6:.1f} | {1 / med('batch'):.0f} | {ratio('batch'):.3f} |",
         f"| MujocoBatch N={args.batch}, 1 thread (per env) | {med('batch1') * 1e6:.1f} | {1 / med('batch1'):.0f} | {ratio('batch1'):.3f} |",
-        f"| BodyVelocity-MuJoCo-v0 env.step (benchmark model) | {med('env') * 1e6:.1f} | {1 / med('env'):.0f} | {ratio('env'):.3f} |",
+        f"| BodyVelocity-MuJoCo-v0 env.step (benchmark model) | {med('env') * 1e6:.1f} | {1 / med('env'):.0f} | "
+        f"{ratio('env'):.3f} ({env_adj:.3f} against the baseline block timed right before it) |",
         f"| same env on MujocoBackend (the single-model backend, before) | {med('env_old') * 1e6:.1f} | "
         f"{1 / med('env_old'):.0f} | {ratio('env_old'):.3f} |",
         f"| make_vec BodyVelocity-MuJoCo-v0 N={args.batch}, {args.threads} threads (per env) | {med('venv') * 1e6:.1f} | {1 / med('venv'):.0f} | {ratio('venv'):.3f} |",
@@ -328,7 +341,10 @@ def main(argv=None) -> int:
         f"{ratio('cmd_py'):.3f}x; load-robust: bare mj_step x {n_sub} / MujocoCMD.step time "
         f"{float(np.median(per['cmd_bare'] / per['cmd'])):.2f} (Python loop "
         f"{float(np.median(per['cmd_bare'] / per['cmd_py'])):.2f}); "
-        f"single env step (benchmark model): {ratio('env'):.3f}x (target >= 0.15x) -> {'MET' if ratio('env') >= 0.15 else 'NOT MET'}; "
+        f"single env step (benchmark model): {env_adj:.3f}x against the adjacent baseline block, {ratio('env'):.3f}x "
+        f"against the round's first (target >= 0.15x) -> {'MET' if env_adj >= 0.15 else 'NOT MET'} "
+        f"(host speed: baseline {med('ip_env_adj') * 1e6:.1f} us, pure-Python reference loop {med('py_ref') * 1e6:.1f} us; "
+        f"the ratio is higher when the host runs the interpreter slowly: docs/mujoco.md); "
         f"MujocoBatch(n_envs=1) vs MujocoBackend env step: {float(np.median(per['env_old'] / per['env'])):.2f}x faster",
         f"benchmark model vs the reference model, same process: "
         f"MujocoCMD.step {float(np.median(per['cmd'] / per['cmd_jl'])):.2f}x faster, bare mj_step "
