@@ -440,7 +440,10 @@ class CMDCore:
                 self._non_finite(x, bad)
             be.X = Xn
         else:
-            bad = self._compiled(self._notice_step, self._fused.command, x, self._W, self._J, F, B)
+            if self._notice_step in _CompileNotice.seen:  # (the hot path: no wrapper call)
+                bad = self._fused.command(x, self._W, self._J, F, B)
+            else:
+                bad = self._compiled(self._notice_step, self._fused.command, x, self._W, self._J, F, B)
             if bad >= 0:
                 self._non_finite(x, bad)
             be = self.backend

@@ -258,17 +258,26 @@ class MujocoBatch:
         Returns ``(p, v)`` (n_envs, 4). An env whose MuJoCo state blew up (MuJoCo resets it
         and warns) gets NaN rows (and NaN derivatives), as ``MujocoBackend`` does.
         """
+        self._step_all(tau)
+        p, v = self._P.copy(), self._V.copy()  # (every env was read out by its worker)
+        if self._some_bad:
+            p[self._bad] = np.nan
+            v[self._bad] = np.nan
+        return p, v
+
+    def _step_all(self, tau):
+        """:meth:`step`'s checks and periods (the rows are left in ``_P``, ``_V``, ``_D``, ``_E``)."""
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (self.n_envs, self.n_w):
             raise StateShapeError(f"tau must have shape ({self.n_envs}, {self.n_w}); got {tau.shape}")
         clipped = self._clipped
         if not _torque_flags(tau, self._tmax, clipped):
             raise StateShapeError("tau contains NaN or inf")
-        todo = iter(range(self.n_envs))  # (a range iterator's next() is atomic under the GIL)
         self._some_bad = False  # (every env's _bad is written by its period: set if one is True)
         if self._pool is None:
-            self._advance(todo, tau, clipped)
+            self._advance(range(self.n_envs), tau, clipped)
         else:
+            todo = iter(range(self.n_envs))  # (a range iterator's next() is atomic under the GIL)
             # the workers and this thread take the next env from ``todo`` until none is left
             # (dynamic: an env's period costs more or less with its contacts, so fixed chunks
             # would leave a thread idle; this thread works instead of waiting for a wake-up)
@@ -278,23 +287,21 @@ class MujocoBatch:
             finally:
                 for f in futures:
                     f.result()
-        p, v = self._P.copy(), self._V.copy()  # (every env was read out by its worker)
-        if self._some_bad:
-            p[self._bad] = np.nan
-            v[self._bad] = np.nan
-        return p, v
 
     def step_rows(self, tau):
         """:meth:`get_state`, :meth:`step` ``(tau)``, then :meth:`state_derivative`,
         :meth:`extra_constraints` and :meth:`tipped` -- ``(p0, v0, p, v, D, E, tipped)``, the
         same arrays as those five calls (tested) in one: what the env core reads around every
         MuJoCo step."""
-        self._refresh()
-        p0, v0 = self._P.copy(), self._V.copy()
-        p, v = self.step(tau)
-        D, E = self._D.copy(), self._E.copy()
+        if self._stale:
+            self._refresh()
+        P, V = self._P, self._V
+        p0, v0 = P.copy(), V.copy()
+        self._step_all(tau)
+        p, v, D, E = P.copy(), V.copy(), self._D.copy(), self._E.copy()
         if self._some_bad:
-            D[self._bad] = np.nan
+            b = self._bad
+            p[b] = v[b] = D[b] = np.nan
         return p0, v0, p, v, D, E, E[:, 0] > 0.2
 
     def state_derivative(self) -> np.ndarray:

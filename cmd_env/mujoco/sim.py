@@ -342,11 +342,18 @@ class MujocoCMD:
         positions, distances, raw records, record stride, frames, friction)``: the bound views,
         or placeholders of their types while there is no contact (never read then)."""
         cv = self._cview
+        kv = self._kv
+        if kv is not None and kv[0] == cv:  # (they change only with the binding: _check_contacts)
+            return kv[1]
         if cv is not None and (self._fview is None or self._fview[0] != cv):
             self._fview = _fast.contact_frame_views(self.data)
         if cv is None:
-            return (0, self._cgeom, self._cpos, *self._jl_rec_ph, *self._jl_frame_ph)
-        return (cv, self._cgeom, self._cpos, self._cdist, self._craw, self._cstride, self._fview[1], self._fview[2])
+            views = (0, self._cgeom, self._cpos, *self._jl_rec_ph, *self._jl_frame_ph)
+        else:
+            views = (cv, self._cgeom, self._cpos, self._cdist, self._craw, self._cstride, self._fview[1],
+                     self._fview[2])
+        self._kv = (cv, views)
+        return views
 
     def _advance_jointless_compiled(self, n_substeps: int, finish: bool = False, rows=None, first=None) -> bool:
         """:meth:`_advance_one_contact`'s loop for ``rollers="jointless"`` as one compiled,
@@ -636,7 +643,7 @@ class MujocoCMD:
             pack = self._jl_pack
             if pack is None:
                 pack = self._jointless_pack()
-            k = _fast.period_packed(pack, tau, n_substeps, *self._kernel_views(), i, P, V, D, E)
+            k = self._pp(pack, tau, n_substeps, *self._kernel_views(), i, P, V, D, E)
             if k >= 0:
                 self._heading_from(self._rows_views[0])
                 return bool(self._wout[1] > self._wout[0])
@@ -736,6 +743,7 @@ class MujocoCMD:
         self._cpos = np.lib.stride_tricks.as_strided(np.zeros(3), (1, 3), (24, 8))
         self._cview = None
         self._fview = None  # (wheel_contacts="centred": the contact frame/friction views)
+        self._kv = None  # (_kernel_views' cache, keyed by the contact binding)
         if self._jointless:  # placeholders of the views' types while there is no contact
             self._jl_frame_ph = (np.lib.stride_tricks.as_strided(np.zeros(18), (1, 9), (144, 8)),
                                  np.lib.stride_tricks.as_strided(np.zeros(10), (1, 5), (80, 8)))
@@ -771,6 +779,7 @@ class MujocoCMD:
         self._read_compiled = self._compiled and self._jointless and _fast.BLAS is not None
         #: period() in one compiled call (_fast.period_packed) where the whole period can be
         self._period_packed = self._read_compiled and self._current
+        self._pp = _fast.period_packed if self._period_packed else None
         self._wout = np.zeros(2, dtype=np.int64)  # (period_packed's warning counts before / after)
         if self._compiled and self._jointless:  # (advance_jointless's read-out arguments)
             self._ro_args = (d.qpos, d.qacc, self._geom_read, self._f6, np.zeros(self.params.n_w), R9,
