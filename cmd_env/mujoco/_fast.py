@@ -764,21 +764,53 @@ if isinstance(_C, tuple):
     from cmd_env.mujoco.pair_filter import restore_pairs as _restore_pairs, select_pairs as _select_pairs
 
     @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
-    def fwd_position(m, d, pf):
-        """``mj_fwdPosition`` with the roller--floor pair filter (:mod:`cmd_env.mujoco.pair_filter`;
-        ``pf``: its tables, ``pair_filter.build_tables``): the model's pair list compacted to the
-        rollers that can reach the floor, ``mj_fwdPosition``, the list put back; the position
-        stage redone on the full list if a dropped roller was within reach of the floor. Plain
-        ``mj_fwdPosition`` when ``pf[0][0] == 0``."""
-        if pf[0][0] == 0:
-            _fwdPosition(m, d)
-            return
-        _select_pairs(pf[1], pf[2], pf[3], pf[4], pf[5], pf[6], pf[7], pf[8], pf[9], pf[10], pf[12],
-                      pf[13], pf[14], pf[15])
-        _fwdPosition(m, d)
-        if not _restore_pairs(pf[2], pf[3], pf[4], pf[5], pf[6], pf[11], pf[12], pf[13], pf[15], pf[16],
+    def _filtered(m, d, pf, whole):
+        """``mj_fwdPosition`` (``whole``) or ``mj_collision`` alone (the split stage) with the
+        roller--floor pair filter (:mod:`cmd_env.mujoco.pair_filter`; ``pf``: its tables,
+        ``pair_filter.build_tables``): the model's pair list compacted to the rollers that can
+        reach the floor, the stage, the list put back; the stage redone on the full list if a
+        dropped roller was within reach of the floor. The plain stage when ``pf[0][0] == 0``."""
+        if pf[0][0] != 0:
+            _select_pairs(pf[1], pf[2], pf[3], pf[4], pf[5], pf[6], pf[7], pf[8], pf[9], pf[10], pf[12],
+                          pf[13], pf[14], pf[15])
+        for attempt in range(2):
+            if whole:
+                _fwdPosition(m, d)
+            else:
+                _collision(m, d)
+            if pf[0][0] == 0 or attempt == 1:
+                return
+            if _restore_pairs(pf[2], pf[3], pf[4], pf[5], pf[6], pf[11], pf[12], pf[13], pf[15], pf[16],
                               pf[17], pf[18]):
-            _fwdPosition(m, d)
+                return
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
+    def fwd_position(m, d, pf):
+        """``mj_fwdPosition`` with the roller--floor pair filter (:func:`_filtered`)."""
+        _filtered(m, d, pf, True)
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
+    def finish_still_current(qpos, ncon_ref, cptr_ref, caddr, cframe, ru):
+        """Whether the data still hold the position stage that :func:`advance_jointless`'s last
+        finish left (``ru``): the same ``qpos``, contact count, contact array (bound views) and
+        first contact frame -- a plain ``mj_forward`` in between, for one, would leave MuJoCo's
+        own frames and contacts there, not the edited ones."""
+        qs = ru[1]
+        for j in range(qpos.shape[0]):
+            if qpos[j] != qs[j]:
+                return False
+        n = ncon_ref[0]
+        if n != ru[3][0]:
+            return False
+        if n == 0:
+            return True
+        if caddr == 0 or cptr_ref[0] != caddr or n > cframe.shape[0]:
+            return False
+        fs = ru[2]
+        for j in range(9):
+            if cframe[0, j] != fs[j]:
+                return False
+        return True
 
     if SPLIT_POSITION:
         _fwdKinematics, _crb, _tendonArmature, _factorM, _collision, _transmission, _effBuild = (
@@ -799,15 +831,7 @@ if isinstance(_C, tuple):
         _crb(m, d)
         _tendonArmature(m, d)
         _factorM(m, d)
-        if pf[0][0] == 0:
-            _collision(m, d)
-            return
-        _select_pairs(pf[1], pf[2], pf[3], pf[4], pf[5], pf[6], pf[7], pf[8], pf[9], pf[10], pf[12],
-                      pf[13], pf[14], pf[15])
-        _collision(m, d)
-        if not _restore_pairs(pf[2], pf[3], pf[4], pf[5], pf[6], pf[11], pf[12], pf[13], pf[15], pf[16],
-                              pf[17], pf[18]):
-            _collision(m, d)
+        _filtered(m, d, pf, False)
 
     @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
     def position_after_collision(m, d, sp):
@@ -826,7 +850,7 @@ if isinstance(_C, tuple):
                           finish, ints_rf, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs,
                           spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp, pf,
                           ro, qpos, qacc, geom_read, f6, forces, R9, w3, alpha3, ro_ints, i, P, V, D, E,
-                          split, sp):
+                          split, sp, ru):
         """``n_sub`` physics steps of ``MujocoCMD.advance`` with ``rollers="jointless"`` (and
         ``roller_contacts="current"``) in one GIL-free call -- the Python loop's MuJoCo calls and
         kernels in its order: ``mj_checkPos``, ``mj_checkVel``, ``mj_fwdPosition``; if there are
@@ -852,36 +876,48 @@ if isinstance(_C, tuple):
         are built once, from the edited contacts, instead of in ``mj_fwdPosition`` and again
         after the edit -- the same values (tested against the unsplit stage and the Python loop).
         A step that returns early has had the whole ``mj_fwdPosition`` (the caller's state
-        either way)."""
+        either way).
+
+        ``ru``: the reuse of the last finish's position stage (:func:`finish_still_current`):
+        ``(ok, qpos, first contact frame, ncon)`` saved at the end of a finish. The first step of
+        the next call skips its position stage and contact work when that finish's are still
+        the data's (same ``qpos``, contacts, first contact frame; nothing in between: every
+        other writer clears ``ok``) -- the position stage is a function of ``qpos`` and the
+        model alone, so its outputs are the same values (tested against the Python loop)."""
+        reuse = ru[0][0] == 1
+        ru[0][0] = 0
         for k in range(n_sub + (1 if finish else 0)):
             if k < n_sub:
                 _checkPos(m, d)
                 _checkVel(m, d)
-            if split:
-                position_to_collision(m, d, pf, sp)
+            if k == 0 and reuse and finish_still_current(qpos, ncon_ref, cptr_ref, caddr, cframe, ru):
+                n = ncon_ref[0]  # (the finish's position stage and contact work: the same values)
             else:
-                fwd_position(m, d, pf)
-            n = ncon_ref[0]
-            if n > 0:
-                if caddr == 0 or cptr_ref[0] != caddr or n > cgeom.shape[0]:
-                    if split:  # (the caller finishes the step from a whole position stage)
-                        fwd_position(m, d, pf)
-                    return -1 - k
-                if truncate:
-                    n = truncate_roller_contacts(n, cgeom, cpos, raw, stride, geom_roller, n_rollers,
-                                                 geom_xpos, geom_xmat, s_max)
-                    ncon_ref[0] = n
-                if deepest and n >= 2:
-                    n = one_contact_per_wheel(n, cgeom, cdist, raw, stride, geom_roller, n_rollers, best)
-                    ncon_ref[0] = n
-                roller_contact_frames(n, cgeom, cframe, cfric, geom_roller, geom_xmat, mu_free)
-                if not split:
-                    _makeConstraint(m, d)
-                    if island:
-                        _island(m, d)
-                    _projectConstraint(m, d)
-            if split:
-                position_after_collision(m, d, sp)
+                if split:
+                    position_to_collision(m, d, pf, sp)
+                else:
+                    fwd_position(m, d, pf)
+                n = ncon_ref[0]
+                if n > 0:
+                    if caddr == 0 or cptr_ref[0] != caddr or n > cgeom.shape[0]:
+                        if split:  # (the caller finishes the step from a whole position stage)
+                            fwd_position(m, d, pf)
+                        return -1 - k
+                    if truncate:
+                        n = truncate_roller_contacts(n, cgeom, cpos, raw, stride, geom_roller, n_rollers,
+                                                     geom_xpos, geom_xmat, s_max)
+                        ncon_ref[0] = n
+                    if deepest and n >= 2:
+                        n = one_contact_per_wheel(n, cgeom, cdist, raw, stride, geom_roller, n_rollers, best)
+                        ncon_ref[0] = n
+                    roller_contact_frames(n, cgeom, cframe, cfric, geom_roller, geom_xmat, mu_free)
+                    if not split:
+                        _makeConstraint(m, d)
+                        if island:
+                            _island(m, d)
+                        _projectConstraint(m, d)
+                if split:
+                    position_after_collision(m, d, sp)
             _sensorPos(m, d)
             if k < n_sub:
                 pre_step(n, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
@@ -902,6 +938,12 @@ if isinstance(_C, tuple):
                     wheel_normal_forces(m, d, ncon_ref[0], cgeom, geom_read, n_rollers, forces, f6)
                     read_rows_arith(R9.reshape((3, 3)), qvel[dof:dof + 6], qacc[dof:dof + 6], qpos[r:r + 2], w3, wa,
                                     alpha3, forces, i, P, V, D, E)
+                # (this finish's position stage, for the next call's first step)
+                ru[1][:] = qpos
+                ru[3][0] = ncon_ref[0]
+                if ncon_ref[0] > 0:
+                    ru[2][:] = cframe[0]
+                ru[0][0] = 1
                 break
             _checkAcc(m, d)
             if integrator == 0:
@@ -924,7 +966,7 @@ if isinstance(_C, tuple):
                 "roller_dofs", "spin_per_vx", "inv_b2", "wheel_dof", "wheel_body", "ints", "floats", "free",
                 "damp", "pf")
     _STATIC4 = ("qpos", "qacc", "geom_read", "f6", "forces", "R9", "w3", "alpha3", "ro_ints")
-    _STATIC5 = ("split", "sp", "ctrl", "act", "warn", "wix", "wout")
+    _STATIC5 = ("split", "sp", "ru", "ctrl", "act", "warn", "wix", "wout")
     _PACK_FIELDS = _STATIC + _STATIC2 + _STATIC3 + _STATIC4 + _STATIC5
     _PACK_CLASSES: dict = {}
 
@@ -977,7 +1019,7 @@ if isinstance(_C, tuple):
                                  a.roller_body, a.roller_dofs, a.spin_per_vx, a.inv_b2, a.wheel_dof,
                                  a.wheel_body, a.ints, a.floats, a.free, a.damp, a.pf, ro, a.qpos, a.qacc,
                                  a.geom_read, a.f6, a.forces, a.R9, a.w3, a.alpha3, a.ro_ints, i, P, V, D, E,
-                                 a.split, a.sp)
+                                 a.split, a.sp, a.ru)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -242,7 +242,7 @@ class MujocoCMD:
         :meth:`finish_period` too (the envs' control period) -- with the compiled period inside
         the same GIL-free call, otherwise after it; the same calls in the same order either way."""
         m, d = self.model, self.data
-        if self._jointless and self._compiled and self._current:
+        if self._jointless and self._compiled and self._current:  # (the kernel keeps _ru itself)
             if self._advance_jointless_compiled(n_substeps, finish):
                 self._track_heading()  # (finish_period does not move qpos: same heading)
                 return
@@ -333,7 +333,7 @@ class MujocoCMD:
             self._jl_pack = _fast.jointless_args(
                 self._m_addr, self._d_addr, self._icode, _STAGE_POS, self._island, self._deepest, self._ncon_ref,
                 self._cptr_ref, *self._jl_args, self._ints_rf, *self._args, self._pf, *self._ro_args,
-                self._split, self._sp, self.data.ctrl, np.asarray(self._act, dtype=np.int64), self._warn_ref,
+                self._split, self._sp, self._ru, self.data.ctrl, np.asarray(self._act, dtype=np.int64), self._warn_ref,
                 np.array(_BAD_WARNINGS, dtype=np.int64), self._wout)
         return self._jl_pack
 
@@ -547,6 +547,7 @@ class MujocoCMD:
         """One physics step without the per-step work: ``mj_step``, with the contact selection
         of ``wheel_contacts="deepest"`` (the same split as :meth:`_advance_one_contact`)."""
         m, d = self.model, self.data
+        self._ru[0][0] = 0
         if not self._one:
             mujoco.mj_step(m, d)
             return
@@ -562,6 +563,7 @@ class MujocoCMD:
         ``mj_sensorPos``, ``mj_forwardSkip(mjSTAGE_POS)``), so that the contact forces and
         accelerations it leaves are those of the model that :meth:`advance` steps."""
         m, d = self.model, self.data
+        self._ru[0][0] = 0  # (the compiled period's saved finish is no longer the data's)
         if not self._one:
             mujoco.mj_forward(m, d)
             return
@@ -781,6 +783,9 @@ class MujocoCMD:
         self._period_packed = self._read_compiled and self._current
         self._pp = _fast.period_packed if self._period_packed else None
         self._wout = np.zeros(2, dtype=np.int64)  # (period_packed's warning counts before / after)
+        # (advance_jointless's reuse of its last finish's position stage: ok flag, qpos, the first
+        # contact frame, ncon; cleared by every other writer of the data: _invalidate_finish)
+        self._ru = (np.zeros(1, dtype=np.int64), np.zeros(m.nq), np.zeros(9), np.zeros(1, dtype=np.int64))
         if self._compiled and self._jointless:  # (advance_jointless's read-out arguments)
             self._ro_args = (d.qpos, d.qacc, self._geom_read, self._f6, np.zeros(self.params.n_w), R9,
                              np.zeros(3), np.zeros(3), np.array([r, dof, idx.pendulum_body], dtype=np.int64))

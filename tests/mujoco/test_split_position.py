@@ -19,7 +19,7 @@ from cmd_env.errors import ParameterError
 from cmd_env.model import CMDParams
 from cmd_env.mujoco import MujocoCMD, _fast
 from cmd_env.mujoco.builder import BENCHMARK_MODEL
-from cmd_env.mujoco.pair_filter import S_REDO
+from cmd_env.mujoco.pair_filter import S_REDO, S_STEPS
 
 P = CMDParams.paper()
 FIELDS = ("qpos", "qvel", "qacc", "xfrc_applied", "qacc_warmstart", "qfrc_constraint", "actuator_force")
@@ -93,3 +93,43 @@ def test_split_stage_is_mj_fwdPosition_bit_for_bit(case):
     if case == "fall":
         assert a.tipped() or abs(a.get_state()[0][3]) > 1.0  # (it fell)
     assert (a._pf[-1][S_REDO] > 0) == (case == "redo")
+
+
+def test_next_period_reuses_the_finish_position_stage_only_while_it_is_the_datas():
+    """The first physics step of a period skips its position stage when the previous period's
+    finish left it (the same ``qpos``: a function of ``qpos`` alone) -- counted by the pair
+    filter (10 position stages per 10-step period instead of 11) -- and redoes it after anything
+    else wrote the data: ``forward()`` (a reset, a push), a plain ``mj_forward`` (MuJoCo's own,
+    unedited contacts and frames at the same ``qpos``), a changed ``qpos``. In every case the
+    period equals one whose position stage is recomputed (``b``: the saved finish cleared)."""
+    a, b = (MujocoCMD(P, **BENCHMARK_MODEL) for _ in range(2))
+    for s in (a, b):
+        s.set_state(np.zeros(4), np.array([0.3, 0.5, 1.0, 0.0]))
+    rows = [tuple(np.zeros((1, k)) for k in (4, 4, 4, 2)) for _ in range(2)]
+    rng = np.random.default_rng(5)
+    stages, touched = [], []
+    for k in range(24):
+        tau = rng.uniform(-0.3, 0.3, P.n_w)
+        what = k % 4 if k > 0 else 2
+        if what == 1:  # a plain mj_forward on a (not through MujocoCMD)
+            mujoco.mj_forward(a.model, a.data)
+        elif what == 2:  # forward() on both (what a reset or a push ends with)
+            a.forward()
+            b.forward()
+        elif what == 3:  # qpos moved by 1e-9 on both, nothing else
+            for s in (a, b):
+                s.data.qpos[s.index.root_qpos] += 1e-9
+        touched.append(what != 0)
+        b._ru[0][0] = 0  # (b recomputes every period's first position stage)
+        s0 = a._pf[-1][S_STEPS]
+        a.period(tau, 10, 0, *rows[0])
+        b.period(tau, 10, 0, *rows[1])
+        stages.append(int(a._pf[-1][S_STEPS] - s0))
+        for f in FIELDS:
+            np.testing.assert_array_equal(getattr(a.data, f), getattr(b.data, f), err_msg=f"{f} period {k}")
+        np.testing.assert_array_equal(a.data.efc_force[:a.data.nefc], b.data.efc_force[:b.data.nefc])
+        for x, y in zip(*rows):
+            np.testing.assert_array_equal(x, y)
+    assert a.data.ncon > 0  # (on its wheels: the reuse check compared contact frames)
+    # 10 position stages (reused) after an untouched period, 11 (recomputed) after any write
+    assert stages == [11 if t else 10 for t in touched]
