@@ -779,12 +779,14 @@ class MujocoCMD:
         self._ctrl, self._act = d.ctrl, idx.actuators  # (period: MjData's properties make a view per access)
         # the compiled read-out (period; _fast.read_products: numpy's own BLAS for the products)
         self._read_compiled = self._compiled and self._jointless and _fast.BLAS is not None
-        #: period() in one compiled call (_fast.period_packed) where the whole period can be
+        # period() as one compiled call (_fast.period_packed) where the compiled period reads
+        # the rows itself (jointless, compiled, current contacts, numpy's BLAS found)
         self._period_packed = self._read_compiled and self._current
         self._pp = _fast.period_packed if self._period_packed else None
         self._wout = np.zeros(2, dtype=np.int64)  # (period_packed's warning counts before / after)
         # (advance_jointless's reuse of its last finish's position stage: ok flag, qpos, the first
-        # contact frame, ncon; cleared by every other writer of the data: _invalidate_finish)
+        # contact frame, ncon; cleared by forward() and _plain_step, which every other writer of
+        # the data here goes through, and checked against the data before each reuse)
         self._ru = (np.zeros(1, dtype=np.int64), np.zeros(m.nq), np.zeros(9), np.zeros(1, dtype=np.int64))
         if self._compiled and self._jointless:  # (advance_jointless's read-out arguments)
             self._ro_args = (d.qpos, d.qacc, self._geom_read, self._f6, np.zeros(self.params.n_w), R9,
