@@ -212,3 +212,9 @@ def test_period_is_ctrl_advance_finish_and_read_rows():
         assert a._phi == b._phi
     # the heading went through +pi (the wrapped one jumped to -pi and on): 3.0 -> past 2 pi
     assert a.get_state(unwrap=True)[0][2] > 2 * np.pi > a.get_state()[0][2] + np.pi
+    # the blow-up flag: 1e6 N m (no motor limit) makes MuJoCo warn and reset; period says so,
+    # as warning_count does, and the next period (from the reset data) is quiet again
+    c = MujocoCMD(P.replace(tau_max=1e6), **BENCHMARK_MODEL)
+    w0 = c.warning_count()
+    assert c.period(np.full(P.n_w, 1e6), 10, 0, *rows[0]) is True and c.warning_count() > w0
+    assert c.period(np.zeros(P.n_w), 10, 0, *rows[0]) is False
