@@ -130,7 +130,7 @@ def main(argv=None) -> int:
     import gymnasium
 
     from cmd_env.model.params import CMDParams
-    from cmd_env.mujoco import MujocoCMD, _fast
+    from cmd_env.mujoco import MujocoCMD
     from cmd_env.mujoco.batch import MujocoBatch
 
     env = gymnasium.make("InvertedPendulum-v5")
@@ -237,16 +237,11 @@ def main(argv=None) -> int:
 
     def nogil_part():  # what the batch's workers run without the GIL: the periods' physics
         # and (the benchmark model) ctrl, the read-out and the warning counts, in one compiled
-        # call per env (MujocoCMD.period's _fast.period_packed; its argument checks included)
+        # call per env -- MujocoCMD.period, the workers' call (its few us of Python included:
+        # an upper estimate of the GIL-free share)
         rows = (batch1._P, batch1._V, batch1._D, batch1._E)
         for i, s in enumerate(batch1.sims):
-            if s._period_packed:
-                k = _fast.period_packed(s._jointless_pack(), tau0, batch1.n_sub, *s._kernel_views(), i, *rows)
-                if k < 0:  # (contacts not bound yet: the rest of the period in Python, as period() does)
-                    if not s._advance_jointless_compiled(batch1.n_sub, True, (i, *rows), first=k):
-                        s.finish_period()
-            else:
-                s.advance(batch1.n_sub, finish=True)
+            s.period(tau0, batch1.n_sub, i, *rows)
 
     def venv_serial():  # the batched env with its backend stepping on the calling thread
         pool, be._pool = be._pool, None

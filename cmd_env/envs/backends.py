@@ -77,10 +77,23 @@ class Backend(Protocol):
         """Backend-only constraint values (n_envs, 2) ``(|roll| [rad], smallest wheel normal
         force [N])`` at the end of the last step, or None (the analytic model has neither)."""
 
+    def step_rows(self, tau: np.ndarray) -> tuple:
+        """``(p0, v0, p, v, D, E, tipped)``: :meth:`get_state`, :meth:`step`,
+        :meth:`state_derivative`, :meth:`extra_constraints`, :meth:`tipped` -- what the core
+        reads around a step that is not fused (:func:`step_rows_by_calls`, or one call of the
+        backend's own: ``MujocoBatch``)."""
+
     def render_pose(self, index: int, width: int, height: int) -> np.ndarray:
         """An RGB frame (height, width, 3) uint8 of env ``index``."""
 
     def close(self) -> None: ...
+
+
+def step_rows_by_calls(backend, tau) -> tuple:
+    """:meth:`Backend.step_rows` as the five calls it stands for, in order."""
+    p0, v0 = backend.get_state()
+    p, v = backend.step(tau)
+    return p0, v0, p, v, backend.state_derivative(), backend.extra_constraints(), backend.tipped()
 
 
 class AnalyticBackend:
@@ -177,6 +190,8 @@ class AnalyticBackend:
 
     def extra_constraints(self):
         return None
+
+    step_rows = step_rows_by_calls  # (the core fuses this backend's step: unused there)
 
     def __getstate__(self):
         d = self.__dict__.copy()
@@ -325,6 +340,8 @@ class MujocoBackend:
         return np.array([[abs(self.sim.roll()), float(force.min())]])
 
     # -------------------------------------------------------------- pickling
+    step_rows = step_rows_by_calls
+
     def __getstate__(self):
         """Parameters, options and the MuJoCo state (``MjSpec`` and the GL context do not
         pickle: the simulator is built again on unpickling and its data restored)."""

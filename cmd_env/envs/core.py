@@ -446,18 +446,11 @@ class CMDCore:
                 bad = self._compiled(self._notice_step, self._fused.command, x, self._W, self._J, F, B)
             if bad >= 0:
                 self._non_finite(x, bad)
-            be = self.backend
-            step_rows = getattr(be, "step_rows", None)
-            if step_rows is not None:  # (MujocoBatch: the same five calls in one)
-                p0, v0, p, v, D, E, self._tipped[:] = step_rows(self.tau_act)
-                if not self._extra:
-                    E = D
-            else:
-                p0, v0 = be.get_state()
-                p, v = be.step(self.tau_act)
-                D = be.state_derivative()
-                E = be.extra_constraints() if self._extra else D
-                self._tipped[:] = be.tipped()
+            # the state before, the step, the state, v_dot, roll / normal forces and tipped
+            # after: one backend call (Backend.step_rows)
+            p0, v0, p, v, D, E, self._tipped[:] = self.backend.step_rows(self.tau_act)
+            if not self._extra:
+                E = D
             self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, D, E, obs, F, B)
         self._F, self._B, self._obs = F, B, obs
 

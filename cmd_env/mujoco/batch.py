@@ -259,7 +259,12 @@ class MujocoBatch:
         and warns) gets NaN rows (and NaN derivatives), as ``MujocoBackend`` does.
         """
         self._step_all(tau)
-        p, v = self._P.copy(), self._V.copy()  # (every env was read out by its worker)
+        return self._state_rows()
+
+    def _state_rows(self):
+        """Copies of the step's ``(P, V)`` rows (every env was read out by its worker), NaN for
+        the envs that blew up."""
+        p, v = self._P.copy(), self._V.copy()
         if self._some_bad:
             p[self._bad] = np.nan
             v[self._bad] = np.nan
@@ -295,13 +300,12 @@ class MujocoBatch:
         MuJoCo step."""
         if self._stale:
             self._refresh()
-        P, V = self._P, self._V
-        p0, v0 = P.copy(), V.copy()
+        p0, v0 = self._P.copy(), self._V.copy()
         self._step_all(tau)
-        p, v, D, E = P.copy(), V.copy(), self._D.copy(), self._E.copy()
+        p, v = self._state_rows()
+        D, E = self._D.copy(), self._E.copy()
         if self._some_bad:
-            b = self._bad
-            p[b] = v[b] = D[b] = np.nan
+            D[self._bad] = np.nan
         return p0, v0, p, v, D, E, E[:, 0] > 0.2
 
     def state_derivative(self) -> np.ndarray:

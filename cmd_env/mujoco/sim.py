@@ -337,6 +337,14 @@ class MujocoCMD:
                 np.array(_BAD_WARNINGS, dtype=np.int64), self._wout)
         return self._jl_pack
 
+    def _frame_views(self):
+        """``(contact address, frames (ncon, 9), friction (ncon, 5))`` views of the bound
+        contacts (:func:`cmd_env.mujoco._fast.contact_frame_views`), made again when the
+        contact views were rebound (:meth:`_check_contacts`)."""
+        if self._fview is None or self._fview[0] != self._cview:
+            self._fview = _fast.contact_frame_views(self.data)
+        return self._fview
+
     def _kernel_views(self):
         """The compiled period's contact-view arguments ``(contact address or 0, geom pairs,
         positions, distances, raw records, record stride, frames, friction)``: the bound views,
@@ -345,13 +353,11 @@ class MujocoCMD:
         kv = self._kv
         if kv is not None and kv[0] == cv:  # (they change only with the binding: _check_contacts)
             return kv[1]
-        if cv is not None and (self._fview is None or self._fview[0] != cv):
-            self._fview = _fast.contact_frame_views(self.data)
         if cv is None:
             views = (0, self._cgeom, self._cpos, *self._jl_rec_ph, *self._jl_frame_ph)
         else:
-            views = (cv, self._cgeom, self._cpos, self._cdist, self._craw, self._cstride, self._fview[1],
-                     self._fview[2])
+            fv = self._frame_views()
+            views = (cv, self._cgeom, self._cpos, self._cdist, self._craw, self._cstride, fv[1], fv[2])
         self._kv = (cv, views)
         return views
 
@@ -478,9 +484,8 @@ class MujocoCMD:
             return
         if self._cview is None or (check and _fast.contact_address(d) != self._cview):
             self._check_contacts()
-        if self._fview is None or self._fview[0] != self._cview:
-            self._fview = _fast.contact_frame_views(d)
-        _fast.centre_contacts(d.ncon, self._cgeom, self._fview[1], self._fview[2], self._geom_wheel,
+        fv = self._frame_views()
+        _fast.centre_contacts(d.ncon, self._cgeom, fv[1], fv[2], self._geom_wheel,
                               d.xmat[self.index.pendulum_body], self._roller_axis, MU_FREE, self._cw)
         m = self.model
         mujoco.mj_makeConstraint(m, d)
@@ -509,9 +514,8 @@ class MujocoCMD:
             d.ncon = n = _fast.one_contact_per_wheel(n, self._cgeom, self._cdist, self._craw,
                                                      self._cstride, self._geom_roller,
                                                      self.index.n_rollers, self._best)
-        if self._fview is None or self._fview[0] != self._cview:
-            self._fview = _fast.contact_frame_views(d)
-        _fast.roller_contact_frames(n, self._cgeom, self._fview[1], self._fview[2], self._geom_roller,
+        fv = self._frame_views()
+        _fast.roller_contact_frames(n, self._cgeom, fv[1], fv[2], self._geom_roller,
                                     d.geom_xmat, MU_FREE)
         m = self.model
         mujoco.mj_makeConstraint(m, d)
