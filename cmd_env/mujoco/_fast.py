@@ -20,6 +20,7 @@ from __future__ import annotations
 import ctypes
 
 import numpy as np
+from llvmlite import ir as _llvm_ir
 
 from cmd_env.model._fast import jit
 
@@ -323,6 +324,15 @@ _SPLIT_PARTS = ("mj_fwdKinematics", "mj_crb", "mj_tendonArmature", "mj_factorM",
                 "mj_transmission", "mj_effBuild")
 _SPLIT_VERSION = "4.1.0"
 
+#: the C functions the compiled kernels call, by their index in :data:`FN` (``_F_<NAME>``)
+_FN_NAMES = ("mj_checkPos", "mj_checkVel", "mj_fwdPosition", "mj_sensorPos", "mj_checkAcc", "mj_Euler",
+             "mj_implicit", "mj_forward", "mj_forwardSkip", "mj_RungeKutta", "mj_contactForce", "mju_quat2Mat",
+             "mj_makeConstraint", "mj_island", "mj_projectConstraint", "mj_comVel") + _SPLIT_PARTS
+(_F_CHECKPOS, _F_CHECKVEL, _F_FWDPOSITION, _F_SENSORPOS, _F_CHECKACC, _F_EULER, _F_IMPLICIT, _F_FORWARD,
+ _F_FORWARDSKIP, _F_RUNGEKUTTA, _F_CONTACTFORCE, _F_QUAT2MAT, _F_MAKECONSTRAINT, _F_ISLAND,
+ _F_PROJECTCONSTRAINT, _F_COMVEL, _F_FWDKINEMATICS, _F_CRB, _F_TENDONARMATURE, _F_FACTORM, _F_COLLISION,
+ _F_TRANSMISSION, _F_EFFBUILD, _F_GEMV, _F_DDOT, _F_BLAS64) = range(len(_FN_NAMES) + 3)
+
 
 _SPLIT_AFTER = ("mj_makeConstraint", "mj_island", "mj_projectConstraint", "mj_transmission")
 
@@ -412,29 +422,54 @@ def warning_numbers(data):
 if isinstance(_C, tuple):
     import numba as _numba
 
-    _f = _C[0]
-    _checkPos, _checkVel, _fwdPosition, _sensorPos = (_f["mj_checkPos"], _f["mj_checkVel"],
-                                                      _f["mj_fwdPosition"], _f["mj_sensorPos"])
-    _forwardSkip, _checkAcc, _Euler, _implicit, _RK = (_f["mj_forwardSkip"], _f["mj_checkAcc"], _f["mj_Euler"],
-                                                       _f["mj_implicit"], _f["mj_RungeKutta"])
-    _forward = _f["mj_forward"]
-    _contactForce = _f["mj_contactForce"]
+    from numba.core import types as _nt
+    from numba.extending import intrinsic as _intrinsic
 
-    _quat2Mat = _f["mju_quat2Mat"]
+    def _call_codegen(ret):
+        def codegen(context, builder, sig, args):
+            fnty = _llvm_ir.FunctionType(_llvm_ir.VoidType() if ret is None else context.get_value_type(ret),
+                                         [context.get_value_type(t) for t in sig.args[1:]])
+            r = builder.call(builder.inttoptr(args[0], fnty.as_pointer()), args[1:])
+            return context.get_dummy_value() if ret is None else r
+        return codegen
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=False)
-    def wheel_normal_forces(m, d, ncon, cgeom, geom_roller, n_rollers, out, f6):
+    @_intrinsic
+    def _c2(typingctx, f, a, b):
+        """``void f(a, b)``: the C function at address ``f`` (int64)."""
+        return _nt.void(f, a, b), _call_codegen(None)
+
+    @_intrinsic
+    def _c3(typingctx, f, a, b, c):
+        """``void f(a, b, c)``."""
+        return _nt.void(f, a, b, c), _call_codegen(None)
+
+    @_intrinsic
+    def _c4(typingctx, f, a, b, c, e):
+        """``void f(a, b, c, e)``."""
+        return _nt.void(f, a, b, c, e), _call_codegen(None)
+
+    @_intrinsic
+    def _c12(typingctx, f, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11):
+        """``void f(a0, ..., a11)`` (``cblas_dgemv``)."""
+        return _nt.void(f, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11), _call_codegen(None)
+
+    @_intrinsic
+    def _d5(typingctx, f, a0, a1, a2, a3, a4):
+        """``double f(a0, ..., a4)`` (``cblas_ddot``)."""
+        return _nt.float64(f, a0, a1, a2, a3, a4), _call_codegen(_nt.float64)
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    def wheel_normal_forces(fn, m, d, ncon, cgeom, geom_roller, n_rollers, out, f6):
         """``MujocoCMD.wheel_normal_forces`` compiled: ``out[w] += mj_contactForce(c)[0]`` over
         the roller contacts ``c`` of wheel ``w``, in contact order (the same sums)."""
         for c in range(ncon):
             r = max(geom_roller[cgeom[c, 0]], geom_roller[cgeom[c, 1]])
             if r >= 0:
-                _contactForce(m, d, c, f6.ctypes.data)
+                _c4(fn[_F_CONTACTFORCE], m, d, np.int32(c), f6.ctypes.data)
                 out[r // n_rollers] += f6[0]
 
-    # not cached: the C functions' addresses are compiled in (they change per process)
-    @_numba.njit(nogil=True, error_model="numpy", cache=False)
-    def advance_current(m, d, n_sub, integrator, skip, finish, ints_rf, ncon_ref, cptr_ref, caddr, cgeom, cpos,
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    def advance_current(fn, m, d, n_sub, integrator, skip, finish, ints_rf, ncon_ref, cptr_ref, caddr, cgeom, cpos,
                         xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs, spin_per_vx,
                         inv_b2, wheel_dof, wheel_body, ints, floats, free, damp):
         """``n_sub`` physics steps of ``MujocoCMD.advance`` (``roller_contacts="current"``) in
@@ -453,28 +488,28 @@ if isinstance(_C, tuple):
         in its order, inside the same GIL-free call (the envs' end of a control period).
         """
         for k in range(n_sub):
-            _checkPos(m, d)
-            _checkVel(m, d)
-            _fwdPosition(m, d)
-            _sensorPos(m, d)
+            _c2(fn[_F_CHECKPOS], m, d)
+            _c2(fn[_F_CHECKVEL], m, d)
+            _c2(fn[_F_FWDPOSITION], m, d)
+            _c2(fn[_F_SENSORPOS], m, d)
             n = ncon_ref[0]
             if n > 0 and (caddr == 0 or cptr_ref[0] != caddr or n > cgeom.shape[0]):
                 return -1 - k
             pre_step(n, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
                      roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp)
-            _forwardSkip(m, d, skip, 0)
-            _checkAcc(m, d)
+            _c4(fn[_F_FORWARDSKIP], m, d, np.int32(skip), np.int32(0))
+            _c2(fn[_F_CHECKACC], m, d)
             if integrator == 0:
-                _Euler(m, d)
+                _c2(fn[_F_EULER], m, d)
             elif integrator == 1:
-                _implicit(m, d)
+                _c2(fn[_F_IMPLICIT], m, d)
             else:
-                _RK(m, d, 4)
+                _c3(fn[_F_RUNGEKUTTA], m, d, np.int32(4))
         if finish == 2:
             pre_step(0, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
                      roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints_rf, floats, free, damp)
         if finish:
-            _forward(m, d)
+            _c2(fn[_F_FORWARD], m, d)
         return n_sub
 
 
@@ -758,13 +793,10 @@ def jointless_roller_drag(ncon, cgeom, cpos, cframe, geom_roller, n_rollers, cve
 
 
 if isinstance(_C, tuple):
-    _makeConstraint, _island, _projectConstraint, _comVel = (
-        _f["mj_makeConstraint"], _f["mj_island"], _f["mj_projectConstraint"], _f["mj_comVel"])
-
     from cmd_env.mujoco.pair_filter import restore_pairs as _restore_pairs, select_pairs as _select_pairs
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
-    def _filtered(m, d, pf, whole):
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    def _filtered(fn, m, d, pf, whole):
         """``mj_fwdPosition`` (``whole``) or ``mj_collision`` alone (the split stage) with the
         roller--floor pair filter (:mod:`cmd_env.mujoco.pair_filter`; ``pf``: its tables,
         ``pair_filter.build_tables``): the model's pair list compacted to the rollers that can
@@ -775,21 +807,21 @@ if isinstance(_C, tuple):
                           pf[13], pf[14], pf[15])
         for attempt in range(2):
             if whole:
-                _fwdPosition(m, d)
+                _c2(fn[_F_FWDPOSITION], m, d)
             else:
-                _collision(m, d)
+                _c2(fn[_F_COLLISION], m, d)
             if pf[0][0] == 0 or attempt == 1:
                 return
             if _restore_pairs(pf[2], pf[3], pf[4], pf[5], pf[6], pf[11], pf[12], pf[13], pf[15], pf[16],
                               pf[17], pf[18]):
                 return
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
-    def fwd_position(m, d, pf):
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    def fwd_position(fn, m, d, pf):
         """``mj_fwdPosition`` with the roller--floor pair filter (:func:`_filtered`)."""
-        _filtered(m, d, pf, True)
+        _filtered(fn, m, d, pf, True)
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
     def finish_still_current(qpos, ncon_ref, cptr_ref, caddr, cframe, ru):
         """Whether the data still hold the position stage that :func:`advance_jointless`'s last
         finish left (``ru``): the same ``qpos``, contact count, contact array (bound views) and
@@ -812,39 +844,32 @@ if isinstance(_C, tuple):
                 return False
         return True
 
-    if SPLIT_POSITION:
-        _fwdKinematics, _crb, _tendonArmature, _factorM, _collision, _transmission, _effBuild = (
-            _f[n] for n in _SPLIT_PARTS)
-    else:  # (never called: split is 0; the names must exist for numba to compile the kernel)
-        _fwdKinematics = _crb = _tendonArmature = _factorM = _collision = _transmission = _fwdPosition
-        _effBuild = _forwardSkip
-
-    @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
-    def position_to_collision(m, d, pf, sp):
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    def position_to_collision(fn, m, d, pf, sp):
         """The split position stage up to its contacts (see :func:`_split_position_api`):
         ``mj_fwdPosition``'s parts before its constraint build, ``mj_collision`` with the pair
         filter as in :func:`fwd_position` (only the collision is redone: the rest depends on
         ``qpos`` alone). ``sp``: ``(mj_effBuild's flag, (1,) uint8 view of flg_energypos)``
         (:func:`split_args`)."""
         sp[1][0] = 0
-        _fwdKinematics(m, d)
-        _crb(m, d)
-        _tendonArmature(m, d)
-        _factorM(m, d)
-        _filtered(m, d, pf, False)
+        _c2(fn[_F_FWDKINEMATICS], m, d)
+        _c2(fn[_F_CRB], m, d)
+        _c2(fn[_F_TENDONARMATURE], m, d)
+        _c2(fn[_F_FACTORM], m, d)
+        _filtered(fn, m, d, pf, False)
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=False, inline="always")
-    def position_after_collision(m, d, sp):
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    def position_after_collision(fn, m, d, sp):
         """The rest of the split position stage: ``mj_makeConstraint``, ``mj_island``,
         ``mj_projectConstraint``, ``mj_transmission``, ``mj_effBuild``."""
-        _makeConstraint(m, d)
-        _island(m, d)
-        _projectConstraint(m, d)
-        _transmission(m, d)
-        _effBuild(m, d, sp[0], 1)
+        _c2(fn[_F_MAKECONSTRAINT], m, d)
+        _c2(fn[_F_ISLAND], m, d)
+        _c2(fn[_F_PROJECTCONSTRAINT], m, d)
+        _c2(fn[_F_TRANSMISSION], m, d)
+        _c4(fn[_F_EFFBUILD], m, d, np.int32(sp[0]), np.int32(1))
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=False)
-    def advance_jointless(m, d, n_sub, integrator, skip, island, deepest, ncon_ref, cptr_ref, caddr,
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    def advance_jointless(fn, m, d, n_sub, integrator, skip, island, deepest, ncon_ref, cptr_ref, caddr,
                           cgeom, cpos, cdist, raw, stride, cframe, cfric, geom_xmat, mu_free, n_rollers,
                           best, truncate, s_max, geom_xpos, cvel, subtree_com, body_rootid, xipos, kvr_c, power, add,
                           finish, ints_rf, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body, roller_dofs,
@@ -888,20 +913,20 @@ if isinstance(_C, tuple):
         ru[0][0] = 0
         for k in range(n_sub + (1 if finish else 0)):
             if k < n_sub:
-                _checkPos(m, d)
-                _checkVel(m, d)
+                _c2(fn[_F_CHECKPOS], m, d)
+                _c2(fn[_F_CHECKVEL], m, d)
             if k == 0 and reuse and finish_still_current(qpos, ncon_ref, cptr_ref, caddr, cframe, ru):
                 n = ncon_ref[0]  # (the finish's position stage and contact work: the same values)
             else:
                 if split:
-                    position_to_collision(m, d, pf, sp)
+                    position_to_collision(fn, m, d, pf, sp)
                 else:
-                    fwd_position(m, d, pf)
+                    fwd_position(fn, m, d, pf)
                 n = ncon_ref[0]
                 if n > 0:
                     if caddr == 0 or cptr_ref[0] != caddr or n > cgeom.shape[0]:
                         if split:  # (the caller finishes the step from a whole position stage)
-                            fwd_position(m, d, pf)
+                            fwd_position(fn, m, d, pf)
                         return -1 - k
                     if truncate:
                         n = truncate_roller_contacts(n, cgeom, cpos, raw, stride, geom_roller, n_rollers,
@@ -912,54 +937,61 @@ if isinstance(_C, tuple):
                         ncon_ref[0] = n
                     roller_contact_frames(n, cgeom, cframe, cfric, geom_roller, geom_xmat, mu_free)
                     if not split:
-                        _makeConstraint(m, d)
+                        _c2(fn[_F_MAKECONSTRAINT], m, d)
                         if island:
-                            _island(m, d)
-                        _projectConstraint(m, d)
+                            _c2(fn[_F_ISLAND], m, d)
+                        _c2(fn[_F_PROJECTCONSTRAINT], m, d)
                 if split:
-                    position_after_collision(m, d, sp)
-            _sensorPos(m, d)
+                    position_after_collision(fn, m, d, sp)
+            _c2(fn[_F_SENSORPOS], m, d)
             if k < n_sub:
                 pre_step(n, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
                          roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp)
             elif add:  # (the finish: MujocoCMD._apply_rolling_friction)
                 pre_step(0, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
                          roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints_rf, floats, free, damp)
-            _comVel(m, d)
+            _c2(fn[_F_COMVEL], m, d)
             jointless_roller_drag(n, cgeom, cpos, cframe, geom_roller, n_rollers, cvel, subtree_com,
                                   body_rootid, wheel_body, xipos, kvr_c, xfrc, add, power)
-            _forwardSkip(m, d, skip, 0)
+            _c4(fn[_F_FORWARDSKIP], m, d, np.int32(skip), np.int32(0))
             if k == n_sub:
                 if ro:  # the env's read-out of the finished period (MujocoCMD.period)
                     r, dof = ro_ints[0], ro_ints[1]
-                    wa = read_products(R9, qpos[r + 3:r + 7], qvel[dof + 3:dof + 6], xmat[ro_ints[2]],
+                    wa = read_products(fn, R9, qpos[r + 3:r + 7], qvel[dof + 3:dof + 6], xmat[ro_ints[2]],
                                        qacc[dof + 3:dof + 6], w3, alpha3)
-                    forces[:] = 0.0
-                    wheel_normal_forces(m, d, ncon_ref[0], cgeom, geom_read, n_rollers, forces, f6)
+                    for j in range(forces.shape[0]):
+                        forces[j] = 0.0
+                    wheel_normal_forces(fn, m, d, ncon_ref[0], cgeom, geom_read, n_rollers, forces, f6)
                     read_rows_arith(R9.reshape((3, 3)), qvel[dof:dof + 6], qacc[dof:dof + 6], qpos[r:r + 2], w3, wa,
                                     alpha3, forces, i, P, V, D, E)
                 # (this finish's position stage, for the next call's first step)
-                ru[1][:] = qpos
+                qs = ru[1]
+                for j in range(qpos.shape[0]):
+                    qs[j] = qpos[j]
                 ru[3][0] = ncon_ref[0]
                 if ncon_ref[0] > 0:
-                    ru[2][:] = cframe[0]
+                    fs = ru[2]
+                    for j in range(9):
+                        fs[j] = cframe[0, j]
                 ru[0][0] = 1
                 break
-            _checkAcc(m, d)
+            _c2(fn[_F_CHECKACC], m, d)
             if integrator == 0:
-                _Euler(m, d)
+                _c2(fn[_F_EULER], m, d)
             elif integrator == 1:
-                _implicit(m, d)
+                _c2(fn[_F_IMPLICIT], m, d)
             else:
-                _RK(m, d, 4)
+                _c3(fn[_F_RUNGEKUTTA], m, d, np.int32(4))
         return n_sub
 
 
     # the kernel's arguments that stay the same from call to call, in one object: numba checks
     # and unboxes every argument of every call with the GIL held (~0.1 us per argument: ~7 us
-    # for advance_jointless's 67 -- serial work in the batch's threads); a jitclass instance is
-    # one argument (~0.7 us for 50 fields), whose fields the compiled code reads in place
-    _STATIC = ("m", "d", "integrator", "skip", "island", "deepest", "ncon_ref", "cptr_ref")
+    # for advance_jointless's 67 -- serial work in the batch's threads); a StructRef instance is
+    # one argument, whose fields the compiled code reads in place. A StructRef rather than a
+    # jitclass: a jitclass type names its class object, so no function taking one can be cached
+    # (each process compiled the period for ~40 s); a StructRef type is its fields' types
+    _STATIC = ("fn", "m", "d", "integrator", "skip", "island", "deepest", "ncon_ref", "cptr_ref")
     _STATIC2 = ("geom_xmat", "mu_free", "n_rollers", "best", "truncate", "s_max", "geom_xpos", "cvel",
                 "subtree_com", "body_rootid", "xipos", "kvr_c", "power", "add")
     _STATIC3 = ("ints_rf", "xpos", "xmat", "qvel", "dof_damping", "xfrc", "geom_roller", "roller_body",
@@ -968,31 +1000,33 @@ if isinstance(_C, tuple):
     _STATIC4 = ("qpos", "qacc", "geom_read", "f6", "forces", "R9", "w3", "alpha3", "ro_ints")
     _STATIC5 = ("split", "sp", "ru", "ctrl", "act", "warn", "wix", "wout")
     _PACK_FIELDS = _STATIC + _STATIC2 + _STATIC3 + _STATIC4 + _STATIC5
-    _PACK_CLASSES: dict = {}
 
-    def _pack_class(types):
-        """The jitclass of :func:`jointless_args` for these field types (one per set of types:
-        each is compiled once, as is :func:`advance_jointless_packed` for it)."""
-        cls = _PACK_CLASSES.get(types)
-        if cls is None:
-            from numba.experimental import jitclass
+    from numba.experimental import structref as _structref
 
-            names = _PACK_FIELDS
-            src = ("def __init__(self, " + ", ".join(names) + "):\n"
-                   + "".join(f"    self.{n} = {n}\n" for n in names))
-            ns: dict = {}
-            exec(src, ns)  # noqa: S102 - the field assignments, generated from the names above
-            cls = jitclass(list(zip(names, types)))(type("JointlessArgs", (), {"__init__": ns["__init__"]}))
-            _PACK_CLASSES[types] = cls
-        return cls
+    @_structref.register
+    class JointlessArgsType(_nt.StructRef):
+        """The numba type of :class:`JointlessArgs` (its fields' types)."""
+
+        def preprocess_fields(self, fields):
+            return tuple((n, _nt.unliteral(t)) for n, t in fields)
+
+    class JointlessArgs(_structref.StructRefProxy):
+        """:func:`advance_jointless`'s unchanging arguments (``_PACK_FIELDS``): made by
+        :func:`jointless_args`, read by :func:`advance_jointless_packed`."""
+
+    _structref.define_proxy(JointlessArgs, JointlessArgsType, list(_PACK_FIELDS))
+
+    @_numba.njit(cache=True)
+    def _make_pack(*values):
+        return JointlessArgs(*values)
 
     def jointless_args(*values):
-        """:func:`advance_jointless`'s unchanging arguments (``_PACK_FIELDS``, in its order) as
-        one jitclass instance for :func:`advance_jointless_packed` (it keeps the arrays alive)."""
-        types = tuple(_numba.typeof(v) for v in values)
-        return _pack_class(types)(*values)
+        """:func:`advance_jointless`'s unchanging arguments (``_PACK_FIELDS`` but the first,
+        ``fn``: the address table :data:`FN`, added here) as one :class:`JointlessArgs` for
+        :func:`advance_jointless_packed` (it keeps the arrays alive)."""
+        return _make_pack(FN, *values)
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=False)
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
     def period_packed(a, tau, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, i, P, V, D, E):
         """``MujocoCMD.period``'s compiled part: ``data.ctrl[act] = tau``, the blow-up warning
         count before (``wout[0]``), :func:`advance_jointless_packed` with the finish and the
@@ -1006,12 +1040,12 @@ if isinstance(_C, tuple):
         a.wout[1] = w[ix[0]] + w[ix[1]] + w[ix[2]]
         return r
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=False)
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
     def advance_jointless_packed(a, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, finish, ro,
                                  i, P, V, D, E):
         """:func:`advance_jointless` with its unchanging arguments in ``a``
         (:func:`jointless_args`): the same call, ~17 arguments to check instead of 67."""
-        return advance_jointless(a.m, a.d, n_sub, a.integrator, a.skip, a.island, a.deepest, a.ncon_ref,
+        return advance_jointless(a.fn, a.m, a.d, n_sub, a.integrator, a.skip, a.island, a.deepest, a.ncon_ref,
                                  a.cptr_ref, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, a.geom_xmat,
                                  a.mu_free, a.n_rollers, a.best, a.truncate, a.s_max, a.geom_xpos, a.cvel,
                                  a.subtree_com, a.body_rootid, a.xipos, a.kvr_c, a.power, a.add, finish,
@@ -1073,23 +1107,53 @@ def _load_blas():
 
 BLAS = _load_blas() if isinstance(_C, tuple) else None
 
-if BLAS is not None:
-    _gemv, _ddot = BLAS
+if isinstance(_C, tuple):
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=False)
-    def read_products(R9, quat, qv_ang, xmat_pend, qa_ang, w, alpha) -> float:
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    def _gemv3(fn, A, x, y):
+        """``y = A @ x`` (A 3x3 C-contiguous) by numpy's ``cblas_dgemv`` (its integer width:
+        ``fn[_F_BLAS64]``)."""
+        if fn[_F_BLAS64]:
+            _c12(fn[_F_GEMV], np.int32(101), np.int32(111), np.int64(3), np.int64(3), 1.0, A.ctypes.data,
+                 np.int64(3), x.ctypes.data, np.int64(1), 0.0, y.ctypes.data, np.int64(1))
+        else:
+            _c12(fn[_F_GEMV], np.int32(101), np.int32(111), np.int32(3), np.int32(3), 1.0, A.ctypes.data,
+                 np.int32(3), x.ctypes.data, np.int32(1), 0.0, y.ctypes.data, np.int32(1))
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    def read_products(fn, R9, quat, qv_ang, xmat_pend, qa_ang, w, alpha) -> float:
         """``R9 = mju_quat2Mat(quat)``, ``w = R @ qv_ang``, ``alpha = R_xmat @ qa_ang`` and the
         return value ``w @ R[:, 0]``: ``MujocoCMD.read_rows``' numpy calls, through the same
-        MuJoCo and BLAS functions (so the same values)."""
-        _quat2Mat(R9.ctypes.data, quat.ctypes.data)
-        _gemv(101, 111, 3, 3, 1.0, R9.ctypes.data, 3, qv_ang.ctypes.data, 1, 0.0, w.ctypes.data, 1)
-        _gemv(101, 111, 3, 3, 1.0, xmat_pend.ctypes.data, 3, qa_ang.ctypes.data, 1, 0.0, alpha.ctypes.data, 1)
-        return _ddot(3, w.ctypes.data, 1, R9.ctypes.data, 3)
+        MuJoCo and BLAS functions (so the same values). Never called without numpy's BLAS
+        (``advance_jointless``'s ``ro`` is then False)."""
+        if fn[_F_GEMV] == 0:
+            raise RuntimeError("numpy's BLAS is not available for the compiled read-out")
+        _c2(fn[_F_QUAT2MAT], R9.ctypes.data, quat.ctypes.data)
+        _gemv3(fn, R9, qv_ang, w)
+        _gemv3(fn, xmat_pend, qa_ang, alpha)
+        if fn[_F_BLAS64]:
+            return _d5(fn[_F_DDOT], np.int64(3), w.ctypes.data, np.int64(1), R9.ctypes.data, np.int64(3))
+        return _d5(fn[_F_DDOT], np.int32(3), w.ctypes.data, np.int32(1), R9.ctypes.data, np.int32(3))
 
-elif isinstance(_C, tuple):
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=False)
-    def read_products(R9, quat, qv_ang, xmat_pend, qa_ang, w, alpha) -> float:
-        """Never called without numpy's BLAS (``advance_jointless``'s ``ro`` is then False); it
-        exists so that the kernel compiles."""
-        raise RuntimeError("numpy's BLAS is not available for the compiled read-out")
+def _address(f) -> int:
+    return ctypes.cast(f, ctypes.c_void_p).value or 0
+
+
+def _function_table():
+    """:data:`FN`: the C functions' addresses in this process (0: not available), in the order
+    of ``_FN_NAMES``, then numpy's ``cblas_dgemv`` / ``cblas_ddot`` and whether their integers
+    are 64-bit."""
+    fns = _C[0]
+    t = [_address(fns[n]) if n in fns else 0 for n in _FN_NAMES]
+    if BLAS is None:
+        t += [0, 0, 0]
+    else:
+        t += [_address(BLAS[0]), _address(BLAS[1]), int(BLAS[0].argtypes[2] is ctypes.c_int64)]
+    return np.array(t, dtype=np.int64)
+
+
+#: the compiled kernels' C functions, by address (their first argument ``fn``): the addresses
+#: change from process to process, so they are data, not constants compiled in -- which is what
+#: lets the kernels be cached on disk (``cache=True``) instead of compiled in every process
+FN = _function_table() if isinstance(_C, tuple) else None

@@ -238,3 +238,37 @@ def test_compiled_wheel_forces_and_warning_counters_equal_the_python_reads():
         s.data.qvel[s.index.roller_dof[0, 0]] = np.nan
         s.step(np.zeros(P.n_w), 2)
     assert a.warning_count() == b.warning_count() == 1
+
+
+_CACHE_PROBE = """
+import numpy as np
+from cmd_env.model.params import CMDParams
+from cmd_env.mujoco import _fast
+from cmd_env.mujoco.batch import MujocoBatch
+
+b = MujocoBatch(CMDParams.paper(), 1, 0.01, n_threads=1)
+b.reset_state([0], np.zeros((1, 4)), np.array([[0.3, 0.2, 0.5, 0.0]]))
+b.step(np.zeros((1, 4)))
+s = b.sims[0]
+assert s._period_packed, "the env's period is not the packed compiled call"
+for f in (_fast.period_packed, _fast._make_pack):
+    st = f.stats
+    print(f.py_func.__name__, sum(st.cache_hits.values()), sum(st.cache_misses.values()))
+"""
+
+
+def test_compiled_period_is_loaded_from_numbas_disk_cache_in_a_new_process():
+    """The kernels call MuJoCo and BLAS by addresses passed in (``_fast.FN``), not compiled in,
+    and take their unchanging arguments as a StructRef (a jitclass type cannot be cached), so a
+    second process loads them from disk instead of compiling them (~40 s per process when they
+    were not cacheable). The first run may compile (a fresh checkout); the second must hit."""
+    import subprocess
+    import sys
+
+    assert _fast.c_api() is None  # (as the first test: the compiled period is this install's)
+    runs = [subprocess.run([sys.executable, "-c", _CACHE_PROBE], capture_output=True, text=True, timeout=600)
+            for _ in range(2)]
+    for r in runs:
+        assert r.returncode == 0, r.stderr[-2000:]
+    rows = dict((ln.split()[0], tuple(map(int, ln.split()[1:]))) for ln in runs[1].stdout.splitlines())
+    assert rows == {"period_packed": (1, 0), "_make_pack": (1, 0)}, runs[1].stdout
