@@ -60,7 +60,7 @@ def contact_address(data) -> int:
     return data.contact.dist.__array_interface__["data"][0]
 
 
-@jit
+@jit(inline=True)
 def pre_step(ncon, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller, roller_body,
              roller_dofs, spin_per_vx, inv_b2, wheel_dof, wheel_body, ints, floats, free, damp):
     """One ``MujocoCMD.pre_step`` on the buffers of a model and its data (in place).
@@ -125,7 +125,7 @@ _inertial_to_body = jit(inertial_to_body)
 _body_frame_acceleration = jit(body_frame_acceleration)
 
 
-@jit
+@jit(inline=True)
 def read_rows_arith(R, qvel, qacc, q_xy, w, w_axle, alpha_world, forces, i, P, V, D, E):
     """``MujocoCMD.read_rows``' arithmetic: ``qpos_qvel_to_state`` from the orientation
     ``R`` (root quaternion), ``R @ w_local`` = ``w`` and its axle component ``w_axle``;
@@ -537,18 +537,24 @@ def _contact_arena(data):
     return base, np.ctypeslib.as_array((ctypes.c_uint8 * (stride * n_max)).from_address(base)), stride, n_max
 
 
-@jit
+@jit(inline=True)
 def _keep_record(raw, stride, j, c):
     """Keep contact record ``c`` as record ``j`` of the squeezed contact array (``raw``: its
     bytes, ``stride`` per record); returns ``j + 1``. Records before ``c`` are already final, so
     the copy never reads a moved one."""
     if j != c:
-        for k in range(stride):
-            raw[j * stride + k] = raw[c * stride + k]
+        if stride % 8 == 0 and raw.shape[0] % 8 == 0:  # (MuJoCo's records: whole 8-byte words)
+            w = raw.view(np.int64)
+            s8 = stride // 8
+            for k in range(s8):
+                w[j * s8 + k] = w[c * s8 + k]
+        else:
+            for k in range(stride):
+                raw[j * stride + k] = raw[c * stride + k]
     return j + 1
 
 
-@jit
+@jit(inline=True)
 def one_contact_per_wheel(ncon, cgeom, cdist, raw, stride, geom_roller, n_rollers, best):
     """Keep one roller contact per wheel, the deepest (smallest ``dist``; the first on a tie),
     and every non-roller contact, in their order: the dropped records are squeezed out of the
@@ -616,7 +622,7 @@ def contact_frame_views(data):
     return base, view(c.frame, 9), view(c.friction, 5)
 
 
-@jit
+@jit(inline=True)
 def _frame_along(cframe, c, a0, a1, a2):
     """Contact ``c``'s tangents: the first along ``a`` projected on the contact plane (the normal,
     ``cframe[c, 0:3]``, is kept), the second ``normal x t1``."""
@@ -671,7 +677,7 @@ def centre_contacts(ncon, cgeom, cframe, cfric, geom_wheel, pend_xmat, axis, mu_
     return k
 
 
-@jit
+@jit(inline=True)
 def _rolling_slip(cpos, cvel, subtree_com, body_rootid, b, c, t0, t1, t2):
     """Body ``b``'s velocity at contact ``c``'s point along ``t`` (MuJoCo's com-based ``cvel``:
     ``v + w x (p - subtree_com[root])``)."""
@@ -731,7 +737,7 @@ def roller_drag(cw, cpos, cframe, cvel, subtree_com, body_rootid, wheel_body, xi
 # each roller contact's friction (mu along the roller axis, MU_FREE across it) and drag
 
 
-@jit
+@jit(inline=True)
 def roller_contact_frames(ncon, cgeom, cframe, cfric, geom_roller, geom_xmat, mu_free):
     """Turn the frame of every roller contact so that its first tangent is the roller axis (the
     roller geom's x axis, ``geom_xmat`` column 0) projected on the contact plane and its second
@@ -751,7 +757,7 @@ def roller_contact_frames(ncon, cgeom, cframe, cfric, geom_roller, geom_xmat, mu
     return k
 
 
-@jit
+@jit(inline=True)
 def jointless_roller_drag(ncon, cgeom, cpos, cframe, geom_roller, n_rollers, cvel, subtree_com,
                           body_rootid, wheel_body, xipos, kvr_c, xfrc, add, power):
     """The roller drag of every roller contact (after :func:`roller_contact_frames`): ``F =
@@ -795,7 +801,7 @@ def jointless_roller_drag(ncon, cgeom, cpos, cframe, geom_roller, n_rollers, cve
 if isinstance(_C, tuple):
     from cmd_env.mujoco.pair_filter import restore_pairs as _restore_pairs, select_pairs as _select_pairs
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    @_numba.njit(nogil=True, error_model="numpy", cache=True, inline="always")
     def _filtered(fn, m, d, pf, whole):
         """``mj_fwdPosition`` (``whole``) or ``mj_collision`` alone (the split stage) with the
         roller--floor pair filter (:mod:`cmd_env.mujoco.pair_filter`; ``pf``: its tables,
@@ -816,12 +822,12 @@ if isinstance(_C, tuple):
                               pf[17], pf[18]):
                 return
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    @_numba.njit(nogil=True, error_model="numpy", cache=True, inline="always")
     def fwd_position(fn, m, d, pf):
         """``mj_fwdPosition`` with the roller--floor pair filter (:func:`_filtered`)."""
         _filtered(fn, m, d, pf, True)
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    @_numba.njit(nogil=True, error_model="numpy", cache=True, inline="always")
     def finish_still_current(qpos, ncon_ref, cptr_ref, caddr, cframe, ru):
         """Whether the data still hold the position stage that :func:`advance_jointless`'s last
         finish left (``ru``): the same ``qpos``, contact count, contact array (bound views) and
@@ -844,7 +850,7 @@ if isinstance(_C, tuple):
                 return False
         return True
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    @_numba.njit(nogil=True, error_model="numpy", cache=True, inline="always")
     def position_to_collision(fn, m, d, pf, sp):
         """The split position stage up to its contacts (see :func:`_split_position_api`):
         ``mj_fwdPosition``'s parts before its constraint build, ``mj_collision`` with the pair
@@ -858,7 +864,7 @@ if isinstance(_C, tuple):
         _c2(fn[_F_FACTORM], m, d)
         _filtered(fn, m, d, pf, False)
 
-    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    @_numba.njit(nogil=True, error_model="numpy", cache=True, inline="always")
     def position_after_collision(fn, m, d, sp):
         """The rest of the split position stage: ``mj_makeConstraint``, ``mj_island``,
         ``mj_projectConstraint``, ``mj_transmission``, ``mj_effBuild``."""
@@ -1023,8 +1029,10 @@ if isinstance(_C, tuple):
     def jointless_args(*values):
         """:func:`advance_jointless`'s unchanging arguments (``_PACK_FIELDS`` but the first,
         ``fn``: the address table :data:`FN`, added here) as one :class:`JointlessArgs` for
-        :func:`advance_jointless_packed` (it keeps the arrays alive)."""
-        return _make_pack(FN, *values)
+        :func:`advance_jointless_packed` (it keeps the arrays alive). ``FN`` is copied: an array
+        shared by the batch's threads would have its reference count (changed atomically at
+        every compiled call that passes it on) bounce between their cores."""
+        return _make_pack(FN.copy(), *values)
 
     @_numba.njit(nogil=True, error_model="numpy", cache=True)
     def period_packed(a, tau, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, i, P, V, D, E):

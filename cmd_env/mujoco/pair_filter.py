@@ -203,7 +203,7 @@ def build_tables(model, data, index, options, enabled: bool = True):
             data.geom_xpos, data.geom_xmat, np.zeros(3, np.int64)), why
 
 
-@jit
+@jit(inline=True)
 def select_pairs(qpos, npair_ref, pg1, pg2, psig, orig, pair_roller, root, wheel_i, wheel_f,
                  rc, thr, zrow, keep):
     """Compact the model's pair list (``npair``, ``pair_geom1/2``, ``pair_signature``) to the
@@ -262,7 +262,7 @@ def select_pairs(qpos, npair_ref, pg1, pg2, psig, orig, pair_roller, root, wheel
     return j
 
 
-@jit
+@jit(inline=True)
 def restore_pairs(npair_ref, pg1, pg2, psig, orig, roller_g, rc, thr, keep, geom_xpos, geom_xmat, stats):
     """After ``mj_fwdPosition`` on the compacted list: put the model's pair list back and return
     whether every dropped roller clears the floor by more than ``thr[1]`` (margin + TOL), from

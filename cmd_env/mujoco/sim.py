@@ -298,7 +298,7 @@ class MujocoCMD:
         fin = (2 if self._torque_rf else 1) if finish else 0
         left = n_substeps  # (the views' address is checked by the kernel, at every step)
         while left:
-            k = kern(_fast.FN, self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, fin, self._ints_rf,
+            k = kern(self._fn, self._m_addr, self._d_addr, left, self._icode, _STAGE_POS, fin, self._ints_rf,
                      self._ncon_ref, self._cptr_ref, self._cview or 0, self._cgeom, self._cpos, *args)
             if k >= 0:
                 return finish
@@ -764,6 +764,7 @@ class MujocoCMD:
                              self.roller_drag_power, self._torque_rf)
         if self._compiled:
             self._m_addr, self._d_addr = m._address, d._address
+            self._fn = _fast.FN.copy()  # (the C functions' addresses; per model: see jointless_args)
             self._ncon_ref, self._cptr_ref = _fast.data_scalars(d)
             self._warn_ref = _fast.warning_numbers(d)
             self._f6 = np.zeros(6)
@@ -853,7 +854,7 @@ class MujocoCMD:
         n = d.ncon
         if n and self._compiled and self._cview is not None and int(self._cptr_ref[0]) == self._cview:
             # compiled (_fast.wheel_normal_forces): the same contacts, forces and sums
-            _fast.wheel_normal_forces(_fast.FN, self._m_addr, self._d_addr, n, self._cgeom, self._geom_read,
+            _fast.wheel_normal_forces(self._fn, self._m_addr, self._d_addr, n, self._cgeom, self._geom_read,
                                       self.index.n_rollers, out, self._f6)
         elif n:
             r = self._geom_read[d.contact.geom[:n]].max(axis=1)
