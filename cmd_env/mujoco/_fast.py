@@ -1048,6 +1048,32 @@ if isinstance(_C, tuple):
         a.wout[1] = w[ix[0]] + w[ix[1]] + w[ix[2]]
         return r
 
+    @_intrinsic
+    def _fetch_add(typingctx, arr, idx, val):
+        """``arr[idx] += val`` atomically (an int64 array); returns the value before."""
+        def codegen(context, builder, sig, args):
+            ary = context.make_array(sig.args[0])(context, builder, args[0])
+            return builder.atomic_rmw("add", builder.gep(ary.data, [args[1]]), args[2], "monotonic")
+        return _nt.int64(arr, _nt.intp, _nt.int64), codegen
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=True)
+    def period_chunk(items, counter, tau, n_sub, P, V, D, E, res):
+        """``MujocoBatch``'s periods: :func:`period_packed` of env ``j`` (``items[j]``: its pack
+        and contact views, ``MujocoCMD._chunk_item``; torques ``tau[j]``; rows ``j`` of ``P``,
+        ``V``, ``D``, ``E``), its result in ``res[j]``, for the envs ``j`` taken from the shared
+        counter ``counter[0]`` (an atomic fetch-and-add: every thread that runs this call takes
+        the next env until none is left, so an env is stepped by one thread and a thread that
+        starts late takes fewer). One GIL-free call per thread and batch step, instead of one
+        Python call per env holding the GIL between the envs."""
+        n = len(items)
+        while True:
+            j = _fetch_add(counter, 0, 1)
+            if j >= n:
+                return
+            it = items[j]
+            res[j] = period_packed(it[0], tau[j], n_sub, it[1], it[2], it[3], it[4], it[5], it[6], it[7], it[8],
+                                   j, P, V, D, E)
+
     @_numba.njit(nogil=True, error_model="numpy", cache=True)
     def advance_jointless_packed(a, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, finish, ro,
                                  i, P, V, D, E):

@@ -49,6 +49,7 @@ import numpy as np
 from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model._fast import jit
 from cmd_env.model.params import CMDParams
+from cmd_env.mujoco import _fast
 from cmd_env.mujoco.builder import BENCHMARK_MODEL
 from cmd_env.mujoco.sim import MujocoCMD
 
@@ -120,9 +121,32 @@ class MujocoBatch:
         self._bad = np.zeros(self.n_envs, dtype=bool)
         self._some_bad = False  # (True if some _bad row may be True: set by the step that flags one)
         self._init_readout()
+        self._init_chunk()
         self._start_pool()
         self._renderer = None
         self._render_index = None
+
+    def _init_chunk(self):
+        """The envs' periods as :func:`cmd_env.mujoco._fast.period_chunk` calls (one per thread)
+        when there are several envs and every env's period is the packed compiled call
+        (``MujocoCMD._period_packed``);
+        ``_items``: the typed list of their ``_chunk_item``, ``_item_objs`` the same objects
+        (to see a change), ``None``: the per-env path (:meth:`_advance`)."""
+        self._items = self._item_objs = None
+        self._counter = np.zeros(1, dtype=np.int64)
+        self._res = np.zeros(self.n_envs, dtype=np.int64)
+        if self.n_envs < 2 or not all(s._period_packed for s in self.sims):
+            return  # (one env: MujocoCMD.period, one call fewer to dispatch)
+        from numba.typed import List
+
+        objs = [s._chunk_item() for s in self.sims]
+        items = List()
+        try:
+            for it in objs:
+                items.append(it)
+        except Exception:  # noqa: BLE001 - (items of different types: the per-env path)
+            return
+        self._items, self._item_objs = items, objs
 
     def _start_pool(self):
         # n_threads - 1 workers: the calling thread is the n-th (see step)
@@ -279,7 +303,9 @@ class MujocoBatch:
         if not _torque_flags(tau, self._tmax, clipped):
             raise StateShapeError("tau contains NaN or inf")
         self._some_bad = False  # (every env's _bad is written by its period: set if one is True)
-        if self._pool is None:
+        if self._items is not None:
+            self._step_chunked(np.ascontiguousarray(tau), clipped)
+        elif self._pool is None:
             self._advance(range(self.n_envs), tau, clipped)
         else:
             todo = iter(range(self.n_envs))  # (a range iterator's next() is atomic under the GIL)
@@ -292,6 +318,36 @@ class MujocoBatch:
             finally:
                 for f in futures:
                     f.result()
+
+    def _step_chunked(self, tau, clipped):
+        """:meth:`_step_all`'s periods as one :func:`~cmd_env.mujoco._fast.period_chunk` call per
+        thread (this one and ``n_threads - 1`` workers, taking envs from one shared counter),
+        then, per env in order, what :meth:`MujocoCMD.period` does after its compiled call
+        (:meth:`MujocoCMD._period_rest`: the heading, or the rest of a period whose contacts the
+        views did not cover) -- the same data and rows as :meth:`_advance` (tested)."""
+        sims, items, objs = self.sims, self._items, self._item_objs
+        for i, s in enumerate(sims):
+            it = s._chunk_item()
+            if it is not objs[i]:  # (a new pack or contact binding)
+                items[i] = it
+                objs[i] = it
+        P, V, D, E, res, n_sub = self._P, self._V, self._D, self._E, self._res, self.n_sub
+        self._counter[0] = 0
+        args = (items, self._counter, tau, n_sub, P, V, D, E, res)
+        futures = [] if self._pool is None else [self._pool.submit(_fast.period_chunk, *args)
+                                                 for _ in range(self.n_threads - 1)]
+        try:
+            _fast.period_chunk(*args)
+        finally:
+            for f in futures:
+                f.result()
+        bad = self._bad
+        for i, s in enumerate(sims):
+            s.last_clipped = bool(clipped[i])
+            b = bad[i] = s._period_rest(int(res[i]), n_sub, i, P, V, D, E)
+            if b:
+                self._some_bad = True
+        self._stale.clear()
 
     def step_rows(self, tau):
         """:meth:`get_state`, :meth:`step` ``(tau)``, then :meth:`state_derivative`,
@@ -349,7 +405,8 @@ class MujocoBatch:
         d = self.__dict__.copy()
         d["_data"] = [{k: np.array(getattr(s.data, k)) for k in _DATA_FIELDS} for s in self.sims]
         d["_phi"] = [s._phi for s in self.sims]
-        for k in ("sims", "_pool", "_renderer", "_P", "_V", "_D", "_E", "_stale", "_tmax", "_clipped"):
+        for k in ("sims", "_pool", "_renderer", "_P", "_V", "_D", "_E", "_stale", "_tmax", "_clipped", "_items",
+                  "_item_objs", "_counter", "_res"):
             d.pop(k, None)
         return d
 
@@ -368,6 +425,7 @@ class MujocoBatch:
                     getattr(s.data, k)[...] = val
             s._phi = phi
             s.forward()
+        self._init_chunk()
         self._start_pool()
 
     # -------------------------------------------------------------- rendering / closing

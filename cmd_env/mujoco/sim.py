@@ -75,6 +75,7 @@ class MujocoCMD:
         self._one = self.options.wheel_contacts == "deepest" or self._centred or self._jointless
         self._island = not (self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_ISLAND))
         self._jl_pack = None  # (the compiled period's unchanging arguments: _jointless_pack)
+        self._ci = None  # (_chunk_item's cache)
         self._split = bool(_fast.SPLIT_POSITION and self._jointless and not (
             self.model.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP)))
         self._best = np.zeros(params.n_w, dtype=np.int64)
@@ -650,17 +651,7 @@ class MujocoCMD:
             if pack is None:
                 pack = self._jointless_pack()
             k = self._pp(pack, tau, n_substeps, *self._kernel_views(), i, P, V, D, E)
-            if k >= 0:
-                self._heading_from(self._rows_views[0])
-                return bool(self._wout[1] > self._wout[0])
-            before = int(self._wout[0])
-            if self._advance_jointless_compiled(n_substeps, True, (i, P, V, D, E), first=k):
-                self._heading_from(self._rows_views[0])
-            else:  # (advance's order: heading, then finish_period)
-                self._track_heading()
-                self.finish_period()
-                self.read_rows(i, P, V, D, E)
-            return self.warning_count() > before
+            return self._period_rest(k, n_substeps, i, P, V, D, E)
         self._ctrl[self._act] = tau
         before = self.warning_count()
         if self._jointless and self._compiled and self._current:
@@ -677,6 +668,37 @@ class MujocoCMD:
             self.advance(n_substeps, finish=True)
             self.read_rows(i, P, V, D, E)
         return self.warning_count() > before
+
+    def _period_rest(self, k: int, n_substeps: int, i: int, P, V, D, E) -> bool:
+        """:meth:`period` after its compiled call returned ``k`` (``_fast.period_packed``, or
+        ``MujocoBatch``'s ``_fast.period_chunk`` for this env): the heading update, or -- ``k <
+        0``, a step whose contacts the views did not cover -- the rest of the period in Python.
+        Returns whether MuJoCo flagged a blow-up in the period."""
+        if k >= 0:
+            self._heading_from(self._rows_views[0])
+            return bool(self._wout[1] > self._wout[0])
+        before = int(self._wout[0])
+        if self._advance_jointless_compiled(n_substeps, True, (i, P, V, D, E), first=k):
+            self._heading_from(self._rows_views[0])
+        else:  # (advance's order: heading, then finish_period)
+            self._track_heading()
+            self.finish_period()
+            self.read_rows(i, P, V, D, E)
+        return self.warning_count() > before
+
+    def _chunk_item(self):
+        """``(pack, *contact views)``: :meth:`period`'s compiled-call arguments but the torques,
+        the step count and the rows (``MujocoBatch``'s ``_fast.period_chunk``), the same tuple
+        object while neither the pack nor the contact binding changes. Only where
+        ``_period_packed``."""
+        pack = self._jl_pack
+        if pack is None:
+            pack = self._jointless_pack()
+        views = self._kernel_views()
+        ci = self._ci
+        if ci is None or ci[0] is not pack or ci[1] is not views:
+            ci = self._ci = (pack, views, (pack, *views))
+        return ci[2]
 
     def warning_count(self) -> int:
         """How many times MuJoCo has flagged a numerical blow-up (bad qpos/qvel/qacc: it then

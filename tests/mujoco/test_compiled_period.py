@@ -272,3 +272,56 @@ def test_compiled_period_is_loaded_from_numbas_disk_cache_in_a_new_process():
         assert r.returncode == 0, r.stderr[-2000:]
     rows = dict((ln.split()[0], tuple(map(int, ln.split()[1:]))) for ln in runs[1].stdout.splitlines())
     assert rows == {"period_packed": (1, 0), "_make_pack": (1, 0)}, runs[1].stdout
+
+
+def test_batch_chunked_periods_equal_the_per_env_path_bit_for_bit():
+    """``MujocoBatch``'s periods as one ``_fast.period_chunk`` call per thread (envs taken from a
+    shared atomic counter) against the per-env path (``_advance``: ``MujocoCMD.period`` per env,
+    the second implementation): the data of every env, the rows, the unwrapped headings and the
+    blow-up flags, over periods in which an env lands (its contacts appear with no views bound:
+    the chunk returns ``k < 0`` for it and the period is finished in Python), one env is pushed,
+    and one blows up (1e6 N m)."""
+    from cmd_env.mujoco.batch import MujocoBatch
+
+    n = 5
+    pb = P.replace(tau_max=1e6)  # (no torque limit: env 4 can blow up)
+    a = MujocoBatch(pb, n, 0.01, n_threads=2)
+    b = MujocoBatch(pb, n, 0.01, n_threads=2)
+    assert a._items is not None
+    b._items = None  # (the per-env path)
+    rng = np.random.default_rng(3)
+    p0 = np.tile(P0, (n, 1)) + 0.02 * rng.standard_normal((n, 4))
+    v0 = np.tile(V0, (n, 1)) + 0.05 * rng.standard_normal((n, 4))
+    for x in (a, b):
+        x.reset_state(np.arange(n), p0, v0)
+        s = x.sims[2]  # env 2 dropped from 5 mm, as a model that has never had a contact
+        s.data.qpos[s.index.root_qpos + 2] += 0.005
+        mujoco.mj_forward(s.model, s.data)
+        s._ru[0][0] = 0
+        s._cview = None
+        s._kv = None
+        x._stale.add(2)
+    fallbacks, blown = 0, False
+    for k in range(12):
+        tau = rng.uniform(-0.3, 0.3, (n, P.n_w))
+        if k == 8:
+            tau[4] = 1e6
+        if k == 5:  # a push on env 1
+            for x in (a, b):
+                p, v = x.get_state()
+                v[1, 1] += 0.4
+                x.set_state([1], p[1:2], v[1:2])
+        got, want = a.step_rows(tau), b.step_rows(tau)
+        fallbacks += int((a._res < 0).sum())
+        blown |= bool(a._bad[4])
+        for g, w in zip(got, want):
+            np.testing.assert_array_equal(g, w)
+        np.testing.assert_array_equal(a._bad, b._bad)
+        for sa, sb in zip(a.sims, b.sims):
+            for f in ("qpos", "qvel", "qacc", "xfrc_applied"):
+                np.testing.assert_array_equal(getattr(sa.data, f), getattr(sb.data, f))
+            assert sa._phi == sb._phi and sa.last_clipped == sb.last_clipped
+    assert fallbacks >= 1  # (the landing env's period was finished in Python)
+    assert blown  # (env 4's period was flagged: NaN rows in that step, as in the per-env path)
+    for x in (a, b):
+        x.close()
