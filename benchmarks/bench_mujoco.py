@@ -130,7 +130,7 @@ def main(argv=None) -> int:
     import gymnasium
 
     from cmd_env.model.params import CMDParams
-    from cmd_env.mujoco import MujocoCMD
+    from cmd_env.mujoco import MujocoCMD, _fast
     from cmd_env.mujoco.batch import MujocoBatch
 
     env = gymnasium.make("InvertedPendulum-v5")
@@ -233,15 +233,14 @@ def main(argv=None) -> int:
         if term or trunc:
             oenv.reset()
 
-    tau0 = np.zeros(params.n_w)
 
-    def nogil_part():  # what the batch's workers run without the GIL: the periods' physics
-        # and (the benchmark model) ctrl, the read-out and the warning counts, in one compiled
-        # call per env -- MujocoCMD.period, the workers' call (its few us of Python included:
-        # an upper estimate of the GIL-free share)
-        rows = (batch1._P, batch1._V, batch1._D, batch1._E)
-        for i, s in enumerate(batch1.sims):
-            s.period(tau0, batch1.n_sub, i, *rows)
+    def nogil_part():  # what the batch's threads run without the GIL: the periods (their physics,
+        # ctrl, the read-out and the warning counts) of all N envs in one compiled call,
+        # _fast.period_chunk on the 1-thread batch's envs (the rest of MujocoBatch.step -- the
+        # checks, the envs' heading updates -- holds the GIL)
+        b = batch1
+        b._counter[0] = 0
+        _fast.period_chunk(b._items, b._counter, TB, b.n_sub, b._P, b._V, b._D, b._E, b._res)
 
     def venv_serial():  # the batched env with its backend stepping on the calling thread
         pool, be._pool = be._pool, None
@@ -360,7 +359,7 @@ def main(argv=None) -> int:
                      + f" -> the {args.threads}-thread rows can show their scaling only where both are ~0"
                      f" (load average at the end {os.getloadavg()[0]:.1f})")
     # load-robust view of the threads: the GIL-free share f of a serial batched step (the
-    # physics, in one compiled call + mj_forward per env) bounds T threads at 1 / (1 - f + f / T)
+    # periods of all envs, one compiled call) bounds T threads at 1 / (1 - f + f / T)
     for k, label in (("batch1", "MujocoBatch.step"), ("venv1", "make_vec env.step")):
         f = float(np.median(per["nogil"] / per[k]))
         lines.append(f"GIL-free share of a serial {label} N={args.batch}: {f:.2f} -> Amdahl bound on "
