@@ -249,6 +249,33 @@ def main(argv=None) -> int:
         finally:
             be._pool = pool
 
+    # how many cores the host gives two threads right now: a GIL-free arithmetic loop (no memory
+    # traffic, no MuJoCo) on 1 and on 2 threads, timed in every round beside the batch's rows
+    import numba
+
+    @numba.njit(nogil=True)
+    def spin(n):
+        s = 0.0
+        for k in range(n):
+            s = s * 0.999999 + (k & 7)
+        return s
+
+    spin(10)
+    from concurrent.futures import ThreadPoolExecutor
+
+    probe_pool = ThreadPoolExecutor(max(1, args.threads - 1))
+    n_spin = 300_000
+
+    def spin1():
+        for _ in range(args.threads):
+            spin(n_spin)
+
+    def spin_t():
+        fs = [probe_pool.submit(spin, n_spin) for _ in range(args.threads - 1)]
+        spin(n_spin)
+        for f in fs:
+            f.result()
+
     def py_ref():  # a fixed pure-Python loop: how fast this host runs the interpreter right now
         s = 0
         for k in range(1000):
@@ -256,7 +283,8 @@ def main(argv=None) -> int:
         return s
 
     rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv",
-                            "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl", "ip_env_adj", "py_ref")}
+                            "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl", "ip_env_adj", "py_ref",
+                            "spin1", "spin_t")}
     cpu = {k: [] for k in ("nogil", "batch1", "venv1", "env")}
     n = args.periods
     def restart_batches():
@@ -282,6 +310,8 @@ def main(argv=None) -> int:
         rows["env_jl"].append(_timed(env_jl, n))
         rows["batch"].append(_timed(lambda: batch.step(TB), nb, "batch") / args.batch)
         rows["batch1"].append(_timed(lambda: batch1.step(TB), nb, "batch1") / args.batch)
+        rows["spin_t"].append(_timed(spin_t, 20))
+        rows["spin1"].append(_timed(spin1, 20))
         # the single-env target's baseline block right before the env's (this host's speed changes
         # over seconds, the interpreter's most: py_ref), and the host reference after it
         rows["ip_env_adj"].append(_timed(ip_env, 10 * n))
@@ -346,7 +376,9 @@ def main(argv=None) -> int:
         f"{float(np.median(per['env_jl'] / per['env'])):.2f}x; reference-model single env step {ratio('env_jl'):.3f}x",
         f"MujocoBatch N={args.batch} on {args.threads} threads vs the single (benchmark) model: "
         f"{float(np.median(per['cmd_jl'] / per['batch'])):.2f}x env steps/s; "
-        f"{args.threads} threads vs 1 thread: {float(np.median(per['batch1'] / per['batch'])):.2f}x",
+        f"{args.threads} threads vs 1 thread: {float(np.median(per['batch1'] / per['batch'])):.2f}x "
+        f"(the host's {args.threads}-thread scaling of a GIL-free arithmetic loop, same rounds: "
+        f"{float(np.median(per['spin1'] / per['spin_t'])):.2f}x)",
         f"batched env N={args.batch} on {args.threads} threads vs the single env: "
         f"{float(np.median(per['env'] / per['venv'])):.2f}x env steps/s (target >= 1.8x) -> "
         f"{'MET' if np.median(per['env'] / per['venv']) >= 1.8 else 'NOT MET'}",
@@ -381,6 +413,7 @@ def main(argv=None) -> int:
     print(text)
     batch.close()
     batch1.close()
+    probe_pool.shutdown()
     senv.close()
     jenv.close()
     oenv.close()
