@@ -329,7 +329,11 @@ class MujocoBatch:
         for i, s in enumerate(sims):
             it = s._chunk_item()
             if it is not objs[i]:  # (a new pack or contact binding)
-                items[i] = it
+                try:
+                    items[i] = it
+                except Exception:  # noqa: BLE001 - (an item of another type: the per-env path)
+                    self._items = self._item_objs = None
+                    return self._advance(range(self.n_envs), tau, clipped)
                 objs[i] = it
         P, V, D, E, res, n_sub = self._P, self._V, self._D, self._E, self._res, self.n_sub
         self._counter[0] = 0

@@ -323,5 +323,12 @@ def test_batch_chunked_periods_equal_the_per_env_path_bit_for_bit():
             assert sa._phi == sb._phi and sa.last_clipped == sb.last_clipped
     assert fallbacks >= 1  # (the landing env's period was finished in Python)
     assert blown  # (env 4's period was flagged: NaN rows in that step, as in the per-env path)
+    # an item of another type (MujocoCMD never makes one: a guard) turns the batch to the per-env path
+    real = a.sims[1]._chunk_item()
+    a.sims[1]._chunk_item = lambda: (real[0], real[1], np.zeros((1, 2)), *real[3:])
+    tau = rng.uniform(-0.3, 0.3, (n, P.n_w))
+    for g, w in zip(a.step_rows(tau), b.step_rows(tau)):
+        np.testing.assert_array_equal(g, w)
+    assert a._items is None
     for x in (a, b):
         x.close()
