@@ -25,8 +25,12 @@ torque and ``mj_forward`` inside the same call (``advance(n, finish=True)``), an
 benchmark model the env's end-of-period state, derivative and constraint rows too
 (:meth:`MujocoCMD.period`: :meth:`MujocoCMD.read_rows`' arithmetic, its three products through
 the BLAS functions numpy's ``matmul`` calls; bit-identical to
-``get_state``/``body_acceleration``/``roll``/``wheel_normal_forces``), so a worker holds the GIL
-only for a few Python statements per env. The batch's models evaluate no MuJoCo sensors and no
+``get_state``/``body_acceleration``/``roll``/``wheel_normal_forces``). For the benchmark model
+(the envs' default) each thread runs all its envs in one GIL-free compiled call
+(:func:`cmd_env.mujoco._fast.period_chunk`: the envs are taken from a shared atomic counter, the
+same dynamic schedule), and the calling thread then does the few Python statements per env
+(:meth:`MujocoCMD._period_rest`); other models hold the GIL for those statements between their
+envs' periods. The batch's models evaluate no MuJoCo sensors and no
 island discovery (:meth:`_make`: the envs read neither; same trajectories). ``mujoco.rollout``
 is not used: it cannot run the per-step ``pre_step`` that the model needs between physics
 steps. Results do not depend on ``n_threads`` (each model is stepped by one thread, in order;
