@@ -239,6 +239,10 @@ def main(argv=None) -> int:
         # _fast.period_chunk on the 1-thread batch's envs (the rest of MujocoBatch.step -- the
         # checks, the envs' heading updates -- holds the GIL)
         b = batch1
+        if b._items is None:  # (--python-loop: no compiled period; its per-env periods, an upper estimate)
+            for i, s in enumerate(b.sims):
+                s.period(TB[i], b.n_sub, i, b._P, b._V, b._D, b._E)
+            return
         b._counter[0] = 0
         _fast.period_chunk(b._items, b._counter, TB, b.n_sub, b._P, b._V, b._D, b._E, b._res)
 
