@@ -1027,12 +1027,10 @@ if isinstance(_C, tuple):
         return JointlessArgs(*values)
 
     def jointless_args(*values):
-        """:func:`advance_jointless`'s unchanging arguments (``_PACK_FIELDS`` but the first,
-        ``fn``: the address table :data:`FN`, added here) as one :class:`JointlessArgs` for
-        :func:`advance_jointless_packed` (it keeps the arrays alive). ``FN`` is copied: an array
-        shared by the batch's threads would have its reference count (changed atomically at
-        every compiled call that passes it on) bounce between their cores."""
-        return _make_pack(FN.copy(), *values)
+        """:func:`advance_jointless`'s unchanging arguments (``_PACK_FIELDS``, in its order, the
+        first ``fn``: the model's copy of the address table :data:`FN`) as one
+        :class:`JointlessArgs` for :func:`advance_jointless_packed` (it keeps the arrays alive)."""
+        return _make_pack(*values)
 
     @_numba.njit(nogil=True, error_model="numpy", cache=True)
     def period_packed(a, tau, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, i, P, V, D, E):

@@ -332,7 +332,7 @@ class MujocoCMD:
         bound (:meth:`_bind_buffers`) or ``split_position`` is set."""
         if self._jl_pack is None:
             self._jl_pack = _fast.jointless_args(
-                self._m_addr, self._d_addr, self._icode, _STAGE_POS, self._island, self._deepest, self._ncon_ref,
+                self._fn, self._m_addr, self._d_addr, self._icode, _STAGE_POS, self._island, self._deepest, self._ncon_ref,
                 self._cptr_ref, *self._jl_args, self._ints_rf, *self._args, self._pf, *self._ro_args,
                 self._split, self._sp, self._ru, self.data.ctrl, np.asarray(self._act, dtype=np.int64), self._warn_ref,
                 np.array(_BAD_WARNINGS, dtype=np.int64), self._wout)
@@ -786,7 +786,10 @@ class MujocoCMD:
                              self.roller_drag_power, self._torque_rf)
         if self._compiled:
             self._m_addr, self._d_addr = m._address, d._address
-            self._fn = _fast.FN.copy()  # (the C functions' addresses; per model: see jointless_args)
+            # the C functions' addresses, this model's own copy: an array shared by the batch's
+            # threads would have its reference count (changed atomically by every compiled call
+            # that passes it on) bounce between their cores
+            self._fn = _fast.FN.copy()
             self._ncon_ref, self._cptr_ref = _fast.data_scalars(d)
             self._warn_ref = _fast.warning_numbers(d)
             self._f6 = np.zeros(6)

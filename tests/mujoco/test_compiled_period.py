@@ -240,6 +240,26 @@ def test_compiled_wheel_forces_and_warning_counters_equal_the_python_reads():
     assert a.warning_count() == b.warning_count() == 1
 
 
+def test_address_table_entries_are_the_named_library_functions():
+    """``_fast.FN[_F_<NAME>]`` is the address of ``<name>`` in the bindings' own MuJoCo library
+    (looked up here by symbol, independently of the table), for every function the kernels
+    call: the index constants are written out by hand beside the name list, so a reordering
+    would call the wrong function."""
+    import ctypes
+    import glob
+    import os
+
+    assert _fast.c_api() is None
+    lib = ctypes.CDLL(sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco*")))[0])
+    for name in _fast._FN_NAMES:
+        idx = getattr(_fast, "_F_" + name.split("_", 1)[1].upper())
+        want = ctypes.cast(getattr(lib, name), ctypes.c_void_p).value if hasattr(lib, name) else 0
+        assert _fast.FN[idx] == want, name
+    assert _fast.FN[_fast._F_GEMV] == ctypes.cast(_fast.BLAS[0], ctypes.c_void_p).value
+    assert _fast.FN[_fast._F_DDOT] == ctypes.cast(_fast.BLAS[1], ctypes.c_void_p).value
+    assert len(_fast.FN) == _fast._F_BLAS64 + 1
+
+
 _CACHE_PROBE = """
 import numpy as np
 from cmd_env.model.params import CMDParams
