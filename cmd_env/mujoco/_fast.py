@@ -1072,12 +1072,37 @@ if isinstance(_C, tuple):
             res[j] = period_packed(it[0], tau[j], n_sub, it[1], it[2], it[3], it[4], it[5], it[6], it[7], it[8],
                                    j, P, V, D, E)
 
+    def _borrowed(context, builder, ty, val):
+        if isinstance(ty, _nt.Array):
+            ary = context.make_array(ty)(context, builder, val)
+            ary.meminfo = ary.meminfo.type(None)
+            return ary._getvalue()
+        if isinstance(ty, _nt.BaseTuple):
+            return context.make_tuple(builder, ty, [_borrowed(context, builder, t, builder.extract_value(val, j))
+                                                    for j, t in enumerate(ty)])
+        return val
+
+    @_intrinsic
+    def _borrow(typingctx, x):
+        """``x`` (an array, a tuple of them, nested, or anything else: unchanged) with every
+        array's NRT meminfo pointer set to NULL: the same data, shape and strides, owned by
+        nobody. numba counts references on every array it copies into a variable -- an atomic
+        add and subtract on the array's meminfo, at every call of an inlined function, every
+        tuple item read, every field read -- and on a NULL meminfo that is a test and no count.
+        Only for values that something else keeps alive while the result is used (the pack's
+        fields, the caller's arguments: :func:`advance_jointless_packed`)."""
+        def codegen(context, builder, sig, args):
+            return _borrowed(context, builder, sig.args[0], args[0])
+        return x(x), codegen
+
     @_numba.njit(nogil=True, error_model="numpy", cache=True)
     def advance_jointless_packed(a, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, finish, ro,
                                  i, P, V, D, E):
         """:func:`advance_jointless` with its unchanging arguments in ``a``
-        (:func:`jointless_args`): the same call, ~17 arguments to check instead of 67."""
-        return advance_jointless(a.fn, a.m, a.d, n_sub, a.integrator, a.skip, a.island, a.deepest, a.ncon_ref,
+        (:func:`jointless_args`): the same call, ~17 arguments to check instead of 67; every
+        array passed on borrowed (:func:`_borrow`: ``a`` and the caller keep them alive for the
+        call), so that the kernel's loop counts no references."""
+        return advance_jointless(*_borrow((a.fn, a.m, a.d, n_sub, a.integrator, a.skip, a.island, a.deepest, a.ncon_ref,
                                  a.cptr_ref, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, a.geom_xmat,
                                  a.mu_free, a.n_rollers, a.best, a.truncate, a.s_max, a.geom_xpos, a.cvel,
                                  a.subtree_com, a.body_rootid, a.xipos, a.kvr_c, a.power, a.add, finish,
@@ -1085,7 +1110,7 @@ if isinstance(_C, tuple):
                                  a.roller_body, a.roller_dofs, a.spin_per_vx, a.inv_b2, a.wheel_dof,
                                  a.wheel_body, a.ints, a.floats, a.free, a.damp, a.pf, ro, a.qpos, a.qacc,
                                  a.geom_read, a.f6, a.forces, a.R9, a.w3, a.alpha3, a.ro_ints, i, P, V, D, E,
-                                 a.split, a.sp, a.ru)
+                                 a.split, a.sp, a.ru)))
 
 
 # ---------------------------------------------------------------------------------------------

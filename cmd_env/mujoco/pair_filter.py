@@ -243,12 +243,18 @@ def select_pairs(qpos, npair_ref, pg1, pg2, psig, orig, pair_roller, root, wheel
         y2 = c * z2 + sn * (z0 * a1 - z1 * a0) + va * a2
         zt = zw - t0
         for k in range(w * nr, (w + 1) * nr):
-            # centre height over the threshold, and the half-height h^2 (keep iff t <= h)
+            # centre height over the threshold, and the half-height h^2 (keep iff t <= h), h
+            # computed only when the bounding sphere reaches (most rollers are well clear)
             t = zt + y0 * rc[0, k] + y1 * rc[1, k] + y2 * rc[2, k]
-            e0 = y0 * rc[3, k] + y1 * rc[6, k] + y2 * rc[9, k]
-            e1 = y0 * rc[4, k] + y1 * rc[7, k] + y2 * rc[10, k]
-            e2 = y0 * rc[5, k] + y1 * rc[8, k] + y2 * rc[11, k]
-            keep[k] = (t <= 0.0) | ((t <= rc[15, k]) & (t * t <= e0 * e0 + e1 * e1 + e2 * e2))
+            if t <= 0.0:
+                keep[k] = True
+            elif t <= rc[15, k]:
+                e0 = y0 * rc[3, k] + y1 * rc[6, k] + y2 * rc[9, k]
+                e1 = y0 * rc[4, k] + y1 * rc[7, k] + y2 * rc[10, k]
+                e2 = y0 * rc[5, k] + y1 * rc[8, k] + y2 * rc[11, k]
+                keep[k] = t * t <= e0 * e0 + e1 * e1 + e2 * e2
+            else:  # (and NaN)
+                keep[k] = False
     j = 0
     for p in range(pair_roller.shape[0]):
         k = pair_roller[p]
@@ -276,12 +282,17 @@ def restore_pairs(npair_ref, pg1, pg2, psig, orig, roller_g, rc, thr, keep, geom
     clear = thr[1]
     bad = False
     for k in range(roller_g.shape[0]):
+        if keep[k]:
+            continue
         g = roller_g[k]
         t = geom_xpos[g, 2] - clear  # (the floor is z = 0: MuJoCo's plane distance is z)
-        a0 = rc[12, k] * geom_xmat[g, 6]
-        a1 = rc[13, k] * geom_xmat[g, 7]
-        a2 = rc[14, k] * geom_xmat[g, 8]
-        bad |= (not keep[k]) & ((t <= 0.0) | ((t <= rc[15, k]) & (t * t <= a0 * a0 + a1 * a1 + a2 * a2)))
+        if t <= 0.0:
+            bad = True
+        elif t <= rc[15, k]:  # (within the bounding sphere: the half-height along z)
+            a0 = rc[12, k] * geom_xmat[g, 6]
+            a1 = rc[13, k] * geom_xmat[g, 7]
+            a2 = rc[14, k] * geom_xmat[g, 8]
+            bad |= t * t <= a0 * a0 + a1 * a1 + a2 * a2
     stats[S_STEPS] += 1
     stats[S_TESTED] += j
     if bad:
