@@ -244,7 +244,7 @@ def main(argv=None) -> int:
                 s.period(TB[i], b.n_sub, i, b._P, b._V, b._D, b._E)
             return
         b._counter[0] = 0
-        _fast.period_chunk(b._items, b._counter, TB, b.n_sub, b._P, b._V, b._D, b._E, b._res)
+        _fast.period_chunk(b._items, b._counter, TB, b.n_sub, b._P, b._V, b._D, b._E, b._res, b._blown)
 
     def venv_serial():  # the batched env with its backend stepping on the calling thread
         pool, be._pool = be._pool, None

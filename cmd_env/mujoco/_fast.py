@@ -18,6 +18,7 @@ numba (``CMD_BENCH_NO_NUMBA=1``) the same functions run interpreted.
 from __future__ import annotations
 
 import ctypes
+import math
 
 import numpy as np
 from llvmlite import ir as _llvm_ir
@@ -1004,7 +1005,7 @@ if isinstance(_C, tuple):
                 "roller_dofs", "spin_per_vx", "inv_b2", "wheel_dof", "wheel_body", "ints", "floats", "free",
                 "damp", "pf")
     _STATIC4 = ("qpos", "qacc", "geom_read", "f6", "forces", "R9", "w3", "alpha3", "ro_ints")
-    _STATIC5 = ("split", "sp", "ru", "ctrl", "act", "warn", "wix", "wout")
+    _STATIC5 = ("split", "sp", "ru", "ctrl", "act", "warn", "wix", "wout", "phi")
     _PACK_FIELDS = _STATIC + _STATIC2 + _STATIC3 + _STATIC4 + _STATIC5
 
     from numba.experimental import structref as _structref
@@ -1036,7 +1037,9 @@ if isinstance(_C, tuple):
     def period_packed(a, tau, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, i, P, V, D, E):
         """``MujocoCMD.period``'s compiled part: ``data.ctrl[act] = tau``, the blow-up warning
         count before (``wout[0]``), :func:`advance_jointless_packed` with the finish and the
-        read-out, the count after (``wout[1]``). Returns the kernel's result."""
+        read-out, the count after (``wout[1]``), and -- the period done -- the unwrapped heading
+        ``phi[0]`` continued from the read-out's orientation matrix (:func:`heading_from`).
+        Returns the kernel's result."""
         for k in range(tau.shape[0]):
             a.ctrl[a.act[k]] = tau[k]
         w, ix = a.warn, a.wix
@@ -1044,7 +1047,34 @@ if isinstance(_C, tuple):
         r = advance_jointless_packed(a, n_sub, caddr, cgeom, cpos, cdist, raw, stride, cframe, cfric, True, True,
                                      i, P, V, D, E)
         a.wout[1] = w[ix[0]] + w[ix[1]] + w[ix[2]]
+        if r >= 0:  # the period and its read-out done: the heading from the read-out's matrix
+            R9, phi = a.R9, a.phi
+            phi[0] = heading_from(phi[0], R9[3], R9[0])
         return r
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=True, inline="always")
+    def _remainder(x, y):
+        """``math.remainder(x, y)`` for finite ``x``, ``y != 0`` (CPython's algorithm; the IEEE
+        remainder is exact, so any correct algorithm gives the same double; tested)."""
+        absx, absy = abs(x), abs(y)
+        m = np.fmod(absx, absy)
+        c = absy - m
+        if m < c:
+            r = m
+        elif m > c:
+            r = -c
+        else:  # (half-way)
+            r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
+        return math.copysign(1.0, x) * r
+
+    @_numba.njit(nogil=True, error_model="numpy", cache=True, inline="always")
+    def heading_from(phi, r3, r0):
+        """``MujocoCMD._heading_from``'s update of the unwrapped heading ``phi`` from the root
+        orientation matrix's ``R9[3]``, ``R9[0]`` (the same doubles, tested). NaN in, NaN out."""
+        d = math.atan2(r3, r0) - phi
+        if not math.isfinite(d):
+            return phi + d
+        return phi + _remainder(d, 2.0 * math.pi)
 
     @_intrinsic
     def _fetch_add(typingctx, arr, idx, val):
@@ -1055,10 +1085,11 @@ if isinstance(_C, tuple):
         return _nt.int64(arr, _nt.intp, _nt.int64), codegen
 
     @_numba.njit(nogil=True, error_model="numpy", cache=True)
-    def period_chunk(items, counter, tau, n_sub, P, V, D, E, res):
+    def period_chunk(items, counter, tau, n_sub, P, V, D, E, res, blown):
         """``MujocoBatch``'s periods: :func:`period_packed` of env ``j`` (``items[j]``: its pack
         and contact views, ``MujocoCMD._chunk_item``; torques ``tau[j]``; rows ``j`` of ``P``,
-        ``V``, ``D``, ``E``), its result in ``res[j]``, for the envs ``j`` taken from the shared
+        ``V``, ``D``, ``E``), its result in ``res[j]`` and whether MuJoCo flagged a blow-up in
+        its period in ``blown[j]`` (its warning counts rose), for the envs ``j`` taken from the shared
         counter ``counter[0]`` (an atomic fetch-and-add: every thread that runs this call takes
         the next env until none is left, so an env is stepped by one thread and a thread that
         starts late takes fewer). One GIL-free call per thread and batch step, instead of one
@@ -1069,8 +1100,10 @@ if isinstance(_C, tuple):
             if j >= n:
                 return
             it = items[j]
-            res[j] = period_packed(it[0], tau[j], n_sub, it[1], it[2], it[3], it[4], it[5], it[6], it[7], it[8],
+            a = it[0]
+            res[j] = period_packed(a, tau[j], n_sub, it[1], it[2], it[3], it[4], it[5], it[6], it[7], it[8],
                                    j, P, V, D, E)
+            blown[j] = a.wout[1] > a.wout[0]
 
     def _borrowed(context, builder, ty, val):
         if isinstance(ty, _nt.Array):

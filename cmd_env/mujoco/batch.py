@@ -139,6 +139,7 @@ class MujocoBatch:
         self._items = self._item_objs = None
         self._counter = np.zeros(1, dtype=np.int64)
         self._res = np.zeros(self.n_envs, dtype=np.int64)
+        self._blown = np.zeros(self.n_envs, dtype=np.bool_)
         if self.n_envs < 2 or not all(s._period_packed for s in self.sims):
             return  # (one env: MujocoCMD.period, one call fewer to dispatch)
         from numba.typed import List
@@ -325,10 +326,10 @@ class MujocoBatch:
 
     def _step_chunked(self, tau, clipped):
         """:meth:`_step_all`'s periods as one :func:`~cmd_env.mujoco._fast.period_chunk` call per
-        thread (this one and ``n_threads - 1`` workers, taking envs from one shared counter),
-        then, per env in order, what :meth:`MujocoCMD.period` does after its compiled call
-        (:meth:`MujocoCMD._period_rest`: the heading, or the rest of a period whose contacts the
-        views did not cover) -- the same data and rows as :meth:`_advance` (tested)."""
+        thread (this one and ``n_threads - 1`` workers, taking envs from one shared counter;
+        each env's heading and blow-up flag are set in that call), then, for an env whose
+        contacts the views did not cover, the rest of its period in Python
+        (:meth:`MujocoCMD._period_rest`) -- the same data and rows as :meth:`_advance` (tested)."""
         sims, items, objs = self.sims, self._items, self._item_objs
         for i, s in enumerate(sims):
             it = s._chunk_item()
@@ -341,7 +342,8 @@ class MujocoBatch:
                 objs[i] = it
         P, V, D, E, res, n_sub = self._P, self._V, self._D, self._E, self._res, self.n_sub
         self._counter[0] = 0
-        args = (items, self._counter, tau, n_sub, P, V, D, E, res)
+        blown = self._blown
+        args = (items, self._counter, tau, n_sub, P, V, D, E, res, blown)
         futures = [] if self._pool is None else [self._pool.submit(_fast.period_chunk, *args)
                                                  for _ in range(self.n_threads - 1)]
         try:
@@ -349,12 +351,14 @@ class MujocoBatch:
         finally:
             for f in futures:
                 f.result()
+        for s, c in zip(sims, clipped.tolist()):
+            s.last_clipped = c
         bad = self._bad
-        for i, s in enumerate(sims):
-            s.last_clipped = bool(clipped[i])
-            b = bad[i] = s._period_rest(int(res[i]), n_sub, i, P, V, D, E)
-            if b:
-                self._some_bad = True
+        if res.min() < 0:  # (an env whose contacts the views did not cover: its rest in Python)
+            for i in np.flatnonzero(res < 0).tolist():
+                blown[i] = sims[i]._period_rest(int(res[i]), n_sub, i, P, V, D, E)
+        bad[:] = blown  # (the headings: updated in the compiled periods)
+        self._some_bad = bool(blown.any())
         self._stale.clear()
 
     def step_rows(self, tau):
@@ -414,7 +418,7 @@ class MujocoBatch:
         d["_data"] = [{k: np.array(getattr(s.data, k)) for k in _DATA_FIELDS} for s in self.sims]
         d["_phi"] = [s._phi for s in self.sims]
         for k in ("sims", "_pool", "_renderer", "_P", "_V", "_D", "_E", "_stale", "_tmax", "_clipped", "_items",
-                  "_item_objs", "_counter", "_res"):
+                  "_item_objs", "_counter", "_res", "_blown"):
             d.pop(k, None)
         return d
 

@@ -62,6 +62,9 @@ class MujocoCMD:
         self.geometries = roller_geometries(self.built)
         self.sensors = CMDSensors(self.built, self.data)
         self.last_clipped = False
+        # the unwrapped heading (_phi) lives in this buffer, which the compiled period updates
+        # in place (_fast.period_packed)
+        self._phi_buf = np.zeros(1)
         self._torque_rf = self.options.rolling_friction == "torque" and params.k_rw > 0
         # rollers="jointless": no roller joints; the roller contacts' frames are turned and the
         # roller drag applied after every collision stage (_jointless_contacts)
@@ -127,6 +130,15 @@ class MujocoCMD:
         self.reset()
 
     # ------------------------------------------------------------------ properties
+    @property
+    def _phi(self) -> float:
+        """The unwrapped heading [rad] (:meth:`get_state` ``(unwrap=True)``)."""
+        return float(self._phi_buf[0])
+
+    @_phi.setter
+    def _phi(self, value: float) -> None:
+        self._phi_buf[0] = value
+
     @property
     def dt(self) -> float:
         return float(self.model.opt.timestep)
@@ -335,7 +347,7 @@ class MujocoCMD:
                 self._fn, self._m_addr, self._d_addr, self._icode, _STAGE_POS, self._island, self._deepest, self._ncon_ref,
                 self._cptr_ref, *self._jl_args, self._ints_rf, *self._args, self._pf, *self._ro_args,
                 self._split, self._sp, self._ru, self.data.ctrl, np.asarray(self._act, dtype=np.int64), self._warn_ref,
-                np.array(_BAD_WARNINGS, dtype=np.int64), self._wout)
+                np.array(_BAD_WARNINGS, dtype=np.int64), self._wout, self._phi_buf)
         return self._jl_pack
 
     def _frame_views(self):
@@ -671,11 +683,10 @@ class MujocoCMD:
 
     def _period_rest(self, k: int, n_substeps: int, i: int, P, V, D, E) -> bool:
         """:meth:`period` after its compiled call returned ``k`` (``_fast.period_packed``, or
-        ``MujocoBatch``'s ``_fast.period_chunk`` for this env): the heading update, or -- ``k <
-        0``, a step whose contacts the views did not cover -- the rest of the period in Python.
-        Returns whether MuJoCo flagged a blow-up in the period."""
-        if k >= 0:
-            self._heading_from(self._rows_views[0])
+        ``MujocoBatch``'s ``_fast.period_chunk`` for this env): nothing more (``k >= 0``: that call
+        updated the heading too), or -- ``k < 0``, a step whose contacts the views did not cover --
+        the rest of the period in Python. Returns whether MuJoCo flagged a blow-up in the period."""
+        if k >= 0:  # (the compiled call updated the heading: _fast.period_packed)
             return bool(self._wout[1] > self._wout[0])
         before = int(self._wout[0])
         if self._advance_jointless_compiled(n_substeps, True, (i, P, V, D, E), first=k):

@@ -352,3 +352,45 @@ def test_batch_chunked_periods_equal_the_per_env_path_bit_for_bit():
     assert a._items is None
     for x in (a, b):
         x.close()
+
+
+def test_compiled_heading_update_equals_pythons_math_remainder():
+    """``_fast.heading_from`` (the heading update inside the compiled period) against
+    ``MujocoCMD._heading_from``'s ``phi + math.remainder(atan2(r3, r0) - phi, 2 pi)``: the same
+    doubles on random headings of every magnitude, on exact multiples of pi (the half-way cases
+    of the remainder), and NaN in, NaN out."""
+    import math
+
+    rng = np.random.default_rng(7)
+    n = 20000
+    phi = rng.standard_normal(n) * 10.0 ** rng.integers(-3, 4, n)
+    phi[::4] = rng.integers(-60, 60, phi[::4].size) * math.pi  # (atan2 - phi lands on odd multiples of pi)
+    r3, r0 = rng.standard_normal(n), rng.standard_normal(n)
+    r3[::8], r0[::8] = 0.0, -1.0  # (atan2 = pi exactly)
+    for p, a, b in zip(phi.tolist(), r3.tolist(), r0.tolist()):
+        want = p + math.remainder(math.atan2(a, b) - p, 2.0 * math.pi)
+        got = _fast.heading_from(p, a, b)
+        assert got == want, (p, a, b, got, want)
+    assert math.isnan(_fast.heading_from(0.3, math.nan, 1.0))
+
+
+def test_period_heading_from_the_compiled_call_equals_the_python_loop():
+    """``MujocoCMD.period`` (one compiled call, which updates the unwrapped heading itself)
+    against the same periods with ``compiled_period=False`` (the Python loop and
+    ``_heading_from``): the unwrapped heading after every period of a robot turning through
+    several turns, bit for bit, and the rows."""
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
+
+    a, b = _pair(**BENCHMARK_MODEL)
+    assert a._period_packed and not b._period_packed
+    for s in (a, b):  # (heading 2.5 rad, turning at 1.5 rad/s: past atan2's wrap at pi)
+        s.set_state(P0 + [0.0, 0.0, 2.2, 0.0], V0)
+    rows = [tuple(np.zeros((1, k)) for k in (4, 4, 4, 2)) for _ in range(2)]
+    tau = np.array([0.25, -0.25, 0.25, -0.25])  # (a turn on the spot)
+    for k in range(120):
+        ba = a.period(tau, 5, 0, *rows[0])
+        bb = b.period(tau, 5, 0, *rows[1])
+        assert ba == bb and a._phi == b._phi
+        for x, y in zip(*rows):
+            np.testing.assert_array_equal(x, y)
+    assert a._phi > np.pi + 0.1  # (it went past atan2's wrap)
