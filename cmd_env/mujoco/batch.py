@@ -332,8 +332,9 @@ class MujocoBatch:
         (:meth:`MujocoCMD._period_rest`) -- the same data and rows as :meth:`_advance` (tested)."""
         sims, items, objs = self.sims, self._items, self._item_objs
         for i, s in enumerate(sims):
-            it = s._chunk_item()
-            if it is not objs[i]:  # (a new pack or contact binding)
+            ci = s._ci
+            if ci is None or ci[2] is not objs[i]:  # (a new pack or contact binding)
+                it = s._chunk_item()
                 try:
                     items[i] = it
                 except Exception:  # noqa: BLE001 - (an item of another type: the per-env path)

@@ -336,7 +336,7 @@ class MujocoCMD:
         if value and not _fast.SPLIT_POSITION:
             raise ParameterError(f"split_position: not available here ({_fast._SPLIT_WHY})")
         self._split = bool(value)
-        self._jl_pack = None
+        self._jl_pack = self._ci = None
 
     def _jointless_pack(self):
         """:func:`cmd_env.mujoco._fast.advance_jointless`'s unchanging arguments as one object
@@ -700,7 +700,8 @@ class MujocoCMD:
     def _chunk_item(self):
         """``(pack, *contact views)``: :meth:`period`'s compiled-call arguments but the torques,
         the step count and the rows (``MujocoBatch``'s ``_fast.period_chunk``), the same tuple
-        object while neither the pack nor the contact binding changes. Only where
+        object while neither the pack nor the contact binding changes (``_ci``, cleared where
+        either changes: ``MujocoBatch`` calls this only when it is). Only where
         ``_period_packed``."""
         pack = self._jl_pack
         if pack is None:
@@ -783,6 +784,7 @@ class MujocoCMD:
         self._cview = None
         self._fview = None  # (wheel_contacts="centred": the contact frame/friction views)
         self._kv = None  # (_kernel_views' cache, keyed by the contact binding)
+        self._ci = None  # (_chunk_item's cache: cleared wherever the binding or the pack changes)
         if self._jointless:  # placeholders of the views' types while there is no contact
             self._jl_frame_ph = (np.lib.stride_tricks.as_strided(np.zeros(18), (1, 9), (144, 8)),
                                  np.lib.stride_tricks.as_strided(np.zeros(10), (1, 5), (80, 8)))
@@ -810,7 +812,7 @@ class MujocoCMD:
 
                 self._pf, self.pair_filter_off = build_tables(m, d, idx, self.options, self.options.pair_filter)
                 self._sp = _fast.split_args(m, d) if _fast.SPLIT_POSITION else (0, np.zeros(1, dtype=np.uint8))
-                self._jl_pack = None
+                self._jl_pack = self._ci = None
         # the read-out (read_rows): views of the buffers it reads (MuJoCo never reallocates them)
         R9 = np.zeros(9)
         R = R9.reshape(3, 3)
@@ -843,6 +845,7 @@ class MujocoCMD:
             return
         v = _fast.contact_views(d)
         self._cview, self._cgeom, self._cpos = v
+        self._ci = None
         if self._one:
             _, self._craw, self._cstride, self._cdist = _fast.contact_records(d)
 

@@ -319,9 +319,9 @@ def test_batch_chunked_periods_equal_the_per_env_path_bit_for_bit():
         mujoco.mj_forward(s.model, s.data)
         s._ru[0][0] = 0
         s._cview = None
-        s._kv = None
+        s._kv = s._ci = None
         x._stale.add(2)
-    fallbacks, blown = 0, False
+    fallbacks, late_fallbacks, blown = 0, 0, False
     for k in range(12):
         tau = rng.uniform(-0.3, 0.3, (n, P.n_w))
         if k == 8:
@@ -333,6 +333,7 @@ def test_batch_chunked_periods_equal_the_per_env_path_bit_for_bit():
                 x.set_state([1], p[1:2], v[1:2])
         got, want = a.step_rows(tau), b.step_rows(tau)
         fallbacks += int((a._res < 0).sum())
+        late_fallbacks += int((a._res < 0).sum()) if k >= 6 else 0
         blown |= bool(a._bad[4])
         for g, w in zip(got, want):
             np.testing.assert_array_equal(g, w)
@@ -342,10 +343,13 @@ def test_batch_chunked_periods_equal_the_per_env_path_bit_for_bit():
                 np.testing.assert_array_equal(getattr(sa.data, f), getattr(sb.data, f))
             assert sa._phi == sb._phi and sa.last_clipped == sb.last_clipped
     assert fallbacks >= 1  # (the landing env's period was finished in Python)
+    # (and its contacts were bound then: the batch took its new item, no more fallbacks)
+    assert late_fallbacks == 0 and a.sims[2]._ci is not None and a._item_objs[2] is a.sims[2]._ci[2]
     assert blown  # (env 4's period was flagged: NaN rows in that step, as in the per-env path)
     # an item of another type (MujocoCMD never makes one: a guard) turns the batch to the per-env path
     real = a.sims[1]._chunk_item()
     a.sims[1]._chunk_item = lambda: (real[0], real[1], np.zeros((1, 2)), *real[3:])
+    a.sims[1]._ci = None  # (as a rebinding does: the batch asks for the item again)
     tau = rng.uniform(-0.3, 0.3, (n, P.n_w))
     for g, w in zip(a.step_rows(tau), b.step_rows(tau)):
         np.testing.assert_array_equal(g, w)
