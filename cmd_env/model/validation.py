@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from cmd_env.errors import StateShapeError
@@ -11,8 +13,11 @@ _F64 = np.dtype(np.float64)
 
 def check_last_dim(x, n: int, name: str, finite: bool = False) -> np.ndarray:
     """Return ``x`` as a float array whose last axis has length ``n``; raise otherwise."""
-    if type(x) is np.ndarray and x.dtype == _F64 and x.ndim and x.shape[-1] == n and not finite:
-        return x  # fast path (hot loops)
+    if type(x) is np.ndarray and x.dtype == _F64 and x.ndim and x.shape[-1] == n:
+        if not finite:
+            return x  # fast path (hot loops)
+        if x.ndim == 1 and n <= 16 and all(map(math.isfinite, x.tolist())):
+            return x  # (a short state vector: cheaper than np.isfinite + np.all)
     arr = np.asarray(x)
     if not np.iscomplexobj(arr):  # complex inputs are kept (complex-step differentiation)
         arr = arr.astype(float, copy=False)

@@ -230,11 +230,14 @@ class MujocoBatch:
         return idx, p, v
 
     def reset_state(self, idx, p, v):
-        """Start envs ``idx`` afresh from ``(p, v)`` (rows of shape (len(idx), 4))."""
+        """Start envs ``idx`` afresh from ``(p, v)`` (rows of shape (len(idx), 4)); their rows are
+        read in the same call (``MujocoCMD.set_state``'s ``rows``)."""
+        P, V, D, E = self._P, self._V, self._D, self._E
         for i, pi, vi in zip(*self._rows(idx, p, v)):
-            self.sims[i].reset_to(pi, vi)
+            i = int(i)
+            self.sims[i].reset_to(pi, vi, (i, P, V, D, E))
             self._bad[i] = False
-            self._stale.add(i)
+            self._stale.discard(i)
 
     def set_state(self, idx, p, v):
         """Change the state of envs ``idx`` mid-episode (pushes)."""

@@ -62,7 +62,7 @@ def pose_to_qpos(built, qpos: np.ndarray, p, geometries=None, z_offset: float = 
     """
     idx = built.index
     p = check_last_dim(p, 4, "p", finite=True)
-    x, y, phi, theta = (float(a) for a in p)
+    x, y, phi, theta = p.tolist()  # (Python floats)
     r = idx.root_qpos
     # absolute wheel angles theta_i = q_i + theta_p are kept; re-express relative to new pitch
     old_theta = _pitch_from_qpos(qpos, r)
@@ -81,13 +81,17 @@ def _pitch_from_qpos(qpos, r) -> float:
 
 
 def _axle_height(built, theta_abs, geometries=None) -> float:
-    from cmd_env.mujoco.builder import roller_geometries
-
     opt = getattr(built, "options", None)
     if opt is not None and opt.wheel_contacts == "centred":
         return float(built.params.r_w)  # the tread sphere: the wheel is round
-    geos = geometries or roller_geometries(built)
-    return _envelope_height(tuple(geos), tuple(float(t) for t in theta_abs))
+    geos = geometries or _roller_geometries(built)
+    return _envelope_height(tuple(geos), tuple(theta_abs.tolist()))
+
+
+def _roller_geometries(built):
+    from cmd_env.mujoco.builder import roller_geometries
+
+    return roller_geometries(built)
 
 
 @functools.lru_cache(maxsize=1024)
@@ -107,7 +111,7 @@ def state_to_qpos_qvel(built, qpos: np.ndarray, qvel: np.ndarray, p, v, geometri
     v = check_last_dim(v, 4, "v", finite=True)
     pose_to_qpos(built, qpos, p, geometries, z_offset)
     phi, theta = float(p[2]), float(p[3])
-    vx, vy, phid, thd = (float(a) for a in v)
+    vx, vy, phid, thd = v.tolist()  # (Python floats)
     d = idx.root_dof
     xd, yd = body_to_inertial(phi, vx, vy)
     qvel[d : d + 3] = (xd, yd, 0.0)
@@ -116,9 +120,9 @@ def state_to_qpos_qvel(built, qpos: np.ndarray, qvel: np.ndarray, p, v, geometri
     body_vel = np.array([vx, vy, phid])
     qvel[idx.wheel_dof] = inverse_kinematics(body_vel, prm) - thd  # eq (8), relative to the body
     qvel[idx.susp_dof] = 0.0
-    from cmd_env.mujoco.builder import roller_geometries
-
-    geos = geometries or roller_geometries(built)
+    if not idx.roller_dof.size:
+        return  # (no roller joints: rollers="jointless")
+    geos = geometries or _roller_geometries(built)
     # eq (7) at the roller's own radius b at the contact: roller_rates uses r_r, and b = r_r for
     # the barrels (default), b = the sphere radius for roller_shape="sphere"
     omega = roller_rates(body_vel, prm)

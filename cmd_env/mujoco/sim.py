@@ -158,14 +158,14 @@ class MujocoCMD:
         self.last_clipped = False
         self.set_state(np.zeros(4), np.zeros(4))
 
-    def reset_to(self, p, v) -> None:
-        """:meth:`reset` then :meth:`set_state` ``(p, v)``, without the upright state in
+    def reset_to(self, p, v, rows=None) -> None:
+        """:meth:`reset` then :meth:`set_state` ``(p, v, rows)``, without the upright state in
         between (``mj_resetData`` leaves the pose at zero, which is what :meth:`reset`'s
         ``set_state`` writes: the same data bit for bit, tested; one ``set_state`` fewer, what
         an env reset costs)."""
         mujoco.mj_resetData(self.model, self.data)
         self.last_clipped = False
-        self.set_state(p, v)
+        self.set_state(p, v, rows)
 
     def _static_penetration(self, t_settle: float = 0.3) -> float:
         """Axle height at rest minus the roller envelope [m] (negative: contact penetration).
@@ -198,17 +198,34 @@ class MujocoCMD:
         self.data.xfrc_applied[:] = 0
         return float(z - env)
 
-    def set_state(self, p, v) -> None:
+    def set_state(self, p, v, rows=None) -> None:
         """Analytic ``(p, v)`` -> qpos/qvel (wheels/rollers consistent with no slip), mj_forward.
 
         ``p[2]`` (heading) may be any real number: it is kept as the start of the unwrapped
         heading that :meth:`get_state` ``(unwrap=True)`` continues.
+
+        ``rows``: ``(i, P, V, D, E)``: then also :meth:`read_rows` ``(i, P, V, D, E)`` of the new
+        state (the batched backend's rows). Where the period is one compiled call
+        (``_period_packed``), :meth:`forward` and the read-out are one too: the kernel's finish
+        with no physics step before it (``_fast.advance_jointless_packed(n_sub=0)``: the same
+        MuJoCo calls in the same order as :meth:`forward`, and the read-out of :meth:`period`;
+        the same data and rows bit for bit, tested) -- or, when the new state's contacts are not
+        covered by the bound views, :meth:`forward` and :meth:`read_rows`.
         """
         self._phi = float(np.asarray(p, dtype=float).reshape(-1)[2]) if np.size(p) == 4 else 0.0
-        state_to_qpos_qvel(self.built, self.data.qpos, self.data.qvel, p, v, self.geometries,
-                           self.z_offset)
-        self.data.qacc_warmstart[:] = 0
+        d = self.data
+        state_to_qpos_qvel(self.built, d.qpos, d.qvel, p, v, self.geometries, self.z_offset)
+        d.qacc_warmstart[:] = 0
+        if rows is not None and self._period_packed:
+            self._ru[0][0] = 0  # (as forward() does: nothing of the last finish is reused)
+            pack = self._jl_pack
+            if pack is None:
+                pack = self._jointless_pack()
+            if _fast.advance_jointless_packed(pack, 0, *self._kernel_views(), True, True, *rows) >= 0:
+                return
         self.forward()
+        if rows is not None:
+            self.read_rows(*rows)
 
     def get_state(self, unwrap: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """``(p (4,), v (4,))`` in analytic coordinates.

@@ -398,3 +398,43 @@ def test_period_heading_from_the_compiled_call_equals_the_python_loop():
         for x, y in zip(*rows):
             np.testing.assert_array_equal(x, y)
     assert a._phi > np.pi + 0.1  # (it went past atan2's wrap)
+
+
+@pytest.mark.parametrize("unbound", [False, True])
+def test_reset_with_rows_in_the_compiled_call_equals_forward_and_read_rows(unbound):
+    """``MujocoCMD.reset_to(p, v, rows)`` (what the batched backend's env resets call): on the
+    envs' model the new state's ``forward`` and read-out run as one compiled call (the kernel's
+    finish with no physics step) -- against ``reset_to(p, v)`` (the Python ``forward``) then
+    ``read_rows``: the same data, rows and unwrapped heading bit for bit, and the same next
+    periods. ``unbound``: the contact views are not bound (a model that never had a contact), so
+    the compiled call cannot cover the contacts and ``forward`` runs instead."""
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
+
+    a, b = MujocoCMD(P, **BENCHMARK_MODEL), MujocoCMD(P, **BENCHMARK_MODEL)
+    assert a._period_packed
+    rows = [tuple(np.zeros((2, k)) for k in (4, 4, 4, 2)) for _ in range(2)]
+    rng = np.random.default_rng(5)
+    for s in (a, b):
+        s.set_state(P0, V0)
+    for k in range(3):  # (a little history: wheel angles, warm start, contact binding)
+        tau = rng.uniform(-0.3, 0.3, P.n_w)
+        a.period(tau, 10, 0, *rows[0])
+        b.period(tau, 10, 0, *rows[1])
+    if unbound:
+        a._cview = None
+        a._kv = a._ci = None
+    p1, v1 = np.array([0.4, -0.1, 7.0, -0.03]), np.array([0.5, -0.8, 2.5, 0.3])
+    a.reset_to(p1, v1, (1, *rows[0]))
+    b.reset_to(p1, v1)
+    b.read_rows(1, *rows[1])
+    assert a.data.ncon > 0 and (a._ru[0][0] == 1) != unbound  # (which path ran)
+    for _ in range(4):
+        for f in ("qpos", "qvel", "qacc", "qacc_warmstart", "xfrc_applied", "sensordata", "cacc", "cfrc_ext"):
+            np.testing.assert_array_equal(getattr(a.data, f), getattr(b.data, f), err_msg=f)
+        np.testing.assert_array_equal(a.data.efc_force[:a.data.nefc], b.data.efc_force[:b.data.nefc])
+        for x, y in zip(*rows):
+            np.testing.assert_array_equal(x, y)
+        assert a._phi == b._phi == a.get_state(unwrap=True)[0][2]
+        tau = rng.uniform(-0.3, 0.3, P.n_w)
+        a.period(tau, 10, 1, *rows[0])
+        b.period(tau, 10, 1, *rows[1])
