@@ -243,8 +243,8 @@ def main(argv=None) -> int:
             for i, s in enumerate(b.sims):
                 s.period(TB[i], b.n_sub, i, b._P, b._V, b._D, b._E)
             return
-        b._counter[0] = 0
-        _fast.period_chunk(b._items, b._counter, TB, b.n_sub, b._P, b._V, b._D, b._E, b._res, b._blown)
+        b._counter.fill(0)
+        _fast.period_chunk(b._items, b._counter, TB, b.n_sub, b._P, b._V, b._D, b._E, b._res, b._bad)
 
     def venv_serial():  # the batched env with its backend stepping on the calling thread
         pool, be._pool = be._pool, None
@@ -288,7 +288,7 @@ def main(argv=None) -> int:
 
     rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv",
                             "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl", "ip_env_adj", "py_ref",
-                            "spin1", "spin_t")}
+                            "spin1", "spin_t", "env_after")}
     cpu = {k: [] for k in ("nogil", "batch1", "venv1", "env")}
     n = args.periods
     def restart_batches():
@@ -320,9 +320,12 @@ def main(argv=None) -> int:
         # over seconds, the interpreter's most: py_ref), and the host reference after it
         rows["ip_env_adj"].append(_timed(ip_env, 10 * n))
         rows["env"].append(_timed(env_step, n, "env"))
+        # the batched-env target's blocks: the batched env between two single-env blocks (the
+        # ratio is taken against their mean: a host speed change across them hits both sides)
+        rows["venv"].append(_timed(lambda: venv.step(a_v), nb, "venv") / args.batch)
+        rows["env_after"].append(_timed(env_step, n))
         rows["py_ref"].append(_timed(py_ref, n))
         rows["env_old"].append(_timed(env_old, n))
-        rows["venv"].append(_timed(lambda: venv.step(a_v), nb, "venv") / args.batch)
         rows["nogil"].append(_timed(nogil_part, nb) / args.batch)
         rows["venv1"].append(_timed(venv_serial, nb) / args.batch)
         # the same serial blocks in CPU time (load-robust shares)
@@ -340,6 +343,8 @@ def main(argv=None) -> int:
         return float(np.median(per[k]))
 
     env_adj = float(np.median(per["ip_env_adj"] / per["env"]))  # (the single-env target's ratio)
+    # (the batched-env target's ratio: the single env's blocks right before and right after it)
+    venv_adj = float(np.median(0.5 * (per["env"] + per["env_after"]) / per["venv"]))
 
     lines = [
         f"MuJoCo benchmark: paper preset; the envs (and the batch) step the benchmark model (BENCHMARK_MODEL, 24 rollers), the MujocoCMD rows the jointed reference model unless named (timestep {sim.dt:g} s, {n_sub} physics "
@@ -384,8 +389,10 @@ def main(argv=None) -> int:
         f"(the host's {args.threads}-thread scaling of a GIL-free arithmetic loop, same rounds: "
         f"{float(np.median(per['spin1'] / per['spin_t'])):.2f}x)",
         f"batched env N={args.batch} on {args.threads} threads vs the single env: "
-        f"{float(np.median(per['env'] / per['venv'])):.2f}x env steps/s (target >= 1.8x) -> "
-        f"{'MET' if np.median(per['env'] / per['venv']) >= 1.8 else 'NOT MET'}",
+        f"{venv_adj:.2f}x env steps/s against the single-env blocks timed right before and right after it "
+        f"(target >= 1.8x) -> {'MET' if venv_adj >= 1.8 else 'NOT MET'}; "
+        f"{float(np.median(per['env'] / per['venv'])):.2f}x against the block before alone, "
+        f"{float(np.median(per['env_after'] / per['venv'])):.2f}x against the block after alone",
     ]
     if _OTHER:
         oth = {k: np.array(v) for k, v in _OTHER.items()}

@@ -1085,11 +1085,12 @@ if isinstance(_C, tuple):
         return _nt.int64(arr, _nt.intp, _nt.int64), codegen
 
     @_numba.njit(nogil=True, error_model="numpy", cache=True)
-    def period_chunk(items, counter, tau, n_sub, P, V, D, E, res, blown):
+    def period_chunk(items, counter, tau, n_sub, P, V, D, E, res, bad):
         """``MujocoBatch``'s periods: :func:`period_packed` of env ``j`` (``items[j]``: its pack
         and contact views, ``MujocoCMD._chunk_item``; torques ``tau[j]``; rows ``j`` of ``P``,
         ``V``, ``D``, ``E``), its result in ``res[j]`` and whether MuJoCo flagged a blow-up in
-        its period in ``blown[j]`` (its warning counts rose), for the envs ``j`` taken from the shared
+        its period in ``bad[j]`` (its warning counts rose; ``counter[1]``, ``counter[2]``: how
+        many envs returned ``res < 0`` and how many blew up, atomically), for the envs ``j`` taken from the shared
         counter ``counter[0]`` (an atomic fetch-and-add: every thread that runs this call takes
         the next env until none is left, so an env is stepped by one thread and a thread that
         starts late takes fewer). One GIL-free call per thread and batch step, instead of one
@@ -1101,9 +1102,15 @@ if isinstance(_C, tuple):
                 return
             it = items[j]
             a = it[0]
-            res[j] = period_packed(a, tau[j], n_sub, it[1], it[2], it[3], it[4], it[5], it[6], it[7], it[8],
-                                   j, P, V, D, E)
-            blown[j] = a.wout[1] > a.wout[0]
+            r = period_packed(a, tau[j], n_sub, it[1], it[2], it[3], it[4], it[5], it[6], it[7], it[8],
+                              j, P, V, D, E)
+            res[j] = r
+            b = a.wout[1] > a.wout[0]
+            bad[j] = b
+            if r < 0:
+                _fetch_add(counter, 1, 1)
+            if b:
+                _fetch_add(counter, 2, 1)
 
     def _borrowed(context, builder, ty, val):
         if isinstance(ty, _nt.Array):

@@ -74,14 +74,15 @@ _UNREAD = int(mujoco.mjtDisableBit.mjDSBL_SENSOR) | int(mujoco.mjtDisableBit.mjD
 def _torque_flags(tau, tmax, clipped) -> bool:
     """Whether every torque is finite; ``clipped[i]``: some ``|tau[i, k]| > tmax[i]`` (what the
     motors' ``ctrlrange`` will clip: ``MujocoCMD.last_clipped``). One compiled call (the step's
-    checks were five numpy calls)."""
+    checks were five numpy calls). ``clipped`` is written only when every torque is finite."""
+    for i in range(tau.shape[0]):
+        for k in range(tau.shape[1]):
+            if not math.isfinite(tau[i, k]):
+                return False
     for i in range(tau.shape[0]):
         c = False
         for k in range(tau.shape[1]):
-            t = tau[i, k]
-            if not math.isfinite(t):
-                return False
-            c = c or abs(t) > tmax[i]
+            c = c or abs(tau[i, k]) > tmax[i]
         clipped[i] = c
     return True
 
@@ -125,10 +126,23 @@ class MujocoBatch:
         self._bad = np.zeros(self.n_envs, dtype=bool)
         self._some_bad = False  # (True if some _bad row may be True: set by the step that flags one)
         self._init_readout()
+        self._dirty = [True]  # (some env's chunk item changed: MujocoCMD._drop_ci sets it)
+        for i in range(self.n_envs):
+            self._link(i)
         self._init_chunk()
         self._start_pool()
         self._renderer = None
         self._render_index = None
+
+    def _link(self, i: int) -> None:
+        """Env ``i``'s model keeps its ``last_clipped`` in row ``i`` of the batch's clip flags
+        (written by the compiled torque check of every step) and reports a change of its chunk
+        item to the batch."""
+        s = self.sims[i]
+        self._clipped[i] = s.last_clipped
+        s._clip_buf = self._clipped[i:i + 1]
+        s._batch_dirty = self._dirty
+        self._dirty[0] = True
 
     def _init_chunk(self):
         """The envs' periods as :func:`cmd_env.mujoco._fast.period_chunk` calls (one per thread)
@@ -137,9 +151,8 @@ class MujocoBatch:
         ``_items``: the typed list of their ``_chunk_item``, ``_item_objs`` the same objects
         (to see a change), ``None``: the per-env path (:meth:`_advance`)."""
         self._items = self._item_objs = None
-        self._counter = np.zeros(1, dtype=np.int64)
+        self._counter = np.zeros(3, dtype=np.int64)  # (next env, fallbacks, blow-ups: period_chunk)
         self._res = np.zeros(self.n_envs, dtype=np.int64)
-        self._blown = np.zeros(self.n_envs, dtype=np.bool_)
         if self.n_envs < 2 or not all(s._period_packed for s in self.sims):
             return  # (one env: MujocoCMD.period, one call fewer to dispatch)
         from numba.typed import List
@@ -196,6 +209,7 @@ class MujocoBatch:
             if params[j] != self._params[i]:
                 self._params[i] = params[j]
                 self.sims[i] = self._make(params[j])
+                self._link(i)
                 self._stale.add(i)
                 self._lam[i] = params[j].Lambda
                 self._tmax[i] = params[j].tau_max
@@ -275,8 +289,7 @@ class MujocoBatch:
         n_sub, sims, bad, stale = self.n_sub, self.sims, self._bad, self._stale
         P, V, D, E = self._P, self._V, self._D, self._E
         for i in todo:
-            s = sims[i]
-            s.last_clipped = bool(clipped[i])
+            s = sims[i]  # (its last_clipped: row i of clipped, _link)
             # the period (its physics and finish_period: one GIL-free call) and the env's rows,
             # read here in the worker, overlapping the other workers' physics (MujocoCMD.period)
             b = bad[i] = s.period(tau[i], n_sub, i, P, V, D, E)
@@ -334,20 +347,22 @@ class MujocoBatch:
         contacts the views did not cover, the rest of its period in Python
         (:meth:`MujocoCMD._period_rest`) -- the same data and rows as :meth:`_advance` (tested)."""
         sims, items, objs = self.sims, self._items, self._item_objs
-        for i, s in enumerate(sims):
-            ci = s._ci
-            if ci is None or ci[2] is not objs[i]:  # (a new pack or contact binding)
-                it = s._chunk_item()
-                try:
-                    items[i] = it
-                except Exception:  # noqa: BLE001 - (an item of another type: the per-env path)
-                    self._items = self._item_objs = None
-                    return self._advance(range(self.n_envs), tau, clipped)
-                objs[i] = it
+        if self._dirty[0]:  # (some env's pack or contact binding changed: MujocoCMD._drop_ci)
+            self._dirty[0] = False
+            for i, s in enumerate(sims):
+                ci = s._ci
+                if ci is None or ci[2] is not objs[i]:
+                    it = s._chunk_item()
+                    try:
+                        items[i] = it
+                    except Exception:  # noqa: BLE001 - (an item of another type: the per-env path)
+                        self._items = self._item_objs = None
+                        return self._advance(range(self.n_envs), tau, clipped)
+                    objs[i] = it
         P, V, D, E, res, n_sub = self._P, self._V, self._D, self._E, self._res, self.n_sub
-        self._counter[0] = 0
-        blown = self._blown
-        args = (items, self._counter, tau, n_sub, P, V, D, E, res, blown)
+        bad, counter = self._bad, self._counter
+        counter.fill(0)
+        args = (items, counter, tau, n_sub, P, V, D, E, res, bad)
         futures = [] if self._pool is None else [self._pool.submit(_fast.period_chunk, *args)
                                                  for _ in range(self.n_threads - 1)]
         try:
@@ -355,14 +370,15 @@ class MujocoBatch:
         finally:
             for f in futures:
                 f.result()
-        for s, c in zip(sims, clipped.tolist()):
-            s.last_clipped = c
-        bad = self._bad
-        if res.min() < 0:  # (an env whose contacts the views did not cover: its rest in Python)
+        # (the headings and the blow-up flags were set in the compiled periods, the envs'
+        # last_clipped by the torque check: no per-env Python work here unless an env's contacts
+        # were not covered by its views -- then the rest of its period in Python)
+        if counter[1]:
             for i in np.flatnonzero(res < 0).tolist():
-                blown[i] = sims[i]._period_rest(int(res[i]), n_sub, i, P, V, D, E)
-        bad[:] = blown  # (the headings: updated in the compiled periods)
-        self._some_bad = bool(blown.any())
+                bad[i] = sims[i]._period_rest(int(res[i]), n_sub, i, P, V, D, E)
+            self._some_bad = bool(bad.any())
+        else:
+            self._some_bad = bool(counter[2])
         self._stale.clear()
 
     def step_rows(self, tau):
@@ -422,7 +438,7 @@ class MujocoBatch:
         d["_data"] = [{k: np.array(getattr(s.data, k)) for k in _DATA_FIELDS} for s in self.sims]
         d["_phi"] = [s._phi for s in self.sims]
         for k in ("sims", "_pool", "_renderer", "_P", "_V", "_D", "_E", "_stale", "_tmax", "_clipped", "_items",
-                  "_item_objs", "_counter", "_res", "_blown"):
+                  "_item_objs", "_counter", "_res", "_dirty"):
             d.pop(k, None)
         return d
 
@@ -433,6 +449,9 @@ class MujocoBatch:
         self._render_index = None
         self.sims = [self._make(p) for p in self._params]
         self._init_readout()
+        self._dirty = [True]
+        for i in range(self.n_envs):
+            self._link(i)
         for s, fields, phi in zip(self.sims, data, phis):
             for k, val in fields.items():
                 if k == "time":

@@ -61,10 +61,14 @@ class MujocoCMD:
         self.index = self.built.index
         self.geometries = roller_geometries(self.built)
         self.sensors = CMDSensors(self.built, self.data)
-        self.last_clipped = False
+        # last_clipped lives in this buffer (MujocoBatch makes it a view of its clip flags, which
+        # its compiled torque check writes: no per-env Python work per step)
+        self._clip_buf = np.zeros(1, dtype=np.bool_)
         # the unwrapped heading (_phi) lives in this buffer, which the compiled period updates
         # in place (_fast.period_packed)
         self._phi_buf = np.zeros(1)
+        # MujocoBatch's flag that some env's chunk item changed (set by _drop_ci), or None
+        self._batch_dirty = None
         self._torque_rf = self.options.rolling_friction == "torque" and params.k_rw > 0
         # rollers="jointless": no roller joints; the roller contacts' frames are turned and the
         # roller drag applied after every collision stage (_jointless_contacts)
@@ -130,6 +134,16 @@ class MujocoCMD:
         self.reset()
 
     # ------------------------------------------------------------------ properties
+    @property
+    def last_clipped(self) -> bool:
+        """Whether the last :meth:`step` (or batch step) commanded some ``|tau_i| > tau_max``,
+        which the motors' ``ctrlrange`` clipped (:meth:`applied_torque` is what they applied)."""
+        return bool(self._clip_buf[0])
+
+    @last_clipped.setter
+    def last_clipped(self, value: bool) -> None:
+        self._clip_buf[0] = value
+
     @property
     def _phi(self) -> float:
         """The unwrapped heading [rad] (:meth:`get_state` ``(unwrap=True)``)."""
@@ -353,7 +367,8 @@ class MujocoCMD:
         if value and not _fast.SPLIT_POSITION:
             raise ParameterError(f"split_position: not available here ({_fast._SPLIT_WHY})")
         self._split = bool(value)
-        self._jl_pack = self._ci = None
+        self._jl_pack = None
+        self._drop_ci()
 
     def _jointless_pack(self):
         """:func:`cmd_env.mujoco._fast.advance_jointless`'s unchanging arguments as one object
@@ -714,6 +729,13 @@ class MujocoCMD:
             self.read_rows(i, P, V, D, E)
         return self.warning_count() > before
 
+    def _drop_ci(self) -> None:
+        """Forget :meth:`_chunk_item`'s cached item (the pack or the contact binding changed)
+        and tell the batch that holds this model, if any, to ask for it again."""
+        self._ci = None
+        if self._batch_dirty is not None:
+            self._batch_dirty[0] = True
+
     def _chunk_item(self):
         """``(pack, *contact views)``: :meth:`period`'s compiled-call arguments but the torques,
         the step count and the rows (``MujocoBatch``'s ``_fast.period_chunk``), the same tuple
@@ -801,7 +823,7 @@ class MujocoCMD:
         self._cview = None
         self._fview = None  # (wheel_contacts="centred": the contact frame/friction views)
         self._kv = None  # (_kernel_views' cache, keyed by the contact binding)
-        self._ci = None  # (_chunk_item's cache: cleared wherever the binding or the pack changes)
+        self._drop_ci()  # (_chunk_item's cache: cleared wherever the binding or the pack changes)
         if self._jointless:  # placeholders of the views' types while there is no contact
             self._jl_frame_ph = (np.lib.stride_tricks.as_strided(np.zeros(18), (1, 9), (144, 8)),
                                  np.lib.stride_tricks.as_strided(np.zeros(10), (1, 5), (80, 8)))
@@ -829,7 +851,8 @@ class MujocoCMD:
 
                 self._pf, self.pair_filter_off = build_tables(m, d, idx, self.options, self.options.pair_filter)
                 self._sp = _fast.split_args(m, d) if _fast.SPLIT_POSITION else (0, np.zeros(1, dtype=np.uint8))
-                self._jl_pack = self._ci = None
+                self._jl_pack = None
+                self._drop_ci()
         # the read-out (read_rows): views of the buffers it reads (MuJoCo never reallocates them)
         R9 = np.zeros(9)
         R = R9.reshape(3, 3)
@@ -862,7 +885,7 @@ class MujocoCMD:
             return
         v = _fast.contact_views(d)
         self._cview, self._cgeom, self._cpos = v
-        self._ci = None
+        self._drop_ci()
         if self._one:
             _, self._craw, self._cstride, self._cdist = _fast.contact_records(d)
 

@@ -155,3 +155,45 @@ def test_step_rows_equals_the_five_calls_including_a_blown_up_env():
             np.testing.assert_array_equal(g, w)
         flagged |= bool(np.isnan(got[2][1]).all())
     assert flagged  # (the blown-up env's rows were NaN in that step)
+
+
+def test_each_envs_last_clipped_is_its_rows_clip_flag_through_steps_new_params_and_pickling():
+    """``MujocoCMD.last_clipped`` of a batch's env is the batch's clip flag of that env (set by
+    the step's torque check, no per-env work): true exactly for the envs commanded beyond their
+    ``tau_max``, untouched by a step refused for a NaN torque, kept after ``set_params`` rebuilds an
+    env with a lower limit and after pickling; and a single model's own ``step`` sets its flag."""
+    import pickle
+
+    from cmd_env.errors import StateShapeError
+    from cmd_env.model.params import CMDParams
+
+    P = CMDParams.paper()
+    b = MujocoBatch(P, 3, 0.01, n_threads=2)
+    b.reset_state(np.arange(3), np.zeros((3, 4)), np.zeros((3, 4)))
+    tau = np.zeros((3, P.n_w))
+    tau[1, 2] = 1.5 * P.tau_max
+    b.step(tau)
+    assert [s.last_clipped for s in b.sims] == [False, True, False]
+    assert b.sims[1].diagnostics()["clipped"] is True
+    bad = tau.copy()
+    bad[0, 0] = np.nan
+    bad[2, 0] = 2 * P.tau_max
+    with pytest.raises(StateShapeError, match="NaN"):
+        b.step(bad)
+    assert [s.last_clipped for s in b.sims] == [False, True, False]
+    low = P.replace(tau_max=0.5 * P.tau_max)
+    b.set_params([2], [low])
+    tau = np.full((3, P.n_w), 0.75 * P.tau_max)
+    b.step(tau)
+    assert [s.last_clipped for s in b.sims] == [False, False, True]
+    # (the rebuilt env's own model was stepped: the batch took its new chunk item)
+    assert b.sims[2].data.time > 0 and b.sims[2] is not None
+    np.testing.assert_array_equal(b.get_state()[1][2], b.sims[2].get_state()[1])
+    c = pickle.loads(pickle.dumps(b))
+    c.step(tau)
+    assert [s.last_clipped for s in c.sims] == [False, False, True]
+    s = b.sims[0]
+    s.step(np.full(P.n_w, 2.0 * P.tau_max))
+    assert s.last_clipped and b._clipped[0]
+    b.close()
+    c.close()

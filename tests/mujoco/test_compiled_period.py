@@ -319,7 +319,8 @@ def test_batch_chunked_periods_equal_the_per_env_path_bit_for_bit():
         mujoco.mj_forward(s.model, s.data)
         s._ru[0][0] = 0
         s._cview = None
-        s._kv = s._ci = None
+        s._kv = None
+        s._drop_ci()
         x._stale.add(2)
     fallbacks, late_fallbacks, blown = 0, 0, False
     for k in range(12):
@@ -349,7 +350,7 @@ def test_batch_chunked_periods_equal_the_per_env_path_bit_for_bit():
     # an item of another type (MujocoCMD never makes one: a guard) turns the batch to the per-env path
     real = a.sims[1]._chunk_item()
     a.sims[1]._chunk_item = lambda: (real[0], real[1], np.zeros((1, 2)), *real[3:])
-    a.sims[1]._ci = None  # (as a rebinding does: the batch asks for the item again)
+    a.sims[1]._drop_ci()  # (as a rebinding does: the batch asks for the item again)
     tau = rng.uniform(-0.3, 0.3, (n, P.n_w))
     for g, w in zip(a.step_rows(tau), b.step_rows(tau)):
         np.testing.assert_array_equal(g, w)
@@ -422,7 +423,8 @@ def test_reset_with_rows_in_the_compiled_call_equals_forward_and_read_rows(unbou
         b.period(tau, 10, 0, *rows[1])
     if unbound:
         a._cview = None
-        a._kv = a._ci = None
+        a._kv = None
+        a._drop_ci()
     p1, v1 = np.array([0.4, -0.1, 7.0, -0.03]), np.array([0.5, -0.8, 2.5, 0.3])
     a.reset_to(p1, v1, (1, *rows[0]))
     b.reset_to(p1, v1)
