@@ -35,8 +35,10 @@ of its own 0.02 s timestep... its ``frame_skip`` -- whatever gymnasium does in `
   ``make_backend`` gives), the same env on the single-model ``MujocoBackend`` (what
   ``make_backend`` gave before: same trajectory, Python read-out), and ``make_vec(..., num_envs=N)`` -- the batched
   Gymnasium VectorEnv over ``MujocoBatch`` (``--threads`` threads), per env step. The targets:
-  single env step >= 0.15x the baseline env step; batched env at N = 16 on 2 threads >= 1.8x
-  the single env's steps/s.
+  single env step >= 0.15x the baseline env step (against the baseline block timed right before
+  it); batched env at N = 16 on 2 threads >= 1.8x the single env's steps/s (against the mean of
+  the single-env blocks timed right before and right after it: the host's speed changes within
+  seconds).
 
 Usage: ``python benchmarks/bench_mujoco.py [--rounds 5] [--periods 100] [--batch 16]
 [--threads 2] [--out FILE]`` (timings: write them to an untracked file).
@@ -244,7 +246,7 @@ def main(argv=None) -> int:
                 s.period(TB[i], b.n_sub, i, b._P, b._V, b._D, b._E)
             return
         b._counter.fill(0)
-        _fast.period_chunk(b._items, b._counter, TB, b.n_sub, b._P, b._V, b._D, b._E, b._res, b._bad)
+        _fast.period_chunk(b._items, b._counter, TB, b.n_sub, b._P, b._V, b._D, b._E, b._res, b._bad, 0, 1)
 
     def venv_serial():  # the batched env with its backend stepping on the calling thread
         pool, be._pool = be._pool, None

@@ -1085,32 +1085,42 @@ if isinstance(_C, tuple):
         return _nt.int64(arr, _nt.intp, _nt.int64), codegen
 
     @_numba.njit(nogil=True, error_model="numpy", cache=True)
-    def period_chunk(items, counter, tau, n_sub, P, V, D, E, res, bad):
+    def period_chunk(items, counter, tau, n_sub, P, V, D, E, res, bad, home, n_threads):
         """``MujocoBatch``'s periods: :func:`period_packed` of env ``j`` (``items[j]``: its pack
         and contact views, ``MujocoCMD._chunk_item``; torques ``tau[j]``; rows ``j`` of ``P``,
         ``V``, ``D``, ``E``), its result in ``res[j]`` and whether MuJoCo flagged a blow-up in
-        its period in ``bad[j]`` (its warning counts rose; ``counter[1]``, ``counter[2]``: how
-        many envs returned ``res < 0`` and how many blew up, atomically), for the envs ``j`` taken from the shared
-        counter ``counter[0]`` (an atomic fetch-and-add: every thread that runs this call takes
-        the next env until none is left, so an env is stepped by one thread and a thread that
-        starts late takes fewer). One GIL-free call per thread and batch step, instead of one
-        Python call per env holding the GIL between the envs."""
+        its period in ``bad[j]`` (its warning counts rose), for every env taken by this thread.
+        One GIL-free call per thread and batch step, instead of one Python call per env holding
+        the GIL between the envs.
+
+        The envs are split into ``n_threads`` equal segments, each with its own counter
+        (``counter[s]``, taken by an atomic fetch-and-add, so an env is stepped by exactly one
+        thread). The thread of segment ``home`` takes the envs of its own segment first, then
+        those left in the others (in turn): an env is stepped on the same thread from step to
+        step while the threads keep pace, so its data stay in that core's cache, and a thread
+        that starts late or is slowed takes fewer (measured ~3 % faster per env than one shared
+        counter, paired, 2 threads). ``counter[n_threads]``, ``counter[n_threads + 1]``: how many
+        envs returned ``res < 0`` and how many blew up (atomically)."""
         n = len(items)
-        while True:
-            j = _fetch_add(counter, 0, 1)
-            if j >= n:
-                return
-            it = items[j]
-            a = it[0]
-            r = period_packed(a, tau[j], n_sub, it[1], it[2], it[3], it[4], it[5], it[6], it[7], it[8],
-                              j, P, V, D, E)
-            res[j] = r
-            b = a.wout[1] > a.wout[0]
-            bad[j] = b
-            if r < 0:
-                _fetch_add(counter, 1, 1)
-            if b:
-                _fetch_add(counter, 2, 1)
+        for k in range(n_threads):
+            seg = (home + k) % n_threads
+            lo = seg * n // n_threads
+            hi = (seg + 1) * n // n_threads
+            while True:
+                j = lo + _fetch_add(counter, seg, 1)
+                if j >= hi:
+                    break
+                it = items[j]
+                a = it[0]
+                r = period_packed(a, tau[j], n_sub, it[1], it[2], it[3], it[4], it[5], it[6], it[7], it[8],
+                                  j, P, V, D, E)
+                res[j] = r
+                b = a.wout[1] > a.wout[0]
+                bad[j] = b
+                if r < 0:
+                    _fetch_add(counter, n_threads, 1)
+                if b:
+                    _fetch_add(counter, n_threads + 1, 1)
 
     def _borrowed(context, builder, ty, val):
         if isinstance(ty, _nt.Array):

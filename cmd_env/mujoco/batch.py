@@ -27,10 +27,12 @@ benchmark model the env's end-of-period state, derivative and constraint rows to
 the BLAS functions numpy's ``matmul`` calls; bit-identical to
 ``get_state``/``body_acceleration``/``roll``/``wheel_normal_forces``). For the benchmark model
 (the envs' default) each thread runs all its envs in one GIL-free compiled call
-(:func:`cmd_env.mujoco._fast.period_chunk`: the envs are taken from a shared atomic counter, the
-same dynamic schedule), and the calling thread then does the few Python statements per env
-(:meth:`MujocoCMD._period_rest`); other models hold the GIL for those statements between their
-envs' periods. The batch's models evaluate no MuJoCo sensors and no
+(:func:`cmd_env.mujoco._fast.period_chunk`: each thread takes the envs of its own segment first,
+then those left in the others, by atomic counters: an env stays on one thread while the threads
+keep pace, and a late thread takes fewer), which also sets their headings and blow-up flags; only an
+env whose contacts the views did not cover finishes its period in Python
+(:meth:`MujocoCMD._period_rest`); other models hold the GIL for a few Python statements between
+their envs' periods. The batch's models evaluate no MuJoCo sensors and no
 island discovery (:meth:`_make`: the envs read neither; same trajectories). ``mujoco.rollout``
 is not used: it cannot run the per-step ``pre_step`` that the model needs between physics
 steps. Results do not depend on ``n_threads`` (each model is stepped by one thread, in order;
@@ -151,7 +153,8 @@ class MujocoBatch:
         ``_items``: the typed list of their ``_chunk_item``, ``_item_objs`` the same objects
         (to see a change), ``None``: the per-env path (:meth:`_advance`)."""
         self._items = self._item_objs = None
-        self._counter = np.zeros(3, dtype=np.int64)  # (next env, fallbacks, blow-ups: period_chunk)
+        # (period_chunk's counters: the next env of each thread's segment, fallbacks, blow-ups)
+        self._counter = np.zeros(self.n_threads + 2, dtype=np.int64)
         self._res = np.zeros(self.n_envs, dtype=np.int64)
         if self.n_envs < 2 or not all(s._period_packed for s in self.sims):
             return  # (one env: MujocoCMD.period, one call fewer to dispatch)
@@ -362,23 +365,24 @@ class MujocoBatch:
         P, V, D, E, res, n_sub = self._P, self._V, self._D, self._E, self._res, self.n_sub
         bad, counter = self._bad, self._counter
         counter.fill(0)
+        nt = self.n_threads if self._pool is not None else 1
         args = (items, counter, tau, n_sub, P, V, D, E, res, bad)
-        futures = [] if self._pool is None else [self._pool.submit(_fast.period_chunk, *args)
-                                                 for _ in range(self.n_threads - 1)]
+        futures = [] if self._pool is None else [self._pool.submit(_fast.period_chunk, *args, t, nt)
+                                                 for t in range(1, nt)]
         try:
-            _fast.period_chunk(*args)
+            _fast.period_chunk(*args, 0, nt)
         finally:
             for f in futures:
                 f.result()
         # (the headings and the blow-up flags were set in the compiled periods, the envs'
         # last_clipped by the torque check: no per-env Python work here unless an env's contacts
         # were not covered by its views -- then the rest of its period in Python)
-        if counter[1]:
+        if counter[nt]:
             for i in np.flatnonzero(res < 0).tolist():
                 bad[i] = sims[i]._period_rest(int(res[i]), n_sub, i, P, V, D, E)
             self._some_bad = bool(bad.any())
         else:
-            self._some_bad = bool(counter[2])
+            self._some_bad = bool(counter[nt + 1])
         self._stale.clear()
 
     def step_rows(self, tau):

@@ -440,3 +440,34 @@ def test_reset_with_rows_in_the_compiled_call_equals_forward_and_read_rows(unbou
         tau = rng.uniform(-0.3, 0.3, P.n_w)
         a.period(tau, 10, 1, *rows[0])
         b.period(tau, 10, 1, *rows[1])
+
+
+def test_batch_segments_step_every_env_once_on_any_thread_count():
+    """``_fast.period_chunk``'s segments (each thread takes its own envs first, then the others'):
+    7 envs on 3 threads (segments of 2, 2 and 3 envs) equal the per-env path bit for bit, and one
+    call alone, started at any segment, steps every env exactly once (every env's time advanced by
+    one period)."""
+    from cmd_env.mujoco.batch import MujocoBatch
+
+    n = 7
+    a = MujocoBatch(P, n, 0.01, n_threads=3)
+    b = MujocoBatch(P, n, 0.01, n_threads=1)
+    b._items = None  # (the per-env path)
+    assert a._items is not None and a._counter.shape == (5,)
+    rng = np.random.default_rng(11)
+    v0 = np.tile(V0, (n, 1)) + 0.05 * rng.standard_normal((n, 4))
+    for x in (a, b):
+        x.reset_state(np.arange(n), np.tile(P0, (n, 1)), v0)
+    for _ in range(3):
+        tau = rng.uniform(-0.3, 0.3, (n, P.n_w))
+        for g, w in zip(a.step_rows(tau), b.step_rows(tau)):
+            np.testing.assert_array_equal(g, w)
+    for home in range(3):
+        t0 = np.array([s.data.time for s in a.sims])
+        a._counter.fill(0)
+        _fast.period_chunk(a._items, a._counter, np.zeros((n, P.n_w)), a.n_sub, a._P, a._V, a._D, a._E, a._res,
+                           a._bad, home, 3)
+        np.testing.assert_allclose([s.data.time for s in a.sims], t0 + 0.01, rtol=0, atol=1e-12)
+        assert a._counter[:3].tolist() == [2 + 1, 2 + 1, 3 + 1]  # (each segment's counter ran past its end once)
+    for x in (a, b):
+        x.close()
