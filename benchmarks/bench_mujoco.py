@@ -266,7 +266,19 @@ def main(argv=None) -> int:
             s = s * 0.999999 + (k & 7)
         return s
 
+    @numba.njit(nogil=True)
+    def spin_wide(n):  # the same arithmetic in 32 independent chains: bound by the core's
+        # floating-point throughput, not its latency (two hyperthreads of one core share that
+        # throughput; two cores do not -- the latency-bound loop above scales on either)
+        acc = np.zeros(32)
+        for k in range(n):
+            x = float(k & 7)
+            for j in range(32):
+                acc[j] = acc[j] * 0.999999 + x
+        return acc.sum()
+
     spin(10)
+    spin_wide(10)
     from concurrent.futures import ThreadPoolExecutor
 
     probe_pool = ThreadPoolExecutor(max(1, args.threads - 1))
@@ -282,6 +294,18 @@ def main(argv=None) -> int:
         for f in fs:
             f.result()
 
+    n_wide = 300_000
+
+    def spinw1():
+        for _ in range(args.threads):
+            spin_wide(n_wide)
+
+    def spinw_t():
+        fs = [probe_pool.submit(spin_wide, n_wide) for _ in range(args.threads - 1)]
+        spin_wide(n_wide)
+        for f in fs:
+            f.result()
+
     def py_ref():  # a fixed pure-Python loop: how fast this host runs the interpreter right now
         s = 0
         for k in range(1000):
@@ -290,7 +314,7 @@ def main(argv=None) -> int:
 
     rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv",
                             "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl", "ip_env_adj", "py_ref",
-                            "spin1", "spin_t", "env_after")}
+                            "spin1", "spin_t", "env_after", "spinw1", "spinw_t")}
     cpu = {k: [] for k in ("nogil", "batch1", "venv1", "env")}
     n = args.periods
     def restart_batches():
@@ -318,6 +342,8 @@ def main(argv=None) -> int:
         rows["batch1"].append(_timed(lambda: batch1.step(TB), nb, "batch1") / args.batch)
         rows["spin_t"].append(_timed(spin_t, 20))
         rows["spin1"].append(_timed(spin1, 20))
+        rows["spinw_t"].append(_timed(spinw_t, 20))
+        rows["spinw1"].append(_timed(spinw1, 20))
         # the single-env target's baseline block right before the env's (this host's speed changes
         # over seconds, the interpreter's most: py_ref), and the host reference after it
         rows["ip_env_adj"].append(_timed(ip_env, 10 * n))
@@ -389,7 +415,8 @@ def main(argv=None) -> int:
         f"{float(np.median(per['cmd_jl'] / per['batch'])):.2f}x env steps/s; "
         f"{args.threads} threads vs 1 thread: {float(np.median(per['batch1'] / per['batch'])):.2f}x "
         f"(the host's {args.threads}-thread scaling of a GIL-free arithmetic loop, same rounds: "
-        f"{float(np.median(per['spin1'] / per['spin_t'])):.2f}x)",
+        f"{float(np.median(per['spin1'] / per['spin_t'])):.2f}x latency-bound, "
+        f"{float(np.median(per['spinw1'] / per['spinw_t'])):.2f}x throughput-bound)",
         f"batched env N={args.batch} on {args.threads} threads vs the single env: "
         f"{venv_adj:.2f}x env steps/s against the single-env blocks timed right before and right after it "
         f"(target >= 1.8x) -> {'MET' if venv_adj >= 1.8 else 'NOT MET'}; "
