@@ -282,29 +282,23 @@ def main(argv=None) -> int:
     from concurrent.futures import ThreadPoolExecutor
 
     probe_pool = ThreadPoolExecutor(max(1, args.threads - 1))
-    n_spin = 300_000
+    n_spin = 300_000  # (either loop: ~1-3 ms per call)
 
-    def spin1():
-        for _ in range(args.threads):
-            spin(n_spin)
+    def on_one(f):  # the probe's work for every thread, on this thread alone
+        def run():
+            for _ in range(args.threads):
+                f(n_spin)
+        return run
 
-    def spin_t():
-        fs = [probe_pool.submit(spin, n_spin) for _ in range(args.threads - 1)]
-        spin(n_spin)
-        for f in fs:
-            f.result()
+    def on_all(f):  # the same work on ``--threads`` threads at once
+        def run():
+            fs = [probe_pool.submit(f, n_spin) for _ in range(args.threads - 1)]
+            f(n_spin)
+            for x in fs:
+                x.result()
+        return run
 
-    n_wide = 300_000
-
-    def spinw1():
-        for _ in range(args.threads):
-            spin_wide(n_wide)
-
-    def spinw_t():
-        fs = [probe_pool.submit(spin_wide, n_wide) for _ in range(args.threads - 1)]
-        spin_wide(n_wide)
-        for f in fs:
-            f.result()
+    spin1, spin_t, spinw1, spinw_t = on_one(spin), on_all(spin), on_one(spin_wide), on_all(spin_wide)
 
     def py_ref():  # a fixed pure-Python loop: how fast this host runs the interpreter right now
         s = 0
