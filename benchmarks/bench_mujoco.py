@@ -237,9 +237,9 @@ def main(argv=None) -> int:
 
 
     def nogil_part():  # what the batch's threads run without the GIL: the periods (their physics,
-        # ctrl, the read-out and the warning counts) of all N envs in one compiled call,
-        # _fast.period_chunk on the 1-thread batch's envs (the rest of MujocoBatch.step -- the
-        # checks, the envs' heading updates -- holds the GIL)
+        # ctrl, the read-out, the heading and the warning counts) of all N envs in one compiled
+        # call, _fast.period_chunk on the 1-thread batch's envs (the rest of MujocoBatch.step --
+        # the torque check, the Python around the call -- holds the GIL)
         b = batch1
         if b._items is None:  # (--python-loop: no compiled period; its per-env periods, an upper estimate)
             for i, s in enumerate(b.sims):
