@@ -9,7 +9,8 @@ env). Nobody indexes them by hand: the tables below name every field, and
   ``record(F, B, J) -> Rec`` that the fused step (:mod:`cmd_env.envs._fused`) starts with, so
   the kernels read ``s.tau_max``, ``w.tau_act[j, i]``, ``rec.reward_terms[j, 0]``;
 * :func:`views` and :func:`record_columns` give Python the same fields (numpy views);
-* :func:`result_of_source` generates the single env's ``info`` builder from :data:`INFO`.
+* :func:`result_of_source` generates the single env's ``info`` builder from :data:`INFO`,
+  :func:`vector_result_source` the vector env's (every entry with its Gymnasium mask).
 
 ``Settings`` (scalars: the dimensions, the per-core flags and constants), ``Work`` (arrays:
 per-core vectors and per-env state) and ``Rec`` (the columns of one step's records ``F``
@@ -264,3 +265,34 @@ def result_of_source(cols: dict, names: dict, task_info) -> str:
             "    b = B[i].tolist()\n"
             "    info = {" + ", ".join(items) + "}\n"
             f"    return obs[i], {col('reward')}, {col('terminated')}, {col('truncated')}, info\n")
+
+
+def vector_result_source(cols: dict, names: dict, task_info) -> str:
+    """Python source of ``vector_result(F, B, obs, m)``: a step's records as the Gymnasium vector
+    env's ``(obs, reward, terminated, truncated, info)``, ``info`` with the mask ``m`` under
+    ``"_" + key`` beside every key, in nested dicts too -- what ``CMDCore.result`` followed by
+    ``cmd_env.envs.vector._mask_info`` gives (tested), in one dict display with literal columns
+    (the batched env's hot path: those two walk the table and copy the dicts every step)."""
+    def column(field, k=None):
+        buf, a, width = cols[field]
+        if k is not None:
+            return f"{buf}[:, {a + k}]"
+        return f"{buf}[:, {a}]" if _WIDTH[field] == 1 else f"{buf}[:, {a}:{a + width}]"
+
+    items = []
+    for key, field, keys in INFO:
+        if keys is not None:
+            full = CONSTRAINT_NAMES if field in ("constraint_values", "violations") else REWARD_TERMS
+            inner = ", ".join(f"{nm!r}: {column(field, full.index(nm))}, {'_' + nm!r}: m"
+                              for nm in names.get(field, keys))
+            items.append(f"{key!r}: {{{inner}}}")
+        else:
+            items.append(f"{key!r}: {column(field)}")
+        items.append(f"{'_' + key!r}: m")
+    for key, kind, a, b in task_info:
+        items.append(f"{key!r}: F[:, {a}:{b}]" if kind == "f" else f"{key!r}: F[:, {a}].astype(np.int64)")
+        items.append(f"{'_' + key!r}: m")
+    return ("def vector_result(F, B, obs, m):\n"
+            "    info = {" + ", ".join(items) + "}\n"
+            f"    return obs, {column('reward')}.copy(), {column('terminated')}.copy(), "
+            f"{column('truncated')}.copy(), info\n")

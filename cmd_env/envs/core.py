@@ -270,6 +270,7 @@ class CMDCore:
             o += b - a
         self._active = {"constraint_values": self.constraint_spec.names, "violations": self.constraint_spec.names}
         self._result_of = _result_of_function(self._cols, self._active, self._ref_info)
+        self._vector_result = _vector_result_function(self._cols, self._active, self._ref_info)
 
         # ---- the one step path: the fused step generated from the task's kernels
         from cmd_env.envs import _fused
@@ -541,6 +542,14 @@ class CMDCore:
         :meth:`result`."""
         return self._result_of(self._F, self._B, self._obs, i)
 
+    def vector_result(self, mask: np.ndarray):
+        """:meth:`result` with Gymnasium's vector-env masks: every ``info`` key ``k`` (nested dicts'
+        keys too) gets ``mask`` under ``"_" + k`` (the one array, not copied). A function
+        generated from the same table (:func:`cmd_env.envs._layout.vector_result_source`): the
+        batched env's hot path; ``tests/envs/test_kernels.py`` checks it equals :meth:`result`
+        masked by ``cmd_env.envs.vector._mask_info``."""
+        return self._vector_result(self._F, self._B, self._obs, mask)
+
     # ------------------------------------------------------------------ pickling
     def _bind_views(self):
         """The workspace blocks as attributes (numpy views of ``_W``, ``_J``); returns them."""
@@ -551,7 +560,7 @@ class CMDCore:
 
     def __getstate__(self):
         d = self.__dict__.copy()
-        for k in ("_fused", "_result_of"):  # (a module and a generated function: made again on unpickling)
+        for k in ("_fused", "_result_of", "_vector_result"):  # (a module and generated functions: made again on unpickling)
             d.pop(k, None)
         for k in _VIEWS.values():  # (views of the workspace: bound again to the unpickled one)
             d.pop(k, None)
@@ -563,6 +572,7 @@ class CMDCore:
         self.__dict__.update(d)
         self._fused = _fused.module_for(type(self.task))
         self._result_of = _result_of_function(self._cols, self._active, self._ref_info)
+        self._vector_result = _vector_result_function(self._cols, self._active, self._ref_info)
         self._bind_views()
 
 
@@ -572,14 +582,18 @@ _VIEWS = {"lam_pinv": "lam_pinv", "delay_buf": "delay_buf", "tau_act": "tau_act"
 
 
 @functools.lru_cache(maxsize=None)
-def _compile_result_of(source: str):
-    ns = {}
-    exec(compile(source, "<cmd_env.envs._layout.result_of>", "exec"), ns)
-    return ns["result_of"]
+def _compile_generated(source: str, name: str):
+    ns = {"np": np}
+    exec(compile(source, f"<cmd_env.envs._layout.{name}>", "exec"), ns)
+    return ns[name]
 
 
 def _result_of_function(cols, active, ref_info):
-    return _compile_result_of(_L.result_of_source(cols, active, ref_info))
+    return _compile_generated(_L.result_of_source(cols, active, ref_info), "result_of")
+
+
+def _vector_result_function(cols, active, ref_info):
+    return _compile_generated(_L.vector_result_source(cols, active, ref_info), "vector_result")
 
 
 _V_RANGES = (("v_x", V_LIMIT), ("v_y", V_LIMIT), ("phi_dot", W_LIMIT), ("theta_p_dot", W_LIMIT))

@@ -180,21 +180,23 @@ class CMDVectorEnv(VectorEnv):
         if self._needs_reset:
             raise ResetNeeded("step() before reset(): call reset() first")
         a = check_batched_action(actions, self.num_envs, self.core.action_dim, self.config.action_mode)
-        obs, rew, term, trunc, info = self.core.step(a)
         n = self.num_envs
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            idx = np.nonzero(self._autoreset)[0]
+            self.core.advance(a)
             stepped = ~self._autoreset
-            out_info = _mask_info(info, stepped)
-            if idx.size:
+            stepped.flags.writeable = False  # (every info mask is this one array: see _mask_info)
+            obs, rew, term, trunc, out_info = self.core.vector_result(stepped)
+            if not stepped.all():
+                idx = np.flatnonzero(self._autoreset)
                 obs[idx] = self.core.reset(idx, self._seeder.keys_for_autoreset(idx))
                 rew[idx] = 0.0
                 term[idx] = False
                 trunc[idx] = False
-                out_info["t"] = np.where(stepped, info["t"], 0.0)
+                out_info["t"] = np.where(stepped, out_info["t"], 0.0)
                 out_info["_t"] = np.ones(n, dtype=bool)
             self._autoreset = term | trunc
         else:  # SAME_STEP
+            obs, rew, term, trunc, info = self.core.step(a)
             done = term | trunc
             idx = np.nonzero(done)[0]
             out_info = _mask_info(info, ~done)

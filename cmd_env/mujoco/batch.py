@@ -47,7 +47,8 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
+import threading
+from queue import SimpleQueue
 
 import mujoco
 import numpy as np
@@ -87,6 +88,76 @@ def _torque_flags(tau, tmax, clipped) -> bool:
             c = c or abs(tau[i, k]) > tmax[i]
         clipped[i] = c
     return True
+
+
+class _Job:
+    """One call run by a :class:`_Workers` thread: :meth:`result` waits for it and returns its
+    value or raises its exception."""
+
+    __slots__ = ("_done", "value", "error")
+
+    def __init__(self):
+        self._done = threading.Lock()
+        self._done.acquire()  # (released by the worker when the call has returned or raised)
+        self.value = self.error = None
+
+    def result(self):
+        interrupted = None
+        while True:  # (a KeyboardInterrupt here waits for the call all the same, then is raised:
+            try:  # no worker is left inside MuJoCo once a step has returned or raised)
+                self._done.acquire()
+                break
+            except BaseException as e:  # noqa: BLE001
+                interrupted = e
+        self._done.release()
+        if interrupted is not None:
+            raise interrupted
+        if self.error is not None:
+            raise self.error
+        return self.value
+
+
+class _Workers:
+    """``n`` persistent worker threads, each with its own job queue: what ``MujocoBatch`` runs
+    its other threads' share of a step on. A submit is a queue put and a lock: the
+    ``ThreadPoolExecutor`` it replaces took 27-60 us per submit in the batched env's step
+    (measured there, on cold caches: its future, locks and thread-count check), and the step
+    of ``make_vec(..., num_envs=16)`` on 2 threads took 0.977-0.985x the time with these
+    (paired, in one process). Daemon threads: one waiting on its queue holds nothing, and a
+    step always waits for its jobs."""
+
+    def __init__(self, n: int):
+        self._queues = [SimpleQueue() for _ in range(n)]
+        self._threads = [threading.Thread(target=self._run, args=(q,), daemon=True, name=f"MujocoBatch-{k + 1}")
+                         for k, q in enumerate(self._queues)]
+        for t in self._threads:
+            t.start()
+
+    @staticmethod
+    def _run(q):
+        while True:
+            job = q.get()
+            if job is None:
+                return
+            box, fn, args = job
+            try:
+                box.value = fn(*args)
+            except BaseException as e:  # noqa: BLE001 - (handed to the waiter: _Job.result)
+                box.error = e
+            finally:
+                box._done.release()
+
+    def submit(self, k: int, fn, *args) -> _Job:
+        """Run ``fn(*args)`` on worker ``k`` (after the jobs queued on it before)."""
+        box = _Job()
+        self._queues[k].put((box, fn, args))
+        return box
+
+    def shutdown(self):
+        for q in self._queues:
+            q.put(None)
+        for t in self._threads:
+            t.join()
 
 
 class MujocoBatch:
@@ -171,7 +242,8 @@ class MujocoBatch:
 
     def _start_pool(self):
         # n_threads - 1 workers: the calling thread is the n-th (see step)
-        self._pool = ThreadPoolExecutor(self.n_threads - 1) if self.n_threads > 1 else None
+        self._pool = _Workers(self.n_threads - 1) if self.n_threads > 1 else None
+        self._pool_pid = os.getpid()
 
     def _init_readout(self):
         """The end-of-period read-out: state (P, V), ``state_derivative`` rows (D),
@@ -327,6 +399,8 @@ class MujocoBatch:
         if not _torque_flags(tau, self._tmax, clipped):
             raise StateShapeError("tau contains NaN or inf")
         self._some_bad = False  # (every env's _bad is written by its period: set if one is True)
+        if self._pool is not None and self._pool_pid != os.getpid():  # (a forked child: no workers)
+            self._start_pool()
         if self._items is not None:
             self._step_chunked(np.ascontiguousarray(tau), clipped)
         elif self._pool is None:
@@ -336,7 +410,7 @@ class MujocoBatch:
             # the workers and this thread take the next env from ``todo`` until none is left
             # (dynamic: an env's period costs more or less with its contacts, so fixed chunks
             # would leave a thread idle; this thread works instead of waiting for a wake-up)
-            futures = [self._pool.submit(self._advance, todo, tau, clipped) for _ in range(self.n_threads - 1)]
+            futures = [self._pool.submit(k, self._advance, todo, tau, clipped) for k in range(self.n_threads - 1)]
             try:
                 self._advance(todo, tau, clipped)
             finally:
@@ -363,17 +437,16 @@ class MujocoBatch:
                         return self._advance(range(self.n_envs), tau, clipped)
                     objs[i] = it
         P, V, D, E, res, n_sub = self._P, self._V, self._D, self._E, self._res, self.n_sub
-        bad, counter = self._bad, self._counter
+        bad, counter, pool = self._bad, self._counter, self._pool
         counter.fill(0)
-        nt = self.n_threads if self._pool is not None else 1
+        nt = self.n_threads if pool is not None else 1
         args = (items, counter, tau, n_sub, P, V, D, E, res, bad)
-        futures = [] if self._pool is None else [self._pool.submit(_fast.period_chunk, *args, t, nt)
-                                                 for t in range(1, nt)]
+        jobs = [] if pool is None else [pool.submit(t - 1, _fast.period_chunk, *args, t, nt) for t in range(1, nt)]
         try:
             _fast.period_chunk(*args, 0, nt)
         finally:
-            for f in futures:
-                f.result()
+            for job in jobs:
+                job.result()
         # (the headings and the blow-up flags were set in the compiled periods, the envs'
         # last_clipped by the torque check: no per-env Python work here unless an env's contacts
         # were not covered by its views -- then the rest of its period in Python)
@@ -442,7 +515,7 @@ class MujocoBatch:
         d["_data"] = [{k: np.array(getattr(s.data, k)) for k in _DATA_FIELDS} for s in self.sims]
         d["_phi"] = [s._phi for s in self.sims]
         for k in ("sims", "_pool", "_renderer", "_P", "_V", "_D", "_E", "_stale", "_tmax", "_clipped", "_items",
-                  "_item_objs", "_counter", "_res", "_dirty"):
+                  "_item_objs", "_counter", "_res", "_dirty", "_pool_pid"):
             d.pop(k, None)
         return d
 
@@ -488,5 +561,5 @@ class MujocoBatch:
     def close(self):
         self.close_renderer()
         if self._pool is not None:
-            self._pool.shutdown(wait=True)
+            self._pool.shutdown()
             self._pool = None

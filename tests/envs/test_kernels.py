@@ -6,6 +6,8 @@
 * an action of any real dtype against the same numbers cast to float64 (``check_action``);
 * ``CMDCore.result_of(i)`` (generated from the layout table) against row ``i`` of
   ``CMDCore.result()`` (read through the table), values, keys and Python types;
+* ``CMDCore.vector_result(mask)`` (generated) against ``result()`` masked by the vector env's
+  ``_mask_info`` (keys in order, values bit for bit, one mask array);
 * the generated ``unpack``/``record`` against the Python reading of the same layout table;
 * splitmix64 against the published test vectors of Vigna's ``splitmix64.c``, and
   ``rng.uniform`` / ``rng.derive`` against a numpy re-implementation of their docstrings;
@@ -172,6 +174,46 @@ def test_result_of_is_row_i_of_result(task, action_mode, robust):
             episode += 1
             core.reset(done, np.full(done.size, episode, dtype=np.uint64))
     assert seen_done
+    venv.close()
+
+
+def _same_masked(got, want, mask, where):
+    assert list(got) == list(want), where  # (the same keys in the same order, masks included)
+    for key, w in want.items():
+        g = got[key]
+        if key.startswith("_"):
+            assert g is mask and _same_bits(w, mask), (where, key)
+        elif isinstance(w, dict):
+            _same_masked(g, w, mask, f"{where} {key}")
+        else:
+            assert type(g) is np.ndarray and g.dtype == w.dtype and _same_bits(g, w), (where, key)
+
+
+@pytest.mark.parametrize("env_id,action_mode", [("Balance-v0", "torque"), ("Position-v0", "w"),
+                                                ("Trajectory-v0", "u"), ("BodyVelocity-MuJoCo-v0", "torque")])
+def test_vector_result_is_result_with_the_vector_masks(env_id, action_mode):
+    """The batched env's generated builder against the table-reading ``result()`` and the
+    Gymnasium mask helper it replaces in ``CMDVectorEnv.step`` (the MuJoCo env: the roll and
+    lift-off constraints in its dicts, so other active names)."""
+    from cmd_env.envs.vector import _mask_info
+
+    venv = gym.make_vec(f"cmd_env/{env_id}", num_envs=3, vectorization_mode="vector_entry_point",
+                        max_episode_steps=12, action_mode=action_mode)
+    core = venv.unwrapped.core
+    core.reset(np.arange(3), np.array([5, 6, 7], dtype=np.uint64))
+    gen = np.random.default_rng(4)
+    for k in range(4):
+        core.advance(gen.uniform(-1.0, 1.0, (3, core.action_dim)))
+        mask = np.array([True, k % 2 == 0, False])
+        mask.flags.writeable = False
+        obs, rew, term, trunc, info = core.result()
+        want = _mask_info(info, mask)
+        g_obs, g_rew, g_term, g_trunc, got = core.vector_result(mask)
+        _same_masked(got, want, mask, f"step {k}")
+        assert g_obs is obs
+        for g, w in ((g_rew, rew), (g_term, term), (g_trunc, trunc)):
+            assert g.dtype == w.dtype and _same_bits(g, w), k
+            assert not np.shares_memory(g, core._F) and not np.shares_memory(g, core._B), k  # (fresh copies)
     venv.close()
 
 

@@ -197,3 +197,56 @@ def test_each_envs_last_clipped_is_its_rows_clip_flag_through_steps_new_params_a
     assert s.last_clipped and b._clipped[0]
     b.close()
     c.close()
+
+
+def _step_in_child(b, tau, conn):
+    conn.send(b.step(tau)[0])
+    conn.close()
+
+
+def test_a_forked_child_steps_its_copy_of_a_threaded_batch_on_new_workers():
+    """A batch made before a fork (``multiprocessing``'s fork start, which SB3's
+    ``SubprocVecEnv`` may use) is stepped in the child on workers started there: the child has
+    none of the parent's threads, so a step queued to them would wait forever. The child's rows
+    equal the parent's for the same torques (the parent still steps on its own workers)."""
+    import multiprocessing as mp
+
+    from cmd_env.model.params import CMDParams
+
+    b = MujocoBatch(CMDParams.paper(), 3, 0.01, n_threads=2)
+    b.reset_state(np.arange(3), np.zeros((3, 4)), np.array([[0.3, 0, 0, 0], [0, 0.3, 0.5, 0], [0.2, 0.2, 0.2, 0]]))
+    tau = np.array([[0.3, -0.2, 0.1, 0.4], [-0.3, 0.2, 0.5, -0.1], [0.1, 0.1, -0.1, -0.1]])
+    b.step(tau)  # (the parent's workers have run)
+    parent_workers = b._pool
+    ctx = mp.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    child = ctx.Process(target=_step_in_child, args=(b, tau, send))
+    child.start()
+    send.close()
+    finished = recv.poll(120)
+    if not finished:
+        child.kill()  # (waiting on workers it does not have)
+        child.join()
+    assert finished, "the forked child's step did not finish"
+    got = recv.recv()
+    child.join(30)
+    assert child.exitcode == 0
+    np.testing.assert_array_equal(got, b.step(tau)[0])
+    assert b._pool is parent_workers  # (the parent keeps its workers)
+    b.close()
+
+
+def test_the_workers_hand_a_jobs_exception_to_its_waiter():
+    from cmd_env.mujoco.batch import _Workers
+
+    w = _Workers(2)
+    try:
+        ok = w.submit(1, divmod, 7, 2)
+        bad = w.submit(0, divmod, 1, 0)
+        assert ok.result() == (3, 1)
+        with pytest.raises(ZeroDivisionError):
+            bad.result()
+        assert w.submit(0, pow, 2, 5).result() == 32  # (the worker goes on after a failed job)
+    finally:
+        w.shutdown()
+    assert not any(t.is_alive() for t in w._threads)
