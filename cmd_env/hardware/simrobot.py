@@ -10,7 +10,11 @@
    robot-side watchdog);
 2. advances the physics one period with that torque held (zero-order hold): analytic backend
    ``cmd_env.model.rk4_step`` (``substeps`` RK4 steps), MuJoCo backend
-   ``cmd_env.mujoco.sim.MujocoCMD.step`` (physics step ``period / ceil(period / 2 ms)``);
+   ``cmd_env.mujoco.sim.MujocoCMD.step`` on the model the envs' MuJoCo backend steps
+   (``cmd_env.mujoco.batch.ENV_DEFAULT_OPTIONS``: the benchmark model, here with its
+   accelerometer for the IMU, which changes no trajectory), physics step ``period /
+   ceil(period / 1 ms)`` (the envs' 1 ms wherever the period is a multiple of it: at 100, 200,
+   500 or 1000 Hz a robot log is simulated as the env's ``backend="mujoco"`` episodes are);
 3. measures: IMU gyro and accelerometer in the pendulum frame and the wheel encoders relative
    to the body (see :mod:`cmd_env.hardware.protocol`), plus white noise (``*_noise``, std per
    sample) and a constant bias (``gyro_bias``, ``accel_bias``); encoder angles quantised to
@@ -152,11 +156,14 @@ class _AnalyticPlant:
 
 class _MujocoPlant:
     def __init__(self, params, cfg):
+        from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS
         from cmd_env.mujoco.sim import MujocoCMD
 
         period = 1.0 / cfg.rate_hz
-        self.n = max(1, int(math.ceil(period / 0.002 - 1e-9)))
-        self.sim = MujocoCMD(params, timestep=period / self.n)
+        self.n = max(1, int(math.ceil(period / 0.001 - 1e-9)))
+        # the envs' MuJoCo model (the benchmark model; the robot measures through its IMU sensor)
+        self.sim = MujocoCMD(params, timestep=period / self.n,
+                             **{**ENV_DEFAULT_OPTIONS, "accelerometer_sensor": True})
         self.sim.set_state(np.array(cfg.p0, float), np.array(cfg.v0, float))
 
     def step(self, tau, dt):
@@ -190,14 +197,18 @@ class SimRobot:
                           max_abs_tau=0.0, fell_at=None, fell_while_running=False, max_abs_theta_p_running=0.0)
 
     def _warm_up(self):
-        """One step and one measurement of a copy of the plant: compiles the numba kernels
-        (seconds after an edit of cmd_env) before the real-time loop starts."""
+        """One step and one measurement of a second plant like this one: compiles the numba
+        kernels (seconds after an edit of cmd_env, ~1 min for the MuJoCo model's compiled
+        period) before the real-time loop starts, so the loop's first ticks do not overrun."""
         import copy
 
-        plant = copy.deepcopy(self.plant) if self.cfg.backend == "analytic" else None
-        if plant is not None:
-            plant.step(np.zeros(self.n_w), self.period)
-            plant.sensors()
+        if self.cfg.backend == "analytic":
+            plant = copy.deepcopy(self.plant)
+        else:  # (a MuJoCo model is built afresh: same kernels, this plant's state untouched)
+            plant = _MujocoPlant(self.params, self.cfg)
+        plant.step(np.zeros(self.n_w), self.period)
+        plant.sensors()
+        plant.state()
 
     def _delay(self):
         c = self.cfg

@@ -64,10 +64,14 @@ def _scenario():
                     init_v=(0.0, 0.0, 0.0, 0.0))
 
 
-def _scenario_delayed(delay):
+def _scenario_delayed(delay, period):
+    """The scenario with ``delay`` periods of actuator delay (``robustness.action_delay`` is in
+    seconds: ``delay * period``)."""
     import dataclasses
 
-    return dataclasses.replace(_scenario(), env={"robustness": {"action_delay": delay}}) if delay else _scenario()
+    if not delay:
+        return _scenario()
+    return dataclasses.replace(_scenario(), env={"robustness": {"action_delay": delay * period}})
 
 
 def _in_process(bundle, delay=0):
@@ -78,8 +82,8 @@ def _in_process(bundle, delay=0):
 
     suite = load("standard")
     ts = suite.task("BodyVelocity")
-    rec, _ = run_scenario(bundle_entry(str(bundle)), _scenario_delayed(delay), ts.tracking_scale, suite.grid_dt,
-                          "analytic")
+    entry = bundle_entry(str(bundle))
+    rec, _ = run_scenario(entry, _scenario_delayed(delay, entry.dt), ts.tracking_scale, suite.grid_dt, "analytic")
     return rec["metrics"]
 
 
