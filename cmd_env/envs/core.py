@@ -38,10 +38,10 @@ import difflib
 import functools
 
 import math
-import sys
 
 import numpy as np
 
+from cmd_env._notice import CompileNotice as _CompileNotice  # (the env core's first reset and step)
 from cmd_env.envs import _kernels as _k
 from cmd_env.envs import _layout as _L
 from cmd_env.envs import rng
@@ -81,42 +81,6 @@ def _kernel_ready(a) -> bool:
     return a.dtype in _KERNEL_DTYPES and f.c_contiguous and f.writeable
 
 
-class _CompileNotice:
-    """A line on stderr when a compiled call of this process takes more than ``after`` s
-    (numba compiling the env kernels on first use: ~50 s after an install or an edit), and
-    one when it is done. Used around the first reset and the first step of each core class
-    path; costs one bool test afterwards."""
-
-    seen: set = set()
-
-    def __init__(self, what: str, after: float = 2.0):
-        self.what, self.after = what, after
-
-    def __enter__(self):
-        import threading
-        import time
-
-        self.t0 = time.perf_counter()
-        self.shown = False
-
-        def show():
-            self.shown = True
-            print(f"cmd_env: compiling the environment kernels ({self.what}; first use after an install or an "
-                  "edit, up to ~1 min; cached afterwards) ...", file=sys.stderr, flush=True)
-
-        self.timer = threading.Timer(self.after, show)
-        self.timer.daemon = True
-        self.timer.start()
-        return self
-
-    def __exit__(self, *exc):
-        import time
-
-        self.timer.cancel()
-        _CompileNotice.seen.add(self.what)
-        if self.shown:
-            print(f"cmd_env: compiled in {time.perf_counter() - self.t0:.0f} s", file=sys.stderr, flush=True)
-        return False
 # sensor channel -> index in the 8-vector (theta_p, theta_p_dot, v_x, v_y, phi_dot, x, y, phi)
 _CHANNELS = {"theta_p": [0], "theta_p_dot": [1], "v_x": [2], "v_y": [3], "phi_dot": [4], "pose": [5, 6, 7]}
 
@@ -278,6 +242,7 @@ class CMDCore:
         self._fused = _fused.module_for(task_cls)
         self._notice_step = f"step of {task_cls.name}"  # (the compile notice, once per task and process)
         self._notice_reset = f"reset of {task_cls.name}"
+        self._notice_tail = f"step of {task_cls.name} after a MuJoCo step"
         self._fused_physics = self.backend.fused_step  # the analytic RK4 runs inside the step
 
         # ---- per-env state (besides the workspace)
@@ -452,7 +417,11 @@ class CMDCore:
             p0, v0, p, v, D, E, self._tipped[:] = self.backend.step_rows(self.tau_act)
             if not self._extra:
                 E = D
-            self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, D, E, obs, F, B)
+            if self._notice_tail in _CompileNotice.seen:  # (the hot path: no wrapper call)
+                self._fused.tail(self._W, self._J, self.task.R, p0, v0, p, v, D, E, obs, F, B)
+            else:
+                self._compiled(self._notice_tail, self._fused.tail, self._W, self._J, self.task.R, p0, v0, p, v,
+                               D, E, obs, F, B)
         self._F, self._B, self._obs = F, B, obs
 
     @staticmethod

@@ -58,6 +58,7 @@ from cmd_env.model._fast import jit
 from cmd_env.model.params import CMDParams
 from cmd_env.mujoco import _fast
 from cmd_env.mujoco.builder import BENCHMARK_MODEL
+from cmd_env.mujoco import sim as _sim
 from cmd_env.mujoco.sim import MujocoCMD
 
 #: options the envs' MuJoCo backends default to (any of them can be overridden through the env's
@@ -423,6 +424,9 @@ class MujocoBatch:
         each env's heading and blow-up flag are set in that call), then, for an env whose
         contacts the views did not cover, the rest of its period in Python
         (:meth:`MujocoCMD._period_rest`) -- the same data and rows as :meth:`_advance` (tested)."""
+        if "batch" in _sim._FIRST_CALLS:
+            with _sim._first_call("batch"):
+                return self._step_chunked(tau, clipped)
         sims, items, objs = self.sims, self._items, self._item_objs
         if self._dirty[0]:  # (some env's pack or contact binding changed: MujocoCMD._drop_ci)
             self._dirty[0] = False

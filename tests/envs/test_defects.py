@@ -198,6 +198,26 @@ def test_rl_zoo3_finds_the_ids():
     assert r.returncode == 0, r.stderr
 
 
+@pytest.mark.slow
+def test_first_mujoco_reset_and_steps_say_they_compile(tmp_path):
+    """A fresh numba cache (what an install or an edit of cmd_env leaves): the first MuJoCo
+    reset compiles the MuJoCo kernels for ~20-30 s and the first steps for ~15 s more. Each
+    such call prints the compile notice instead of staying silent: the single env's reset,
+    control period and the step after it, and the vector env's batched step."""
+    code = ("import numpy as np, gymnasium as gym, cmd_env.envs\n"
+            "e = gym.make('cmd_env/BodyVelocity-MuJoCo-v0'); e.reset(seed=0)\n"
+            "e.step(np.zeros(e.action_space.shape, np.float32))\n"
+            "v = gym.make_vec('cmd_env/BodyVelocity-MuJoCo-v0', num_envs=2, vectorization_mode='vector_entry_point')\n"
+            "v.reset(seed=0); v.step(np.zeros(v.action_space.shape, np.float32))\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    for what in ("reset of a MuJoCo model", "control period of a MuJoCo model",
+                 "step of BodyVelocity after a MuJoCo step"):
+        assert f"({what}; first use after an install" in r.stderr, (what, r.stderr)
+    assert r.stderr.count("compiled in") >= 4, r.stderr
+
+
 def test_compile_notice_on_slow_first_calls(capfd):
     from cmd_env.envs.core import _CompileNotice
 
