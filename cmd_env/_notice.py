@@ -3,11 +3,16 @@
 Used by the env core (its first reset and step per task) and by the MuJoCo models (their first
 reset, period and physics steps, :mod:`cmd_env.mujoco.sim`): after an install or an edit of
 ``cmd_env`` those compile for seconds to a minute, and a silent minute looks like a hang.
+``CMD_BENCH_COMPILE_NOTICE_AFTER`` (seconds, default 2) sets how long a first call runs before
+its notice is shown.
 """
 
 from __future__ import annotations
 
+import os
 import sys
+
+_AFTER = float(os.environ.get("CMD_BENCH_COMPILE_NOTICE_AFTER", "2.0"))
 
 
 class CompileNotice:
@@ -17,8 +22,8 @@ class CompileNotice:
 
     seen: set = set()
 
-    def __init__(self, what: str, after: float = 2.0, kernels: str = "the environment kernels"):
-        self.what, self.after, self.kernels = what, after, kernels
+    def __init__(self, what: str, after: float | None = None, kernels: str = "the environment kernels"):
+        self.what, self.after, self.kernels = what, _AFTER if after is None else after, kernels
 
     def __enter__(self):
         import threading

@@ -48,6 +48,7 @@ from __future__ import annotations
 import math
 import os
 import threading
+import weakref
 from queue import SimpleQueue
 
 import mujoco
@@ -95,27 +96,41 @@ class _Job:
     """One call run by a :class:`_Workers` thread: :meth:`result` waits for it and returns its
     value or raises its exception."""
 
-    __slots__ = ("_done", "value", "error")
+    __slots__ = ("_done", "finished", "value", "error")
 
     def __init__(self):
         self._done = threading.Lock()
         self._done.acquire()  # (released by the worker when the call has returned or raised)
+        self.finished = False  # (set by the worker before that release)
         self.value = self.error = None
 
     def result(self):
         interrupted = None
-        while True:  # (a KeyboardInterrupt here waits for the call all the same, then is raised:
-            try:  # no worker is left inside MuJoCo once a step has returned or raised)
+        while not self.finished:  # (a KeyboardInterrupt here waits for the call all the same, then
+            try:  # is raised; an interrupt right after the acquire finds the job finished)
                 self._done.acquire()
-                break
+                self._done.release()
             except BaseException as e:  # noqa: BLE001
                 interrupted = e
-        self._done.release()
         if interrupted is not None:
             raise interrupted
         if self.error is not None:
             raise self.error
         return self.value
+
+
+def _wait_all(jobs):
+    """Wait for every job, then raise the first one's exception, if any: no worker is left in
+    its call when a step returns or raises."""
+    first = None
+    for job in jobs:
+        try:
+            job.result()
+        except BaseException as e:  # noqa: BLE001
+            if first is None:
+                first = e
+    if first is not None:
+        raise first
 
 
 class _Workers:
@@ -124,8 +139,9 @@ class _Workers:
     ``ThreadPoolExecutor`` it replaces took 27-60 us per submit in the batched env's step
     (measured there, on cold caches: its future, locks and thread-count check), and the step
     of ``make_vec(..., num_envs=16)`` on 2 threads took 0.977-0.985x the time with these
-    (paired, in one process). Daemon threads: one waiting on its queue holds nothing, and a
-    step always waits for its jobs."""
+    (paired, in one process). Daemon threads that hold no reference to the batch between jobs;
+    they stop on :meth:`shutdown`, when this object is collected (a batch dropped without
+    ``close``) and at exit."""
 
     def __init__(self, n: int):
         self._queues = [SimpleQueue() for _ in range(n)]
@@ -133,6 +149,12 @@ class _Workers:
                          for k, q in enumerate(self._queues)]
         for t in self._threads:
             t.start()
+        self._stop = weakref.finalize(self, _Workers._stop_queues, self._queues)
+
+    @staticmethod
+    def _stop_queues(queues):
+        for q in queues:
+            q.put(None)
 
     @staticmethod
     def _run(q):
@@ -146,7 +168,9 @@ class _Workers:
             except BaseException as e:  # noqa: BLE001 - (handed to the waiter: _Job.result)
                 box.error = e
             finally:
+                box.finished = True
                 box._done.release()
+            del job, box, fn, args  # (nothing of the batch kept while waiting for the next job)
 
     def submit(self, k: int, fn, *args) -> _Job:
         """Run ``fn(*args)`` on worker ``k`` (after the jobs queued on it before)."""
@@ -155,8 +179,7 @@ class _Workers:
         return box
 
     def shutdown(self):
-        for q in self._queues:
-            q.put(None)
+        self._stop()  # (once: a second call does nothing)
         for t in self._threads:
             t.join()
 
@@ -415,8 +438,7 @@ class MujocoBatch:
             try:
                 self._advance(todo, tau, clipped)
             finally:
-                for f in futures:
-                    f.result()
+                _wait_all(futures)
 
     def _step_chunked(self, tau, clipped):
         """:meth:`_step_all`'s periods as one :func:`~cmd_env.mujoco._fast.period_chunk` call per
@@ -449,8 +471,7 @@ class MujocoBatch:
         try:
             _fast.period_chunk(*args, 0, nt)
         finally:
-            for job in jobs:
-                job.result()
+            _wait_all(jobs)
         # (the headings and the blow-up flags were set in the compiled periods, the envs'
         # last_clipped by the torque check: no per-env Python work here unless an env's contacts
         # were not covered by its views -- then the rest of its period in Python)

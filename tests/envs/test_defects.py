@@ -209,11 +209,12 @@ def test_first_mujoco_reset_and_steps_say_they_compile(tmp_path):
             "e.step(np.zeros(e.action_space.shape, np.float32))\n"
             "v = gym.make_vec('cmd_env/BodyVelocity-MuJoCo-v0', num_envs=2, vectorization_mode='vector_entry_point')\n"
             "v.reset(seed=0); v.step(np.zeros(v.action_space.shape, np.float32))\n")
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    # (every first call that compiles for more than 0.2 s announces itself: the batch step's ~2 s too)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), CMD_BENCH_COMPILE_NOTICE_AFTER="0.2")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr
     for what in ("reset of a MuJoCo model", "control period of a MuJoCo model",
-                 "step of BodyVelocity after a MuJoCo step"):
+                 "step of BodyVelocity after a MuJoCo step", "step of a MuJoCo batch"):
         assert f"({what}; first use after an install" in r.stderr, (what, r.stderr)
     assert r.stderr.count("compiled in") >= 4, r.stderr
 

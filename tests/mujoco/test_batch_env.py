@@ -250,3 +250,47 @@ def test_the_workers_hand_a_jobs_exception_to_its_waiter():
     finally:
         w.shutdown()
     assert not any(t.is_alive() for t in w._threads)
+
+
+def test_a_dropped_batch_is_collected_and_its_workers_stop():
+    """A batch dropped without ``close()`` (the per-env path, whose jobs are the batch's bound
+    method) is garbage-collected, and its worker threads end: between jobs a worker holds
+    nothing of the batch, and the collected pool stops its queues."""
+    import gc
+    import weakref
+
+    from cmd_env.model.params import CMDParams
+
+    b = MujocoBatch(CMDParams.paper(), 3, 0.01, n_threads=2)
+    b._items = None  # (the per-env path: a worker runs b._advance)
+    b.reset_state(np.arange(3), np.zeros((3, 4)), np.zeros((3, 4)))
+    b.step(np.zeros((3, b.n_w)))
+    threads, ref = b._pool._threads, weakref.ref(b)
+    del b
+    gc.collect()
+    assert ref() is None
+    for t in threads:
+        t.join(10)
+        assert not t.is_alive()
+
+
+def test_a_step_waits_for_every_worker_before_raising():
+    """``_wait_all``: the first job's exception is raised only after every job has finished (no
+    worker is left in its call when a step raises)."""
+    import time
+
+    from cmd_env.mujoco.batch import _wait_all, _Workers
+
+    def slow():
+        time.sleep(0.3)
+        return "slow"
+
+    w = _Workers(2)
+    try:
+        jobs = [w.submit(0, divmod, 1, 0), w.submit(1, slow)]
+        with pytest.raises(ZeroDivisionError):
+            _wait_all(jobs)
+        assert jobs[1].finished and jobs[1].value == "slow"
+    finally:
+        w.shutdown()
+        w.shutdown()  # (a second shutdown does nothing)
