@@ -18,7 +18,9 @@ _AFTER = float(os.environ.get("CMD_BENCH_COMPILE_NOTICE_AFTER", "2.0"))
 class CompileNotice:
     """A line on stderr when a compiled call of this process takes more than ``after`` s
     (numba compiling ``kernels`` on first use: ~50 s after an install or an edit), and one when
-    it is done. Costs one bool test afterwards where the caller checks :attr:`seen` first."""
+    it is done. ``what`` joins :attr:`seen` when the call starts, so a caller that checks
+    :attr:`seen` first pays one set lookup afterwards, and a call made again from inside the
+    first one (the MuJoCo models re-enter their own method) runs without a second notice."""
 
     seen: set = set()
 
@@ -29,6 +31,7 @@ class CompileNotice:
         import threading
         import time
 
+        CompileNotice.seen.add(self.what)
         self.t0 = time.perf_counter()
         self.shown = False
 
@@ -46,7 +49,6 @@ class CompileNotice:
         import time
 
         self.timer.cancel()
-        CompileNotice.seen.add(self.what)
         if self.shown:
             print(f"cmd_env: compiled in {time.perf_counter() - self.t0:.0f} s", file=sys.stderr, flush=True)
         return False

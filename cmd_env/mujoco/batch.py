@@ -446,8 +446,8 @@ class MujocoBatch:
         each env's heading and blow-up flag are set in that call), then, for an env whose
         contacts the views did not cover, the rest of its period in Python
         (:meth:`MujocoCMD._period_rest`) -- the same data and rows as :meth:`_advance` (tested)."""
-        if "batch" in _sim._FIRST_CALLS:
-            with _sim._first_call("batch"):
+        if _sim._BATCH not in _sim._SEEN:
+            with _sim._notice(_sim._BATCH):
                 return self._step_chunked(tau, clipped)
         sims, items, objs = self.sims, self._items, self._item_objs
         if self._dirty[0]:  # (some env's pack or contact binding changed: MujocoCMD._drop_ci)

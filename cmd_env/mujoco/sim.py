@@ -10,6 +10,7 @@ Non-finite torques raise :class:`StateShapeError`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -44,17 +45,17 @@ _read_rows = _fast.read_rows_arith  # (the read-out's arithmetic: cmd_env/mujoco
 
 
 #: the entry points whose first call in a process may compile the MuJoCo kernels (numba, cached
-#: on disk: ~30-50 s after an install or an edit of cmd_env, ~0.1 s to load afterwards); each is
-#: taken out on its first call, which runs under a :class:`~cmd_env._notice.CompileNotice`, so a
-#: first reset or step that compiles says so instead of looking like a hang. A set membership
-#: test per call afterwards.
-_FIRST_CALLS = {"reset": "reset of a MuJoCo model", "advance": "physics steps of a MuJoCo model",
-                "period": "control period of a MuJoCo model", "batch": "step of a MuJoCo batch"}
+#: on disk: ~30-50 s after an install or an edit of cmd_env, ~0.1 s to load afterwards): that
+#: call runs under a :class:`~cmd_env._notice.CompileNotice`, so a first reset or step that
+#: compiles says so instead of looking like a hang; a set lookup per call afterwards
+_RESET, _ADVANCE = "reset of a MuJoCo model", "physics steps of a MuJoCo model"
+_PERIOD, _BATCH = "control period of a MuJoCo model", "step of a MuJoCo batch"
+_SEEN = CompileNotice.seen
+_NO_NOTICE = contextlib.nullcontext()
 
 
-def _first_call(name: str) -> CompileNotice:
-    """Take ``name`` out of :data:`_FIRST_CALLS`; the notice to run its first call under."""
-    return CompileNotice(_FIRST_CALLS.pop(name, name), kernels="the MuJoCo kernels")
+def _notice(what: str) -> CompileNotice:
+    return CompileNotice(what, kernels="the MuJoCo kernels")
 
 
 class MujocoCMD:
@@ -251,10 +252,7 @@ class MujocoCMD:
             pack = self._jl_pack
             if pack is None:
                 pack = self._jointless_pack()
-            if "reset" in _FIRST_CALLS:  # (the first reset of a process: it may compile the kernel)
-                with _first_call("reset"):
-                    k = _fast.advance_jointless_packed(pack, 0, *self._kernel_views(), True, True, *rows)
-            else:
+            with _NO_NOTICE if _RESET in _SEEN else _notice(_RESET):  # (a first reset may compile it)
                 k = _fast.advance_jointless_packed(pack, 0, *self._kernel_views(), True, True, *rows)
             if k >= 0:
                 return
@@ -306,8 +304,8 @@ class MujocoCMD:
         :meth:`step` and the batched backend's threads run. ``finish=True``: then
         :meth:`finish_period` too (the envs' control period) -- with the compiled period inside
         the same GIL-free call, otherwise after it; the same calls in the same order either way."""
-        if "advance" in _FIRST_CALLS:
-            with _first_call("advance"):
+        if _ADVANCE not in _SEEN:
+            with _notice(_ADVANCE):
                 return self.advance(n_substeps, finish)
         m, d = self.model, self.data
         if self._jointless and self._compiled and self._current:  # (the kernel keeps _ru itself)
@@ -714,8 +712,8 @@ class MujocoCMD:
         threads run per env: the same data and rows bit for bit as those calls (tested), with
         fewer Python calls while holding the GIL. No checks (:meth:`step` checks; the batch
         checks its torques)."""
-        if "period" in _FIRST_CALLS:
-            with _first_call("period"):
+        if _PERIOD not in _SEEN:
+            with _notice(_PERIOD):
                 return self.period(tau, n_substeps, i, P, V, D, E)
         if self._period_packed:  # (ctrl, the warning counts, the period and its read-out: one call)
             pack = self._jl_pack
