@@ -22,8 +22,8 @@ from cmd_env.errors import ParameterError, StateShapeError
 from cmd_env.model.params import CMDParams
 from cmd_env.model.validation import check_last_dim
 from cmd_env.mujoco import _fast
-from cmd_env.mujoco.bridge import (body_frame_acceleration, qpos_qvel_to_state, roll_from_qpos,
-                                   set_analytic_pose, state_to_qpos_qvel)
+from cmd_env.mujoco.bridge import (_axle_height, _pitch_from_qpos, body_frame_acceleration, qpos_qvel_to_state,
+                                   roll_from_qpos, set_analytic_pose, state_to_qpos_qvel)
 from cmd_env.mujoco.builder import DEFAULT_N_ROLLERS, MU_FREE, BuiltModel, MujocoOptions, build, roller_geometries
 from cmd_env.mujoco.sensors import CMDSensors
 
@@ -99,6 +99,7 @@ class MujocoCMD:
         self._one = self.options.wheel_contacts == "deepest" or self._centred or self._jointless
         self._island = not (self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_ISLAND))
         self._jl_pack = None  # (the compiled period's unchanging arguments: _jointless_pack)
+        self._rc = None  # (_write_reset_state's constants: _reset_constants)
         self._ci = None  # (_chunk_item's cache)
         self._split = bool(_fast.SPLIT_POSITION and self._jointless and not (
             self.model.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP)))
@@ -196,7 +197,51 @@ class MujocoCMD:
         an env reset costs)."""
         mujoco.mj_resetData(self.model, self.data)
         self.last_clipped = False
-        self.set_state(p, v, rows)
+        if self._write_reset_state(p, v):
+            self._state_changed(rows)
+        else:
+            self.set_state(p, v, rows)
+
+    def _write_reset_state(self, p, v) -> bool:
+        """:meth:`set_state`'s writes of ``(p, v)`` on data just reset, in one compiled call
+        (:func:`cmd_env.mujoco._fast.write_reset_state`: the bridge's values bit for bit) for a
+        model without roller joints (the envs' ``rollers="jointless"``); returns
+        False, writing nothing, where it does not apply (then :meth:`set_state` does it all).
+        ``mj_resetData`` has zeroed ``qacc_warmstart`` already. ~5x faster than the bridge:
+        every env reset of the batched backend goes through here, on the calling thread."""
+        rc = self._rc
+        if rc is None or rc[-1] != self.z_offset:
+            rc = self._rc = self._reset_constants()
+            if rc is None:
+                return False
+        p = check_last_dim(p, 4, "p", finite=True)
+        v = check_last_dim(v, 4, "v", finite=True)
+        if p.ndim != 1 or v.ndim != 1:
+            return False
+        phi = float(p[2])
+        d = self.data
+        # (numpy's cos, sin and matmul, as the bridge's body_to_inertial and inverse_kinematics)
+        if not _fast.write_reset_state(d.qpos, d.qvel, *rc[:-1], p, v,
+                                       np.cos(phi), np.sin(phi), v[:3] @ self.params.kinematic_matrix.T):
+            return False
+        self._phi = phi
+        return True
+
+    def _reset_constants(self):
+        """``(qpos0, root qpos, root dof, wheel qpos, wheel dofs, suspension qpos, suspension dofs,
+        absolute wheel angles, axle height, z_offset)`` of :meth:`_write_reset_state`: what
+        ``bridge.pose_to_qpos`` computes from ``qpos0`` (the data's pose after ``mj_resetData``),
+        or None for a model with roller joints."""
+        idx = self.index
+        if idx.roller_dof.size:
+            return None
+        qpos0 = self.model.qpos0.copy()
+        r = idx.root_qpos
+        theta_abs = qpos0[idx.wheel_qpos] + _pitch_from_qpos(qpos0, r)
+        z = _axle_height(self.built, theta_abs, self.geometries) + self.z_offset
+        ints = [np.asarray(a, dtype=np.int64).ravel() for a in (idx.wheel_qpos, idx.wheel_dof, idx.susp_qpos,
+                                                                 idx.susp_dof)]
+        return (qpos0, r, idx.root_dof, *ints, theta_abs, z, self.z_offset)
 
     def _static_penetration(self, t_settle: float = 0.3) -> float:
         """Axle height at rest minus the roller envelope [m] (negative: contact penetration).
@@ -247,6 +292,10 @@ class MujocoCMD:
         d = self.data
         state_to_qpos_qvel(self.built, d.qpos, d.qvel, p, v, self.geometries, self.z_offset)
         d.qacc_warmstart[:] = 0
+        self._state_changed(rows)
+
+    def _state_changed(self, rows=None) -> None:
+        """:meth:`set_state`'s end: ``mj_forward`` of the new ``qpos``/``qvel`` (and the rows)."""
         if rows is not None and self._period_packed:
             self._ru[0][0] = 0  # (as forward() does: nothing of the last finish is reused)
             pack = self._jl_pack

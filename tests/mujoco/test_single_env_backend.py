@@ -17,6 +17,7 @@ import pytest
 import cmd_env.envs  # noqa: F401  (registers the IDs)
 from cmd_env.envs import backends
 from cmd_env.envs.backends import MujocoBackend, make_backend
+from cmd_env.errors import StateShapeError
 from cmd_env.model.params import CMDParams
 from cmd_env.mujoco.batch import ENV_DEFAULT_OPTIONS, MujocoBatch
 
@@ -184,6 +185,40 @@ def test_reset_to_is_reset_then_set_state():
             for s in (a, b):
                 s.step(tau, 10)
             np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
+
+
+def test_reset_writes_of_the_envs_model_are_the_bridges():
+    """``reset_to`` on the envs' model (no roller joints, with suspension) writes the state in
+    one compiled call (``_fast.write_reset_state``, constants from ``qpos0``): the bridge's
+    ``state_to_qpos_qvel`` values bit for bit (``reset()`` then ``set_state``), over headings
+    past +-pi, both signs of every velocity and after ``z_offset`` changes (the constants are
+    remade); on data that are not freshly reset it writes nothing and says so; the jointed
+    reference model (roller joints) keeps the bridge."""
+    from cmd_env.mujoco import MujocoCMD
+    from cmd_env.mujoco.builder import BENCHMARK_MODEL
+
+    a, b = MujocoCMD(P, **BENCHMARK_MODEL), MujocoCMD(P, **BENCHMARK_MODEL)
+    assert a.index.susp_qpos.size and not a.index.roller_dof.size
+    rng = np.random.default_rng(3)
+    for k in range(40):
+        if k == 20:
+            a.z_offset = b.z_offset = a.z_offset - 1e-4
+        p0 = np.r_[rng.uniform(-3, 3, 2), rng.uniform(-9, 9), rng.uniform(-0.4, 0.4)]
+        v0 = rng.uniform(-2, 2, 4) * [1, 1, 3, 2]
+        a.reset_to(p0, v0)
+        b.reset()
+        b.set_state(p0, v0)
+        assert a._rc is not None and a._rc[-1] == a.z_offset  # (the compiled writes ran)
+        for f in ("qpos", "qvel", "qacc", "qacc_warmstart"):
+            np.testing.assert_array_equal(getattr(a.data, f), getattr(b.data, f), err_msg=f)
+        assert a._phi == b._phi == p0[2]
+    before = a.data.qpos.copy(), a.data.qvel.copy()
+    assert not a._write_reset_state(p0 + 0.1, v0)  # (not fresh from mj_resetData)
+    np.testing.assert_array_equal(a.data.qpos, before[0])
+    np.testing.assert_array_equal(a.data.qvel, before[1])
+    with pytest.raises(StateShapeError, match="v contains NaN"):
+        a.reset_to(p0, np.array([0.0, np.nan, 0.0, 0.0]))
+    assert MujocoCMD(P)._reset_constants() is None  # (roller joints: the bridge writes them)
 
 
 def test_period_is_ctrl_advance_finish_and_read_rows():
