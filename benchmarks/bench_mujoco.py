@@ -38,10 +38,13 @@ of its own 0.02 s timestep... its ``frame_skip`` -- whatever gymnasium does in `
   single env step >= 0.15x the baseline env step (against the baseline block timed right before
   it); batched env at N = 16 on 2 threads >= 1.8x the single env's steps/s (against the mean of
   the single-env blocks timed right before and right after it: the host's speed changes within
-  seconds).
+  seconds). The batched-env ratio is also split by round: rounds whose throughput-bound probe
+  (below) showed two free cores on both sides of the batched-env blocks (>= ``TWO_CORES``, 1.7x)
+  and the others (two hyperthreads of one core, or a core taken: the target assumes 2 cores).
 
 Usage: ``python benchmarks/bench_mujoco.py [--rounds 5] [--periods 100] [--batch 16]
-[--threads 2] [--out FILE]`` (timings: write them to an untracked file).
+[--threads 2] [--out FILE] [--rounds-out FILE.json]`` (timings: write them to an untracked file;
+``--rounds-out``: every round's block times, for the per-round split by the host's state).
 
 Studies instead of the table (``benchmarks/mujoco_stages.py``): ``--stages`` -- MuJoCo's
 per-stage timers of a physics step of the envs' model and its counts (nbody, nv, ngeom, ncon,
@@ -75,6 +78,10 @@ def _busy_ticks():
         return None
     return sum(t[:7]) - t[3] - t[4], t[7]
 
+
+#: the throughput-bound probe's 2-thread scaling at or above which a round had two free cores
+#: (measured here: 1.8-1.96x when it does, 0.95-1.5x in the host's hyperthread-like minutes)
+TWO_CORES = 1.7
 
 _OTHER: dict = {}  # row -> (CPU cores other processes used, vCPU steal in cores) during its timed blocks
 
@@ -119,6 +126,8 @@ def main(argv=None) -> int:
     ap.add_argument("--python-loop", action="store_true",
                     help="every CMD row with compiled_period=False (the Python period loop: 'before')")
     ap.add_argument("--out", default=None, help="also write the table (markdown) here")
+    ap.add_argument("--rounds-out", default=None,
+                    help="also write every round's block times [s] here (JSON: row -> one value per round)")
     ap.add_argument("--stages", action="store_true", help="print the per-stage profile of a physics step instead")
     ap.add_argument("--variants", nargs="?", const="all", default=None,
                     help="print the candidate settings' bit-identity and time ratios instead "
@@ -308,7 +317,7 @@ def main(argv=None) -> int:
 
     rows = {k: [] for k in ("ip_env", "ip_mj", "cmd", "cmd_py", "cmd_bare", "batch", "batch1", "env", "venv",
                             "nogil", "venv1", "env_old", "cmd_jl", "cmd_jl_bare", "env_jl", "ip_env_adj", "py_ref",
-                            "spin1", "spin_t", "env_after", "spinw1", "spinw_t")}
+                            "spin1", "spin_t", "env_after", "spinw1", "spinw_t", "spinw1_after", "spinw_t_after")}
     cpu = {k: [] for k in ("nogil", "batch1", "venv1", "env")}
     n = args.periods
     def restart_batches():
@@ -346,6 +355,10 @@ def main(argv=None) -> int:
         # ratio is taken against their mean: a host speed change across them hits both sides)
         rows["venv"].append(_timed(lambda: venv.step(a_v), nb, "venv") / args.batch)
         rows["env_after"].append(_timed(env_step, n))
+        # (the throughput-bound probe again, so that the host's state on both sides of the
+        # batched-env blocks is known: the per-round split below)
+        rows["spinw_t_after"].append(_timed(spinw_t, 20))
+        rows["spinw1_after"].append(_timed(spinw1, 20))
         rows["py_ref"].append(_timed(py_ref, n))
         rows["env_old"].append(_timed(env_old, n))
         rows["nogil"].append(_timed(nogil_part, nb) / args.batch)
@@ -417,6 +430,22 @@ def main(argv=None) -> int:
         f"{float(np.median(per['env'] / per['venv'])):.2f}x against the block before alone, "
         f"{float(np.median(per['env_after'] / per['venv'])):.2f}x against the block after alone",
     ]
+    # the batched-env target by the host's state in its round: the throughput-bound probe's
+    # 2-thread scaling right before and right after the round's batched-env blocks -- two free
+    # cores give ~1.9x, two hyperthreads of one core (or a core taken by another job) ~1.0-1.4x
+    if args.threads == 2:
+        rr = 0.5 * (per["env"] + per["env_after"]) / per["venv"]
+        probe = np.minimum(per["spinw1"] / per["spinw_t"], per["spinw1_after"] / per["spinw_t_after"])
+        two = probe >= TWO_CORES
+        parts = []
+        for sel, what in ((two, f"two free cores (probe >= {TWO_CORES}x on both sides)"),
+                          (~two, f"less than two (probe < {TWO_CORES}x on a side)")):
+            if sel.any():
+                parts.append(f"{what}: {int(sel.sum())} of {args.rounds} rounds, ratio {np.min(rr[sel]):.2f}-"
+                             f"{np.max(rr[sel]):.2f}x (median {np.median(rr[sel]):.2f}x), "
+                             f"met in {int(np.sum(rr[sel] >= 1.8))}")
+        lines.append("batched env vs the single env by round and the host's state around its blocks: "
+                     + "; ".join(parts))
     if _OTHER:
         oth = {k: np.array(v) for k, v in _OTHER.items()}
         lines.append("CPU used by other processes / vCPU steal during the timed blocks (cores of " f"{os.cpu_count()}; "
@@ -455,6 +484,11 @@ def main(argv=None) -> int:
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text + "\n")
+    if args.rounds_out:
+        import json
+
+        Path(args.rounds_out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.rounds_out).write_text(json.dumps({k: v.tolist() for k, v in per.items()}, indent=1) + "\n")
     return 0
 
 
@@ -486,6 +520,11 @@ def _studies(args) -> int:
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text + "\n")
+    if args.rounds_out:
+        import json
+
+        Path(args.rounds_out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.rounds_out).write_text(json.dumps({k: v.tolist() for k, v in per.items()}, indent=1) + "\n")
     return 0
 
 
