@@ -220,9 +220,10 @@ class MujocoCMD:
             return False
         phi = float(p[2])
         d = self.data
-        # (numpy's cos, sin and matmul, as the bridge's body_to_inertial and inverse_kinematics)
-        if not _fast.write_reset_state(d.qpos, d.qvel, *rc[:-1], p, v,
-                                       np.cos(phi), np.sin(phi), v[:3] @ self.params.kinematic_matrix.T):
+        # (numpy's cos, sin and matmul of a contiguous (v_x, v_y, phi_dot), as the bridge's
+        # body_to_inertial and inverse_kinematics compute them)
+        wheel_rates = np.ascontiguousarray(v[:3]) @ self.built.params.kinematic_matrix.T
+        if not _fast.write_reset_state(d.qpos, d.qvel, *rc[:-1], p, v, np.cos(phi), np.sin(phi), wheel_rates):
             return False
         self._phi = phi
         return True
