@@ -234,6 +234,13 @@ def unpack_source() -> str:
     return "\n".join(L) + "\n"
 
 
+def _nested(field, keys, names):
+    """``(name, offset in the field's block)`` of a nested ``info`` dict's entries: its active
+    names (``names``, else ``keys``) in their place among all the field's names."""
+    full = CONSTRAINT_NAMES if field in ("constraint_values", "violations") else REWARD_TERMS
+    return [(nm, full.index(nm)) for nm in names.get(field, keys)]
+
+
 def result_of_source(cols: dict, names: dict, task_info) -> str:
     """Python source of ``result_of(F, B, obs, i)``: row ``i`` of a step's records as the single
     env's ``(obs, reward, terminated, truncated, info)`` with Python scalars (written out with
@@ -250,8 +257,7 @@ def result_of_source(cols: dict, names: dict, task_info) -> str:
     items = []
     for key, field, keys in INFO:
         if keys is not None:
-            full = CONSTRAINT_NAMES if field in ("constraint_values", "violations") else REWARD_TERMS
-            inner = ", ".join(f"{nm!r}: {col(field, full.index(nm))}" for nm in names.get(field, keys))
+            inner = ", ".join(f"{nm!r}: {col(field, k)}" for nm, k in _nested(field, keys, names))
             items.append(f"{key!r}: {{{inner}}}")
         elif _WIDTH[field] == 1:
             items.append(f"{key!r}: {col(field)}")
@@ -282,9 +288,7 @@ def vector_result_source(cols: dict, names: dict, task_info) -> str:
     items = []
     for key, field, keys in INFO:
         if keys is not None:
-            full = CONSTRAINT_NAMES if field in ("constraint_values", "violations") else REWARD_TERMS
-            inner = ", ".join(f"{nm!r}: {column(field, full.index(nm))}, {'_' + nm!r}: m"
-                              for nm in names.get(field, keys))
+            inner = ", ".join(f"{nm!r}: {column(field, k)}, {'_' + nm!r}: m" for nm, k in _nested(field, keys, names))
             items.append(f"{key!r}: {{{inner}}}")
         else:
             items.append(f"{key!r}: {column(field)}")

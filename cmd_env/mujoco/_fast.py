@@ -118,52 +118,52 @@ def pre_step(ncon, cgeom, cpos, xpos, xmat, qvel, dof_damping, xfrc, geom_roller
             dof_damping[roller_dofs[j]] = damp[j]
 
 
+from cmd_env.model.kinematics import inertial_to_body  # noqa: E402
+from cmd_env.mujoco.bridge import (body_frame_acceleration, pendulum_angular_qvel, quat_from_yaw_pitch,  # noqa: E402
+                                   yaw_pitch_roll_from_mat)
+
+_yaw_pitch_roll = jit(yaw_pitch_roll_from_mat)  # (the bridge's functions, compiled: one definition)
+_quat_from_yaw_pitch = jit(quat_from_yaw_pitch)
+_pendulum_angular_qvel = jit(pendulum_angular_qvel)
+_inertial_to_body = jit(inertial_to_body)
+_body_frame_acceleration = jit(body_frame_acceleration)
+
+
 @jit
-def write_reset_state(qpos, qvel, qpos0, r, dq, wheel_qpos, wheel_dof, susp_qpos, susp_dof, theta_abs, z, p, v, c, s,
-                      wheel_rates):
+def write_reset_state(qpos, qvel, qpos0, r, dq, wheel_qpos, wheel_dof, susp_qpos, susp_dof, theta_abs, z, p, v, xd,
+                      yd, wheel_rates):
     """``bridge.state_to_qpos_qvel`` of ``(p, v)`` on data just reset (``mj_resetData``) of a
-    model without roller joints, in one call: the same values bit for bit (the
-    same floating-point operations in the same order; tested). The parts that depend on the
-    data's pose alone are the caller's constants: ``theta_abs`` the absolute wheel angles and
-    ``z`` the axle height at ``qpos0``. ``c, s``: numpy's ``cos``/``sin`` of ``p[2]`` and
-    ``wheel_rates`` numpy's ``inverse_kinematics`` (as the bridge computes them). Returns False,
-    writing nothing, where ``qpos`` is not ``qpos0`` (the constants would not hold)."""
+    model without roller joints, in one call: the same values bit for bit (the bridge's
+    functions, compiled, and its operations in its order; tested). The caller's constants: the
+    parts that depend on the data's pose alone, ``theta_abs`` the absolute wheel angles and
+    ``z`` the axle height at ``qpos0``; and the parts the bridge computes with numpy:
+    ``(xd, yd)`` = ``body_to_inertial`` and ``wheel_rates`` = ``inverse_kinematics``. Returns
+    False, writing nothing, where ``qpos`` is not ``qpos0`` (the constants would not hold)."""
     for j in range(qpos.shape[0]):
         if qpos[j] != qpos0[j]:
             return False
-    x, y, phi, theta = p[0], p[1], p[2], p[3]
+    theta = p[3]
     for j in range(wheel_qpos.shape[0]):
         qpos[wheel_qpos[j]] = theta_abs[j] - theta
-    qpos[r] = x
-    qpos[r + 1] = y
+    qpos[r] = p[0]
+    qpos[r + 1] = p[1]
     qpos[r + 2] = z
-    cz, sz = math.cos(phi / 2), math.sin(phi / 2)  # (bridge.quat_from_yaw_pitch)
-    cx, sx = math.cos(theta / 2), math.sin(theta / 2)
-    qpos[r + 3] = cz * cx
-    qpos[r + 4] = cz * sx
-    qpos[r + 5] = sz * sx
-    qpos[r + 6] = sz * cx
+    q = _quat_from_yaw_pitch(p[2], theta)
+    for j in range(4):
+        qpos[r + 3 + j] = q[j]
     for j in range(susp_qpos.shape[0]):  # (the suspension at its rest deflection)
         qpos[susp_qpos[j]] = 0.0
         qvel[susp_dof[j]] = 0.0
-    vx, vy, phid, thd = v[0], v[1], v[2], v[3]
-    qvel[dq] = c * vx - s * vy  # (kinematics.body_to_inertial)
-    qvel[dq + 1] = s * vx + c * vy
+    qvel[dq] = xd
+    qvel[dq + 1] = yd
     qvel[dq + 2] = 0.0
-    qvel[dq + 3] = thd
-    qvel[dq + 4] = phid * math.sin(theta)
-    qvel[dq + 5] = phid * math.cos(theta)
+    w0, w1, w2 = _pendulum_angular_qvel(theta, v[2], v[3])
+    qvel[dq + 3] = w0
+    qvel[dq + 4] = w1
+    qvel[dq + 5] = w2
     for j in range(wheel_dof.shape[0]):
-        qvel[wheel_dof[j]] = wheel_rates[j] - thd
+        qvel[wheel_dof[j]] = wheel_rates[j] - v[3]
     return True
-
-
-from cmd_env.model.kinematics import inertial_to_body  # noqa: E402
-from cmd_env.mujoco.bridge import body_frame_acceleration, yaw_pitch_roll_from_mat  # noqa: E402
-
-_yaw_pitch_roll = jit(yaw_pitch_roll_from_mat)  # (the bridge's functions, compiled: one definition)
-_inertial_to_body = jit(inertial_to_body)
-_body_frame_acceleration = jit(body_frame_acceleration)
 
 
 @jit(inline=True)

@@ -37,6 +37,12 @@ def quat_from_yaw_pitch(phi: float, theta: float) -> np.ndarray:
     return np.array([cz * cx, cz * sx, sz * sx, sz * cx])
 
 
+def pendulum_angular_qvel(theta: float, phi_dot: float, theta_dot: float) -> tuple[float, float, float]:
+    """The free joint's angular velocity ``phi_dot e_z + theta_dot p_x`` in the pendulum frame
+    (MuJoCo's ``qvel[d + 3 : d + 6]``) at pitch ``theta``."""
+    return theta_dot, phi_dot * math.sin(theta), phi_dot * math.cos(theta)
+
+
 def yaw_pitch_roll_from_mat(R: np.ndarray) -> tuple[float, float, float]:
     """(phi, theta_p, roll) of a pendulum orientation ``R`` (3x3, body axes in columns).
 
@@ -115,8 +121,7 @@ def state_to_qpos_qvel(built, qpos: np.ndarray, qvel: np.ndarray, p, v, geometri
     d = idx.root_dof
     xd, yd = body_to_inertial(phi, vx, vy)
     qvel[d : d + 3] = (xd, yd, 0.0)
-    # angular velocity phi_dot e_z + theta_dot p_x, in the pendulum frame
-    qvel[d + 3 : d + 6] = (thd, phid * math.sin(theta), phid * math.cos(theta))
+    qvel[d + 3 : d + 6] = pendulum_angular_qvel(theta, phid, thd)
     body_vel = np.array([vx, vy, phid])
     qvel[idx.wheel_dof] = inverse_kinematics(body_vel, prm) - thd  # eq (8), relative to the body
     qvel[idx.susp_dof] = 0.0

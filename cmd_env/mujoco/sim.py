@@ -19,6 +19,7 @@ import mujoco
 
 from cmd_env._notice import CompileNotice
 from cmd_env.errors import ParameterError, StateShapeError
+from cmd_env.model.kinematics import body_to_inertial, inverse_kinematics
 from cmd_env.model.params import CMDParams
 from cmd_env.model.validation import check_last_dim
 from cmd_env.mujoco import _fast
@@ -219,11 +220,11 @@ class MujocoCMD:
         if p.ndim != 1 or v.ndim != 1:
             return False
         phi = float(p[2])
+        vx, vy, phid, _ = v.tolist()  # (the bridge's calls on the bridge's operands)
+        xd, yd = body_to_inertial(phi, vx, vy)
+        wheel_rates = inverse_kinematics(np.array([vx, vy, phid]), self.built.params)
         d = self.data
-        # (numpy's cos, sin and matmul of a contiguous (v_x, v_y, phi_dot), as the bridge's
-        # body_to_inertial and inverse_kinematics compute them)
-        wheel_rates = np.ascontiguousarray(v[:3]) @ self.built.params.kinematic_matrix.T
-        if not _fast.write_reset_state(d.qpos, d.qvel, *rc[:-1], p, v, np.cos(phi), np.sin(phi), wheel_rates):
+        if not _fast.write_reset_state(d.qpos, d.qvel, *rc[:-1], p, v, xd, yd, wheel_rates):
             return False
         self._phi = phi
         return True

@@ -208,7 +208,7 @@ def test_reset_writes_of_the_envs_model_are_the_bridges():
         a.reset_to(p0, v0)
         b.reset()
         b.set_state(p0, v0)
-        assert a._rc is not None and a._rc[-1] == a.z_offset  # (the compiled writes ran)
+        assert a._rc is not None and a._rc[-1] == a.z_offset  # (its constants, made for this z_offset)
         for f in ("qpos", "qvel", "qacc", "qacc_warmstart"):
             np.testing.assert_array_equal(getattr(a.data, f), getattr(b.data, f), err_msg=f)
         assert a._phi == b._phi == p0[2]
